@@ -1,0 +1,500 @@
+//! The 14-degree-of-freedom model of the car: car body, two bogie frames and
+//! four wheelsets, each in lateral and yaw, relative to the track centre line
+//! and its local tangent.
+//!
+//! Forces: linear Kalker creep at both wheels of every wheelset with
+//! Shen-Hedrick-Elkins saturation on the resultant, a flange spring beyond
+//! the flangeway clearance, the primary and secondary suspensions (whose
+//! deflections include the offset and relative heading of the curved centre
+//! line between the two bodies they join), the unbalanced lateral
+//! acceleration of cant deficiency, the yaw inertia term of a changing
+//! curvature, and a yaw torque input per wheelset that reacts on its bogie.
+//! Spin creep and gravitational stiffness are neglected (baseline notes).
+//!
+//! Convention: +y and +yaw to the left (counter-clockwise seen from above);
+//! in a right-hand curve the left rail is the outer rail.
+
+use crate::contact::{creep_coefficients, she_factor, wear_index, CreepCoefficients};
+use crate::params::{ContactParams, Variant, VehicleParams};
+use crate::track::{Track, TrackPoint};
+use nalgebra::SVector;
+use rt_core::msg::{bogie_of, BOGIES, WHEELSETS};
+
+/// Number of degrees of freedom.
+pub const NQ: usize = 14;
+/// Number of states (positions and velocities).
+pub const NX: usize = 2 * NQ;
+/// The state: the 14 positions, then their 14 rates.
+pub type State = SVector<f64, NX>;
+
+/// Number of bodies: car body, two bogies, four wheelsets.
+pub const BODIES: usize = 1 + BOGIES + WHEELSETS;
+
+/// Index of the car body's lateral DOF (its yaw is the next one).
+pub const CAR: usize = 0;
+/// Index of bogie `j`'s lateral DOF (its yaw is the next one).
+pub const fn bogie_dof(j: usize) -> usize {
+    2 + 2 * j
+}
+/// Index of wheelset `i`'s lateral DOF (its yaw is the next one).
+pub const fn wheelset_dof(i: usize) -> usize {
+    6 + 2 * i
+}
+/// Index of body `k` (0 car, 1..3 bogies, 3..7 wheelsets) in a [`Geometry`].
+pub const fn bogie_body(j: usize) -> usize {
+    1 + j
+}
+/// Index of wheelset `i` in a [`Geometry`].
+pub const fn wheelset_body(i: usize) -> usize {
+    1 + BOGIES + i
+}
+
+/// The names of the degrees of freedom, in state order.
+pub const DOF_NAMES: [&str; NQ] = [
+    "car body lateral",
+    "car body yaw",
+    "bogie 1 lateral",
+    "bogie 1 yaw",
+    "bogie 2 lateral",
+    "bogie 2 yaw",
+    "wheelset 1 lateral",
+    "wheelset 1 yaw",
+    "wheelset 2 lateral",
+    "wheelset 2 yaw",
+    "wheelset 3 lateral",
+    "wheelset 3 yaw",
+    "wheelset 4 lateral",
+    "wheelset 4 yaw",
+];
+
+/// Track geometry under every body at one instant.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Geometry {
+    /// Car body, bogie 1, bogie 2, wheelsets 1..4.
+    pub points: [TrackPoint; BODIES],
+}
+
+/// Creepages and forces at one wheel. Forces act from the rail on the wheel.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct WheelContact {
+    /// Longitudinal creepage.
+    pub xi_x: f64,
+    /// Lateral creepage.
+    pub xi_y: f64,
+    /// Longitudinal creep force (saturated).
+    pub fx_n: f64,
+    /// Lateral creep force (saturated).
+    pub fy_n: f64,
+    /// Wear number Tγ = |Fx ξx + Fy ξy|.
+    pub t_gamma_n: f64,
+    /// Wear index of Eq. (20).
+    pub wear_index: f64,
+}
+
+/// The contact state of one wheelset.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct WheelsetContact {
+    /// The left wheel.
+    pub left: WheelContact,
+    /// The right wheel.
+    pub right: WheelContact,
+    /// Lateral flange force on the wheelset (0 inside the clearance).
+    pub flange_n: f64,
+}
+
+/// The car with every parameter turned into the constants its equations
+/// use, at one running speed.
+#[derive(Debug, Clone)]
+pub struct Vehicle {
+    /// Running speed.
+    pub speed_mps: f64,
+    /// The bogie variant.
+    pub variant: Variant,
+    /// Mass or yaw inertia of each DOF.
+    pub inertia: [f64; NQ],
+    /// Longitudinal position of each body relative to the car body centre.
+    pub body_offset_m: [f64; BODIES],
+    /// Semi-wheelbase.
+    pub semi_wheelbase_m: f64,
+    /// Half distance of the bogie centres.
+    pub bogie_half_distance_m: f64,
+    /// Nominal rolling radius.
+    pub wheel_radius_m: f64,
+    /// Contact half-spacing b0.
+    pub contact_half_spacing_m: f64,
+    /// Equivalent conicity.
+    pub conicity: f64,
+    /// Primary lateral stiffness per wheelset (two axle boxes).
+    pub primary_lateral_n_per_m: f64,
+    /// Primary lateral damping per wheelset.
+    pub primary_lateral_n_s_per_m: f64,
+    /// Primary yaw stiffness per wheelset, 2 k_x b1².
+    pub primary_yaw_n_m_per_rad: f64,
+    /// Primary yaw damping per wheelset, 2 c_x b1².
+    pub primary_yaw_n_m_s_per_rad: f64,
+    /// Secondary lateral stiffness per bogie (two air springs).
+    pub secondary_lateral_n_per_m: f64,
+    /// Secondary lateral damping per bogie.
+    pub secondary_lateral_n_s_per_m: f64,
+    /// Secondary yaw stiffness per bogie.
+    pub secondary_yaw_n_m_per_rad: f64,
+    /// Secondary yaw damping per bogie.
+    pub secondary_yaw_n_m_s_per_rad: f64,
+    /// Creep coefficients.
+    pub creep: CreepCoefficients,
+    /// Static normal load per wheel.
+    pub wheel_load_n: f64,
+    /// Friction limit per wheel, μN.
+    pub friction_limit_n: f64,
+    /// Flangeway clearance.
+    pub flange_clearance_m: f64,
+    /// Flange contact stiffness.
+    pub flange_stiffness_n_per_m: f64,
+    /// Gravity.
+    pub gravity_mps2: f64,
+    /// Base of the cant angle.
+    pub cant_base_m: f64,
+}
+
+impl Vehicle {
+    /// Builds the model constants. The parameters must have been validated.
+    pub fn new(
+        params: &VehicleParams,
+        contact: &ContactParams,
+        variant: Variant,
+        speed_mps: f64,
+    ) -> Self {
+        assert!(speed_mps > 0.0, "the model is written for a moving vehicle");
+        let (l, lb) = (params.semi_wheelbase_m, params.bogie_half_distance_m);
+        let mut inertia = [0.0; NQ];
+        inertia[CAR] = params.car_body_mass_kg;
+        inertia[CAR + 1] = params.car_body_yaw_inertia_kg_m2;
+        for j in 0..BOGIES {
+            inertia[bogie_dof(j)] = params.bogie_mass_kg;
+            inertia[bogie_dof(j) + 1] = params.bogie_yaw_inertia_kg_m2;
+        }
+        for i in 0..WHEELSETS {
+            inertia[wheelset_dof(i)] = params.wheelset_mass_kg;
+            inertia[wheelset_dof(i) + 1] = params.wheelset_yaw_inertia_kg_m2;
+        }
+        let b1 = params.primary.axle_box_half_spacing_m;
+        let bs = params.secondary.half_spacing_m;
+        let wheel_load_n = params.static_wheel_load_n(contact.gravity_mps2);
+        Self {
+            speed_mps,
+            variant,
+            inertia,
+            body_offset_m: [0.0, lb, -lb, lb + l, lb - l, -lb + l, -lb - l],
+            semi_wheelbase_m: l,
+            bogie_half_distance_m: lb,
+            wheel_radius_m: params.wheel_radius_m,
+            contact_half_spacing_m: params.contact_half_spacing_m,
+            conicity: params.conicity(variant),
+            primary_lateral_n_per_m: 2.0 * params.primary.lateral_stiffness_n_per_m,
+            primary_lateral_n_s_per_m: 2.0 * params.primary.lateral_damping_n_s_per_m,
+            primary_yaw_n_m_per_rad: 2.0 * params.primary.longitudinal_stiffness_n_per_m * b1 * b1,
+            primary_yaw_n_m_s_per_rad: 2.0
+                * params.primary.longitudinal_damping_n_s_per_m
+                * b1
+                * b1,
+            secondary_lateral_n_per_m: 2.0 * params.secondary.lateral_stiffness_n_per_m,
+            secondary_lateral_n_s_per_m: 2.0 * params.secondary.lateral_damping_n_s_per_m,
+            secondary_yaw_n_m_per_rad: 2.0
+                * params.secondary.longitudinal_stiffness_n_per_m
+                * bs
+                * bs,
+            secondary_yaw_n_m_s_per_rad: 2.0
+                * params.secondary.longitudinal_damping_n_s_per_m
+                * bs
+                * bs,
+            creep: creep_coefficients(params, contact),
+            wheel_load_n,
+            friction_limit_n: contact.friction_coefficient * wheel_load_n,
+            flange_clearance_m: contact.flange_clearance_m,
+            flange_stiffness_n_per_m: contact.flange_stiffness_n_per_m,
+            gravity_mps2: contact.gravity_mps2,
+            cant_base_m: contact.cant_base_m,
+        }
+    }
+
+    /// The same vehicle at another speed.
+    pub fn at_speed(&self, speed_mps: f64) -> Self {
+        assert!(speed_mps > 0.0);
+        Self {
+            speed_mps,
+            ..self.clone()
+        }
+    }
+
+    /// The track geometry under every body when the car body centre is at
+    /// `s_car_m`.
+    pub fn geometry(&self, track: &Track, s_car_m: f64) -> Geometry {
+        let mut g = Geometry::default();
+        for (p, off) in g.points.iter_mut().zip(self.body_offset_m) {
+            *p = track.at(s_car_m + off);
+        }
+        g
+    }
+
+    /// Straight, level track under every body (for linear analysis).
+    pub fn straight_geometry(&self) -> Geometry {
+        let mut g = Geometry::default();
+        for (p, off) in g.points.iter_mut().zip(self.body_offset_m) {
+            p.s_m = off;
+        }
+        g
+    }
+
+    /// The reference offset of Eq. (7) for a curvature with this vehicle's
+    /// conicity and the given half gauge: y = a r0 κ / λ.
+    pub fn pure_rolling_offset_m(&self, half_gauge_m: f64, curvature_1pm: f64) -> f64 {
+        half_gauge_m * self.wheel_radius_m * curvature_1pm / self.conicity
+    }
+
+    /// Creepages, creep forces, wear and flange force of wheelset `i`.
+    pub fn wheelset_contact(&self, i: usize, x: &State, p: &TrackPoint) -> WheelsetContact {
+        let k = wheelset_dof(i);
+        let (y, psi, yd, psid) = (x[k], x[k + 1], x[NQ + k], x[NQ + k + 1]);
+        let v = self.speed_mps;
+        let b0 = self.contact_half_spacing_m;
+        // The left wheel runs on the larger radius when y > 0; both wheels
+        // share the spin V/r0 and the wheelset's total yaw rate ψ̇ - Vκ.
+        let xi_x_left =
+            b0 * p.curvature_1pm - b0 * psid / v - self.conicity * y / self.wheel_radius_m;
+        let xi_y = yd / v - psi;
+        let wheel = |xi_x: f64| {
+            let fx = -self.creep.f11_n * xi_x;
+            let fy = -self.creep.f22_n * xi_y;
+            let s = she_factor(fx.hypot(fy), self.friction_limit_n);
+            let (fx, fy) = (fx * s, fy * s);
+            let t_gamma_n = (fx * xi_x + fy * xi_y).abs();
+            WheelContact {
+                xi_x,
+                xi_y,
+                fx_n: fx,
+                fy_n: fy,
+                t_gamma_n,
+                wear_index: wear_index(t_gamma_n),
+            }
+        };
+        let gap = self.flange_clearance_m;
+        let flange_n = if y > gap {
+            -self.flange_stiffness_n_per_m * (y - gap)
+        } else if y < -gap {
+            -self.flange_stiffness_n_per_m * (y + gap)
+        } else {
+            0.0
+        };
+        WheelsetContact {
+            left: wheel(xi_x_left),
+            right: wheel(-xi_x_left),
+            flange_n,
+        }
+    }
+
+    /// The state derivative, with `torque_n_m[i]` the yaw torque applied to
+    /// wheelset `i` (and, reversed, to its bogie frame).
+    pub fn derivatives(&self, x: &State, g: &Geometry, torque_n_m: &[f64; WHEELSETS]) -> State {
+        let v = self.speed_mps;
+        let q = |k: usize| x[k];
+        let qd = |k: usize| x[NQ + k];
+        let mut f = [0.0; NQ];
+
+        // Cant deficiency and the changing track heading, on every body.
+        for body in 0..BODIES {
+            let dof = match body {
+                0 => CAR,
+                b if b < 1 + BOGIES => bogie_dof(b - 1),
+                b => wheelset_dof(b - 1 - BOGIES),
+            };
+            let p = &g.points[body];
+            let phi = (p.cant_m / self.cant_base_m).asin();
+            f[dof] += self.inertia[dof]
+                * (v * v * p.curvature_1pm * phi.cos() - self.gravity_mps2 * phi.sin());
+            f[dof + 1] += self.inertia[dof + 1] * v * v * p.curvature_slope_1pm2;
+        }
+
+        // Wheel-rail contact and the primary suspension.
+        for (i, &torque) in torque_n_m.iter().enumerate() {
+            let j = bogie_of(i);
+            let d = if i % 2 == 0 {
+                self.semi_wheelbase_m
+            } else {
+                -self.semi_wheelbase_m
+            };
+            let (w, b) = (wheelset_dof(i), bogie_dof(j));
+            let (pw, pb) = (&g.points[wheelset_body(i)], &g.points[bogie_body(j)]);
+            let c = self.wheelset_contact(i, x, pw);
+            let creep_fy = c.left.fy_n + c.right.fy_n;
+            let creep_mz = self.contact_half_spacing_m * (c.right.fx_n - c.left.fx_n);
+
+            let dy = q(w) + Track::offset_between(pb, pw) - q(b) - d * q(b + 1);
+            let dyd = qd(w) + v * Track::offset_between_rate(pb, pw) - qd(b) - d * qd(b + 1);
+            let dpsi = q(w + 1) + Track::heading_between(pb, pw) - q(b + 1);
+            let dpsid = qd(w + 1) - v * (pw.curvature_1pm - pb.curvature_1pm) - qd(b + 1);
+            let fp = -self.primary_lateral_n_per_m * dy - self.primary_lateral_n_s_per_m * dyd;
+            let mp = -self.primary_yaw_n_m_per_rad * dpsi - self.primary_yaw_n_m_s_per_rad * dpsid;
+
+            f[w] += creep_fy + c.flange_n + fp;
+            f[w + 1] += creep_mz + mp + torque;
+            f[b] -= fp;
+            f[b + 1] += -mp - d * fp - torque;
+        }
+
+        // The secondary suspension.
+        let pc = &g.points[0];
+        for j in 0..BOGIES {
+            let dd = if j == 0 {
+                self.bogie_half_distance_m
+            } else {
+                -self.bogie_half_distance_m
+            };
+            let b = bogie_dof(j);
+            let pb = &g.points[bogie_body(j)];
+            let dy = q(b) + Track::offset_between(pc, pb) - q(CAR) - dd * q(CAR + 1);
+            let dyd = qd(b) + v * Track::offset_between_rate(pc, pb) - qd(CAR) - dd * qd(CAR + 1);
+            let dpsi = q(b + 1) + Track::heading_between(pc, pb) - q(CAR + 1);
+            let dpsid = qd(b + 1) - v * (pb.curvature_1pm - pc.curvature_1pm) - qd(CAR + 1);
+            let fs = -self.secondary_lateral_n_per_m * dy - self.secondary_lateral_n_s_per_m * dyd;
+            let ms =
+                -self.secondary_yaw_n_m_per_rad * dpsi - self.secondary_yaw_n_m_s_per_rad * dpsid;
+            f[b] += fs;
+            f[b + 1] += ms;
+            f[CAR] -= fs;
+            f[CAR + 1] += -ms - dd * fs;
+        }
+
+        let mut dx = State::zeros();
+        for k in 0..NQ {
+            dx[k] = x[NQ + k];
+            dx[NQ + k] = f[k] / self.inertia[k];
+        }
+        dx
+    }
+
+    /// Yaw angle of wheelset `i` relative to its bogie frame.
+    pub fn yaw_rel_bogie(&self, i: usize, x: &State, g: &Geometry) -> f64 {
+        let j = bogie_of(i);
+        x[wheelset_dof(i) + 1]
+            + Track::heading_between(&g.points[bogie_body(j)], &g.points[wheelset_body(i)])
+            - x[bogie_dof(j) + 1]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::track::baseline_segments;
+
+    fn vehicle(variant: Variant) -> Vehicle {
+        Vehicle::new(
+            &VehicleParams::default(),
+            &ContactParams::default(),
+            variant,
+            75.0 / 3.6,
+        )
+    }
+
+    #[test]
+    fn at_rest_on_straight_track_nothing_moves() {
+        let v = vehicle(Variant::Conventional);
+        let dx = v.derivatives(&State::zeros(), &v.straight_geometry(), &[0.0; 4]);
+        assert_eq!(dx, State::zeros());
+    }
+
+    #[test]
+    fn pure_rolling_offset_zeroes_the_longitudinal_creepage() {
+        // With y = b0 r0 κ / λ and no yaw rate, ξx = b0 κ - λ y / r0 = 0.
+        let v = vehicle(Variant::Active);
+        let track = Track::new(&baseline_segments()).unwrap();
+        let g = v.geometry(&track, 500.0);
+        let kappa = g.points[wheelset_body(0)].curvature_1pm;
+        let mut x = State::zeros();
+        x[wheelset_dof(0)] = v.pure_rolling_offset_m(v.contact_half_spacing_m, kappa);
+        let c = v.wheelset_contact(0, &x, &g.points[wheelset_body(0)]);
+        assert!(c.left.xi_x.abs() < 1e-15 && c.right.xi_x.abs() < 1e-15);
+        assert_eq!(c.flange_n, 0.0);
+    }
+
+    #[test]
+    fn creep_steers_an_offset_wheelset_back_and_yaw_makes_it_drift() {
+        let v = vehicle(Variant::Active);
+        let g = v.straight_geometry();
+        // Offset to the left: the left wheel rolls on a larger radius, runs
+        // ahead and yaws the wheelset clockwise (negative), back to centre.
+        let mut x = State::zeros();
+        x[wheelset_dof(0)] = 1e-3;
+        let c = v.wheelset_contact(0, &x, &g.points[wheelset_body(0)]);
+        let mz = v.contact_half_spacing_m * (c.right.fx_n - c.left.fx_n);
+        assert!(mz < 0.0);
+        // Yawed to the left and rolling forwards: the creep force pushes the
+        // wheelset to the left, where it is heading.
+        let mut x = State::zeros();
+        x[wheelset_dof(0) + 1] = 1e-3;
+        let c = v.wheelset_contact(0, &x, &g.points[wheelset_body(0)]);
+        assert!(c.left.fy_n > 0.0 && c.right.fy_n > 0.0);
+    }
+
+    #[test]
+    fn flange_spring_acts_only_beyond_the_clearance() {
+        let v = vehicle(Variant::Conventional);
+        let g = v.straight_geometry();
+        let mut x = State::zeros();
+        for (y, expect) in [
+            (0.007, 0.0),
+            (0.0085, -30e6 * 0.001),
+            (-0.0085, 30e6 * 0.001),
+        ] {
+            x[wheelset_dof(2)] = y;
+            let c = v.wheelset_contact(2, &x, &g.points[wheelset_body(2)]);
+            assert!(
+                (c.flange_n - expect).abs() < 1e-6,
+                "y = {y}: {}",
+                c.flange_n
+            );
+        }
+    }
+
+    #[test]
+    fn yaw_torque_is_equal_and_opposite_on_wheelset_and_bogie() {
+        let v = vehicle(Variant::Active);
+        let dx = v.derivatives(
+            &State::zeros(),
+            &v.straight_geometry(),
+            &[1000.0, 0.0, 0.0, 0.0],
+        );
+        let iw = v.inertia[wheelset_dof(0) + 1];
+        let ib = v.inertia[bogie_dof(0) + 1];
+        assert!((dx[NQ + wheelset_dof(0) + 1] * iw - 1000.0).abs() < 1e-9);
+        assert!((dx[NQ + bogie_dof(0) + 1] * ib + 1000.0).abs() < 1e-9);
+        // Nothing else is pushed at the instant of application.
+        for k in 0..NQ {
+            if k != wheelset_dof(0) + 1 && k != bogie_dof(0) + 1 {
+                assert_eq!(dx[NQ + k], 0.0, "dof {}", DOF_NAMES[k]);
+            }
+        }
+    }
+
+    #[test]
+    fn bodies_placed_on_the_curve_centre_line_feel_the_versine_in_the_secondary() {
+        // All bodies on the centre line of the circular curve with zero yaw:
+        // the bogies lie κ L²/2 inside the car body's chord, so the secondary
+        // springs pull the car body inwards (towards -y).
+        let v = vehicle(Variant::Conventional);
+        let track = Track::new(&baseline_segments()).unwrap();
+        let g = v.geometry(&track, 500.0);
+        let dx = v.derivatives(&State::zeros(), &g, &[0.0; 4]);
+        let l = v.bogie_half_distance_m;
+        let spring = 2.0 * v.secondary_lateral_n_per_m * (-l * l / 600.0);
+        let phi = (0.152_f64 / 1.5).asin();
+        let unbalanced =
+            v.inertia[CAR] * (v.speed_mps.powi(2) / 300.0 * phi.cos() - 9.81 * phi.sin());
+        let expect = (spring + unbalanced) / v.inertia[CAR];
+        assert!(
+            (dx[NQ + CAR] - expect).abs() < 1e-6,
+            "{} {}",
+            dx[NQ + CAR],
+            expect
+        );
+    }
+}

@@ -1,0 +1,209 @@
+//! Linear stability of the passive vehicle on straight track.
+//!
+//! The model is linearised numerically about the centred state on straight,
+//! level track (where the creep law is linear and the flange spring is not
+//! engaged), so the analysis and the time simulation share one set of
+//! equations. The critical (hunting) speed is the lowest speed at which an
+//! eigenvalue crosses into the right half-plane.
+
+use crate::model::{State, Vehicle, DOF_NAMES, NQ, NX};
+use nalgebra::DMatrix;
+use num_complex::Complex64;
+
+/// One eigenvalue of the linearised vehicle, with what moves most in it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mode {
+    /// The eigenvalue (1/s).
+    pub eigenvalue: Complex64,
+    /// Damped natural frequency |Im λ| / 2π.
+    pub frequency_hz: f64,
+    /// Damping ratio -Re λ / |λ| (negative: unstable).
+    pub damping_ratio: f64,
+    /// The degree of freedom with the largest share of the mode's kinetic
+    /// energy.
+    pub dominant_dof: &'static str,
+    /// That share, 0..1.
+    pub participation: f64,
+}
+
+/// The Jacobian of the equations of motion at the centred state on straight
+/// track, by central differences.
+pub fn linearise(vehicle: &Vehicle) -> DMatrix<f64> {
+    let g = vehicle.straight_geometry();
+    let zero = [0.0; 4];
+    let mut a = DMatrix::zeros(NX, NX);
+    for k in 0..NX {
+        // Steps of 1 µm / 1 µrad (and per second) keep the SHE term's
+        // curvature (O(β)) and rounding both far below the result.
+        let h = 1e-6;
+        let mut xp = State::zeros();
+        let mut xm = State::zeros();
+        xp[k] = h;
+        xm[k] = -h;
+        let col =
+            (vehicle.derivatives(&xp, &g, &zero) - vehicle.derivatives(&xm, &g, &zero)) / (2.0 * h);
+        for r in 0..NX {
+            a[(r, k)] = col[r];
+        }
+    }
+    a
+}
+
+/// The eigenvalues of `a`, by a real Schur decomposition with a bounded
+/// number of QR iterations (nalgebra's default is unbounded, which can hang
+/// on a badly scaled matrix). A decomposition that does not converge gives
+/// NaN eigenvalues, which every caller treats as unstable.
+pub fn eigenvalues(a: &DMatrix<f64>) -> Vec<Complex64> {
+    match a.clone().try_schur(1e-14, 100_000) {
+        Some(schur) => schur.complex_eigenvalues().iter().copied().collect(),
+        None => vec![Complex64::new(f64::NAN, f64::NAN); a.nrows()],
+    }
+}
+
+/// Every mode of the linearised vehicle: oscillatory ones once (Im λ > 0),
+/// real ones as they are; sorted by frequency, then by decay.
+pub fn modes(vehicle: &Vehicle) -> Vec<Mode> {
+    let a = linearise(vehicle);
+    let eig = eigenvalues(&a);
+    let ac: DMatrix<Complex64> = a.map(|v| Complex64::new(v, 0.0));
+    let mut out: Vec<Mode> = eig
+        .iter()
+        .filter(|l| l.im >= -1e-9)
+        .map(|&l| {
+            let (dominant_dof, participation) = dominant(&ac, l, vehicle);
+            Mode {
+                eigenvalue: l,
+                frequency_hz: l.im.abs() / (2.0 * std::f64::consts::PI),
+                damping_ratio: -l.re / l.norm(),
+                dominant_dof,
+                participation,
+            }
+        })
+        .collect();
+    out.sort_by(|x, y| {
+        x.frequency_hz
+            .total_cmp(&y.frequency_hz)
+            .then(x.eigenvalue.re.total_cmp(&y.eigenvalue.re))
+    });
+    out
+}
+
+/// Inverse iteration for the eigenvector of `l`, then the kinetic-energy
+/// share m_k |v_k|² of each degree of freedom.
+fn dominant(a: &DMatrix<Complex64>, l: Complex64, vehicle: &Vehicle) -> (&'static str, f64) {
+    let shift = l + Complex64::new(1e-7 * (1.0 + l.norm()), 1e-7 * (1.0 + l.norm()));
+    let m = a - DMatrix::<Complex64>::identity(NX, NX) * shift;
+    let lu = m.lu();
+    let mut v = nalgebra::DVector::<Complex64>::from_element(NX, Complex64::new(1.0, 0.3));
+    for _ in 0..3 {
+        match lu.solve(&v) {
+            Some(next) => {
+                let n = next.norm();
+                if !(n.is_finite() && n > 0.0) {
+                    break;
+                }
+                v = next / Complex64::new(n, 0.0);
+            }
+            None => break,
+        }
+    }
+    let energy: Vec<f64> = (0..NQ)
+        .map(|k| vehicle.inertia[k] * v[k].norm_sqr())
+        .collect();
+    let total: f64 = energy.iter().sum();
+    let (k, e) = energy
+        .iter()
+        .enumerate()
+        .max_by(|x, y| x.1.total_cmp(y.1))
+        .expect("14 degrees of freedom");
+    (DOF_NAMES[k], if total > 0.0 { e / total } else { 0.0 })
+}
+
+/// The largest real part of any eigenvalue at `speed_mps`.
+pub fn max_real_part(vehicle: &Vehicle, speed_mps: f64) -> f64 {
+    eigenvalues(&linearise(&vehicle.at_speed(speed_mps)))
+        .iter()
+        .map(|l| if l.re.is_nan() { f64::INFINITY } else { l.re })
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
+/// The lowest speed in (`min_mps`, `max_mps`] at which the linear vehicle is
+/// unstable, found by a scan in `step_mps` steps and bisection to 0.01 m/s;
+/// `None` when it is stable up to `max_mps`.
+pub fn critical_speed(vehicle: &Vehicle, min_mps: f64, max_mps: f64, step_mps: f64) -> Option<f64> {
+    let unstable = |v: f64| max_real_part(vehicle, v) > 1e-9;
+    let mut lo = min_mps;
+    if unstable(lo) {
+        return Some(lo);
+    }
+    while lo < max_mps {
+        let hi = (lo + step_mps).min(max_mps);
+        if unstable(hi) {
+            let (mut a, mut b) = (lo, hi);
+            while b - a > 0.01 {
+                let mid = 0.5 * (a + b);
+                if unstable(mid) {
+                    b = mid;
+                } else {
+                    a = mid;
+                }
+            }
+            return Some(b);
+        }
+        lo = hi;
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::params::{ContactParams, Variant, VehicleParams};
+
+    fn vehicle(variant: Variant, kmh: f64) -> Vehicle {
+        Vehicle::new(
+            &VehicleParams::default(),
+            &ContactParams::default(),
+            variant,
+            kmh / 3.6,
+        )
+    }
+
+    #[test]
+    fn a_free_wheelset_hunts_at_the_klingel_frequency() {
+        // Independent check: a wheelset whose suspension is almost nothing
+        // oscillates kinematically at ω = V sqrt(λ / (b0 r0)) (Klingel).
+        let mut params = VehicleParams::default();
+        params.primary.lateral_stiffness_n_per_m = 1e3;
+        params.primary.longitudinal_stiffness_n_per_m = 1e3;
+        let v = Vehicle::new(&params, &ContactParams::default(), Variant::Active, 10.0);
+        let klingel = 10.0 * (0.2_f64 / (0.75 * 0.43)).sqrt() / (2.0 * std::f64::consts::PI);
+        let found = modes(&v)
+            .into_iter()
+            .filter(|m| m.dominant_dof.starts_with("wheelset"))
+            .any(|m| (m.frequency_hz - klingel).abs() / klingel < 0.05);
+        assert!(found, "no wheelset mode near {klingel} Hz");
+    }
+
+    #[test]
+    fn the_baseline_vehicle_is_stable_at_line_speed_and_hunts_above_its_critical_speed() {
+        for variant in [Variant::Conventional, Variant::Active] {
+            let v = vehicle(variant, 80.0);
+            assert!(
+                max_real_part(&v, 80.0 / 3.6) < 0.0,
+                "{variant:?} unstable at 80 km/h"
+            );
+            let vc = critical_speed(&v, 5.0, 200.0, 5.0).expect("a critical speed below 720 km/h");
+            assert!(vc * 3.6 > 140.0, "{variant:?}: {} km/h", vc * 3.6);
+            assert!(max_real_part(&v, vc * 0.98) <= 1e-9);
+            assert!(max_real_part(&v, vc * 1.02) > 0.0);
+        }
+    }
+
+    #[test]
+    fn lower_conicity_raises_the_critical_speed() {
+        let conv = critical_speed(&vehicle(Variant::Conventional, 80.0), 5.0, 200.0, 5.0).unwrap();
+        let act = critical_speed(&vehicle(Variant::Active, 80.0), 5.0, 200.0, 5.0).unwrap();
+        assert!(conv > act, "conventional {conv} m/s, active {act} m/s");
+    }
+}

@@ -1,0 +1,68 @@
+//! Time as an injected dependency.
+//!
+//! Every node gets the current time from the runtime that steps it; no node
+//! reads the system clock. Time is integer nanoseconds of a monotonic clock
+//! (CLOCK_MONOTONIC in process mode, a counter in simulation mode), so
+//! samples from different processes on one PC compare without clock games.
+
+use std::cell::Cell;
+
+/// Nanoseconds in one millisecond.
+pub const NS_PER_MS: u64 = 1_000_000;
+/// Nanoseconds in one second.
+pub const NS_PER_S: u64 = 1_000_000_000;
+
+/// A monotonic clock.
+///
+/// Contract: `now_ns` never decreases between two calls on the same clock,
+/// and never fails.
+pub trait Clock {
+    /// The current monotonic time in nanoseconds.
+    fn now_ns(&self) -> u64;
+}
+
+/// The simulated clock: time moves only when the runtime advances it, so a
+/// run is deterministic and as fast as the CPU allows.
+#[derive(Debug, Default)]
+pub struct SimClock {
+    now_ns: Cell<u64>,
+}
+
+impl SimClock {
+    /// A clock standing at `start_ns`.
+    pub fn new(start_ns: u64) -> Self {
+        Self {
+            now_ns: Cell::new(start_ns),
+        }
+    }
+
+    /// Moves the clock forward by `dt_ns`.
+    pub fn advance(&self, dt_ns: u64) {
+        self.now_ns.set(self.now_ns.get() + dt_ns);
+    }
+}
+
+impl Clock for SimClock {
+    fn now_ns(&self) -> u64 {
+        self.now_ns.get()
+    }
+}
+
+/// Converts nanoseconds to seconds.
+pub fn ns_to_s(ns: u64) -> f64 {
+    ns as f64 * 1e-9
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sim_clock_moves_only_when_advanced() {
+        let c = SimClock::new(5);
+        assert_eq!(c.now_ns(), 5);
+        assert_eq!(c.now_ns(), 5);
+        c.advance(NS_PER_MS);
+        assert_eq!(c.now_ns(), 5 + NS_PER_MS);
+    }
+}

@@ -1,0 +1,259 @@
+//! The samples that cross process boundaries.
+//!
+//! Every type here is `#[repr(C)]`, `Copy`, of fixed size and built only from
+//! primitives and arrays of primitives, which is what iceoryx2's
+//! `ZeroCopySend` needs. Lengths and times carry their unit in the field
+//! name; times are nanoseconds of the monotonic clock.
+//!
+//! Wheelsets are numbered 0..4 from the front (1..4 in reports and the
+//! paper); bogies 0..2. Lateral offsets and yaw angles are positive towards
+//! the left rail, which is the outer rail in a right-hand (clockwise) curve
+//! such as the paper's.
+
+/// Number of wheelsets of the car.
+pub const WHEELSETS: usize = 4;
+/// Number of bogies of the car.
+pub const BOGIES: usize = 2;
+
+/// The bogie that carries wheelset `w`.
+pub const fn bogie_of(wheelset: usize) -> usize {
+    wheelset / 2
+}
+
+/// The header every sample starts with.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[repr(C)]
+pub struct Header {
+    /// Sequence number, one more for every sample a publisher sends; a gap
+    /// means samples were lost.
+    pub seq: u64,
+    /// The monotonic time the data refers to.
+    pub stamp_ns: u64,
+    /// The monotonic time of the sensor sample this one descends from; it
+    /// rides down the chain so any node can measure end-to-end latency.
+    pub origin_ns: u64,
+}
+
+/// The true state of one wheelset, as the plant computes it.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(C)]
+pub struct WheelsetTruth {
+    /// Lateral offset from the track centre line.
+    pub lateral_m: f64,
+    /// Yaw angle relative to the local track tangent (the angle of attack).
+    pub yaw_rad: f64,
+    /// Lateral velocity relative to the track centre line.
+    pub lateral_rate_mps: f64,
+    /// Yaw rate relative to the local track tangent.
+    pub yaw_rate_radps: f64,
+    /// Yaw angle relative to the bogie frame (what the steering linkage sees).
+    pub yaw_rel_bogie_rad: f64,
+    /// Track curvature under the wheelset, positive in a right-hand curve.
+    pub curvature_1pm: f64,
+    /// Cant angle under the wheelset, positive with the left rail high.
+    pub cant_rad: f64,
+}
+
+/// The true state of one bogie frame.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(C)]
+pub struct BogieTruth {
+    /// Lateral offset from the track centre line.
+    pub lateral_m: f64,
+    /// Yaw angle relative to the local track tangent.
+    pub yaw_rad: f64,
+    /// Yaw rate in the inertial frame, what a gyro on the frame measures.
+    pub inertial_yaw_rate_radps: f64,
+}
+
+/// `plant/truth`: everything the simulated vehicle knows about itself. Only
+/// the sensors read it; the controller and supervisor never do.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(C)]
+pub struct PlantTruth {
+    /// Sample header; `origin_ns` equals `stamp_ns`.
+    pub header: Header,
+    /// The four wheelsets, front to rear.
+    pub wheelsets: [WheelsetTruth; WHEELSETS],
+    /// The two bogies, front and rear.
+    pub bogies: [BogieTruth; BOGIES],
+    /// Vehicle speed along the track.
+    pub speed_mps: f64,
+    /// Track position of the car body centre.
+    pub position_m: f64,
+    /// Simulated time since the start of the run.
+    pub sim_time_ns: u64,
+}
+
+/// Validity bits of a [`SensorFrame`]: one bit per measured quantity.
+pub mod validity {
+    /// Channel A of wheelset `w`'s lateral offset.
+    pub const fn offset_a(w: usize) -> u32 {
+        1 << w
+    }
+    /// Channel B of wheelset `w`'s lateral offset.
+    pub const fn offset_b(w: usize) -> u32 {
+        1 << (4 + w)
+    }
+    /// The yaw-rate gyro of bogie `b`.
+    pub const fn gyro(b: usize) -> u32 {
+        1 << (8 + b)
+    }
+    /// The speed measurement.
+    pub const SPEED: u32 = 1 << 10;
+    /// Every bit set: all measurements valid.
+    pub const ALL: u32 = (1 << 11) - 1;
+}
+
+/// `sensors/frame`: what the bogie's sensors measured.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(C)]
+pub struct SensorFrame {
+    /// Sample header; `origin_ns` is the sampling instant.
+    pub header: Header,
+    /// Lateral offset of each wheelset, redundant channel A.
+    pub offset_a_m: [f64; WHEELSETS],
+    /// Lateral offset of each wheelset, redundant channel B.
+    pub offset_b_m: [f64; WHEELSETS],
+    /// Inertial yaw rate of each bogie frame.
+    pub bogie_yaw_rate_radps: [f64; BOGIES],
+    /// Vehicle speed.
+    pub speed_mps: f64,
+    /// Bit set of [`validity`] flags.
+    pub valid: u32,
+    /// Explicit padding so the layout has no hidden bytes.
+    pub reserved: u32,
+}
+
+/// `controller/command`: what the controller asks the actuators for.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(C)]
+pub struct ControlCommand {
+    /// Sample header; `origin_ns` is copied from the frame.
+    pub header: Header,
+    /// Actuator force demand per wheelset.
+    pub force_n: [f64; WHEELSETS],
+    /// Reference lateral offset per wheelset (Eq. 7 with estimated curvature).
+    pub reference_m: [f64; WHEELSETS],
+    /// Sequence number of the sensor frame the command was computed from.
+    pub frame_seq: u64,
+}
+
+/// Supervisor modes, as carried in [`Permit::mode`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum Mode {
+    /// No actuation; waiting for healthy data.
+    Passive = 0,
+    /// Healthy data seen; counting the healthy interval before arming.
+    Arming = 1,
+    /// Actuation permitted.
+    Active = 2,
+    /// A fault was detected; no actuation until an explicit reset.
+    Latched = 3,
+}
+
+impl Mode {
+    /// Decodes a mode byte; an unknown byte reads as `Latched`, the safe side.
+    pub fn from_u8(v: u8) -> Self {
+        match v {
+            0 => Mode::Passive,
+            1 => Mode::Arming,
+            2 => Mode::Active,
+            _ => Mode::Latched,
+        }
+    }
+
+    /// The lower-case name used in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Passive => "passive",
+            Mode::Arming => "arming",
+            Mode::Active => "active",
+            Mode::Latched => "latched",
+        }
+    }
+}
+
+/// `supervisor/permit`: may each actuator push.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(C)]
+pub struct Permit {
+    /// Sample header.
+    pub header: Header,
+    /// A [`Mode`] as its `u8` value.
+    pub mode: u8,
+    /// Non-zero where actuator `w` may push.
+    pub permit: [u8; WHEELSETS],
+    /// Explicit padding.
+    pub reserved: [u8; 3],
+    /// The latched fault's code (0: none).
+    pub fault_code: u16,
+    /// Where the fault came from (a node, channel or wheelset index).
+    pub fault_source: u16,
+    /// Explicit padding.
+    pub reserved2: u32,
+}
+
+/// `actuators/state`: what the actuators did.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(C)]
+pub struct ActuatorState {
+    /// Sample header; `origin_ns` is copied from the applied command.
+    pub header: Header,
+    /// Actuator stroke from its nominal position.
+    pub stroke_m: [f64; WHEELSETS],
+    /// Force the actuator applies.
+    pub force_n: [f64; WHEELSETS],
+    /// Non-zero where the actuator is enabled (holds a valid permit).
+    pub enabled: [u8; WHEELSETS],
+    /// Explicit padding.
+    pub reserved: u32,
+    /// Sequence number of the command that was applied.
+    pub command_seq: u64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::mem::{align_of, size_of};
+
+    /// Regression guard: the layouts are part of the IPC contract, so a
+    /// change in size must be deliberate (and every process rebuilt).
+    #[test]
+    fn message_layouts_are_fixed_and_padding_free() {
+        assert_eq!(size_of::<Header>(), 24);
+        assert_eq!(size_of::<WheelsetTruth>(), 56);
+        assert_eq!(size_of::<PlantTruth>(), 24 + 4 * 56 + 2 * 24 + 8 + 8 + 8);
+        assert_eq!(size_of::<SensorFrame>(), 24 + 32 + 32 + 16 + 8 + 4 + 4);
+        assert_eq!(size_of::<ControlCommand>(), 24 + 32 + 32 + 8);
+        assert_eq!(size_of::<Permit>(), 24 + 1 + 4 + 3 + 2 + 2 + 4);
+        assert_eq!(size_of::<ActuatorState>(), 24 + 32 + 32 + 4 + 4 + 8);
+        assert_eq!(align_of::<Permit>(), 8);
+    }
+
+    #[test]
+    fn mode_round_trips_and_unknown_is_safe() {
+        for m in [Mode::Passive, Mode::Arming, Mode::Active, Mode::Latched] {
+            assert_eq!(Mode::from_u8(m as u8), m);
+        }
+        assert_eq!(Mode::from_u8(200), Mode::Latched);
+    }
+
+    #[test]
+    fn validity_bits_are_distinct() {
+        let mut all = 0u32;
+        for w in 0..WHEELSETS {
+            for bit in [validity::offset_a(w), validity::offset_b(w)] {
+                assert_eq!(all & bit, 0);
+                all |= bit;
+            }
+        }
+        for b in 0..BOGIES {
+            assert_eq!(all & validity::gyro(b), 0);
+            all |= validity::gyro(b);
+        }
+        all |= validity::SPEED;
+        assert_eq!(all, validity::ALL);
+    }
+}
