@@ -90,6 +90,8 @@ pub fn hertz(big_a: f64, big_b: f64, load_n: f64, e_star: f64) -> HertzContact {
 /// and Iwnicki's handbook). Rows: `g` = a/b for a <= b, then b/a for a > b
 /// (a in the rolling direction), represented here by the single abscissa
 /// x = a/b on a log scale.
+// Table values, not approximations of π.
+#[allow(clippy::approx_constant)]
 const KALKER: [(f64, [f64; 3], [f64; 3]); 19] = [
     // (a/b, C11 at ν = 0, 0.25, 0.5, C22 at ν = 0, 0.25, 0.5)
     (0.1, [2.51, 3.31, 4.85], [2.51, 2.52, 2.53]),

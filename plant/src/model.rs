@@ -72,6 +72,9 @@ pub const DOF_NAMES: [&str; NQ] = [
 pub struct Geometry {
     /// Car body, bogie 1, bogie 2, wheelsets 1..4.
     pub points: [TrackPoint; BODIES],
+    /// Sine and cosine of the cant angle under each body, worked out once
+    /// per stage time rather than once per derivative.
+    pub cant_sin_cos: [(f64, f64); BODIES],
 }
 
 /// Creepages and forces at one wheel. Forces act from the rail on the wheel.
@@ -144,8 +147,13 @@ pub struct Vehicle {
     pub creep: CreepCoefficients,
     /// Static normal load per wheel.
     pub wheel_load_n: f64,
-    /// Friction limit per wheel, μN.
+    /// Friction limit per wheel at the static load, μN.
     pub friction_limit_n: f64,
+    /// Friction coefficient μ.
+    pub friction_coefficient: f64,
+    /// Load moved to the outer wheel per m/s² of unbalanced lateral
+    /// acceleration (0 without load transfer).
+    pub load_transfer_n_per_mps2: f64,
     /// Flangeway clearance.
     pub flange_clearance_m: f64,
     /// Flange contact stiffness.
@@ -210,6 +218,17 @@ impl Vehicle {
             creep: creep_coefficients(params, contact),
             wheel_load_n,
             friction_limit_n: contact.friction_coefficient * wheel_load_n,
+            friction_coefficient: contact.friction_coefficient,
+            // The masses one wheelset carries: a quarter of the body, half a
+            // bogie and itself, each at its height, over the contact spacing.
+            load_transfer_n_per_mps2: if contact.load_transfer {
+                (params.car_body_mass_kg / 4.0 * params.car_body_cg_height_m
+                    + params.bogie_mass_kg / 2.0 * params.bogie_cg_height_m
+                    + params.wheelset_mass_kg * params.wheel_radius_m)
+                    / (2.0 * params.contact_half_spacing_m)
+            } else {
+                0.0
+            },
             flange_clearance_m: contact.flange_clearance_m,
             flange_stiffness_n_per_m: contact.flange_stiffness_n_per_m,
             gravity_mps2: contact.gravity_mps2,
@@ -230,15 +249,21 @@ impl Vehicle {
     /// `s_car_m`.
     pub fn geometry(&self, track: &Track, s_car_m: f64) -> Geometry {
         let mut g = Geometry::default();
-        for (p, off) in g.points.iter_mut().zip(self.body_offset_m) {
-            *p = track.at(s_car_m + off);
+        for (k, off) in self.body_offset_m.iter().enumerate() {
+            let p = track.at(s_car_m + off);
+            let sin = p.cant_m / self.cant_base_m;
+            g.points[k] = p;
+            g.cant_sin_cos[k] = (sin, (1.0 - sin * sin).sqrt());
         }
         g
     }
 
     /// Straight, level track under every body (for linear analysis).
     pub fn straight_geometry(&self) -> Geometry {
-        let mut g = Geometry::default();
+        let mut g = Geometry {
+            cant_sin_cos: [(0.0, 1.0); BODIES],
+            ..Geometry::default()
+        };
         for (p, off) in g.points.iter_mut().zip(self.body_offset_m) {
             p.s_m = off;
         }
@@ -252,7 +277,16 @@ impl Vehicle {
     }
 
     /// Creepages, creep forces, wear and flange force of wheelset `i`.
-    pub fn wheelset_contact(&self, i: usize, x: &State, p: &TrackPoint) -> WheelsetContact {
+    ///
+    /// `cant_sin_cos` is the sine and cosine of the cant angle under the
+    /// wheelset (from [`Geometry::cant_sin_cos`]).
+    pub fn wheelset_contact(
+        &self,
+        i: usize,
+        x: &State,
+        p: &TrackPoint,
+        cant_sin_cos: (f64, f64),
+    ) -> WheelsetContact {
         let k = wheelset_dof(i);
         let (y, psi, yd, psid) = (x[k], x[k + 1], x[NQ + k], x[NQ + k + 1]);
         let v = self.speed_mps;
@@ -262,10 +296,24 @@ impl Vehicle {
         let xi_x_left =
             b0 * p.curvature_1pm - b0 * psid / v - self.conicity * y / self.wheel_radius_m;
         let xi_y = yd / v - psi;
-        let wheel = |xi_x: f64| {
+        // Quasi-static load transfer: a positive unbalanced acceleration
+        // (outwards in a right-hand curve) loads the left wheel.
+        let (sin, cos) = cant_sin_cos;
+        let unbalanced = v * v * p.curvature_1pm * cos - self.gravity_mps2 * sin;
+        let shift = self.load_transfer_n_per_mps2 * unbalanced;
+        let limit_left = self.friction_coefficient * (self.wheel_load_n + shift).max(0.0);
+        let limit_right = self.friction_coefficient * (self.wheel_load_n - shift).max(0.0);
+        let wheel = |xi_x: f64, limit_n: f64| {
             let fx = -self.creep.f11_n * xi_x;
             let fy = -self.creep.f22_n * xi_y;
-            let s = she_factor(fx.hypot(fy), self.friction_limit_n);
+            // Creep forces are far from overflow, so the plain root is safe and
+            // several times cheaper than `hypot`. A lifted wheel (no load)
+            // transmits nothing.
+            let s = if limit_n > 0.0 {
+                she_factor((fx * fx + fy * fy).sqrt(), limit_n)
+            } else {
+                0.0
+            };
             let (fx, fy) = (fx * s, fy * s);
             let t_gamma_n = (fx * xi_x + fy * xi_y).abs();
             WheelContact {
@@ -286,8 +334,8 @@ impl Vehicle {
             0.0
         };
         WheelsetContact {
-            left: wheel(xi_x_left),
-            right: wheel(-xi_x_left),
+            left: wheel(xi_x_left, limit_left),
+            right: wheel(-xi_x_left, limit_right),
             flange_n,
         }
     }
@@ -324,7 +372,7 @@ impl Vehicle {
             };
             let (w, b) = (wheelset_dof(i), bogie_dof(j));
             let (pw, pb) = (&g.points[wheelset_body(i)], &g.points[bogie_body(j)]);
-            let c = self.wheelset_contact(i, x, pw);
+            let c = self.wheelset_contact(i, x, pw, g.cant_sin_cos[wheelset_body(i)]);
             let creep_fy = c.left.fy_n + c.right.fy_n;
             let creep_mz = self.contact_half_spacing_m * (c.right.fx_n - c.left.fx_n);
 
@@ -411,7 +459,12 @@ mod tests {
         let kappa = g.points[wheelset_body(0)].curvature_1pm;
         let mut x = State::zeros();
         x[wheelset_dof(0)] = v.pure_rolling_offset_m(v.contact_half_spacing_m, kappa);
-        let c = v.wheelset_contact(0, &x, &g.points[wheelset_body(0)]);
+        let c = v.wheelset_contact(
+            0,
+            &x,
+            &g.points[wheelset_body(0)],
+            g.cant_sin_cos[wheelset_body(0)],
+        );
         assert!(c.left.xi_x.abs() < 1e-15 && c.right.xi_x.abs() < 1e-15);
         assert_eq!(c.flange_n, 0.0);
     }
@@ -424,15 +477,51 @@ mod tests {
         // ahead and yaws the wheelset clockwise (negative), back to centre.
         let mut x = State::zeros();
         x[wheelset_dof(0)] = 1e-3;
-        let c = v.wheelset_contact(0, &x, &g.points[wheelset_body(0)]);
+        let c = v.wheelset_contact(
+            0,
+            &x,
+            &g.points[wheelset_body(0)],
+            g.cant_sin_cos[wheelset_body(0)],
+        );
         let mz = v.contact_half_spacing_m * (c.right.fx_n - c.left.fx_n);
         assert!(mz < 0.0);
         // Yawed to the left and rolling forwards: the creep force pushes the
         // wheelset to the left, where it is heading.
         let mut x = State::zeros();
         x[wheelset_dof(0) + 1] = 1e-3;
-        let c = v.wheelset_contact(0, &x, &g.points[wheelset_body(0)]);
+        let c = v.wheelset_contact(
+            0,
+            &x,
+            &g.points[wheelset_body(0)],
+            g.cant_sin_cos[wheelset_body(0)],
+        );
         assert!(c.left.fy_n > 0.0 && c.right.fy_n > 0.0);
+    }
+
+    #[test]
+    fn unbalanced_acceleration_loads_the_outer_wheel_and_saturates_it_later() {
+        // Steep yaw in the curve saturates both wheels: the loaded outer
+        // (left) wheel then carries more force, in the ratio of the loads.
+        let v = vehicle(Variant::Conventional);
+        let track = Track::new(&baseline_segments()).unwrap();
+        let g = v.geometry(&track, 500.0);
+        let k = wheelset_body(0);
+        let mut x = State::zeros();
+        x[wheelset_dof(0) + 1] = 0.02;
+        let c = v.wheelset_contact(0, &x, &g.points[k], g.cant_sin_cos[k]);
+        let (sin, cos) = g.cant_sin_cos[k];
+        let a = v.speed_mps.powi(2) / 300.0 * cos - 9.81 * sin;
+        let shift = v.load_transfer_n_per_mps2 * a;
+        // Independent: (7000 kg * 1.6 m + 1900 kg * 0.6 m + 1400 kg * 0.43 m) / 1.5 m.
+        assert!(
+            (v.load_transfer_n_per_mps2 - (7000.0 * 1.6 + 1900.0 * 0.6 + 1400.0 * 0.43) / 1.5)
+                .abs()
+                < 1e-9
+        );
+        assert!(shift > 0.0);
+        let ratio = c.left.fy_n.hypot(c.left.fx_n) / c.right.fy_n.hypot(c.right.fx_n);
+        let expect = (v.wheel_load_n + shift) / (v.wheel_load_n - shift);
+        assert!((ratio - expect).abs() < 0.01, "{ratio} vs {expect}");
     }
 
     #[test]
@@ -446,7 +535,12 @@ mod tests {
             (-0.0085, 30e6 * 0.001),
         ] {
             x[wheelset_dof(2)] = y;
-            let c = v.wheelset_contact(2, &x, &g.points[wheelset_body(2)]);
+            let c = v.wheelset_contact(
+                2,
+                &x,
+                &g.points[wheelset_body(2)],
+                g.cant_sin_cos[wheelset_body(2)],
+            );
             assert!(
                 (c.flange_n - expect).abs() < 1e-6,
                 "y = {y}: {}",

@@ -57,6 +57,11 @@ pub struct VehicleParams {
     pub conicity_conventional: f64,
     /// Equivalent conicity of the active bogie's wheels.
     pub conicity_active: f64,
+    /// Height of the car body's centre of mass above the rail (assumed:
+    /// the paper gives none); used for the quasi-static load transfer.
+    pub car_body_cg_height_m: f64,
+    /// Height of a bogie frame's centre of mass above the rail (assumed).
+    pub bogie_cg_height_m: f64,
     /// The primary suspension (wheelset to bogie frame).
     pub primary: PrimaryParams,
     /// The secondary suspension (bogie frame to car body, air springs).
@@ -79,6 +84,8 @@ impl Default for VehicleParams {
             contact_half_spacing_m: 0.75,
             conicity_conventional: 0.05,
             conicity_active: 0.2,
+            car_body_cg_height_m: 1.6,
+            bogie_cg_height_m: 0.6,
             primary: PrimaryParams::default(),
             secondary: SecondaryParams::default(),
         }
@@ -163,6 +170,13 @@ pub struct ContactParams {
     /// Lateral distance between the rails' contact points over which cant is
     /// measured: the cant angle is asin(cant / cant-base).
     pub cant_base_m: f64,
+    /// Shift wheel load from the inner to the outer wheel with the
+    /// unbalanced lateral acceleration (quasi-static roll moment of the
+    /// masses above each wheelset over the contact spacing). It sets each
+    /// wheel's friction limit μN; the creep coefficients stay those of the
+    /// static load, as the baseline prescribes. Off: every wheel carries the
+    /// static load.
+    pub load_transfer: bool,
     /// Overrides the computed longitudinal creep coefficient f11 (0: compute
     /// from Hertz contact and Kalker's table).
     pub f11_n: f64,
@@ -181,6 +195,7 @@ impl Default for ContactParams {
             flange_stiffness_n_per_m: 30e6,
             gravity_mps2: 9.81,
             cant_base_m: 1.5,
+            load_transfer: true,
             f11_n: 0.0,
             f22_n: 0.0,
         }
@@ -232,6 +247,13 @@ impl VehicleParams {
             0.6,
         )?;
         check_range(&k("conicity-active"), self.conicity_active, 0.005, 0.6)?;
+        check_range(
+            &k("car-body-cg-height-m"),
+            self.car_body_cg_height_m,
+            0.0,
+            4.0,
+        )?;
+        check_range(&k("bogie-cg-height-m"), self.bogie_cg_height_m, 0.0, 2.0)?;
         let p = |name: &str| format!("{prefix}.primary.{name}");
         check_positive(
             &p("longitudinal-stiffness-n-per-m"),

@@ -111,8 +111,13 @@ impl Plant {
     /// Contact state of every wheelset now.
     pub fn contacts(&self) -> [WheelsetContact; WHEELSETS] {
         std::array::from_fn(|i| {
-            self.vehicle
-                .wheelset_contact(i, &self.x, &self.geometry.points[wheelset_body(i)])
+            let k = wheelset_body(i);
+            self.vehicle.wheelset_contact(
+                i,
+                &self.x,
+                &self.geometry.points[k],
+                self.geometry.cant_sin_cos[k],
+            )
         })
     }
 
@@ -195,15 +200,16 @@ mod tests {
     }
 
     #[test]
-    fn integrator_error_against_a_twenty_times_finer_step_is_tiny() {
-        // The default step (0.5 ms) against 0.025 ms, through the entry
+    fn integrator_error_against_a_forty_times_finer_step_is_tiny() {
+        // The default step (1 ms, one RK4 step per tick) against 0.025 ms
+        // (40 steps per tick), through the entry
         // transition into the curve: 12 s for the active variant, and 20 s
         // with flange contact for the conventional one. The kinks of the
         // track (curvature slope jumping at segment ends) and the flange
         // spring's corner limit the order there, not the size: the error
         // stays below a tenth of a micrometre.
         for (variant, ticks) in [(Variant::Active, 12_000), (Variant::Conventional, 20_000)] {
-            let err = max_error(plant(variant, 2), plant(variant, 40), ticks);
+            let err = max_error(plant(variant, 1), plant(variant, 40), ticks);
             assert!(err < 1e-7, "{variant:?}: max position error {err} m");
         }
     }

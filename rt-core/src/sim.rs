@@ -7,15 +7,19 @@
 use crate::clock::{Clock, SimClock};
 use crate::node::Node;
 
-/// Steps nodes in the order they were added, once per tick.
-pub struct SimRuntime<'a> {
+/// The simulated clock and tick counter that step a fixed list of nodes.
+///
+/// The runtime does not own the nodes: the caller hands it the same slice,
+/// in the same order, every tick, and can look at any node between ticks
+/// (which is how recorders read the plant without a topic of their own).
+#[derive(Debug)]
+pub struct SimRuntime {
     clock: SimClock,
     period_ns: u64,
     tick: u64,
-    nodes: Vec<&'a mut dyn Node>,
 }
 
-impl<'a> SimRuntime<'a> {
+impl SimRuntime {
     /// A runtime with a tick of `period_ns`, starting at time zero.
     pub fn new(period_ns: u64) -> Self {
         assert!(period_ns > 0, "a tick must last some time");
@@ -23,17 +27,10 @@ impl<'a> SimRuntime<'a> {
             clock: SimClock::new(0),
             period_ns,
             tick: 0,
-            nodes: Vec::new(),
         }
     }
 
-    /// Adds a node; nodes are stepped in the order they were added.
-    pub fn add(&mut self, node: &'a mut dyn Node) -> &mut Self {
-        self.nodes.push(node);
-        self
-    }
-
-    /// The tick about to be stepped (ticks done so far).
+    /// Ticks done so far (the index of the tick about to be stepped).
     pub fn tick(&self) -> u64 {
         self.tick
     }
@@ -43,29 +40,20 @@ impl<'a> SimRuntime<'a> {
         self.clock.now_ns()
     }
 
-    /// The names of the nodes, in stepping order.
-    pub fn order(&self) -> Vec<&'static str> {
-        self.nodes.iter().map(|n| n.name()).collect()
+    /// The tick period.
+    pub fn period_ns(&self) -> u64 {
+        self.period_ns
     }
 
-    /// Steps every node once at the current time, then advances the clock.
-    pub fn step(&mut self) {
+    /// Steps every node once, in slice order, at the current time, then
+    /// advances the clock by one period.
+    pub fn step(&mut self, nodes: &mut [&mut dyn Node]) {
         let now = self.clock.now_ns();
-        for node in self.nodes.iter_mut() {
+        for node in nodes.iter_mut() {
             node.step(now);
         }
         self.tick += 1;
         self.clock.advance(self.period_ns);
-    }
-
-    /// Runs `ticks` ticks, calling `after_tick(tick, now_ns)` after each with
-    /// the tick just stepped and its time.
-    pub fn run(&mut self, ticks: u64, mut after_tick: impl FnMut(u64, u64)) {
-        for _ in 0..ticks {
-            let (tick, now) = (self.tick, self.clock.now_ns());
-            self.step();
-            after_tick(tick, now);
-        }
     }
 }
 
@@ -101,10 +89,11 @@ mod tests {
             log: Rc::clone(&log),
         };
         let mut rt = SimRuntime::new(1_000_000);
-        rt.add(&mut a).add(&mut b);
-        assert_eq!(rt.order(), vec!["a", "b"]);
         let mut seen = Vec::new();
-        rt.run(2, |tick, now| seen.push((tick, now)));
+        for _ in 0..2 {
+            seen.push((rt.tick(), rt.now_ns()));
+            rt.step(&mut [&mut a, &mut b]);
+        }
         assert_eq!(seen, vec![(0, 0), (1, 1_000_000)]);
         assert_eq!(
             *log.borrow(),

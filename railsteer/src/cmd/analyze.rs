@@ -1,0 +1,153 @@
+//! `railsteer analyze stability`: eigenvalues, modes and critical speeds of
+//! the passive vehicle on straight track.
+
+use plant::stability::{critical_speed, modes};
+use plant::{Variant, Vehicle};
+use serde::Serialize;
+use std::path::PathBuf;
+
+/// Analyses of the vehicle model.
+#[derive(clap::Subcommand)]
+pub enum Analysis {
+    /// Linear stability on straight track: the modes at the run speed and
+    /// the critical (hunting) speed of each bogie variant.
+    Stability {
+        /// A config file; every key left out keeps its default.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Speed at which to list the modes [default: the config's run speed].
+        #[arg(long)]
+        speed_kmh: Option<f64>,
+        /// Highest speed searched for the critical speed.
+        #[arg(long, default_value_t = 600.0)]
+        max_speed_kmh: f64,
+        /// Print JSON instead of tables.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Serialize)]
+struct ModeOut {
+    frequency_hz: f64,
+    damping_ratio: f64,
+    eigenvalue_re: f64,
+    eigenvalue_im: f64,
+    dominant_dof: &'static str,
+    participation: f64,
+}
+
+#[derive(Serialize)]
+struct VariantOut {
+    vehicle: &'static str,
+    conicity: f64,
+    speed_kmh: f64,
+    critical_speed_kmh: Option<f64>,
+    hunting_frequency_hz_at_critical: Option<f64>,
+    least_damped: Option<ModeOut>,
+    modes: Vec<ModeOut>,
+}
+
+fn mode_out(m: &plant::stability::Mode) -> ModeOut {
+    ModeOut {
+        frequency_hz: m.frequency_hz,
+        damping_ratio: m.damping_ratio,
+        eigenvalue_re: m.eigenvalue.re,
+        eigenvalue_im: m.eigenvalue.im,
+        dominant_dof: m.dominant_dof,
+        participation: m.participation,
+    }
+}
+
+/// Runs an analysis.
+pub fn run(a: Analysis) -> anyhow::Result<()> {
+    let Analysis::Stability {
+        config,
+        speed_kmh,
+        max_speed_kmh,
+        json,
+    } = a;
+    let cfg = super::load_config(config.as_deref())?;
+    let speed_kmh = speed_kmh.unwrap_or(cfg.run.speed_kmh);
+    for (name, v) in [
+        ("--speed-kmh", speed_kmh),
+        ("--max-speed-kmh", max_speed_kmh),
+    ] {
+        rt_core::param::check_range(name, v, 1.0, 2000.0)?;
+    }
+    let mut out = Vec::new();
+    for variant in [Variant::Conventional, Variant::Active] {
+        let vehicle = Vehicle::new(&cfg.vehicle, &cfg.contact, variant, speed_kmh / 3.6);
+        let all = modes(&vehicle);
+        let least = all
+            .iter()
+            .filter(|m| m.frequency_hz > 0.0)
+            .min_by(|a, b| a.damping_ratio.total_cmp(&b.damping_ratio));
+        let vc = critical_speed(&vehicle, 1.0, max_speed_kmh / 3.6, 2.0);
+        let hunting_hz = vc.and_then(|vc| {
+            modes(&vehicle.at_speed(vc))
+                .into_iter()
+                .filter(|m| m.frequency_hz > 0.0)
+                .min_by(|a, b| a.damping_ratio.total_cmp(&b.damping_ratio))
+                .map(|m| m.frequency_hz)
+        });
+        out.push(VariantOut {
+            vehicle: variant.name(),
+            conicity: vehicle.conicity,
+            speed_kmh,
+            critical_speed_kmh: vc.map(|v| v * 3.6),
+            hunting_frequency_hz_at_critical: hunting_hz,
+            least_damped: least.map(mode_out),
+            modes: all.iter().map(mode_out).collect(),
+        });
+    }
+    if json {
+        println!("{}", serde_json::to_string_pretty(&out)?);
+        return Ok(());
+    }
+    for v in &out {
+        println!(
+            "{} bogie (conicity {}): critical speed {}",
+            v.vehicle,
+            v.conicity,
+            match (v.critical_speed_kmh, v.hunting_frequency_hz_at_critical) {
+                (Some(c), Some(f)) => format!("{c:.1} km/h (hunting at {f:.2} Hz)"),
+                (Some(c), None) => format!("{c:.1} km/h"),
+                _ => format!("above {max_speed_kmh} km/h"),
+            }
+        );
+        println!("  modes at {} km/h on straight track:", v.speed_kmh);
+        println!(
+            "  {:>9}  {:>9}  {:>12}  dominant motion (share of kinetic energy)",
+            "freq (Hz)", "damping", "Re λ (1/s)"
+        );
+        // Modes damped above 95 % are creep-dominated decays (real
+        // eigenvalue pairs that round-off may split into a complex pair).
+        let overdamped = v.modes.iter().filter(|m| m.damping_ratio >= 0.95).count();
+        for m in v
+            .modes
+            .iter()
+            .filter(|m| m.damping_ratio < 0.95 && m.frequency_hz < 40.0)
+        {
+            println!(
+                "  {:>9.3}  {:>8.1}%  {:>12.2}  {} ({:.0}%)",
+                m.frequency_hz,
+                m.damping_ratio * 100.0,
+                m.eigenvalue_re,
+                m.dominant_dof,
+                m.participation * 100.0
+            );
+        }
+        println!("  (and {overdamped} modes damped above 95 %, not listed)");
+        if let Some(m) = &v.least_damped {
+            println!(
+                "  least damped: {:.3} Hz, {:.1}% damping, {}",
+                m.frequency_hz,
+                m.damping_ratio * 100.0,
+                m.dominant_dof
+            );
+        }
+        println!();
+    }
+    Ok(())
+}

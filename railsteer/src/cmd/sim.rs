@@ -1,0 +1,97 @@
+//! `railsteer sim`: one run in simulation mode.
+
+use anyhow::Context;
+use plant::Variant;
+use railsteer::runfolder::{new_run_dir, write_sim_run};
+use railsteer::simrun;
+use railsteer::summary::Summary;
+use std::path::PathBuf;
+
+/// Options of `railsteer sim`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Which bogie the car runs on [default: the config's `run.vehicle`].
+    #[arg(long, value_enum)]
+    pub vehicle: Option<VehicleArg>,
+    /// A config file; every key left out keeps its default.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Seed of the pseudo-random generators [default: the config's `run.seed`].
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Parent folder of the new run folder.
+    #[arg(long, default_value = "runs")]
+    pub out: PathBuf,
+    /// Print summary.json to stdout instead of the table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The bogie variant, as typed on the command line.
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum VehicleArg {
+    /// Passive bogie, conicity 0.05.
+    Conventional,
+    /// Active steering bogie, conicity 0.2.
+    Active,
+}
+
+impl From<VehicleArg> for Variant {
+    fn from(v: VehicleArg) -> Self {
+        match v {
+            VehicleArg::Conventional => Variant::Conventional,
+            VehicleArg::Active => Variant::Active,
+        }
+    }
+}
+
+/// Runs `railsteer sim`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let mut cfg = super::load_config(args.config.as_deref())?;
+    if let Some(v) = args.vehicle {
+        cfg.run.vehicle = v.into();
+    }
+    if let Some(seed) = args.seed {
+        cfg.run.seed = seed;
+    }
+    let variant = cfg.run.vehicle;
+    let t0 = super::wall_now();
+    let out = simrun::run(&cfg, variant);
+    let wall_s = t0.elapsed().as_secs_f64();
+    let dir = new_run_dir(&args.out, &format!("sim-{}", variant.name()))?;
+    let summary = write_sim_run(&dir, &cfg, &out, cfg.run.duration_s / wall_s.max(1e-9))
+        .with_context(|| format!("writing run folder {}", dir.display()))?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        print_table(&summary, &dir);
+    }
+    Ok(())
+}
+
+fn print_table(s: &Summary, dir: &std::path::Path) {
+    println!(
+        "{} vehicle, {} km/h, {} s simulated at {:.0}x real time",
+        s.vehicle, s.speed_kmh, s.duration_s, s.realtime_factor
+    );
+    println!(
+        "Eq. (7) reference offset {:.2} mm; means over {} s .. {} s; outer wheel = {}",
+        s.reference_offset_mm, s.window_s[0], s.window_s[1], s.outer_wheel
+    );
+    println!();
+    println!("wheelset  offset mean/max (mm)  AoA mean (mrad)  flange  wear outer  wear inner");
+    for w in &s.wheelsets {
+        println!(
+            "{:>8}  {:>9.2} / {:>7.2}  {:>15.2}  {:>6}  {:>10.3}  {:>10.3}",
+            w.wheelset,
+            w.lateral_offset_mm_mean,
+            w.lateral_offset_mm_max,
+            w.angle_of_attack_mrad_mean,
+            if w.flange_contact { "yes" } else { "no" },
+            w.wear_index_outer_mean,
+            w.wear_index_inner_mean
+        );
+    }
+    println!();
+    println!("run folder: {}", dir.display());
+}

@@ -1,0 +1,307 @@
+//! The one configuration file: every field has the project's baseline as
+//! its default, unknown keys are errors, and values are checked against
+//! their physical range after parsing.
+
+use plant::track::{baseline_segments, SegmentSpec, Track};
+use plant::{ContactParams, Variant, VehicleParams};
+use rt_core::param::{check_range, ParamError};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Everything a run needs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
+pub struct Config {
+    /// The scenario: speed, duration, recording.
+    pub run: RunConfig,
+    /// The car.
+    pub vehicle: VehicleParams,
+    /// Wheel-rail contact.
+    pub contact: ContactParams,
+    /// The track.
+    pub track: TrackConfig,
+}
+
+/// The scenario and how it is recorded.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
+pub struct RunConfig {
+    /// Which bogie the car runs on (the `--vehicle` flag overrides it).
+    pub vehicle: Variant,
+    /// Constant running speed.
+    pub speed_kmh: f64,
+    /// Simulated duration.
+    pub duration_s: f64,
+    /// Track position of the car body centre at time zero.
+    pub start_position_m: f64,
+    /// The analysis window [start, end] of the summary's means; the default
+    /// has every wheelset of the baseline run in the circular curve.
+    pub window_s: [f64; 2],
+    /// The control period (one tick).
+    pub tick_us: u64,
+    /// RK4 steps per tick (one step of 1 ms stays within 0.1 µm of a 40
+    /// times finer step on the baseline run; lower speeds need more, and the
+    /// config check says how many).
+    pub substeps: u32,
+    /// Interval between recorded rows of the time series.
+    pub record_interval_ms: u64,
+    /// Seed of the pseudo-random generators (sensor noise and faults).
+    pub seed: u64,
+    /// Initial lateral offset of each wheelset, front to rear (a disturbance
+    /// for stability runs).
+    pub initial_lateral_offset_mm: [f64; 4],
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        Self {
+            vehicle: Variant::Active,
+            speed_kmh: 75.0,
+            duration_s: 50.0,
+            start_position_m: 0.0,
+            window_s: [15.0, 40.0],
+            tick_us: 1000,
+            substeps: 1,
+            record_interval_ms: 10,
+            seed: 1,
+            initial_lateral_offset_mm: [0.0; 4],
+        }
+    }
+}
+
+/// The track as a list of segments, `[[track.segment]]` in TOML.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
+pub struct TrackConfig {
+    /// The segments in running order.
+    pub segment: Vec<SegmentSpec>,
+}
+
+impl Default for TrackConfig {
+    fn default() -> Self {
+        Self {
+            segment: baseline_segments(),
+        }
+    }
+}
+
+/// Why a configuration could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read config file {path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML, or a key is unknown or of the wrong type.
+    #[error("{path}: `{key}`: {message}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// The dotted key where parsing failed.
+        key: String,
+        /// What was wrong.
+        message: String,
+    },
+    /// A value is outside its physical range.
+    #[error("{path}: {source}")]
+    Range {
+        /// The file (or `<defaults>`).
+        path: PathBuf,
+        /// The key, the value and the range.
+        source: ParamError,
+    },
+    /// The track segments do not form a track.
+    #[error("{path}: {message}")]
+    Track {
+        /// The file (or `<defaults>`).
+        path: PathBuf,
+        /// What was wrong.
+        message: String,
+    },
+}
+
+impl Config {
+    /// Reads, parses and validates a config file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses and validates config text; `path` only names it in errors.
+    pub fn parse(text: &str, path: &Path) -> Result<Self, ConfigError> {
+        let parse_err = |key: String, message: String| ConfigError::Parse {
+            path: path.to_path_buf(),
+            key,
+            message,
+        };
+        let de = toml::Deserializer::parse(text)
+            .map_err(|e| parse_err("(file)".into(), e.to_string().trim().to_string()))?;
+        let cfg: Config = serde_path_to_error::deserialize(de).map_err(|e| {
+            let key = e.path().to_string();
+            parse_err(
+                if key == "." {
+                    "(top level)".into()
+                } else {
+                    key
+                },
+                e.into_inner().to_string().trim().to_string(),
+            )
+        })?;
+        cfg.validate(path)?;
+        Ok(cfg)
+    }
+
+    /// The built-in defaults (the baseline run), validated.
+    pub fn baseline() -> Self {
+        let cfg = Self::default();
+        cfg.validate(Path::new("<defaults>"))
+            .expect("the built-in defaults are valid");
+        cfg
+    }
+
+    /// Checks every value against its range.
+    pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
+        let range = |source| ConfigError::Range {
+            path: path.to_path_buf(),
+            source,
+        };
+        self.vehicle.validate("vehicle").map_err(range)?;
+        self.contact.validate("contact").map_err(range)?;
+        let r = &self.run;
+        check_range("run.speed-kmh", r.speed_kmh, 1.0, 500.0).map_err(range)?;
+        check_range("run.duration-s", r.duration_s, 0.01, 86_400.0).map_err(range)?;
+        check_range("run.start-position-m", r.start_position_m, -1e6, 1e6).map_err(range)?;
+        check_range("run.window-s[0]", r.window_s[0], 0.0, r.duration_s).map_err(range)?;
+        check_range(
+            "run.window-s[1]",
+            r.window_s[1],
+            r.window_s[0],
+            r.duration_s,
+        )
+        .map_err(range)?;
+        check_range("run.tick-us", r.tick_us as f64, 100.0, 10_000.0).map_err(range)?;
+        check_range("run.substeps", r.substeps as f64, 1.0, 1000.0).map_err(range)?;
+        check_range(
+            "run.record-interval-ms",
+            r.record_interval_ms as f64,
+            1.0,
+            10_000.0,
+        )
+        .map_err(range)?;
+        if !(r.record_interval_ms * 1000).is_multiple_of(r.tick_us) {
+            return Err(range(ParamError {
+                key: "run.record-interval-ms".into(),
+                value: r.record_interval_ms.to_string(),
+                expected: format!("a whole number of ticks of {} us", r.tick_us),
+            }));
+        }
+        for (i, y) in r.initial_lateral_offset_mm.iter().enumerate() {
+            check_range(
+                &format!("run.initial-lateral-offset-mm[{i}]"),
+                *y,
+                -20.0,
+                20.0,
+            )
+            .map_err(range)?;
+        }
+        if self.track.segment.is_empty() {
+            return Err(ConfigError::Track {
+                path: path.to_path_buf(),
+                message: "`track.segment` is empty: give at least one segment".into(),
+            });
+        }
+        Track::new(&self.track.segment).map_err(|e| ConfigError::Track {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        // RK4 is stable for |λ h| below about 2.8. The stiffest motion is the
+        // lateral creep damping of a wheelset, 2 f22 / (m V); keep a margin.
+        let creep = plant::contact::creep_coefficients(&self.vehicle, &self.contact);
+        let v = r.speed_kmh / 3.6;
+        let h = r.tick_us as f64 * 1e-6 / r.substeps as f64;
+        let lambda = 2.0 * creep.f22_n / (self.vehicle.wheelset_mass_kg * v);
+        if lambda * h > 2.0 {
+            let need = (lambda * r.tick_us as f64 * 1e-6 / 2.0).ceil();
+            return Err(range(ParamError {
+                key: "run.substeps".into(),
+                value: r.substeps.to_string(),
+                expected: format!(
+                    "at least {need} at {} km/h: the integrator would be unstable",
+                    r.speed_kmh
+                ),
+            }));
+        }
+        Ok(())
+    }
+
+    /// The configuration as TOML, loadable with `--config`.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a config always serialises")
+    }
+
+    /// The track the segments describe.
+    pub fn build_track(&self) -> Track {
+        Track::new(&self.track.segment).expect("validated")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<Config, ConfigError> {
+        Config::parse(text, Path::new("test.toml"))
+    }
+
+    #[test]
+    fn empty_file_is_the_baseline_and_round_trips() {
+        let cfg = parse("").unwrap();
+        assert_eq!(cfg, Config::baseline());
+        assert_eq!(parse(&cfg.to_toml()).unwrap(), cfg);
+    }
+
+    #[test]
+    fn unknown_key_is_named_with_its_table() {
+        let e = parse("[vehicle.primary]\nlateral-stiffnes-n-per-m = 1\n").unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("vehicle.primary"), "{msg}");
+        assert!(msg.contains("lateral-stiffnes-n-per-m"), "{msg}");
+    }
+
+    #[test]
+    fn wrong_type_is_named_with_its_key() {
+        let e = parse("[run]\nspeed-kmh = \"fast\"\n").unwrap_err();
+        assert!(e.to_string().contains("run.speed-kmh"), "{e}");
+    }
+
+    #[test]
+    fn out_of_range_is_named_with_its_key() {
+        let e = parse("[contact]\nfriction-coefficient = 3.0\n").unwrap_err();
+        assert!(
+            e.to_string().contains("contact.friction-coefficient"),
+            "{e}"
+        );
+        let e = parse("[run]\nwindow-s = [10.0, 60.0]\n").unwrap_err();
+        assert!(e.to_string().contains("run.window-s[1]"), "{e}");
+    }
+
+    #[test]
+    fn a_bad_segment_is_named_by_index() {
+        let e = parse("[[track.segment]]\nkind = \"curve\"\nlength-m = 10\nradius-m = 2\ncant-mm = 0\ndirection = \"left\"\n")
+            .unwrap_err();
+        assert!(e.to_string().contains("track.segment[0].radius-m"), "{e}");
+    }
+
+    #[test]
+    fn too_few_substeps_for_the_speed_are_refused() {
+        let e = parse("[run]\nspeed-kmh = 2.0\nsubsteps = 1\n").unwrap_err();
+        assert!(e.to_string().contains("run.substeps"), "{e}");
+    }
+}

@@ -1,0 +1,10 @@
+//! railsteer: the library behind the one binary. Subcommands are thin; the
+//! work of a run (building nodes, stepping them, recording, summarising,
+//! plotting) lives here so tests call it directly.
+
+pub mod config;
+pub mod plot;
+pub mod record;
+pub mod runfolder;
+pub mod simrun;
+pub mod summary;

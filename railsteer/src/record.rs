@@ -1,0 +1,210 @@
+//! The recorded time series: one row every `run.record-interval-ms`, with
+//! what a vehicle engineer reads first, per wheelset and per wheel.
+//!
+//! Wheels are reported as outer and inner: outer is the left wheel when the
+//! run's sharpest curve turns right (the paper's case), the right wheel when
+//! it turns left; the choice is made once per run so columns never swap.
+
+use plant::model::{wheelset_dof, WheelContact};
+use plant::Plant;
+use rt_core::msg::WHEELSETS;
+use std::fmt::Write as _;
+
+/// One wheel's recorded quantities.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct WheelRow {
+    /// Longitudinal creepage.
+    pub xi_x: f64,
+    /// Lateral creepage.
+    pub xi_y: f64,
+    /// Longitudinal creep force.
+    pub fx_n: f64,
+    /// Lateral creep force.
+    pub fy_n: f64,
+    /// Wear index, Eq. (20).
+    pub wear_index: f64,
+}
+
+impl From<&WheelContact> for WheelRow {
+    fn from(c: &WheelContact) -> Self {
+        Self {
+            xi_x: c.xi_x,
+            xi_y: c.xi_y,
+            fx_n: c.fx_n,
+            fy_n: c.fy_n,
+            wear_index: c.wear_index,
+        }
+    }
+}
+
+/// One wheelset's recorded quantities.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct WheelsetRow {
+    /// Lateral offset from the track centre line.
+    pub lateral_m: f64,
+    /// Yaw relative to the bogie frame (the steering angle).
+    pub yaw_rel_bogie_rad: f64,
+    /// Angle of attack: yaw relative to the track tangent.
+    pub angle_of_attack_rad: f64,
+    /// The outer wheel.
+    pub outer: WheelRow,
+    /// The inner wheel.
+    pub inner: WheelRow,
+    /// Lateral flange force (0 when not in flange contact).
+    pub flange_n: f64,
+}
+
+/// One row of the time series.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Row {
+    /// Simulated time.
+    pub t_s: f64,
+    /// Track position of the car body centre.
+    pub position_m: f64,
+    /// Curvature under the car body centre.
+    pub curvature_1pm: f64,
+    /// Cant under the car body centre.
+    pub cant_m: f64,
+    /// The wheelsets, front to rear.
+    pub wheelsets: [WheelsetRow; WHEELSETS],
+}
+
+/// Collects rows into memory allocated up front.
+#[derive(Debug)]
+pub struct Recorder {
+    outer_is_left: bool,
+    rows: Vec<Row>,
+}
+
+impl Recorder {
+    /// A recorder for about `capacity` rows.
+    pub fn new(outer_is_left: bool, capacity: usize) -> Self {
+        Self {
+            outer_is_left,
+            rows: Vec::with_capacity(capacity),
+        }
+    }
+
+    /// Records the plant's current state.
+    pub fn record(&mut self, plant: &Plant) {
+        let x = plant.state();
+        let g = plant.geometry();
+        let contacts = plant.contacts();
+        let wheelsets = std::array::from_fn(|i| {
+            let c = &contacts[i];
+            let (outer, inner) = if self.outer_is_left {
+                (&c.left, &c.right)
+            } else {
+                (&c.right, &c.left)
+            };
+            WheelsetRow {
+                lateral_m: x[wheelset_dof(i)],
+                yaw_rel_bogie_rad: plant.vehicle().yaw_rel_bogie(i, x, g),
+                angle_of_attack_rad: x[wheelset_dof(i) + 1],
+                outer: outer.into(),
+                inner: inner.into(),
+                flange_n: c.flange_n,
+            }
+        });
+        self.rows.push(Row {
+            t_s: plant.time_ns() as f64 * 1e-9,
+            position_m: plant.position_m(),
+            curvature_1pm: g.points[0].curvature_1pm,
+            cant_m: g.points[0].cant_m,
+            wheelsets,
+        });
+    }
+
+    /// The rows recorded so far.
+    pub fn rows(&self) -> &[Row] {
+        &self.rows
+    }
+
+    /// Whether the outer wheel is the left one.
+    pub fn outer_is_left(&self) -> bool {
+        self.outer_is_left
+    }
+}
+
+/// The CSV header line (without newline).
+pub fn csv_header() -> String {
+    let mut h = String::from("t_s,position_m,curvature_1pm,cant_mm");
+    for n in 1..=WHEELSETS {
+        for col in [
+            "lateral_mm",
+            "yaw_rel_bogie_mrad",
+            "angle_of_attack_mrad",
+            "xi_x_outer",
+            "xi_x_inner",
+            "xi_y_outer",
+            "xi_y_inner",
+            "fx_outer_kn",
+            "fx_inner_kn",
+            "fy_outer_kn",
+            "fy_inner_kn",
+            "wear_outer",
+            "wear_inner",
+            "flange_kn",
+        ] {
+            let _ = write!(h, ",ws{n}_{col}");
+        }
+    }
+    h
+}
+
+/// The whole time series as CSV. Numbers are written in Rust's shortest
+/// round-trip form, so the text is a bit-exact image of the run.
+pub fn to_csv(rows: &[Row]) -> String {
+    let mut out = String::with_capacity(rows.len() * 1200);
+    out.push_str(&csv_header());
+    out.push('\n');
+    for r in rows {
+        let _ = write!(
+            out,
+            "{},{},{},{}",
+            r.t_s,
+            r.position_m,
+            r.curvature_1pm,
+            r.cant_m * 1e3
+        );
+        for w in &r.wheelsets {
+            for v in [
+                w.lateral_m * 1e3,
+                w.yaw_rel_bogie_rad * 1e3,
+                w.angle_of_attack_rad * 1e3,
+                w.outer.xi_x,
+                w.inner.xi_x,
+                w.outer.xi_y,
+                w.inner.xi_y,
+                w.outer.fx_n * 1e-3,
+                w.inner.fx_n * 1e-3,
+                w.outer.fy_n * 1e-3,
+                w.inner.fy_n * 1e-3,
+                w.outer.wear_index,
+                w.inner.wear_index,
+                w.flange_n * 1e-3,
+            ] {
+                let _ = write!(out, ",{v}");
+            }
+        }
+        out.push('\n');
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_row_has_as_many_fields_as_the_header() {
+        let rows = [Row::default(), Row::default()];
+        let csv = to_csv(&rows);
+        let mut lines = csv.lines();
+        let n = lines.next().unwrap().split(',').count();
+        assert_eq!(n, 4 + 14 * WHEELSETS);
+        for l in lines {
+            assert_eq!(l.split(',').count(), n);
+        }
+    }
+}

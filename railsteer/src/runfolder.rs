@@ -1,0 +1,172 @@
+//! The run folder: one new directory per run, holding the effective config,
+//! the time series, the plots and the summary.
+
+use crate::config::Config;
+use crate::plot::{line_chart, Panel, Series};
+use crate::record::{to_csv, Row, WheelsetRow};
+use crate::simrun::SimOutcome;
+use crate::summary::{summarise, Summary};
+use sha2::{Digest, Sha256};
+use std::path::{Path, PathBuf};
+
+/// Why a run folder could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum RunFolderError {
+    /// A file or directory could not be written.
+    #[error("cannot write {path}: {source}")]
+    Io {
+        /// The path.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// A plot could not be drawn.
+    #[error("cannot draw plot: {0}")]
+    Plot(String),
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RunFolderError + '_ {
+    move |source| RunFolderError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Creates `parent/<stem>-NNN` with the first free NNN.
+pub fn new_run_dir(parent: &Path, stem: &str) -> Result<PathBuf, RunFolderError> {
+    std::fs::create_dir_all(parent).map_err(io(parent))?;
+    for n in 1..100_000 {
+        let dir = parent.join(format!("{stem}-{n:03}"));
+        match std::fs::create_dir(&dir) {
+            Ok(()) => return Ok(dir),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(io(&dir)(e)),
+        }
+    }
+    Err(io(parent)(std::io::Error::other("no free run folder name")))
+}
+
+/// SHA-256 of some bytes, as lower-case hex.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+fn write(path: &Path, text: &str) -> Result<(), RunFolderError> {
+    std::fs::write(path, text).map_err(io(path))
+}
+
+/// Writes config, time series, plots and summary of a simulation run into
+/// `dir`, and returns the summary.
+pub fn write_sim_run(
+    dir: &Path,
+    cfg: &Config,
+    out: &SimOutcome,
+    realtime_factor: f64,
+) -> Result<Summary, RunFolderError> {
+    write(&dir.join("config.toml"), &cfg.to_toml())?;
+    let csv = to_csv(&out.rows);
+    write(&dir.join("timeseries.csv"), &csv)?;
+    let summary = summarise(cfg, out, &sha256_hex(csv.as_bytes()), realtime_factor);
+    write_plots(dir, &[(out.variant.name(), &out.rows)])?;
+    let json = serde_json::to_string_pretty(&summary).expect("a summary always serialises");
+    write(&dir.join("summary.json"), &(json + "\n"))?;
+    Ok(summary)
+}
+
+/// The paper-style figures of one or more runs (several runs: the second is
+/// dashed, so two vehicles compare on one figure).
+pub fn write_plots(dir: &Path, runs: &[(&str, &[Row])]) -> Result<(), RunFolderError> {
+    type Pick = fn(&WheelsetRow) -> f64;
+    let panel = |title: &str, y_label: &str, pick: Pick| Panel {
+        title: title.to_string(),
+        y_label: y_label.to_string(),
+        series: runs
+            .iter()
+            .enumerate()
+            .flat_map(|(k, (name, rows))| {
+                (0..4).map(move |i| Series {
+                    label: if runs.len() > 1 {
+                        format!("{name} ws{}", i + 1)
+                    } else {
+                        format!("wheelset {}", i + 1)
+                    },
+                    points: rows
+                        .iter()
+                        .map(|r| (r.t_s, pick(&r.wheelsets[i])))
+                        .collect(),
+                    dashed: k > 0,
+                    colour: i,
+                })
+            })
+            .collect(),
+    };
+    let figures: [(&str, Vec<Panel>); 4] = [
+        (
+            "lateral_offset.png",
+            vec![
+                panel(
+                    "Lateral displacement of the wheelsets (Fig. 7a / 10a)",
+                    "lateral offset (mm)",
+                    |w| w.lateral_m * 1e3,
+                ),
+                panel(
+                    "Angle of attack of the wheelsets (Fig. 7b / 10b)",
+                    "angle of attack (mrad)",
+                    |w| w.angle_of_attack_rad * 1e3,
+                ),
+            ],
+        ),
+        (
+            "creepage_outer.png",
+            vec![
+                panel(
+                    "Lateral creepage, outer wheels (Fig. 8a / 11a)",
+                    "lateral creepage (-)",
+                    |w| w.outer.xi_y,
+                ),
+                panel(
+                    "Longitudinal creepage, outer wheels (Fig. 8b / 11b)",
+                    "longitudinal creepage (-)",
+                    |w| w.outer.xi_x,
+                ),
+            ],
+        ),
+        (
+            "creep_force_outer.png",
+            vec![
+                panel(
+                    "Lateral creep force, outer wheels (Fig. 9a / 12a)",
+                    "lateral creep force (kN)",
+                    |w| w.outer.fy_n * 1e-3,
+                ),
+                panel(
+                    "Longitudinal creep force, outer wheels (Fig. 9b / 12b)",
+                    "longitudinal creep force (kN)",
+                    |w| w.outer.fx_n * 1e-3,
+                ),
+            ],
+        ),
+        (
+            "wear_index.png",
+            vec![
+                panel(
+                    "Wear index, outer wheels (Fig. 13)",
+                    "wear index (-)",
+                    |w| w.outer.wear_index,
+                ),
+                panel(
+                    "Wear index, inner wheels (Fig. 13)",
+                    "wear index (-)",
+                    |w| w.inner.wear_index,
+                ),
+            ],
+        ),
+    ];
+    for (name, panels) in figures {
+        line_chart(&dir.join(name), "time (s)", &panels).map_err(RunFolderError::Plot)?;
+    }
+    Ok(())
+}
