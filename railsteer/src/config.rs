@@ -89,14 +89,22 @@ impl Default for TrackConfig {
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     /// The file could not be read.
-    #[error("cannot read config file {path}: {source}")]
+    #[error("cannot read config file {path}: {error}")]
     Read {
         /// The file.
         path: PathBuf,
         /// What the OS said.
-        source: std::io::Error,
+        error: std::io::Error,
     },
-    /// The file is not valid TOML, or a key is unknown or of the wrong type.
+    /// The file is not valid TOML.
+    #[error("{path}: {message}")]
+    Syntax {
+        /// The file.
+        path: PathBuf,
+        /// What was wrong, with the line.
+        message: String,
+    },
+    /// A key is unknown or its value of the wrong type.
     #[error("{path}: `{key}`: {message}")]
     Parse {
         /// The file.
@@ -107,12 +115,12 @@ pub enum ConfigError {
         message: String,
     },
     /// A value is outside its physical range.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Range {
         /// The file (or `<defaults>`).
         path: PathBuf,
         /// The key, the value and the range.
-        source: ParamError,
+        error: ParamError,
     },
     /// The track segments do not form a track.
     #[error("{path}: {message}")]
@@ -127,9 +135,9 @@ pub enum ConfigError {
 impl Config {
     /// Reads, parses and validates a config file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
             path: path.to_path_buf(),
-            source,
+            error,
         })?;
         Self::parse(&text, path)
     }
@@ -141,8 +149,10 @@ impl Config {
             key,
             message,
         };
-        let de = toml::Deserializer::parse(text)
-            .map_err(|e| parse_err("(file)".into(), e.to_string().trim().to_string()))?;
+        let de = toml::Deserializer::parse(text).map_err(|e| ConfigError::Syntax {
+            path: path.to_path_buf(),
+            message: e.to_string().trim().to_string(),
+        })?;
         let cfg: Config = serde_path_to_error::deserialize(de).map_err(|e| {
             let key = e.path().to_string();
             parse_err(
@@ -168,9 +178,9 @@ impl Config {
 
     /// Checks every value against its range.
     pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
-        let range = |source| ConfigError::Range {
+        let range = |error| ConfigError::Range {
             path: path.to_path_buf(),
-            source,
+            error,
         };
         self.vehicle.validate("vehicle").map_err(range)?;
         self.contact.validate("contact").map_err(range)?;

@@ -13,12 +13,12 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, thiserror::Error)]
 pub enum RunFolderError {
     /// A file or directory could not be written.
-    #[error("cannot write {path}: {source}")]
+    #[error("cannot write {path}: {error}")]
     Io {
         /// The path.
         path: PathBuf,
         /// What the OS said.
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// A plot could not be drawn.
     #[error("cannot draw plot: {0}")]
@@ -26,9 +26,9 @@ pub enum RunFolderError {
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RunFolderError + '_ {
-    move |source| RunFolderError::Io {
+    move |error| RunFolderError::Io {
         path: path.to_path_buf(),
-        source,
+        error,
     }
 }
 

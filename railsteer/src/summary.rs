@@ -47,6 +47,9 @@ pub struct Summary {
     pub digest: String,
     /// Seed of the pseudo-random generators.
     pub seed: u64,
+    /// How the wheelsets were steered: `passive` (primary suspension only;
+    /// the active bogie's fail-safe state).
+    pub actuation: String,
     /// Whether the outer wheel is the left one.
     pub outer_wheel: String,
     /// Creep coefficients used (MN).
@@ -111,6 +114,7 @@ pub fn summarise(cfg: &Config, out: &SimOutcome, digest: &str, realtime_factor: 
         realtime_factor,
         digest: digest.to_string(),
         seed: cfg.run.seed,
+        actuation: "passive".into(),
         outer_wheel: if out.outer_is_left { "left" } else { "right" }.into(),
         creep_coefficients_mn: [
             out.vehicle.creep.f11_n * 1e-6,

@@ -10,7 +10,9 @@ use std::path::Path;
 /// Exit code 2 for anything the user typed wrong (config, flags), 1 for
 /// everything else.
 pub fn exit_code(e: &anyhow::Error) -> u8 {
-    if e.downcast_ref::<ConfigError>().is_some() {
+    if e.downcast_ref::<ConfigError>().is_some()
+        || e.downcast_ref::<rt_core::param::ParamError>().is_some()
+    {
         2
     } else {
         1

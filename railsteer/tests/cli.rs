@@ -1,0 +1,181 @@
+//! The binary as a user runs it: exit codes, messages, run folders.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn railsteer(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_railsteer"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("the binary runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn json(o: &Output) -> serde_json::Value {
+    assert!(o.status.success(), "failed: {}", stderr(o));
+    serde_json::from_slice(&o.stdout).expect("stdout is JSON")
+}
+
+fn only_run_dir(parent: &Path) -> std::path::PathBuf {
+    let dirs: Vec<_> = std::fs::read_dir(parent)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert_eq!(dirs.len(), 1, "{dirs:?}");
+    dirs[0].clone()
+}
+
+#[test]
+fn sim_writes_a_complete_run_folder_whose_config_reproduces_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = railsteer(
+        &["sim", "--vehicle", "conventional", "--out", "a", "--json"],
+        tmp.path(),
+    );
+    let s = json(&o);
+    for key in [
+        "vehicle",
+        "speed_kmh",
+        "reference_offset_mm",
+        "window_s",
+        "realtime_factor",
+        "digest",
+    ] {
+        assert!(s.get(key).is_some(), "summary lacks {key}");
+    }
+    assert_eq!(s["vehicle"], "conventional");
+    assert_eq!(s["window_s"], serde_json::json!([15.0, 40.0]));
+    let ws = s["wheelsets"].as_array().unwrap();
+    assert_eq!(ws.len(), 4);
+    for w in ws {
+        for key in [
+            "lateral_offset_mm_mean",
+            "lateral_offset_mm_max",
+            "angle_of_attack_mrad_mean",
+            "flange_contact",
+            "wear_index_outer_mean",
+            "wear_index_inner_mean",
+        ] {
+            assert!(w.get(key).is_some(), "wheelset lacks {key}");
+        }
+    }
+    let dir = only_run_dir(&tmp.path().join("a"));
+    for f in [
+        "config.toml",
+        "timeseries.csv",
+        "summary.json",
+        "lateral_offset.png",
+        "creepage_outer.png",
+        "creep_force_outer.png",
+        "wear_index.png",
+    ] {
+        let meta = std::fs::metadata(dir.join(f)).unwrap_or_else(|_| panic!("missing {f}"));
+        assert!(meta.len() > 0, "{f} is empty");
+    }
+    // The digest is the SHA-256 of the time series, rows every 10 ms.
+    let csv = std::fs::read(dir.join("timeseries.csv")).unwrap();
+    assert_eq!(s["digest"], railsteer::runfolder::sha256_hex(&csv));
+    assert_eq!(csv.iter().filter(|&&b| b == b'\n').count(), 1 + 5001);
+    // The stored config, passed back, reproduces the run bit for bit.
+    let cfg = dir.join("config.toml");
+    let again = json(&railsteer(
+        &[
+            "sim",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            "b",
+            "--json",
+        ],
+        tmp.path(),
+    ));
+    assert_eq!(again["digest"], s["digest"]);
+    assert_eq!(again["vehicle"], "conventional");
+}
+
+fn refused(toml: &str, expect_in_message: &[&str]) {
+    let tmp = tempfile::tempdir().unwrap();
+    std::fs::write(tmp.path().join("bad.toml"), toml).unwrap();
+    let o = railsteer(
+        &["sim", "--config", "bad.toml", "--out", "runs"],
+        tmp.path(),
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let msg = stderr(&o);
+    assert!(msg.contains("bad.toml"), "{msg}");
+    for e in expect_in_message {
+        assert!(msg.contains(e), "message lacks {e}: {msg}");
+    }
+    assert!(
+        !tmp.path().join("runs").exists(),
+        "a refused run wrote a folder"
+    );
+}
+
+#[test]
+fn unknown_key_is_refused_with_exit_code_2() {
+    refused("[run]\nspeed-kph = 80\n", &["run", "speed-kph"]);
+}
+
+#[test]
+fn wrong_type_is_refused_with_exit_code_2() {
+    refused(
+        "[vehicle]\nwheelset-mass-kg = \"heavy\"\n",
+        &["vehicle.wheelset-mass-kg"],
+    );
+}
+
+#[test]
+fn out_of_range_value_is_refused_with_exit_code_2() {
+    refused(
+        "[vehicle.secondary]\nlateral-stiffness-n-per-m = -5\n",
+        &["vehicle.secondary.lateral-stiffness-n-per-m"],
+    );
+    refused(
+        "[contact]\npoisson-ratio = 0.7\n",
+        &["contact.poisson-ratio"],
+    );
+}
+
+#[test]
+fn malformed_toml_and_missing_files_are_refused_with_exit_code_2() {
+    refused("[run\nspeed-kmh = 80\n", &["TOML"]);
+    let tmp = tempfile::tempdir().unwrap();
+    let o = railsteer(&["sim", "--config", "nowhere.toml"], tmp.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("nowhere.toml"));
+}
+
+#[test]
+fn config_show_prints_a_config_that_loads_back() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = railsteer(&["config", "show"], tmp.path());
+    assert!(o.status.success());
+    let text = String::from_utf8(o.stdout).unwrap();
+    assert!(text.contains("speed-kmh = 75.0"), "{text}");
+    std::fs::write(tmp.path().join("c.toml"), &text).unwrap();
+    let o = railsteer(&["config", "show", "--config", "c.toml"], tmp.path());
+    assert_eq!(String::from_utf8(o.stdout).unwrap(), text);
+}
+
+#[test]
+fn analyze_stability_reports_critical_speeds_for_both_bogies() {
+    let tmp = tempfile::tempdir().unwrap();
+    let v = json(&railsteer(&["analyze", "stability", "--json"], tmp.path()));
+    let v = v.as_array().unwrap();
+    assert_eq!(v.len(), 2);
+    for b in v {
+        let vc = b["critical_speed_kmh"].as_f64().expect("a critical speed");
+        assert!(vc > 120.0, "{b}");
+        assert!(!b["modes"].as_array().unwrap().is_empty());
+    }
+    // Lower conicity, higher critical speed.
+    assert!(v[0]["critical_speed_kmh"].as_f64() > v[1]["critical_speed_kmh"].as_f64());
+    let o = railsteer(&["analyze", "stability", "--speed-kmh=-3"], tmp.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--speed-kmh"));
+}
