@@ -1,0 +1,318 @@
+//! The steering linkage (paper Fig. 3): the actuator mover A slides along x
+//! at height k·l1 and is tied by the actuator link AB (length la) to the end
+//! B of the driving link, which turns about O. The driving link is a
+//! straight lever: B is k·l1 above O, P is l1 below it. The steering link PC
+//! (length l2) pushes the axle box C, which lies on the x axis at La from
+//! the wheelset's centre, so the wheelset yaws by (x_C − x_C(0)) / La.
+//!
+//! With θ the driving link's angle:
+//!
+//! - Eq. (8):  x_C(θ) = −l1 sin θ + sqrt(l2² − l1² cos² θ)
+//! - Eq. (9):  ψ_w = (x_C(θ) − x_C(0)) / La
+//! - Eq. (12): x_a(θ) = k l1 sin θ + sqrt(la² − (k l1 − k l1 cos θ)²)
+//!
+//! and the stroke is x_a − la (x_a(0) = la). The force on each axle box per
+//! half of the actuator force is given two ways: as printed in the paper
+//! (Eqs. 15-19, with Eq. 18's denominator read as 2 l1 la², see the baseline
+//! notes), and by exact statics (virtual work on the rigid, massless links):
+//! F_C / (F_a/2) = (dx_a/dθ) / (dx_C/dθ) in magnitude. The plant uses the
+//! exact form.
+
+use rt_core::param::{check_range, ParamError};
+use serde::{Deserialize, Serialize};
+
+/// Dimensions of the linkage (paper Fig. 4 and Table 1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
+pub struct LinkageParams {
+    /// OP, the short arm of the driving link (Fig. 4: 0.07 m).
+    pub driving_link_m: f64,
+    /// k, the lever ratio OB / OP (5).
+    pub lever_ratio: f64,
+    /// PC, the steering link (0.654 m).
+    pub steering_link_m: f64,
+    /// AB, the actuator link (0.15 m).
+    pub actuator_link_m: f64,
+    /// La, from the wheelset's centre to the axle box C (assumed 1.0 m).
+    pub axle_box_arm_m: f64,
+    /// The actuator's stroke limit either side of nominal (±30 mm).
+    pub stroke_limit_m: f64,
+}
+
+impl Default for LinkageParams {
+    fn default() -> Self {
+        Self {
+            driving_link_m: 0.07,
+            lever_ratio: 5.0,
+            steering_link_m: 0.654,
+            actuator_link_m: 0.15,
+            axle_box_arm_m: 1.0,
+            stroke_limit_m: 0.030,
+        }
+    }
+}
+
+impl LinkageParams {
+    /// Checks every field, and that the linkage can reach its stroke limits.
+    pub fn validate(&self, prefix: &str) -> Result<(), ParamError> {
+        let k = |n: &str| format!("{prefix}.{n}");
+        check_range(&k("driving-link-m"), self.driving_link_m, 0.01, 0.5)?;
+        check_range(&k("lever-ratio"), self.lever_ratio, 1.0, 20.0)?;
+        check_range(
+            &k("steering-link-m"),
+            self.steering_link_m,
+            2.0 * self.driving_link_m,
+            3.0,
+        )?;
+        check_range(&k("actuator-link-m"), self.actuator_link_m, 0.02, 1.0)?;
+        check_range(&k("axle-box-arm-m"), self.axle_box_arm_m, 0.3, 1.5)?;
+        // Eq. (13): the stroke must stay inside what the links can reach.
+        let kl1 = self.lever_ratio * self.driving_link_m;
+        let reach =
+            ((self.actuator_link_m + kl1).powi(2) - kl1 * kl1).sqrt() - self.actuator_link_m;
+        check_range(
+            &k("stroke-limit-m"),
+            self.stroke_limit_m,
+            0.001,
+            0.9 * reach,
+        )?;
+        Ok(())
+    }
+}
+
+/// One point of the linkage's motion.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinkagePose {
+    /// Driving link angle θ1.
+    pub theta_rad: f64,
+    /// Actuator stroke x_a − la.
+    pub stroke_m: f64,
+    /// Wheelset steering angle relative to the bogie, Eq. (9).
+    pub steering_rad: f64,
+    /// Axle-box force per half actuator force, exact statics.
+    pub force_ratio_exact: f64,
+    /// The same from the paper's printed Eqs. (15)-(19).
+    pub force_ratio_printed: f64,
+}
+
+/// The linkage, ready to evaluate.
+#[derive(Debug, Clone)]
+pub struct Linkage {
+    p: LinkageParams,
+    x_c0: f64,
+}
+
+impl Linkage {
+    /// A linkage of validated dimensions.
+    pub fn new(p: LinkageParams) -> Self {
+        let x_c0 = (p.steering_link_m.powi(2) - p.driving_link_m.powi(2)).sqrt();
+        Self { p, x_c0 }
+    }
+
+    /// The dimensions.
+    pub fn params(&self) -> &LinkageParams {
+        &self.p
+    }
+
+    fn kl1(&self) -> f64 {
+        self.p.lever_ratio * self.p.driving_link_m
+    }
+
+    /// Eq. (8).
+    fn x_c(&self, th: f64) -> f64 {
+        let (l1, l2) = (self.p.driving_link_m, self.p.steering_link_m);
+        -l1 * th.sin() + (l2 * l2 - (l1 * th.cos()).powi(2)).sqrt()
+    }
+
+    fn dx_c(&self, th: f64) -> f64 {
+        let (l1, l2) = (self.p.driving_link_m, self.p.steering_link_m);
+        let c = th.cos();
+        -l1 * c + l1 * l1 * c * th.sin() / (l2 * l2 - (l1 * c).powi(2)).sqrt()
+    }
+
+    /// Eq. (12).
+    fn x_a(&self, th: f64) -> f64 {
+        let kl1 = self.kl1();
+        let la = self.p.actuator_link_m;
+        kl1 * th.sin() + (la * la - (kl1 - kl1 * th.cos()).powi(2)).sqrt()
+    }
+
+    fn dx_a(&self, th: f64) -> f64 {
+        let kl1 = self.kl1();
+        let la = self.p.actuator_link_m;
+        let h = kl1 - kl1 * th.cos();
+        kl1 * th.cos() - h * kl1 * th.sin() / (la * la - h * h).sqrt()
+    }
+
+    /// Eq. (9): steering angle at driving-link angle θ.
+    pub fn steering_at_theta(&self, th: f64) -> f64 {
+        (self.x_c(th) - self.x_c0) / self.p.axle_box_arm_m
+    }
+
+    /// The driving-link angle that gives `stroke_m` (Newton on Eq. 12).
+    pub fn theta_for_stroke(&self, stroke_m: f64) -> f64 {
+        let target = self.p.actuator_link_m + stroke_m;
+        let mut th = stroke_m / self.kl1();
+        for _ in 0..30 {
+            let step = (self.x_a(th) - target) / self.dx_a(th);
+            th -= step;
+            if step.abs() < 1e-15 {
+                break;
+            }
+        }
+        th
+    }
+
+    /// The driving-link angle that gives steering angle `psi_rad` (Newton
+    /// on Eq. 9).
+    pub fn theta_for_steering(&self, psi_rad: f64) -> f64 {
+        let la = self.p.axle_box_arm_m;
+        let mut th = -psi_rad * la / self.p.driving_link_m;
+        for _ in 0..30 {
+            let step = (self.steering_at_theta(th) - psi_rad) / (self.dx_c(th) / la);
+            th -= step;
+            if step.abs() < 1e-15 {
+                break;
+            }
+        }
+        th
+    }
+
+    /// The pose at a driving-link angle.
+    pub fn pose(&self, th: f64) -> LinkagePose {
+        LinkagePose {
+            theta_rad: th,
+            stroke_m: self.x_a(th) - self.p.actuator_link_m,
+            steering_rad: self.steering_at_theta(th),
+            force_ratio_exact: (self.dx_a(th) / self.dx_c(th)).abs(),
+            force_ratio_printed: self.printed_force_ratio(th).abs(),
+        }
+    }
+
+    /// The pose at an actuator stroke.
+    pub fn pose_at_stroke(&self, stroke_m: f64) -> LinkagePose {
+        self.pose(self.theta_for_stroke(stroke_m))
+    }
+
+    /// Eqs. (15)-(19) as printed, F_wx / (F_a / 2), with Eq. (18)'s
+    /// denominator read as 2 l1 la².
+    pub fn printed_force_ratio(&self, th: f64) -> f64 {
+        let l1 = self.p.driving_link_m;
+        let kl1 = self.kl1();
+        let la = self.p.actuator_link_m;
+        let xa = self.x_a(th);
+        let (s, c) = th.sin_cos();
+        let x1 = (xa - kl1 * s) * (xa * xa - la * la) / (2.0 * kl1 * la * la);
+        let x2 = (kl1 - kl1 * c) * (la * la - xa * xa + 2.0 * kl1 * la) / (2.0 * kl1 * la * la);
+        let x3 = (xa - kl1 * s) * (la * la - xa * xa + 2.0 * kl1 * la) / (2.0 * l1 * la * la);
+        let x4 = (kl1 - kl1 * c) * (xa * xa - la * la) / (2.0 * l1 * la * la);
+        x1 * s + x2 * s + x3 * c - x4 * c
+    }
+
+    /// The yaw torque on the wheelset from actuator force `force_n` at a
+    /// steering angle (exact statics): τ = F_a (dx_a/dψ), the two axle
+    /// boxes each carrying half. Positive force yaws the wheelset the way a
+    /// positive stroke does.
+    pub fn yaw_torque(&self, force_n: f64, steering_rad: f64) -> f64 {
+        let th = self.theta_for_steering(steering_rad);
+        let dpsi = self.dx_c(th) / self.p.axle_box_arm_m;
+        force_n * self.dx_a(th) / dpsi
+    }
+
+    /// The actuator force that gives yaw torque `torque_n_m` at a steering
+    /// angle (the inverse of [`Linkage::yaw_torque`]).
+    pub fn force_for_torque(&self, torque_n_m: f64, steering_rad: f64) -> f64 {
+        let th = self.theta_for_steering(steering_rad);
+        let dpsi = self.dx_c(th) / self.p.axle_box_arm_m;
+        torque_n_m * dpsi / self.dx_a(th)
+    }
+
+    /// The stroke at a steering angle.
+    pub fn stroke_for_steering(&self, steering_rad: f64) -> f64 {
+        self.x_a(self.theta_for_steering(steering_rad)) - self.p.actuator_link_m
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn baseline() -> Linkage {
+        let p = LinkageParams::default();
+        p.validate("actuators.linkage").unwrap();
+        Linkage::new(p)
+    }
+
+    /// Table test over the stroke range, against the paper's Fig. 4 and the
+    /// baseline notes: steering angle linear in stroke, about 0.3° at 26 mm;
+    /// printed force ratio about 5.4 at one end and 4.5 at the other; exact
+    /// ratio within 1 % of k = 5.
+    #[test]
+    fn linkage_over_the_stroke_range_matches_fig_4() {
+        let l = baseline();
+        let slope = l.pose_at_stroke(1e-4).steering_rad / 1e-4;
+        let mut printed = Vec::new();
+        for mm in (-30..=30).step_by(5) {
+            let stroke = mm as f64 * 1e-3;
+            let p = l.pose_at_stroke(stroke);
+            assert!((p.stroke_m - stroke).abs() < 1e-12, "{mm} mm");
+            // Linear: within 2 % of the small-stroke slope.
+            if mm != 0 {
+                let lin = slope * stroke;
+                assert!(
+                    (p.steering_rad - lin).abs() < 0.02 * lin.abs(),
+                    "{mm} mm: {} vs {lin}",
+                    p.steering_rad
+                );
+            }
+            assert!(
+                (p.force_ratio_exact - 5.0).abs() < 0.05,
+                "{mm} mm: exact {}",
+                p.force_ratio_exact
+            );
+            printed.push(p.force_ratio_printed);
+        }
+        let deg26 = l.pose_at_stroke(0.026).steering_rad.abs().to_degrees();
+        assert!((deg26 - 0.3).abs() < 0.03, "{deg26}° at 26 mm");
+        let (lo, hi) = (printed[0].min(printed[12]), printed[0].max(printed[12]));
+        assert!(
+            (hi - 5.4).abs() < 0.15 && (lo - 4.5).abs() < 0.15,
+            "printed ends {lo} .. {hi}"
+        );
+        // Monotone between the ends, as Fig. 4(b) shows.
+        let rising = printed[12] > printed[0];
+        for w in printed.windows(2) {
+            assert_eq!(w[1] > w[0], rising, "{printed:?}");
+        }
+    }
+
+    #[test]
+    fn inverse_kinematics_round_trip() {
+        let l = baseline();
+        for mm in [-29.0, -10.0, 0.5, 17.0, 29.0] {
+            let s = mm * 1e-3;
+            let psi = l.pose_at_stroke(s).steering_rad;
+            assert!((l.stroke_for_steering(psi) - s).abs() < 1e-12, "{mm}");
+        }
+    }
+
+    #[test]
+    fn torque_and_force_are_inverse_and_near_the_lever_law() {
+        // At nominal, τ = F_a · k · La by the lever law.
+        let l = baseline();
+        let t = l.yaw_torque(1000.0, 0.0);
+        assert!((t.abs() - 1000.0 * 5.0 * 1.0).abs() < 1e-6 * 5000.0, "{t}");
+        let psi = l.pose_at_stroke(0.02).steering_rad;
+        let f = l.force_for_torque(30_000.0, psi);
+        assert!((l.yaw_torque(f, psi) - 30_000.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn an_unreachable_stroke_limit_is_refused() {
+        let p = LinkageParams {
+            stroke_limit_m: 0.5,
+            ..LinkageParams::default()
+        };
+        assert_eq!(p.validate("a.l").unwrap_err().key, "a.l.stroke-limit-m");
+    }
+}
