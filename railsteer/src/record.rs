@@ -120,6 +120,11 @@ impl Recorder {
         &self.rows
     }
 
+    /// The rows, giving up the recorder.
+    pub fn into_rows(self) -> Vec<Row> {
+        self.rows
+    }
+
     /// Whether the outer wheel is the left one.
     pub fn outer_is_left(&self) -> bool {
         self.outer_is_left

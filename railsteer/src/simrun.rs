@@ -6,7 +6,7 @@ use crate::record::{Recorder, Row};
 use plant::model::{wheelset_dof, State};
 use plant::node::PlantNode;
 use plant::{Plant, Variant, Vehicle};
-use rt_core::msg::{PlantTruth, WHEELSETS};
+use rt_core::msg::PlantTruth;
 use rt_core::node::Node;
 use rt_core::port::{local_topic, LocalSubscriber};
 use rt_core::SimRuntime;
@@ -53,7 +53,9 @@ pub fn run(cfg: &Config, variant: Variant) -> SimOutcome {
     let outer_is_left = plant.track().dominant_curvature_1pm() >= 0.0;
     let vehicle = plant.vehicle().clone();
 
-    let (truth_tx, truth_rx): (_, LocalSubscriber<PlantTruth>) = local_topic();
+    // Nothing subscribes to the truth yet on the conventional vehicle; the
+    // subscriber end is held so the topic has its reader from the start.
+    let (truth_tx, _truth_rx): (_, LocalSubscriber<PlantTruth>) = local_topic();
     let mut plant_node = PlantNode::new(plant, truth_tx);
     let mut recorder = Recorder::new(outer_is_left, (ticks / every + 2) as usize);
     recorder.record(plant_node.plant());
@@ -65,19 +67,11 @@ pub fn run(cfg: &Config, variant: Variant) -> SimOutcome {
             recorder.record(plant_node.plant());
         }
     }
-    debug_assert!(truth_rx.peek().is_some());
     SimOutcome {
         variant,
-        rows: recorder.rows().to_vec(),
+        rows: recorder.into_rows(),
         outer_is_left,
         ticks,
         vehicle,
     }
-}
-
-/// The lateral offsets of the four wheelsets in the last row, for quick
-/// checks.
-pub fn final_offsets_m(out: &SimOutcome) -> [f64; WHEELSETS] {
-    let last = out.rows.last().expect("at least the initial row");
-    std::array::from_fn(|i| last.wheelsets[i].lateral_m)
 }

@@ -48,11 +48,6 @@ impl Clock for SimClock {
     }
 }
 
-/// Converts nanoseconds to seconds.
-pub fn ns_to_s(ns: u64) -> f64 {
-    ns as f64 * 1e-9
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
