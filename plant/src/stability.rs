@@ -6,9 +6,10 @@
 //! equations. The critical (hunting) speed is the lowest speed at which an
 //! eigenvalue crosses into the right half-plane.
 
-use crate::model::{State, Vehicle, DOF_NAMES, NQ, NX};
+use crate::model::{Geometry, State, Vehicle, DOF_NAMES, NQ, NX};
 use nalgebra::DMatrix;
 use num_complex::Complex64;
+use rt_core::msg::WHEELSETS;
 
 /// One eigenvalue of the linearised vehicle, with what moves most in it.
 #[derive(Debug, Clone, PartialEq)]
@@ -29,24 +30,53 @@ pub struct Mode {
 /// The Jacobian of the equations of motion at the centred state on straight
 /// track, by central differences.
 pub fn linearise(vehicle: &Vehicle) -> DMatrix<f64> {
-    let g = vehicle.straight_geometry();
-    let zero = [0.0; 4];
+    linearise_at(
+        vehicle,
+        &State::zeros(),
+        &vehicle.straight_geometry(),
+        &[0.0; WHEELSETS],
+    )
+    .0
+}
+
+/// The Jacobians (A, B) of the equations of motion about any operating
+/// point: state `x`, track geometry `g` and wheelset yaw torques `torque`,
+/// by central differences. B has one column per wheelset torque (N m).
+///
+/// About a curving state the creep law is no longer at its linear origin:
+/// the saturated tangent stiffness changes the modes, which is what a
+/// closed-loop analysis in the curve must see.
+pub fn linearise_at(
+    vehicle: &Vehicle,
+    x: &State,
+    g: &Geometry,
+    torque: &[f64; WHEELSETS],
+) -> (DMatrix<f64>, DMatrix<f64>) {
     let mut a = DMatrix::zeros(NX, NX);
     for k in 0..NX {
         // Steps of 1 µm / 1 µrad (and per second) keep the SHE term's
         // curvature (O(β)) and rounding both far below the result.
         let h = 1e-6;
-        let mut xp = State::zeros();
-        let mut xm = State::zeros();
-        xp[k] = h;
-        xm[k] = -h;
+        let (mut xp, mut xm) = (*x, *x);
+        xp[k] += h;
+        xm[k] -= h;
         let col =
-            (vehicle.derivatives(&xp, &g, &zero) - vehicle.derivatives(&xm, &g, &zero)) / (2.0 * h);
+            (vehicle.derivatives(&xp, g, torque) - vehicle.derivatives(&xm, g, torque)) / (2.0 * h);
         for r in 0..NX {
             a[(r, k)] = col[r];
         }
     }
-    a
+    let mut b = DMatrix::zeros(NX, WHEELSETS);
+    for i in 0..WHEELSETS {
+        let (mut tp, mut tm) = (*torque, *torque);
+        tp[i] += 1.0;
+        tm[i] -= 1.0;
+        let col = (vehicle.derivatives(x, g, &tp) - vehicle.derivatives(x, g, &tm)) / 2.0;
+        for r in 0..NX {
+            b[(r, i)] = col[r];
+        }
+    }
+    (a, b)
 }
 
 /// The eigenvalues of `a`, by a real Schur decomposition with a bounded
@@ -197,6 +227,25 @@ mod tests {
             assert!(vc * 3.6 > 140.0, "{variant:?}: {} km/h", vc * 3.6);
             assert!(max_real_part(&v, vc * 0.98) <= 1e-9);
             assert!(max_real_part(&v, vc * 1.02) > 0.0);
+        }
+    }
+
+    #[test]
+    fn input_matrix_puts_torque_on_the_wheelset_and_its_bogie_only() {
+        use crate::model::{bogie_dof, wheelset_dof};
+        let v = vehicle(Variant::Active, 75.0);
+        let (_, b) = linearise_at(&v, &State::zeros(), &v.straight_geometry(), &[0.0; 4]);
+        for i in 0..4 {
+            for r in 0..NX {
+                let expect = if r == NQ + wheelset_dof(i) + 1 {
+                    1.0 / v.inertia[wheelset_dof(i) + 1]
+                } else if r == NQ + bogie_dof(i / 2) + 1 {
+                    -1.0 / v.inertia[bogie_dof(i / 2) + 1]
+                } else {
+                    0.0
+                };
+                assert!((b[(r, i)] - expect).abs() < 1e-12, "row {r} col {i}");
+            }
         }
     }
 
