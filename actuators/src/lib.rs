@@ -1,9 +1,15 @@
 //! The actuators of the active steering bogie: the lever linkage that turns
-//! an actuator stroke into a wheelset yaw (the paper's Fig. 3 and Eqs. 8-19).
+//! an actuator stroke into a wheelset yaw (the paper's Fig. 3 and Eqs. 8-19),
+//! the force servo of each actuator with its permit, and the node that runs
+//! the four of them.
 //!
-//! Pure computation: no I/O, no clock. It refuses to know about the vehicle
-//! model beyond the yaw angle of a wheelset relative to its bogie frame.
+//! No I/O and no clock outside the node's ports. It refuses to know about the
+//! vehicle model beyond the yaw angle of a wheelset relative to its bogie.
 
+pub mod driver;
 pub mod linkage;
+pub mod node;
 
+pub use driver::{ActuatorParams, ForceServo};
 pub use linkage::{Linkage, LinkageParams};
+pub use node::ActuatorsNode;

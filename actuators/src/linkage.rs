@@ -35,8 +35,12 @@ pub struct LinkageParams {
     pub actuator_link_m: f64,
     /// La, from the wheelset's centre to the axle box C (assumed 1.0 m).
     pub axle_box_arm_m: f64,
-    /// The actuator's stroke limit either side of nominal (±30 mm).
+    /// The actuator's stroke limit either side of nominal (±30 mm), where
+    /// the mechanism meets its end stops.
     pub stroke_limit_m: f64,
+    /// Yaw stiffness of the end stops, felt by the wheelset once the
+    /// stroke would pass its limit (assumed: the paper gives none).
+    pub end_stop_yaw_stiffness_n_m_per_rad: f64,
 }
 
 impl Default for LinkageParams {
@@ -48,6 +52,7 @@ impl Default for LinkageParams {
             actuator_link_m: 0.15,
             axle_box_arm_m: 1.0,
             stroke_limit_m: 0.030,
+            end_stop_yaw_stiffness_n_m_per_rad: 50e6,
         }
     }
 }
@@ -149,33 +154,65 @@ impl Linkage {
         (self.x_c(th) - self.x_c0) / self.p.axle_box_arm_m
     }
 
-    /// The driving-link angle that gives `stroke_m` (Newton on Eq. 12).
-    pub fn theta_for_stroke(&self, stroke_m: f64) -> f64 {
-        let target = self.p.actuator_link_m + stroke_m;
-        let mut th = stroke_m / self.kl1();
-        for _ in 0..30 {
-            let step = (self.x_a(th) - target) / self.dx_a(th);
-            th -= step;
-            if step.abs() < 1e-15 {
+    /// The largest driving-link angle the mechanism can take: where the
+    /// actuator link stands perpendicular to the mover's track (Eq. 14),
+    /// with a margin, and never beyond a right angle.
+    pub fn theta_max(&self) -> f64 {
+        let c = (1.0 - self.p.actuator_link_m / self.kl1()).max(-1.0);
+        (0.9 * c.acos()).min(1.5)
+    }
+
+    /// Newton's method on a monotone function of θ, started from `th`,
+    /// kept inside the mechanism's range. Quadratic convergence from the
+    /// linear first guess: a few iterations reach 1e-13 rad.
+    fn solve(&self, mut th: f64, f: impl Fn(f64) -> f64, df: impl Fn(f64) -> f64) -> f64 {
+        let lim = self.theta_max();
+        if !th.is_finite() {
+            return 0.0;
+        }
+        th = th.clamp(-lim, lim);
+        for _ in 0..12 {
+            let step = f(th) / df(th);
+            if !step.is_finite() {
+                break;
+            }
+            th = (th - step).clamp(-lim, lim);
+            if step.abs() < 1e-13 {
                 break;
             }
         }
         th
     }
 
+    /// The driving-link angle that gives `stroke_m` (Newton on Eq. 12),
+    /// clamped to the mechanism's range.
+    pub fn theta_for_stroke(&self, stroke_m: f64) -> f64 {
+        let target = self.p.actuator_link_m + stroke_m;
+        self.solve(
+            stroke_m / self.kl1(),
+            |th| self.x_a(th) - target,
+            |th| self.dx_a(th),
+        )
+    }
+
     /// The driving-link angle that gives steering angle `psi_rad` (Newton
-    /// on Eq. 9).
+    /// on Eq. 9), clamped to the mechanism's range.
     pub fn theta_for_steering(&self, psi_rad: f64) -> f64 {
         let la = self.p.axle_box_arm_m;
-        let mut th = -psi_rad * la / self.p.driving_link_m;
-        for _ in 0..30 {
-            let step = (self.steering_at_theta(th) - psi_rad) / (self.dx_c(th) / la);
-            th -= step;
-            if step.abs() < 1e-15 {
-                break;
-            }
-        }
-        th
+        self.solve(
+            -psi_rad * la / self.p.driving_link_m,
+            |th| self.steering_at_theta(th) - psi_rad,
+            |th| self.dx_c(th) / la,
+        )
+    }
+
+    /// The steering angles at the two stroke limits, (at -limit, at +limit).
+    pub fn steering_at_stroke_limits(&self) -> (f64, f64) {
+        let l = self.p.stroke_limit_m;
+        (
+            self.pose_at_stroke(-l).steering_rad,
+            self.pose_at_stroke(l).steering_rad,
+        )
     }
 
     /// The pose at a driving-link angle.
@@ -305,6 +342,23 @@ mod tests {
         let psi = l.pose_at_stroke(0.02).steering_rad;
         let f = l.force_for_torque(30_000.0, psi);
         assert!((l.yaw_torque(f, psi) - 30_000.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn out_of_range_inputs_give_finite_answers_at_the_mechanism_limit() {
+        let l = baseline();
+        for x in [-10.0, -1.0, 1.0, 10.0, f64::NAN, f64::INFINITY] {
+            let th = l.theta_for_steering(x);
+            assert!(th.is_finite() && th.abs() <= l.theta_max(), "{x}: {th}");
+            assert!(l.yaw_torque(1000.0, x).is_finite(), "{x}");
+            assert!(l.stroke_for_steering(x).is_finite(), "{x}");
+            assert!(l.theta_for_stroke(x).is_finite(), "{x}");
+        }
+        let (lo, hi) = l.steering_at_stroke_limits();
+        assert!(
+            lo > 0.0 && hi < 0.0,
+            "positive stroke steers clockwise: {lo} {hi}"
+        );
     }
 
     #[test]

@@ -3,11 +3,16 @@
 //! yaw rate over speed, never from the simulator's track), and the discrete
 //! PID that turns the offset error into a wheelset yaw torque.
 //!
-//! Pure computation on sensor values: no I/O, no clock (time comes in as
-//! the fixed sample period), no allocation.
+//! The law is pure computation on sensor values: no I/O, no clock (time
+//! comes in as the fixed sample period), no allocation. The node in
+//! [`node`] is where it meets its ports.
 
+pub mod law;
+pub mod node;
 pub mod pid;
 pub mod reference;
 
+pub use law::{ControllerKind, ControllerParams, SteeringLaw, VehicleDesign};
+pub use node::ControllerNode;
 pub use pid::{Pid, PidGains};
 pub use reference::{pure_rolling_offset_m, CurvatureEstimator};

@@ -162,6 +162,10 @@ pub struct Vehicle {
     pub gravity_mps2: f64,
     /// Base of the cant angle.
     pub cant_base_m: f64,
+    /// End stops of a steering mechanism, if the bogie has one: the range
+    /// of wheelset yaw relative to the bogie (low, high) and the stops'
+    /// yaw stiffness beyond it.
+    pub steering_stops: Option<(f64, f64, f64)>,
 }
 
 impl Vehicle {
@@ -233,6 +237,23 @@ impl Vehicle {
             flange_stiffness_n_per_m: contact.flange_stiffness_n_per_m,
             gravity_mps2: contact.gravity_mps2,
             cant_base_m: contact.cant_base_m,
+            steering_stops: None,
+        }
+    }
+
+    /// The same vehicle with the end stops of a steering mechanism: beyond
+    /// a relative yaw of `low_rad`..`high_rad` a stop of yaw stiffness
+    /// `stiffness_n_m_per_rad` acts between wheelset and bogie.
+    pub fn with_steering_stops(
+        self,
+        low_rad: f64,
+        high_rad: f64,
+        stiffness_n_m_per_rad: f64,
+    ) -> Self {
+        assert!(low_rad < high_rad && stiffness_n_m_per_rad >= 0.0);
+        Self {
+            steering_stops: Some((low_rad, high_rad, stiffness_n_m_per_rad)),
+            ..self
         }
     }
 
@@ -381,7 +402,16 @@ impl Vehicle {
             let dpsi = q(w + 1) + Track::heading_between(pb, pw) - q(b + 1);
             let dpsid = qd(w + 1) - v * (pw.curvature_1pm - pb.curvature_1pm) - qd(b + 1);
             let fp = -self.primary_lateral_n_per_m * dy - self.primary_lateral_n_s_per_m * dyd;
-            let mp = -self.primary_yaw_n_m_per_rad * dpsi - self.primary_yaw_n_m_s_per_rad * dpsid;
+            let mut mp =
+                -self.primary_yaw_n_m_per_rad * dpsi - self.primary_yaw_n_m_s_per_rad * dpsid;
+            if let Some((lo, hi, k)) = self.steering_stops {
+                // dpsi is the wheelset's yaw relative to its bogie.
+                if dpsi > hi {
+                    mp -= k * (dpsi - hi);
+                } else if dpsi < lo {
+                    mp -= k * (dpsi - lo);
+                }
+            }
 
             f[w] += creep_fy + c.flange_n + fp;
             f[w + 1] += creep_mz + mp + torque;
@@ -522,6 +552,22 @@ mod tests {
         let ratio = c.left.fy_n.hypot(c.left.fx_n) / c.right.fy_n.hypot(c.right.fx_n);
         let expect = (v.wheel_load_n + shift) / (v.wheel_load_n - shift);
         assert!((ratio - expect).abs() < 0.01, "{ratio} vs {expect}");
+    }
+
+    #[test]
+    fn steering_stops_act_between_wheelset_and_bogie_beyond_their_range() {
+        let v = vehicle(Variant::Active).with_steering_stops(-0.005, 0.005, 1e6);
+        let g = v.straight_geometry();
+        let iw = v.inertia[wheelset_dof(1) + 1];
+        let kp = v.primary_yaw_n_m_per_rad;
+        for (psi, stop) in [(0.004, 0.0), (0.007, -1e6 * 0.002), (-0.006, 1e6 * 0.001)] {
+            let mut x = State::zeros();
+            x[wheelset_dof(1) + 1] = psi;
+            // Zero speed terms: the yaw creep moment is from ψ̇ and y only.
+            let dx = v.derivatives(&x, &g, &[0.0; 4]);
+            let m = dx[NQ + wheelset_dof(1) + 1] * iw;
+            assert!((m - (-kp * psi + stop)).abs() < 1e-6, "ψ = {psi}: {m}");
+        }
     }
 
     #[test]

@@ -1,25 +1,37 @@
-//! The plant as a node: integrates one tick and publishes `plant/truth`.
+//! The plant as a node: reads the actuators' forces, publishes
+//! `plant/truth`, integrates one tick.
 
 use crate::sim::Plant;
-use rt_core::msg::{PlantTruth, WHEELSETS};
+use actuators::Linkage;
+use rt_core::msg::{ActuatorState, PlantTruth, WHEELSETS};
 use rt_core::node::Node;
-use rt_core::port::Publisher;
+use rt_core::port::{Publisher, Subscriber};
 
-/// Steps the vehicle model once per tick and publishes its truth.
-pub struct PlantNode<P> {
+/// Steps the vehicle model once per tick and publishes its truth. With a
+/// linkage and an actuator topic it is the active bogie: each actuator's
+/// force becomes a wheelset yaw torque through the exact statics of the
+/// linkage at the wheelset's present steering angle. (The mechanism's end
+/// stops are part of the equations of motion: see
+/// [`crate::model::Vehicle::with_steering_stops`].)
+pub struct PlantNode<P, A> {
     plant: Plant,
     truth: P,
+    actuation: Option<(Linkage, A)>,
+    forces_n: [f64; WHEELSETS],
     torque_n_m: [f64; WHEELSETS],
     seq: u64,
     send_failures: u64,
 }
 
-impl<P: Publisher<PlantTruth>> PlantNode<P> {
-    /// A plant node publishing on `truth`.
-    pub fn new(plant: Plant, truth: P) -> Self {
+impl<P: Publisher<PlantTruth>, A: Subscriber<ActuatorState>> PlantNode<P, A> {
+    /// A plant node publishing on `truth`; `actuation` is the linkage and
+    /// the actuator topic of the active bogie, `None` for the passive one.
+    pub fn new(plant: Plant, truth: P, actuation: Option<(Linkage, A)>) -> Self {
         Self {
             plant,
             truth,
+            actuation,
+            forces_n: [0.0; WHEELSETS],
             torque_n_m: [0.0; WHEELSETS],
             seq: 0,
             send_failures: 0,
@@ -31,9 +43,9 @@ impl<P: Publisher<PlantTruth>> PlantNode<P> {
         &self.plant
     }
 
-    /// Sets the yaw torques held over the following ticks.
-    pub fn set_torque(&mut self, torque_n_m: [f64; WHEELSETS]) {
-        self.torque_n_m = torque_n_m;
+    /// The yaw torques applied over the last tick.
+    pub fn torque_n_m(&self) -> [f64; WHEELSETS] {
+        self.torque_n_m
     }
 
     /// Samples that could not be published.
@@ -42,18 +54,28 @@ impl<P: Publisher<PlantTruth>> PlantNode<P> {
     }
 }
 
-impl<P: Publisher<PlantTruth>> Node for PlantNode<P> {
+impl<P: Publisher<PlantTruth>, A: Subscriber<ActuatorState>> Node for PlantNode<P, A> {
     fn name(&self) -> &'static str {
         "plant"
     }
 
-    /// Publishes the state at `now_ns`, then integrates to the next tick:
-    /// the truth a sensor samples at a tick is the state at that tick.
+    /// Publishes the state at `now_ns`, then integrates to the next tick
+    /// with the actuator forces last received held constant: the truth a
+    /// sensor samples at a tick is the state at that tick.
     fn step(&mut self, now_ns: u64) {
         self.seq += 1;
         let truth = self.plant.truth(self.seq, now_ns);
         if self.truth.send(&truth).is_err() {
             self.send_failures += 1;
+        }
+        if let Some((linkage, actuators)) = &mut self.actuation {
+            if let Some(a) = actuators.latest() {
+                self.forces_n = a.force_n;
+            }
+            for w in 0..WHEELSETS {
+                let psi = truth.wheelsets[w].yaw_rel_bogie_rad;
+                self.torque_n_m[w] = linkage.yaw_torque(self.forces_n[w], psi);
+            }
         }
         self.plant.step(&self.torque_n_m);
     }

@@ -20,6 +20,14 @@ pub struct Config {
     pub contact: ContactParams,
     /// The track.
     pub track: TrackConfig,
+    /// The sensors' error model (active vehicle).
+    pub sensors: sensors::SensorParams,
+    /// The steering controller (active vehicle).
+    pub controller: controller::ControllerParams,
+    /// The actuators and their linkage (active vehicle).
+    pub actuators: actuators::ActuatorParams,
+    /// The fail-safe supervisor (active vehicle).
+    pub supervisor: supervisor::SupervisorParams,
 }
 
 /// The scenario and how it is recorded.
@@ -184,6 +192,10 @@ impl Config {
         };
         self.vehicle.validate("vehicle").map_err(range)?;
         self.contact.validate("contact").map_err(range)?;
+        self.sensors.validate("sensors").map_err(range)?;
+        self.controller.validate("controller").map_err(range)?;
+        self.actuators.validate("actuators").map_err(range)?;
+        self.supervisor.validate("supervisor").map_err(range)?;
         let r = &self.run;
         check_range("run.speed-kmh", r.speed_kmh, 1.0, 500.0).map_err(range)?;
         check_range("run.duration-s", r.duration_s, 0.01, 86_400.0).map_err(range)?;

@@ -54,6 +54,28 @@ pub struct WheelsetRow {
     pub flange_n: f64,
 }
 
+/// What the steering did at one wheelset.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ActuationRow {
+    /// The controller's reference offset.
+    pub reference_m: f64,
+    /// Actuator stroke.
+    pub stroke_m: f64,
+    /// Actuator force.
+    pub force_n: f64,
+    /// Whether the actuator held a permit.
+    pub enabled: bool,
+}
+
+/// The active bogie's part of a row.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ActiveRow {
+    /// The supervisor's mode, as its `u8`.
+    pub mode: u8,
+    /// Per wheelset.
+    pub wheelsets: [ActuationRow; WHEELSETS],
+}
+
 /// One row of the time series.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Row {
@@ -67,6 +89,8 @@ pub struct Row {
     pub cant_m: f64,
     /// The wheelsets, front to rear.
     pub wheelsets: [WheelsetRow; WHEELSETS],
+    /// Actuation, on the active vehicle.
+    pub active: Option<ActiveRow>,
 }
 
 /// Collects rows into memory allocated up front.
@@ -85,8 +109,9 @@ impl Recorder {
         }
     }
 
-    /// Records the plant's current state.
-    pub fn record(&mut self, plant: &Plant) {
+    /// Records the plant's current state, with the active bogie's
+    /// actuation when there is one.
+    pub fn record(&mut self, plant: &Plant, active: Option<ActiveRow>) {
         let x = plant.state();
         let g = plant.geometry();
         let contacts = plant.contacts();
@@ -112,6 +137,7 @@ impl Recorder {
             curvature_1pm: g.points[0].curvature_1pm,
             cant_m: g.points[0].cant_m,
             wheelsets,
+            active,
         });
     }
 
@@ -131,8 +157,11 @@ impl Recorder {
     }
 }
 
-/// The CSV header line (without newline).
-pub fn csv_header() -> String {
+const ACTIVE_COLUMNS: [&str; 4] = ["reference_mm", "stroke_mm", "actuator_force_kn", "enabled"];
+
+/// The CSV header line (without newline); `active` adds the actuation
+/// columns and the supervisor's mode.
+pub fn csv_header(active: bool) -> String {
     let mut h = String::from("t_s,position_m,curvature_1pm,cant_mm");
     for n in 1..=WHEELSETS {
         for col in [
@@ -154,14 +183,23 @@ pub fn csv_header() -> String {
             let _ = write!(h, ",ws{n}_{col}");
         }
     }
+    if active {
+        h.push_str(",supervisor_mode");
+        for n in 1..=WHEELSETS {
+            for col in ACTIVE_COLUMNS {
+                let _ = write!(h, ",ws{n}_{col}");
+            }
+        }
+    }
     h
 }
 
 /// The whole time series as CSV. Numbers are written in Rust's shortest
 /// round-trip form, so the text is a bit-exact image of the run.
 pub fn to_csv(rows: &[Row]) -> String {
-    let mut out = String::with_capacity(rows.len() * 1200);
-    out.push_str(&csv_header());
+    let active = rows.first().is_some_and(|r| r.active.is_some());
+    let mut out = String::with_capacity(rows.len() * 1400);
+    out.push_str(&csv_header(active));
     out.push('\n');
     for r in rows {
         let _ = write!(
@@ -192,6 +230,19 @@ pub fn to_csv(rows: &[Row]) -> String {
                 let _ = write!(out, ",{v}");
             }
         }
+        if let Some(a) = &r.active {
+            let _ = write!(out, ",{}", rt_core::msg::Mode::from_u8(a.mode).name());
+            for w in &a.wheelsets {
+                let _ = write!(
+                    out,
+                    ",{},{},{},{}",
+                    w.reference_m * 1e3,
+                    w.stroke_m * 1e3,
+                    w.force_n * 1e-3,
+                    u8::from(w.enabled)
+                );
+            }
+        }
         out.push('\n');
     }
     out
@@ -203,13 +254,18 @@ mod tests {
 
     #[test]
     fn every_row_has_as_many_fields_as_the_header() {
-        let rows = [Row::default(), Row::default()];
-        let csv = to_csv(&rows);
-        let mut lines = csv.lines();
-        let n = lines.next().unwrap().split(',').count();
-        assert_eq!(n, 4 + 14 * WHEELSETS);
-        for l in lines {
-            assert_eq!(l.split(',').count(), n);
+        for (active, extra) in [(None, 0), (Some(ActiveRow::default()), 1 + 4 * WHEELSETS)] {
+            let row = Row {
+                active,
+                ..Row::default()
+            };
+            let csv = to_csv(&[row, row]);
+            let mut lines = csv.lines();
+            let n = lines.next().unwrap().split(',').count();
+            assert_eq!(n, 4 + 14 * WHEELSETS + extra);
+            for l in lines {
+                assert_eq!(l.split(',').count(), n);
+            }
         }
     }
 }

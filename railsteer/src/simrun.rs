@@ -1,15 +1,27 @@
 //! A run in simulation mode: every node in one thread on the simulated
 //! clock, recorded, summarised.
+//!
+//! Stepping order each tick: plant (publishes the state at the tick, then
+//! integrates with the forces it last received), sensors, supervisor,
+//! controller, actuators. A force computed from the sample of tick k is
+//! applied from tick k+1: one sample of computation delay, as on the
+//! vehicle.
 
 use crate::config::Config;
-use crate::record::{Recorder, Row};
+use crate::record::{ActiveRow, ActuationRow, Recorder, Row};
+use actuators::{ActuatorsNode, Linkage};
+use controller::{ControllerKind, ControllerNode, SteeringLaw, VehicleDesign};
 use plant::model::{wheelset_dof, State};
 use plant::node::PlantNode;
 use plant::{Plant, Variant, Vehicle};
-use rt_core::msg::PlantTruth;
+use rt_core::msg::{
+    ActuatorState, ControlCommand, Mode, Permit, PlantTruth, SensorFrame, WHEELSETS,
+};
 use rt_core::node::Node;
-use rt_core::port::{local_topic, LocalSubscriber};
+use rt_core::port::{local_topic, LocalPublisher, LocalSubscriber, Publisher, Subscriber};
 use rt_core::SimRuntime;
+use sensors::{SensorsNode, SimSensors};
+use supervisor::{Fault, Supervisor, SupervisorNode};
 
 /// What a simulation run produced.
 #[derive(Debug)]
@@ -24,11 +36,47 @@ pub struct SimOutcome {
     pub ticks: u64,
     /// The model constants the run used.
     pub vehicle: Vehicle,
+    /// The control law that ran (active vehicle).
+    pub controller: Option<ControllerKind>,
+    /// The supervisor's mode at the end (active vehicle).
+    pub final_mode: Option<Mode>,
+    /// Every fault the supervisor latched.
+    pub faults: Vec<Fault>,
 }
+
+/// Something a test or a fault plan does to the run as it goes.
+pub trait Hooks {
+    /// Called with every sensor frame before the supervisor and the
+    /// controller see it, at tick `tick`; may change it.
+    fn on_frame(&mut self, _tick: u64, _frame: &mut SensorFrame) {}
+    /// Called after each tick with the supervisor's latest permit.
+    fn after_tick(
+        &mut self,
+        _tick: u64,
+        _permit: Option<&Permit>,
+        _actuators: Option<&ActuatorState>,
+    ) {
+    }
+}
+
+/// No hooks: the run as configured.
+pub struct NoHooks;
+impl Hooks for NoHooks {}
 
 /// Builds the plant of a config for a variant.
 pub fn build_plant(cfg: &Config, variant: Variant) -> Plant {
-    let vehicle = Vehicle::new(&cfg.vehicle, &cfg.contact, variant, cfg.run.speed_kmh / 3.6);
+    let mut vehicle = Vehicle::new(&cfg.vehicle, &cfg.contact, variant, cfg.run.speed_kmh / 3.6);
+    if variant == Variant::Active {
+        // The active bogie carries the steering mechanism, end stops and all,
+        // whether its actuators push or not.
+        let linkage = Linkage::new(cfg.actuators.linkage.clone());
+        let (a, b) = linkage.steering_at_stroke_limits();
+        vehicle = vehicle.with_steering_stops(
+            a.min(b),
+            a.max(b),
+            cfg.actuators.linkage.end_stop_yaw_stiffness_n_m_per_rad,
+        );
+    }
     let mut x0 = State::zeros();
     for (i, y_mm) in cfg.run.initial_lateral_offset_mm.iter().enumerate() {
         x0[wheelset_dof(i)] = y_mm * 1e-3;
@@ -43,35 +91,175 @@ pub fn build_plant(cfg: &Config, variant: Variant) -> Plant {
     )
 }
 
+/// The design data the controller is given (not simulator state).
+pub fn vehicle_design(cfg: &Config) -> VehicleDesign {
+    let b1 = cfg.vehicle.primary.axle_box_half_spacing_m;
+    VehicleDesign {
+        half_gauge_m: cfg.vehicle.half_gauge_m,
+        wheel_radius_m: cfg.vehicle.wheel_radius_m,
+        conicity: cfg.vehicle.conicity_active,
+        primary_yaw_n_m_per_rad: 2.0 * cfg.vehicle.primary.longitudinal_stiffness_n_per_m * b1 * b1,
+        semi_wheelbase_m: cfg.vehicle.semi_wheelbase_m,
+    }
+}
+
+/// Passes sensor frames on, through the hooks.
+struct FrameRelay<'h, H> {
+    input: LocalSubscriber<SensorFrame>,
+    output: LocalPublisher<SensorFrame>,
+    hooks: &'h std::cell::RefCell<H>,
+    tick: u64,
+}
+
+impl<H: Hooks> Node for FrameRelay<'_, H> {
+    fn name(&self) -> &'static str {
+        "frame-relay"
+    }
+    fn step(&mut self, _now_ns: u64) {
+        if let Some(mut f) = self.input.latest() {
+            self.hooks.borrow_mut().on_frame(self.tick, &mut f);
+            let _ = self.output.send(&f);
+        }
+        self.tick += 1;
+    }
+}
+
 /// Runs the scenario of `cfg` with the given bogie variant. The config must
 /// have been validated.
 pub fn run(cfg: &Config, variant: Variant) -> SimOutcome {
+    run_with(cfg, variant, NoHooks)
+}
+
+/// Runs the scenario with hooks (fault injection, observation).
+pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: H) -> SimOutcome {
     let tick_ns = cfg.run.tick_us * 1000;
+    let dt_s = tick_ns as f64 * 1e-9;
     let ticks = (cfg.run.duration_s * 1e9 / tick_ns as f64).round() as u64;
     let every = cfg.run.record_interval_ms * 1_000_000 / tick_ns;
     let plant = build_plant(cfg, variant);
     let outer_is_left = plant.track().dominant_curvature_1pm() >= 0.0;
     let vehicle = plant.vehicle().clone();
+    let linkage = Linkage::new(cfg.actuators.linkage.clone());
+    let hooks = std::cell::RefCell::new(hooks);
 
-    // Nothing subscribes to the truth yet on the conventional vehicle; the
-    // subscriber end is held so the topic has its reader from the start.
-    let (truth_tx, _truth_rx): (_, LocalSubscriber<PlantTruth>) = local_topic();
-    let mut plant_node = PlantNode::new(plant, truth_tx);
+    let (truth_tx, truth_rx) = local_topic::<PlantTruth>();
+    let (state_tx, state_rx) = local_topic::<ActuatorState>();
+    let active = variant == Variant::Active;
+    let mut plant_node = PlantNode::new(
+        plant,
+        truth_tx,
+        active.then(|| (linkage.clone(), state_rx.clone())),
+    );
     let mut recorder = Recorder::new(outer_is_left, (ticks / every + 2) as usize);
-    recorder.record(plant_node.plant());
     let mut rt = SimRuntime::new(tick_ns);
+
+    if !active {
+        recorder.record(plant_node.plant(), None);
+        while rt.tick() < ticks {
+            rt.step(&mut [&mut plant_node]);
+            if rt.tick().is_multiple_of(every) {
+                recorder.record(plant_node.plant(), None);
+            }
+        }
+        return SimOutcome {
+            variant,
+            rows: recorder.into_rows(),
+            outer_is_left,
+            ticks,
+            vehicle,
+            controller: None,
+            final_mode: None,
+            faults: Vec::new(),
+        };
+    }
+
+    let (raw_tx, raw_rx) = local_topic::<SensorFrame>();
+    let (frame_tx, frame_rx) = local_topic::<SensorFrame>();
+    let (permit_tx, permit_rx) = local_topic::<Permit>();
+    let (command_tx, command_rx) = local_topic::<ControlCommand>();
+    let mut sensors_node = SensorsNode::new(
+        SimSensors::new(cfg.sensors.clone(), cfg.run.seed),
+        truth_rx.clone(),
+        raw_tx,
+    );
+    let mut relay = FrameRelay {
+        input: raw_rx,
+        output: frame_tx,
+        hooks: &hooks,
+        tick: 0,
+    };
+    let mut supervisor_node = SupervisorNode::new(
+        Supervisor::new(cfg.supervisor.clone()),
+        frame_rx.clone(),
+        permit_tx,
+    );
+    let law = SteeringLaw::new(cfg.controller.clone(), vehicle_design(cfg), dt_s);
+    let kind = law.kind();
+    let mut controller_node = ControllerNode::new(
+        law,
+        linkage.clone(),
+        frame_rx,
+        permit_rx.clone(),
+        state_rx.clone(),
+        command_tx,
+    );
+    let mut actuators_node = ActuatorsNode::new(
+        cfg.actuators.clone(),
+        linkage,
+        dt_s,
+        command_rx.clone(),
+        permit_rx.clone(),
+        truth_rx,
+        state_tx,
+    );
+    let observe = |recorder: &mut Recorder, plant: &Plant| {
+        let permit = permit_rx.peek();
+        let state = state_rx.peek();
+        let command = command_rx.peek();
+        let active = ActiveRow {
+            mode: permit.map_or(Mode::Passive as u8, |p| p.mode),
+            wheelsets: std::array::from_fn(|w| ActuationRow {
+                reference_m: command.map_or(0.0, |c| c.reference_m[w]),
+                stroke_m: state.map_or(0.0, |s| s.stroke_m[w]),
+                force_n: state.map_or(0.0, |s| s.force_n[w]),
+                enabled: state.is_some_and(|s| s.enabled[w] != 0),
+            }),
+        };
+        recorder.record(plant, Some(active));
+    };
+    observe(&mut recorder, plant_node.plant());
     while rt.tick() < ticks {
-        let nodes: &mut [&mut dyn Node] = &mut [&mut plant_node];
-        rt.step(nodes);
+        let tick = rt.tick();
+        rt.step(&mut [
+            &mut plant_node,
+            &mut sensors_node,
+            &mut relay,
+            &mut supervisor_node,
+            &mut controller_node,
+            &mut actuators_node,
+        ]);
+        hooks
+            .borrow_mut()
+            .after_tick(tick, permit_rx.peek().as_ref(), state_rx.peek().as_ref());
         if rt.tick().is_multiple_of(every) {
-            recorder.record(plant_node.plant());
+            observe(&mut recorder, plant_node.plant());
         }
     }
+    let sup = supervisor_node.supervisor();
     SimOutcome {
         variant,
         rows: recorder.into_rows(),
         outer_is_left,
         ticks,
         vehicle,
+        controller: Some(kind),
+        final_mode: Some(sup.mode()),
+        faults: sup.faults().copied().collect(),
     }
+}
+
+/// The actuators' forces of the last row, for checks.
+pub fn final_forces_n(out: &SimOutcome) -> [f64; WHEELSETS] {
+    let last = out.rows.last().and_then(|r| r.active);
+    std::array::from_fn(|w| last.map_or(0.0, |a| a.wheelsets[w].force_n))
 }

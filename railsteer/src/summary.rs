@@ -24,6 +24,29 @@ pub struct WheelsetSummary {
     pub wear_index_outer_mean: f64,
     /// Mean wear index of the inner wheel over the window.
     pub wear_index_inner_mean: f64,
+    /// Largest actuator force magnitude in the run (active vehicle).
+    pub actuator_force_kn_max: Option<f64>,
+    /// Largest actuator stroke magnitude in the run (active vehicle).
+    pub actuator_stroke_mm_max: Option<f64>,
+    /// RMS of offset minus the controller's reference over the window
+    /// (active vehicle).
+    pub tracking_error_mm_rms: Option<f64>,
+}
+
+/// A fault the supervisor latched.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct FaultSummary {
+    /// The fault code's name.
+    pub code: String,
+    /// What it blames.
+    pub target: String,
+    /// Time of the newest sample that showed it.
+    pub onset_s: f64,
+    /// When the supervisor detected it.
+    pub detected_s: f64,
+    /// When the force of every actuator it withdrew fell below 1 % of the
+    /// force limit (in the recorded rows; null if it never did).
+    pub passive_s: Option<f64>,
 }
 
 /// The whole summary.
@@ -47,9 +70,15 @@ pub struct Summary {
     pub digest: String,
     /// Seed of the pseudo-random generators.
     pub seed: u64,
-    /// How the wheelsets were steered: `passive` (primary suspension only;
-    /// the active bogie's fail-safe state).
+    /// How the wheelsets were steered: `passive` (primary suspension only)
+    /// or `active` (sensors, controller, supervisor and actuators running).
     pub actuation: String,
+    /// The control law that ran (`paper`, `feedforward`), or null.
+    pub controller: Option<String>,
+    /// The supervisor's mode at the end of the run, or null.
+    pub supervisor_mode_final: Option<String>,
+    /// Every fault the supervisor latched (empty when none fired).
+    pub faults: Vec<FaultSummary>,
     /// Whether the outer wheel is the left one.
     pub outer_wheel: String,
     /// Creep coefficients used (MN).
@@ -62,6 +91,16 @@ fn in_window(rows: &[Row], w: [f64; 2]) -> impl Iterator<Item = &Row> {
     // A small tolerance so rows at the window's ends count despite rounding.
     rows.iter()
         .filter(move |r| r.t_s >= w[0] - 1e-9 && r.t_s <= w[1] + 1e-9)
+}
+
+fn active_max(rows: &[Row], pick: impl Fn(&crate::record::ActiveRow) -> f64) -> Option<f64> {
+    rows.first()?.active?;
+    Some(
+        rows.iter()
+            .filter_map(|r| r.active.as_ref())
+            .map(&pick)
+            .fold(0.0, f64::max),
+    )
 }
 
 fn mean(it: impl Iterator<Item = f64>) -> f64 {
@@ -98,6 +137,51 @@ pub fn summarise(cfg: &Config, out: &SimOutcome, digest: &str, realtime_factor: 
                     .fold(0.0, f64::max),
                 wear_index_outer_mean: mean(win().map(|x| x.outer.wear_index)),
                 wear_index_inner_mean: mean(win().map(|x| x.inner.wear_index)),
+                actuator_force_kn_max: active_max(&out.rows, |a| {
+                    a.wheelsets[i].force_n.abs() * 1e-3
+                }),
+                actuator_stroke_mm_max: active_max(&out.rows, |a| {
+                    a.wheelsets[i].stroke_m.abs() * 1e3
+                }),
+                tracking_error_mm_rms: out.rows.first().and_then(|r| r.active).map(|_| {
+                    mean(in_window(&out.rows, w).filter_map(|r| {
+                        let a = r.active?;
+                        let e = (r.wheelsets[i].lateral_m - a.wheelsets[i].reference_m) * 1e3;
+                        Some(e * e)
+                    }))
+                    .sqrt()
+                }),
+            }
+        })
+        .collect();
+    let force_floor_n = 0.01 * cfg.actuators.force_limit_n;
+    let faults = out
+        .faults
+        .iter()
+        .map(|f| {
+            let detected_s = f.detected_ns as f64 * 1e-9;
+            let wheelsets: Vec<usize> = match supervisor::fault::source::bogie(f.source) {
+                Some(b) => vec![2 * b, 2 * b + 1],
+                None => (0..4).collect(),
+            };
+            let passive_s = out
+                .rows
+                .iter()
+                .filter(|r| r.t_s >= detected_s - 1e-9)
+                .find(|r| {
+                    r.active.is_some_and(|a| {
+                        wheelsets
+                            .iter()
+                            .all(|&w| a.wheelsets[w].force_n.abs() < force_floor_n)
+                    })
+                })
+                .map(|r| r.t_s);
+            FaultSummary {
+                code: f.code.name().to_string(),
+                target: supervisor::fault::source::describe(f.source),
+                onset_s: f.evidence_ns as f64 * 1e-9,
+                detected_s,
+                passive_s,
             }
         })
         .collect();
@@ -114,7 +198,15 @@ pub fn summarise(cfg: &Config, out: &SimOutcome, digest: &str, realtime_factor: 
         realtime_factor,
         digest: digest.to_string(),
         seed: cfg.run.seed,
-        actuation: "passive".into(),
+        actuation: if out.controller.is_some() {
+            "active"
+        } else {
+            "passive"
+        }
+        .into(),
+        controller: out.controller.map(|k| k.name().to_string()),
+        supervisor_mode_final: out.final_mode.map(|m| m.name().to_string()),
+        faults,
         outer_wheel: if out.outer_is_left { "left" } else { "right" }.into(),
         creep_coefficients_mn: [
             out.vehicle.creep.f11_n * 1e-6,

@@ -149,7 +149,8 @@ pub enum Mode {
     Arming = 1,
     /// Actuation permitted.
     Active = 2,
-    /// A fault was detected; no actuation until an explicit reset.
+    /// A fault was detected and latched: the bogie(s) it concerns stay
+    /// passive until an explicit reset (the other bogie may go on).
     Latched = 3,
 }
 

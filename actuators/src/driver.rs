@@ -1,0 +1,175 @@
+//! The simulated actuator driver: a force servo with a first-order lag, a
+//! force limit, a force-rate limit and the stroke end stops, that pushes
+//! only while it holds a valid permit. Without one (withdrawn, or older than
+//! the driver's own timeout, so a dead supervisor or a dead link ends the
+//! same way) the force ramps to zero at the rate limit and the mechanism is
+//! left free: the wheelset is held by the primary suspension alone.
+
+use crate::linkage::LinkageParams;
+use rt_core::param::{check_range, ParamError};
+use serde::{Deserialize, Serialize};
+
+/// The actuator's limits and dynamics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
+pub struct ActuatorParams {
+    /// Largest force either way.
+    pub force_limit_n: f64,
+    /// Largest rate of change of the force.
+    pub force_rate_limit_n_per_s: f64,
+    /// Time constant of the force servo's first-order lag.
+    pub lag_s: f64,
+    /// A permit older than this counts as withdrawn.
+    pub permit_timeout_ms: f64,
+    /// The steering linkage each actuator drives.
+    pub linkage: LinkageParams,
+}
+
+impl Default for ActuatorParams {
+    fn default() -> Self {
+        Self {
+            force_limit_n: 20e3,
+            force_rate_limit_n_per_s: 2e6,
+            lag_s: 0.002,
+            permit_timeout_ms: 20.0,
+            linkage: LinkageParams::default(),
+        }
+    }
+}
+
+impl ActuatorParams {
+    /// Checks every field.
+    pub fn validate(&self, prefix: &str) -> Result<(), ParamError> {
+        let k = |n: &str| format!("{prefix}.{n}");
+        check_range(&k("force-limit-n"), self.force_limit_n, 1.0, 1e6)?;
+        check_range(
+            &k("force-rate-limit-n-per-s"),
+            self.force_rate_limit_n_per_s,
+            1e3,
+            1e10,
+        )?;
+        check_range(&k("lag-s"), self.lag_s, 0.0, 1.0)?;
+        check_range(
+            &k("permit-timeout-ms"),
+            self.permit_timeout_ms,
+            1.0,
+            10_000.0,
+        )?;
+        self.linkage.validate(&k("linkage"))
+    }
+}
+
+/// One actuator's force servo.
+#[derive(Debug, Clone)]
+pub struct ForceServo {
+    p: ActuatorParams,
+    stroke_limit_m: f64,
+    dt_s: f64,
+    lagged_n: f64,
+    force_n: f64,
+}
+
+impl ForceServo {
+    /// A servo stepped every `dt_s`, with end stops at ±`stroke_limit_m`.
+    pub fn new(p: ActuatorParams, stroke_limit_m: f64, dt_s: f64) -> Self {
+        Self {
+            p,
+            stroke_limit_m,
+            dt_s,
+            lagged_n: 0.0,
+            force_n: 0.0,
+        }
+    }
+
+    /// The force applied now.
+    pub fn force_n(&self) -> f64 {
+        self.force_n
+    }
+
+    /// One step towards `demand_n` (ignored without `permitted`), at the
+    /// present `stroke_m`; returns the applied force.
+    pub fn step(&mut self, demand_n: f64, permitted: bool, stroke_m: f64) -> f64 {
+        let limit = self.p.force_limit_n;
+        let mut target = if permitted && demand_n.is_finite() {
+            demand_n.clamp(-limit, limit)
+        } else {
+            0.0
+        };
+        // At an end stop the actuator does not push further into it.
+        if (stroke_m >= self.stroke_limit_m && target > 0.0)
+            || (stroke_m <= -self.stroke_limit_m && target < 0.0)
+        {
+            target = 0.0;
+        }
+        let alpha = self.dt_s / (self.p.lag_s + self.dt_s);
+        self.lagged_n += alpha * (target - self.lagged_n);
+        if !permitted {
+            // Withdrawing: no lag to wait for, straight down the rate limit.
+            self.lagged_n = 0.0;
+        }
+        let max_step = self.p.force_rate_limit_n_per_s * self.dt_s;
+        self.force_n += (self.lagged_n - self.force_n).clamp(-max_step, max_step);
+        self.force_n
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn servo() -> ForceServo {
+        ForceServo::new(ActuatorParams::default(), 0.03, 1e-3)
+    }
+
+    #[test]
+    fn follows_a_step_with_a_first_order_lag_and_rate_limit() {
+        let mut s = servo();
+        // 10 kN demand: the lag's first step is a third of it (dt / (τ + dt)
+        // = 1/3), capped by 2 MN/s * 1 ms = 2 kN.
+        assert!((s.step(10e3, true, 0.0) - 2e3).abs() < 1e-9);
+        for _ in 0..100 {
+            s.step(10e3, true, 0.0);
+        }
+        assert!((s.force_n() - 10e3).abs() < 1.0);
+        // Limited to 20 kN.
+        for _ in 0..100 {
+            s.step(1e9, true, 0.0);
+        }
+        assert!((s.force_n() - 20e3).abs() < 1e-6);
+    }
+
+    #[test]
+    fn without_permit_the_force_ramps_to_zero_at_the_rate_limit() {
+        let mut s = servo();
+        for _ in 0..100 {
+            s.step(20e3, true, 0.0);
+        }
+        // 20 kN at 2 kN per ms: ten ticks to zero, and it stays there.
+        for k in 1..=10 {
+            let f = s.step(20e3, false, 0.0);
+            assert!((f - (20e3 - 2e3 * k as f64)).abs() < 1e-6, "tick {k}: {f}");
+        }
+        assert_eq!(s.step(20e3, false, 0.0), 0.0);
+    }
+
+    #[test]
+    fn does_not_push_into_an_end_stop_or_on_nan() {
+        let mut s = servo();
+        for _ in 0..100 {
+            s.step(5e3, true, 0.031);
+        }
+        assert_eq!(s.force_n(), 0.0);
+        for _ in 0..100 {
+            s.step(-5e3, true, 0.031);
+        }
+        assert!(
+            s.force_n() < -4.9e3,
+            "pulling away from the stop is allowed"
+        );
+        let mut s = servo();
+        for _ in 0..100 {
+            s.step(f64::NAN, true, 0.0);
+        }
+        assert_eq!(s.force_n(), 0.0);
+    }
+}

@@ -1,0 +1,117 @@
+//! The actuators as a node: command and permit in, actuator state out.
+
+use crate::driver::{ActuatorParams, ForceServo};
+use crate::linkage::Linkage;
+use rt_core::msg::{ActuatorState, ControlCommand, Header, Permit, PlantTruth, WHEELSETS};
+use rt_core::node::Node;
+use rt_core::port::{Publisher, Subscriber};
+
+/// The four actuator drivers of the car.
+pub struct ActuatorsNode<C, P, T, O> {
+    servos: [ForceServo; WHEELSETS],
+    linkage: Linkage,
+    timeout_ns: u64,
+    commands: C,
+    permits: P,
+    truth: T,
+    state: O,
+    command: ControlCommand,
+    permit: Option<(Permit, u64)>,
+    stroke_m: [f64; WHEELSETS],
+    seq: u64,
+    send_failures: u64,
+}
+
+impl<C, P, T, O> ActuatorsNode<C, P, T, O>
+where
+    C: Subscriber<ControlCommand>,
+    P: Subscriber<Permit>,
+    T: Subscriber<PlantTruth>,
+    O: Publisher<ActuatorState>,
+{
+    /// Drivers stepped every `dt_s`. `truth` stands for the actuators' own
+    /// stroke sensors: in simulation the stroke follows from the wheelset's
+    /// steering angle through the linkage.
+    pub fn new(
+        p: ActuatorParams,
+        linkage: Linkage,
+        dt_s: f64,
+        commands: C,
+        permits: P,
+        truth: T,
+        state: O,
+    ) -> Self {
+        let limit = linkage.params().stroke_limit_m;
+        Self {
+            servos: std::array::from_fn(|_| ForceServo::new(p.clone(), limit, dt_s)),
+            linkage,
+            timeout_ns: (p.permit_timeout_ms * 1e6) as u64,
+            commands,
+            permits,
+            truth,
+            state,
+            command: ControlCommand::default(),
+            permit: None,
+            stroke_m: [0.0; WHEELSETS],
+            seq: 0,
+            send_failures: 0,
+        }
+    }
+
+    /// States that could not be published.
+    pub fn send_failures(&self) -> u64 {
+        self.send_failures
+    }
+}
+
+impl<C, P, T, O> Node for ActuatorsNode<C, P, T, O>
+where
+    C: Subscriber<ControlCommand>,
+    P: Subscriber<Permit>,
+    T: Subscriber<PlantTruth>,
+    O: Publisher<ActuatorState>,
+{
+    fn name(&self) -> &'static str {
+        "actuators"
+    }
+
+    fn step(&mut self, now_ns: u64) {
+        if let Some(c) = self.commands.latest() {
+            self.command = c;
+        }
+        if let Some(p) = self.permits.latest() {
+            self.permit = Some((p, now_ns));
+        }
+        if let Some(t) = self.truth.latest() {
+            for (s, w) in self.stroke_m.iter_mut().zip(t.wheelsets.iter()) {
+                *s = self.linkage.stroke_for_steering(w.yaw_rel_bogie_rad);
+            }
+        }
+        // The driver's own watchdog: a permit it has not heard again within
+        // its timeout is no permit.
+        let fresh = self
+            .permit
+            .filter(|(_, at)| now_ns.saturating_sub(*at) <= self.timeout_ns)
+            .map(|(p, _)| p);
+        let mut out = ActuatorState {
+            header: Header {
+                seq: self.seq + 1,
+                stamp_ns: now_ns,
+                origin_ns: self.command.header.origin_ns,
+            },
+            command_seq: self.command.header.seq,
+            stroke_m: self.stroke_m,
+            ..ActuatorState::default()
+        };
+        for w in 0..WHEELSETS {
+            let permitted = fresh.is_some_and(|p| p.permit[w] != 0);
+            out.force_n[w] =
+                self.servos[w].step(self.command.force_n[w], permitted, self.stroke_m[w]);
+            out.enabled[w] = u8::from(permitted);
+        }
+        self.seq += 1;
+        if self.state.send(&out).is_err() {
+            self.send_failures += 1;
+        }
+    }
+}

@@ -1,0 +1,313 @@
+//! The steering control law of one car: four independent wheelset loops.
+
+use crate::pid::{Pid, PidGains};
+use crate::reference::{pure_rolling_offset_m, CurvatureEstimator};
+use rt_core::msg::{bogie_of, BOGIES, WHEELSETS};
+use rt_core::param::{check_range, ParamError};
+use serde::{Deserialize, Serialize};
+
+/// Which control law runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ControllerKind {
+    /// The paper's PID exactly as published: P 1e7, I 2e6, D 4.3e6 (N m of
+    /// wheelset yaw torque per m, per m s, per m/s of offset error).
+    Paper,
+    /// The paper's P and I plus a feed-forward of the steady curving torque
+    /// (the torque that holds the wheelset radial against the primary yaw
+    /// stiffness, k_ψ l κ, from the estimated curvature), so the integral
+    /// has only the remainder to build up.
+    Feedforward,
+}
+
+impl ControllerKind {
+    /// The kebab-case name used in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            ControllerKind::Paper => "paper",
+            ControllerKind::Feedforward => "feedforward",
+        }
+    }
+}
+
+/// The controller's configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
+pub struct ControllerParams {
+    /// Which law.
+    pub kind: ControllerKind,
+    /// Gains of the paper's PID.
+    pub paper: PidGains,
+    /// Gains of the feed-forward controller's PI part.
+    pub feedforward: PidGains,
+    /// Scale of the feed-forward torque (1: the full radial-steering torque).
+    pub feedforward_gain: f64,
+    /// Time constant of the curvature estimate's low-pass filter.
+    pub curvature_filter_s: f64,
+    /// Below this speed the curvature estimate, and so the reference, is zero.
+    pub min_speed_mps: f64,
+    /// Below this estimated curvature the track counts as straight and the
+    /// loop is off (the paper: "in a straight line, controller is turned
+    /// off"); 1/3000 m is a radius of 3 km.
+    pub min_curvature_1pm: f64,
+    /// When the loop is switched on, its output is faded in over this time.
+    pub soft_start_s: f64,
+}
+
+impl Default for ControllerParams {
+    fn default() -> Self {
+        Self {
+            kind: ControllerKind::Feedforward,
+            paper: PidGains::default(),
+            feedforward: PidGains {
+                d: 0.0,
+                ..PidGains::default()
+            },
+            feedforward_gain: 1.0,
+            curvature_filter_s: 0.2,
+            min_speed_mps: 2.0,
+            min_curvature_1pm: 1.0 / 3000.0,
+            soft_start_s: 0.2,
+        }
+    }
+}
+
+impl ControllerParams {
+    /// Checks every field.
+    pub fn validate(&self, prefix: &str) -> Result<(), ParamError> {
+        let k = |n: &str| format!("{prefix}.{n}");
+        for (name, g) in [("paper", &self.paper), ("feedforward", &self.feedforward)] {
+            let kk = |n: &str| format!("{prefix}.{name}.{n}");
+            check_range(&kk("p"), g.p, 0.0, 1e10)?;
+            check_range(&kk("i"), g.i, 0.0, 1e10)?;
+            check_range(&kk("d"), g.d, 0.0, 1e10)?;
+            check_range(&kk("derivative-filter-s"), g.derivative_filter_s, 0.0, 1.0)?;
+            check_range(&kk("output-limit"), g.output_limit, 0.0, 1e7)?;
+        }
+        check_range(&k("feedforward-gain"), self.feedforward_gain, 0.0, 2.0)?;
+        check_range(&k("curvature-filter-s"), self.curvature_filter_s, 0.0, 10.0)?;
+        check_range(&k("min-speed-mps"), self.min_speed_mps, 0.1, 50.0)?;
+        check_range(&k("min-curvature-1pm"), self.min_curvature_1pm, 0.0, 0.05)?;
+        check_range(&k("soft-start-s"), self.soft_start_s, 0.0, 10.0)?;
+        Ok(())
+    }
+}
+
+/// What the controller knows of the vehicle: design data, not simulator
+/// state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VehicleDesign {
+    /// Half gauge a of Eq. (7).
+    pub half_gauge_m: f64,
+    /// Nominal wheel radius r0.
+    pub wheel_radius_m: f64,
+    /// Conicity λ of the active bogie's wheels.
+    pub conicity: f64,
+    /// Primary yaw stiffness per wheelset.
+    pub primary_yaw_n_m_per_rad: f64,
+    /// Semi-wheelbase l.
+    pub semi_wheelbase_m: f64,
+}
+
+/// One tick's inputs: the measured offsets (already fused from A and B),
+/// the gyros, the speed, and which loops may push.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct LawInputs {
+    /// Measured lateral offset per wheelset.
+    pub offset_m: [f64; WHEELSETS],
+    /// Bogie yaw rates.
+    pub yaw_rate_radps: [f64; BOGIES],
+    /// Vehicle speed.
+    pub speed_mps: f64,
+    /// Which wheelsets hold a permit.
+    pub permitted: [bool; WHEELSETS],
+}
+
+/// One tick's outputs.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LawOutputs {
+    /// Yaw torque demand per wheelset.
+    pub torque_n_m: [f64; WHEELSETS],
+    /// Reference offset per wheelset.
+    pub reference_m: [f64; WHEELSETS],
+    /// Estimated curvature per bogie.
+    pub curvature_1pm: [f64; BOGIES],
+}
+
+/// The four wheelset loops.
+#[derive(Debug, Clone)]
+pub struct SteeringLaw {
+    p: ControllerParams,
+    design: VehicleDesign,
+    dt_s: f64,
+    pids: [Pid; WHEELSETS],
+    curvature: [CurvatureEstimator; BOGIES],
+    on_for_s: [f64; WHEELSETS],
+}
+
+impl SteeringLaw {
+    /// The law sampled every `dt_s`.
+    pub fn new(p: ControllerParams, design: VehicleDesign, dt_s: f64) -> Self {
+        let gains = match p.kind {
+            ControllerKind::Paper => p.paper.clone(),
+            ControllerKind::Feedforward => p.feedforward.clone(),
+        };
+        Self {
+            pids: std::array::from_fn(|_| Pid::new(gains.clone(), dt_s)),
+            curvature: std::array::from_fn(|_| {
+                CurvatureEstimator::new(p.curvature_filter_s, dt_s, p.min_speed_mps)
+            }),
+            on_for_s: [0.0; WHEELSETS],
+            p,
+            design,
+            dt_s,
+        }
+    }
+
+    /// Which law runs.
+    pub fn kind(&self) -> ControllerKind {
+        self.p.kind
+    }
+
+    /// The largest torque the law asks for.
+    pub fn output_limit_n_m(&self) -> f64 {
+        self.pids[0].gains().output_limit
+    }
+
+    /// One tick.
+    pub fn update(&mut self, i: &LawInputs) -> LawOutputs {
+        let mut out = LawOutputs::default();
+        for b in 0..BOGIES {
+            out.curvature_1pm[b] = self.curvature[b].update(i.yaw_rate_radps[b], i.speed_mps);
+        }
+        let d = self.design;
+        for w in 0..WHEELSETS {
+            let kappa = out.curvature_1pm[bogie_of(w)];
+            let reference =
+                pure_rolling_offset_m(d.half_gauge_m, d.wheel_radius_m, d.conicity, kappa);
+            out.reference_m[w] = reference;
+            let in_curve = kappa.abs() >= self.p.min_curvature_1pm;
+            if !(i.permitted[w] && in_curve && i.offset_m[w].is_finite()) {
+                // Off: forget the past so the next start is bumpless.
+                self.pids[w].reset(0.0);
+                self.on_for_s[w] = 0.0;
+                continue;
+            }
+            // Front wheelsets (0, 2) are held radial by a clockwise torque in
+            // a right-hand curve, rear ones by a counter-clockwise one.
+            let ff = match self.p.kind {
+                ControllerKind::Paper => 0.0,
+                ControllerKind::Feedforward => {
+                    let sign = if w % 2 == 0 { -1.0 } else { 1.0 };
+                    sign * self.p.feedforward_gain
+                        * d.primary_yaw_n_m_per_rad
+                        * d.semi_wheelbase_m
+                        * kappa
+                }
+            };
+            let u = self.pids[w].update(reference - i.offset_m[w], ff);
+            let fade = if self.p.soft_start_s > 0.0 {
+                (self.on_for_s[w] / self.p.soft_start_s).min(1.0)
+            } else {
+                1.0
+            };
+            self.on_for_s[w] += self.dt_s;
+            out.torque_n_m[w] = u * fade;
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn design() -> VehicleDesign {
+        VehicleDesign {
+            half_gauge_m: 0.7175,
+            wheel_radius_m: 0.43,
+            conicity: 0.2,
+            primary_yaw_n_m_per_rad: 13.2e6,
+            semi_wheelbase_m: 1.05,
+        }
+    }
+
+    fn curving(permitted: bool) -> LawInputs {
+        let v = 20.8;
+        LawInputs {
+            offset_m: [0.0; 4],
+            yaw_rate_radps: [-v / 300.0; 2],
+            speed_mps: v,
+            permitted: [permitted; 4],
+        }
+    }
+
+    #[test]
+    fn without_permit_or_on_straight_track_the_law_asks_for_nothing() {
+        let mut law = SteeringLaw::new(ControllerParams::default(), design(), 1e-3);
+        for _ in 0..2000 {
+            let o = law.update(&curving(false));
+            assert_eq!(o.torque_n_m, [0.0; 4]);
+        }
+        // On straight track (once the curvature estimate has decayed below
+        // the threshold) the loop is off even with a permit.
+        let mut straight = curving(true);
+        straight.yaw_rate_radps = [0.0; 2];
+        straight.offset_m = [0.002; 4];
+        let mut o = law.update(&straight);
+        for _ in 0..3000 {
+            o = law.update(&straight);
+        }
+        assert_eq!(o.torque_n_m, [0.0; 4]);
+        assert!(o.reference_m[0].abs() < 1e-6);
+    }
+
+    #[test]
+    fn feedforward_is_the_radial_steering_torque_and_fades_in() {
+        let mut law = SteeringLaw::new(ControllerParams::default(), design(), 1e-3);
+        // Let the curvature estimate settle, loop off.
+        for _ in 0..3000 {
+            law.update(&curving(false));
+        }
+        // With the offset exactly at the reference, only the feed-forward
+        // acts; it fades in over 0.2 s.
+        let mut i = curving(true);
+        let r = pure_rolling_offset_m(0.7175, 0.43, 0.2, 1.0 / 300.0);
+        i.offset_m = [r; 4];
+        let first = law.update(&i);
+        assert_eq!(first.torque_n_m, [0.0; 4]);
+        let mut o = first;
+        for _ in 0..250 {
+            o = law.update(&i);
+        }
+        let ff = 13.2e6 * 1.05 / 300.0;
+        assert!(
+            (o.torque_n_m[0] + ff).abs() < 0.01 * ff,
+            "{:?}",
+            o.torque_n_m
+        );
+        assert!((o.torque_n_m[1] - ff).abs() < 0.01 * ff);
+        assert!((o.reference_m[0] - r).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_paper_law_has_no_feedforward_and_pushes_towards_the_reference() {
+        let p = ControllerParams {
+            kind: ControllerKind::Paper,
+            soft_start_s: 0.0,
+            ..ControllerParams::default()
+        };
+        let mut law = SteeringLaw::new(p, design(), 1e-3);
+        for _ in 0..3000 {
+            law.update(&curving(false));
+        }
+        let o = law.update(&curving(true));
+        // Offset 0 below a reference of +5.1 mm: a positive torque, P e.
+        let r = o.reference_m[0];
+        assert!(
+            (o.torque_n_m[0] - (1e7 * r + 2e6 * r * 1e-3)).abs() < 1.0,
+            "{:?}",
+            o.torque_n_m
+        );
+    }
+}

@@ -1,0 +1,369 @@
+//! The supervisor's state machine and its checks.
+
+use crate::fault::{source, Fault, FaultCode};
+use rt_core::msg::{bogie_of, validity, Header, Mode, Permit, SensorFrame, BOGIES, WHEELSETS};
+use rt_core::param::{check_range, ParamError};
+use serde::{Deserialize, Serialize};
+
+/// Thresholds and intervals of the checks.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
+pub struct SupervisorParams {
+    /// Healthy data needed before the permit is granted.
+    pub arming_interval_ms: f64,
+    /// Age of the newest sensor frame beyond which the data is stale.
+    pub frame_timeout_ms: f64,
+    /// A measured offset beyond this is implausible: the flange stops the
+    /// wheelset at the flangeway clearance (7.5 mm) plus what the flange
+    /// contact yields under load (about 1.6 mm at 48 kN and 30 MN/m), so
+    /// 10.5 mm cannot be real. Real flange contact is not a fault.
+    pub offset_limit_m: f64,
+    /// Channels A and B of one wheelset may differ by this much.
+    pub channel_disagreement_m: f64,
+    /// For this many consecutive frames before it is a fault (noise may
+    /// exceed the threshold for a single frame).
+    pub channel_disagreement_frames: u32,
+}
+
+impl Default for SupervisorParams {
+    fn default() -> Self {
+        Self {
+            arming_interval_ms: 500.0,
+            frame_timeout_ms: 5.0,
+            offset_limit_m: 0.0105,
+            channel_disagreement_m: 1.0e-3,
+            channel_disagreement_frames: 3,
+        }
+    }
+}
+
+impl SupervisorParams {
+    /// Checks every field.
+    pub fn validate(&self, prefix: &str) -> Result<(), ParamError> {
+        let k = |n: &str| format!("{prefix}.{n}");
+        check_range(
+            &k("arming-interval-ms"),
+            self.arming_interval_ms,
+            0.0,
+            600_000.0,
+        )?;
+        check_range(&k("frame-timeout-ms"), self.frame_timeout_ms, 1.0, 10_000.0)?;
+        check_range(&k("offset-limit-m"), self.offset_limit_m, 1e-4, 0.05)?;
+        check_range(
+            &k("channel-disagreement-m"),
+            self.channel_disagreement_m,
+            1e-5,
+            0.02,
+        )?;
+        check_range(
+            &k("channel-disagreement-frames"),
+            self.channel_disagreement_frames as f64,
+            1.0,
+            10_000.0,
+        )?;
+        Ok(())
+    }
+}
+
+/// What the supervisor looks at in one tick.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Inputs {
+    /// A sensor frame received this tick, if any.
+    pub frame: Option<SensorFrame>,
+}
+
+/// Faults kept in the log (the first ones; later ones are counted).
+pub const FAULT_LOG: usize = 16;
+
+/// The supervisor.
+#[derive(Debug, Clone)]
+pub struct Supervisor {
+    p: SupervisorParams,
+    mode: Mode,
+    healthy_since_ns: Option<u64>,
+    last_frame_ns: Option<u64>,
+    last_origin_ns: u64,
+    blocked: [bool; BOGIES],
+    disagreeing: [u32; WHEELSETS],
+    log: [Option<Fault>; FAULT_LOG],
+    faults: usize,
+    seq: u64,
+}
+
+impl Supervisor {
+    /// A supervisor in the passive state.
+    pub fn new(p: SupervisorParams) -> Self {
+        Self {
+            p,
+            mode: Mode::Passive,
+            healthy_since_ns: None,
+            last_frame_ns: None,
+            last_origin_ns: 0,
+            blocked: [false; BOGIES],
+            disagreeing: [0; WHEELSETS],
+            log: [None; FAULT_LOG],
+            faults: 0,
+            seq: 0,
+        }
+    }
+
+    /// The present mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// The faults detected so far (at most [`FAULT_LOG`]), oldest first.
+    pub fn faults(&self) -> impl Iterator<Item = &Fault> {
+        self.log.iter().flatten()
+    }
+
+    /// How many faults were detected in all.
+    pub fn fault_count(&self) -> usize {
+        self.faults
+    }
+
+    /// An explicit reset: latched faults are cleared and the supervisor
+    /// starts again from passive, so it re-arms only after a healthy
+    /// interval.
+    pub fn reset(&mut self) {
+        if self.mode == Mode::Latched {
+            self.blocked = [false; BOGIES];
+            self.disagreeing = [0; WHEELSETS];
+            self.mode = Mode::Passive;
+            self.healthy_since_ns = None;
+        }
+    }
+
+    fn check_frame(&mut self, f: &SensorFrame, now_ns: u64) -> Option<(FaultCode, u16)> {
+        for w in 0..WHEELSETS {
+            for (v, bit, src) in [
+                (f.offset_a_m[w], validity::offset_a(w), source::channel_a(w)),
+                (f.offset_b_m[w], validity::offset_b(w), source::channel_b(w)),
+            ] {
+                if !v.is_finite() || f.valid & bit == 0 {
+                    return Some((FaultCode::NonFinite, src));
+                }
+                if v.abs() > self.p.offset_limit_m {
+                    return Some((FaultCode::OffsetBeyondFlangeway, src));
+                }
+            }
+        }
+        for b in 0..BOGIES {
+            if !f.bogie_yaw_rate_radps[b].is_finite() || f.valid & validity::gyro(b) == 0 {
+                return Some((FaultCode::NonFinite, source::gyro(b)));
+            }
+        }
+        if !f.speed_mps.is_finite() || f.valid & validity::SPEED == 0 {
+            return Some((FaultCode::NonFinite, source::SPEED));
+        }
+        for w in 0..WHEELSETS {
+            if (f.offset_a_m[w] - f.offset_b_m[w]).abs() > self.p.channel_disagreement_m {
+                self.disagreeing[w] += 1;
+                if self.disagreeing[w] >= self.p.channel_disagreement_frames {
+                    return Some((FaultCode::ChannelDisagreement, source::wheelset(w)));
+                }
+            } else {
+                self.disagreeing[w] = 0;
+            }
+        }
+        let _ = now_ns;
+        None
+    }
+
+    fn latch(&mut self, code: FaultCode, src: u16, now_ns: u64, evidence_ns: u64) {
+        match source::bogie(src) {
+            Some(b) if self.blocked[b] => return,
+            Some(b) => self.blocked[b] = true,
+            None if self.blocked.iter().all(|&x| x) => return,
+            None => self.blocked = [true; BOGIES],
+        }
+        if self.faults < FAULT_LOG {
+            self.log[self.faults] = Some(Fault {
+                code,
+                source: src,
+                detected_ns: now_ns,
+                evidence_ns,
+            });
+        }
+        self.faults += 1;
+        self.mode = Mode::Latched;
+    }
+
+    /// One tick: check the inputs, move the state machine, return the
+    /// permit to publish.
+    pub fn step(&mut self, now_ns: u64, inputs: &Inputs) -> Permit {
+        let mut healthy = false;
+        if let Some(f) = &inputs.frame {
+            self.last_frame_ns = Some(now_ns);
+            self.last_origin_ns = f.header.origin_ns;
+            match self.check_frame(f, now_ns) {
+                Some((code, src)) => self.latch(code, src, now_ns, f.header.origin_ns),
+                None => healthy = true,
+            }
+        } else if let Some(last) = self.last_frame_ns {
+            if (now_ns - last) as f64 > self.p.frame_timeout_ms * 1e6 {
+                self.latch(FaultCode::SensorFrameStale, source::VEHICLE, now_ns, last);
+            } else {
+                // Within the deadline: the held frame still counts.
+                healthy = true;
+            }
+        }
+        match self.mode {
+            Mode::Passive | Mode::Arming if healthy => {
+                let since = *self.healthy_since_ns.get_or_insert(now_ns);
+                self.mode = if (now_ns - since) as f64 >= self.p.arming_interval_ms * 1e6 {
+                    Mode::Active
+                } else {
+                    Mode::Arming
+                };
+            }
+            Mode::Passive | Mode::Arming => {
+                self.healthy_since_ns = None;
+                self.mode = Mode::Passive;
+            }
+            Mode::Active | Mode::Latched => {}
+        }
+        self.seq += 1;
+        let may_push = matches!(self.mode, Mode::Active | Mode::Latched);
+        let last = self.log[..self.faults.min(FAULT_LOG)]
+            .iter()
+            .flatten()
+            .last();
+        Permit {
+            header: Header {
+                seq: self.seq,
+                stamp_ns: now_ns,
+                origin_ns: self.last_origin_ns,
+            },
+            mode: self.mode as u8,
+            permit: std::array::from_fn(|w| u8::from(may_push && !self.blocked[bogie_of(w)])),
+            fault_code: last.map_or(0, |f| f.code as u16),
+            fault_source: last.map_or(0, |f| f.source),
+            ..Permit::default()
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+
+    fn frame(t_ns: u64) -> SensorFrame {
+        SensorFrame {
+            header: Header {
+                seq: t_ns / MS,
+                stamp_ns: t_ns,
+                origin_ns: t_ns,
+            },
+            offset_a_m: [0.005; 4],
+            offset_b_m: [0.005; 4],
+            bogie_yaw_rate_radps: [-0.07; 2],
+            speed_mps: 20.8,
+            valid: validity::ALL,
+            reserved: 0,
+        }
+    }
+
+    fn run(
+        s: &mut Supervisor,
+        from_ms: u64,
+        to_ms: u64,
+        f: impl Fn(u64) -> Option<SensorFrame>,
+    ) -> Permit {
+        let mut p = Permit::default();
+        for t in from_ms..to_ms {
+            p = s.step(t * MS, &Inputs { frame: f(t * MS) });
+        }
+        p
+    }
+
+    #[test]
+    fn starts_passive_arms_after_the_healthy_interval_then_permits() {
+        let mut s = Supervisor::new(SupervisorParams::default());
+        let p = s.step(0, &Inputs::default());
+        assert_eq!(Mode::from_u8(p.mode), Mode::Passive);
+        assert_eq!(p.permit, [0; 4]);
+        let p = run(&mut s, 0, 500, |t| Some(frame(t)));
+        assert_eq!(
+            Mode::from_u8(p.mode),
+            Mode::Arming,
+            "one tick short of 500 ms"
+        );
+        let p = run(&mut s, 500, 501, |t| Some(frame(t)));
+        assert_eq!(Mode::from_u8(p.mode), Mode::Active);
+        assert_eq!(p.permit, [1; 4]);
+    }
+
+    #[test]
+    fn a_nan_channel_withdraws_its_bogie_at_once_and_latches() {
+        let mut s = Supervisor::new(SupervisorParams::default());
+        run(&mut s, 0, 600, |t| Some(frame(t)));
+        let p = run(&mut s, 600, 601, |t| {
+            let mut f = frame(t);
+            f.offset_b_m[2] = f64::NAN;
+            Some(f)
+        });
+        assert_eq!(Mode::from_u8(p.mode), Mode::Latched);
+        assert_eq!(
+            p.permit,
+            [1, 1, 0, 0],
+            "bogie 2 (wheelsets 3, 4) withdrawn together"
+        );
+        assert_eq!(p.fault_code, FaultCode::NonFinite as u16);
+        assert_eq!(p.fault_source, source::channel_b(2));
+        // Healthy data again: still latched until reset.
+        let p = run(&mut s, 601, 2000, |t| Some(frame(t)));
+        assert_eq!(p.permit, [1, 1, 0, 0]);
+        s.reset();
+        let p = run(&mut s, 2000, 2499, |t| Some(frame(t)));
+        assert_eq!(Mode::from_u8(p.mode), Mode::Arming);
+        let p = run(&mut s, 2499, 2501, |t| Some(frame(t)));
+        assert_eq!(p.permit, [1; 4]);
+        let f = s.faults().next().unwrap();
+        assert_eq!((f.code, f.detected_ns), (FaultCode::NonFinite, 600 * MS));
+    }
+
+    #[test]
+    fn silence_beyond_the_timeout_withdraws_everything() {
+        let mut s = Supervisor::new(SupervisorParams::default());
+        run(&mut s, 0, 600, |t| Some(frame(t)));
+        // Frames stop after 599 ms; 5 ms are tolerated, the 6th is a fault.
+        let p = run(&mut s, 600, 605, |_| None);
+        assert_eq!(Mode::from_u8(p.mode), Mode::Active);
+        let p = run(&mut s, 605, 606, |_| None);
+        assert_eq!(Mode::from_u8(p.mode), Mode::Latched);
+        assert_eq!(p.permit, [0; 4]);
+        assert_eq!(p.fault_code, FaultCode::SensorFrameStale as u16);
+    }
+
+    #[test]
+    fn offsets_beyond_the_flangeway_and_disagreeing_channels_are_faults() {
+        let mut s = Supervisor::new(SupervisorParams::default());
+        run(&mut s, 0, 600, |t| Some(frame(t)));
+        let p = run(&mut s, 600, 601, |t| {
+            let mut f = frame(t);
+            f.offset_a_m[0] = 0.0110;
+            f.offset_b_m[0] = 0.0110;
+            Some(f)
+        });
+        assert_eq!(p.fault_code, FaultCode::OffsetBeyondFlangeway as u16);
+        assert_eq!(p.permit, [0, 0, 1, 1]);
+
+        let mut s = Supervisor::new(SupervisorParams::default());
+        run(&mut s, 0, 600, |t| Some(frame(t)));
+        let bad = |t| {
+            let mut f = frame(t);
+            f.offset_a_m[3] = 0.0065;
+            Some(f)
+        };
+        // Two frames of disagreement are tolerated, the third is a fault.
+        let p = run(&mut s, 600, 602, bad);
+        assert_eq!(Mode::from_u8(p.mode), Mode::Active);
+        let p = run(&mut s, 602, 603, bad);
+        assert_eq!(p.fault_code, FaultCode::ChannelDisagreement as u16);
+        assert_eq!(p.fault_source, source::wheelset(3));
+        assert_eq!(p.permit, [1, 1, 0, 0]);
+    }
+}
