@@ -8,3 +8,4 @@ pub mod record;
 pub mod runfolder;
 pub mod simrun;
 pub mod summary;
+pub mod compare;

@@ -19,6 +19,9 @@ enum Command {
     /// Run the paper's scenario (or your config's) in simulation mode and
     /// write a run folder.
     Sim(cmd::sim::Args),
+    /// Run the conventional and the active vehicle on one scenario and
+    /// compare them (wear reduction per wheel, figures with both).
+    Compare(cmd::compare::Args),
     /// Analyse the vehicle model.
     #[command(subcommand)]
     Analyze(cmd::analyze::Analysis),
@@ -31,6 +34,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Sim(args) => cmd::sim::run(args),
+        Command::Compare(args) => cmd::compare::run(args),
         Command::Analyze(a) => cmd::analyze::run(a),
         Command::Config(c) => cmd::config::run(c),
     };

@@ -168,5 +168,57 @@ pub fn write_plots(dir: &Path, runs: &[(&str, &[Row])]) -> Result<(), RunFolderE
     for (name, panels) in figures {
         line_chart(&dir.join(name), "time (s)", &panels).map_err(RunFolderError::Plot)?;
     }
+    // The active bogie's actuators (the paper's Fig. 14 and 15), and its
+    // offsets against their references.
+    if let Some((name, rows)) = runs.iter().find(|(_, r)| r.first().is_some_and(|x| x.active.is_some())) {
+        let series = |pick: fn(&crate::record::ActuationRow) -> f64| -> Vec<Series> {
+            (0..4)
+                .map(|i| Series {
+                    label: format!("actuator {}", i + 1),
+                    points: rows
+                        .iter()
+                        .filter_map(|r| r.active.map(|a| (r.t_s, pick(&a.wheelsets[i]))))
+                        .collect(),
+                    dashed: false,
+                    colour: i,
+                })
+                .collect()
+        };
+        let stroke = Panel {
+            title: format!("Actuator stroke, {name} (Fig. 14)"),
+            y_label: "stroke (mm)".into(),
+            series: series(|a| a.stroke_m * 1e3),
+        };
+        let force = Panel {
+            title: format!("Actuator force, {name} (Fig. 15)"),
+            y_label: "force (kN)".into(),
+            series: series(|a| a.force_n.abs() * 1e-3),
+        };
+        line_chart(&dir.join("actuators.png"), "time (s)", &[stroke, force]).map_err(RunFolderError::Plot)?;
+        let mut tracking = Vec::new();
+        for i in 0..4 {
+            tracking.push(Series {
+                label: format!("wheelset {}", i + 1),
+                points: rows.iter().map(|r| (r.t_s, r.wheelsets[i].lateral_m * 1e3)).collect(),
+                dashed: false,
+                colour: i,
+            });
+            tracking.push(Series {
+                label: format!("reference {}", i + 1),
+                points: rows
+                    .iter()
+                    .filter_map(|r| r.active.map(|a| (r.t_s, a.wheelsets[i].reference_m * 1e3)))
+                    .collect(),
+                dashed: true,
+                colour: i,
+            });
+        }
+        let panel = Panel {
+            title: format!("Lateral offset against the Eq. (7) reference, {name} (Fig. 10a)"),
+            y_label: "lateral offset (mm)".into(),
+            series: tracking,
+        };
+        line_chart(&dir.join("tracking.png"), "time (s)", &[panel]).map_err(RunFolderError::Plot)?;
+    }
     Ok(())
 }

@@ -107,7 +107,7 @@ pub fn vehicle_design(cfg: &Config) -> VehicleDesign {
 struct FrameRelay<'h, H> {
     input: LocalSubscriber<SensorFrame>,
     output: LocalPublisher<SensorFrame>,
-    hooks: &'h std::cell::RefCell<H>,
+    hooks: &'h std::cell::RefCell<&'h mut H>,
     tick: u64,
 }
 
@@ -127,11 +127,12 @@ impl<H: Hooks> Node for FrameRelay<'_, H> {
 /// Runs the scenario of `cfg` with the given bogie variant. The config must
 /// have been validated.
 pub fn run(cfg: &Config, variant: Variant) -> SimOutcome {
-    run_with(cfg, variant, NoHooks)
+    run_with(cfg, variant, &mut NoHooks)
 }
 
-/// Runs the scenario with hooks (fault injection, observation).
-pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: H) -> SimOutcome {
+/// Runs the scenario with hooks (fault injection, observation); the caller
+/// keeps the hooks and what they recorded.
+pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimOutcome {
     let tick_ns = cfg.run.tick_us * 1000;
     let dt_s = tick_ns as f64 * 1e-9;
     let ticks = (cfg.run.duration_s * 1e9 / tick_ns as f64).round() as u64;

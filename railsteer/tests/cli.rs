@@ -179,3 +179,46 @@ fn analyze_stability_reports_critical_speeds_for_both_bogies() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("--speed-kmh"));
 }
+
+#[test]
+fn compare_writes_both_runs_and_the_wear_reduction() {
+    let tmp = tempfile::tempdir().unwrap();
+    let c = json(&railsteer(&["compare", "--out", "c", "--json"], tmp.path()));
+    assert_eq!(c["conventional"]["vehicle"], "conventional");
+    assert_eq!(c["active"]["vehicle"], "active");
+    assert_eq!(c["active"]["controller"], "feedforward");
+    assert_eq!(c["active"]["supervisor_mode_final"], "active");
+    assert_eq!(c["active"]["faults"], serde_json::json!([]));
+    let red = c["wear_index_reduction_pct"].as_array().unwrap();
+    assert_eq!(red.len(), 4);
+    for r in red {
+        // The figures are consistent with the two summaries.
+        let w = r["wheelset"].as_u64().unwrap() as usize - 1;
+        let conv = c["conventional"]["wheelsets"][w]["wear_index_outer_mean"].as_f64().unwrap();
+        let act = c["active"]["wheelsets"][w]["wear_index_outer_mean"].as_f64().unwrap();
+        assert!((r["outer"].as_f64().unwrap() - 100.0 * (1.0 - act / conv)).abs() < 1e-9);
+        for key in ["actuator_force_kn_max", "actuator_stroke_mm_max", "tracking_error_mm_rms"] {
+            assert!(c["active"]["wheelsets"][w][key].as_f64().is_some(), "{key}");
+            assert!(c["conventional"]["wheelsets"][w][key].is_null(), "{key}");
+        }
+    }
+    let dir = only_run_dir(&tmp.path().join("c"));
+    for f in [
+        "summary.json",
+        "lateral_offset.png",
+        "wear_index.png",
+        "actuators.png",
+        "tracking.png",
+        "conventional/timeseries.csv",
+        "active/timeseries.csv",
+        "active/summary.json",
+        "active/actuators.png",
+    ] {
+        assert!(dir.join(f).exists(), "missing {f}");
+    }
+    let header = std::fs::read_to_string(dir.join("active/timeseries.csv")).unwrap();
+    let header = header.lines().next().unwrap();
+    for col in ["supervisor_mode", "ws1_stroke_mm", "ws4_actuator_force_kn", "ws2_reference_mm"] {
+        assert!(header.contains(col), "active CSV lacks {col}");
+    }
+}

@@ -136,3 +136,141 @@ fn both_passive_variants_are_stable_well_above_80_kmh() {
         assert!(vc > 1.5 * 80.0, "{variant:?}: {vc} km/h");
     }
 }
+
+/// The default controller: the supervisor starts passive, arms and runs
+/// active through the curve; every wheelset stays within 0.5 mm of its
+/// reference through the analysis window, no wheelset touches the flange,
+/// and the wear index falls by at least 80 % on every wheel.
+#[test]
+fn default_controller_tracks_within_half_a_millimetre_and_cuts_wear() {
+    let cfg = Config::baseline();
+    let active = simrun::run(&cfg, Variant::Active);
+    let conv = simrun::run(&cfg, Variant::Conventional);
+    assert_eq!(active.final_mode, Some(rt_core::msg::Mode::Active));
+    assert!(active.faults.is_empty(), "{:?}", active.faults);
+    let first = active.rows[0].active.unwrap();
+    assert_eq!(
+        rt_core::msg::Mode::from_u8(first.mode),
+        rt_core::msg::Mode::Passive
+    );
+    let w = cfg.run.window_s;
+    for i in 0..4 {
+        let worst = active
+            .rows
+            .iter()
+            .filter(|r| r.t_s >= w[0] && r.t_s <= w[1])
+            .map(|r| (r.wheelsets[i].lateral_m - r.active.unwrap().wheelsets[i].reference_m).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            worst < 0.5e-3,
+            "wheelset {}: {} mm off the reference",
+            i + 1,
+            worst * 1e3
+        );
+        assert!(
+            active.rows.iter().all(|r| r.wheelsets[i].flange_n == 0.0),
+            "wheelset {} touched the flange",
+            i + 1
+        );
+    }
+    let a = summarise(&cfg, &active, "", 0.0);
+    let c = summarise(&cfg, &conv, "", 0.0);
+    for (x, y) in a.wheelsets.iter().zip(&c.wheelsets) {
+        for (wa, wc) in [
+            (x.wear_index_outer_mean, y.wear_index_outer_mean),
+            (x.wear_index_inner_mean, y.wear_index_inner_mean),
+        ] {
+            assert!(wa < 0.2 * wc, "wheelset {}: {wa} vs {wc}", x.wheelset);
+        }
+        assert!(x.actuator_stroke_mm_max.unwrap() < 30.0);
+    }
+    assert_eq!(a.controller.as_deref(), Some("feedforward"));
+}
+
+/// Determinism with sensor noise: the same seed gives the same digest, a
+/// different seed a different one.
+#[test]
+fn active_runs_are_repeatable_by_seed() {
+    let mut cfg = tests::config("[run]\nduration-s = 12\nwindow-s = [10, 12]\n");
+    let digest =
+        |cfg: &Config| sha256_hex(to_csv(&simrun::run(cfg, Variant::Active).rows).as_bytes());
+    let a = digest(&cfg);
+    assert_eq!(a, digest(&cfg));
+    cfg.run.seed = 2;
+    assert_ne!(a, digest(&cfg));
+}
+
+/// Records the permits and forces tick by tick, and breaks one channel.
+struct NanAt {
+    tick: u64,
+    channel_b_of: usize,
+    permits: Vec<[u8; 4]>,
+    forces: Vec<[f64; 4]>,
+}
+
+impl simrun::Hooks for NanAt {
+    fn on_frame(&mut self, tick: u64, f: &mut rt_core::msg::SensorFrame) {
+        if tick >= self.tick {
+            f.offset_b_m[self.channel_b_of] = f64::NAN;
+        }
+    }
+    fn after_tick(
+        &mut self,
+        _tick: u64,
+        p: Option<&rt_core::msg::Permit>,
+        a: Option<&rt_core::msg::ActuatorState>,
+    ) {
+        self.permits.push(p.map_or([0; 4], |p| p.permit));
+        self.forces.push(a.map_or([0.0; 4], |a| a.force_n));
+    }
+}
+
+/// A sensor channel forced to NaN in the circular curve: the supervisor
+/// withdraws the permit of that bogie (both wheelsets) in the same tick,
+/// the forces ramp to below 1 % of their limit within the rate limit's
+/// ticks, the other bogie keeps steering, and the fault stays latched.
+#[test]
+fn a_nan_channel_withdraws_its_bogie_within_ticks_and_the_force_ramps_to_zero() {
+    let cfg = tests::config("[run]\nduration-s = 25\nwindow-s = [15, 25]\n");
+    let fault_tick = 20_000;
+    let mut h = NanAt {
+        tick: fault_tick,
+        channel_b_of: 2,
+        permits: Vec::new(),
+        forces: Vec::new(),
+    };
+    let out = simrun::run_with(&cfg, Variant::Active, &mut h);
+    let t0 = fault_tick as usize;
+    assert_eq!(h.permits[t0 - 1], [1; 4], "all permitted before the fault");
+    assert_eq!(
+        h.permits[t0],
+        [1, 1, 0, 0],
+        "bogie 2 withdrawn in the fault's own tick"
+    );
+    let f_before = h.forces[t0 - 1][2].abs().max(h.forces[t0 - 1][3].abs());
+    assert!(f_before > 2e3, "the actuators were pushing: {f_before} N");
+    let limit = cfg.actuators.force_limit_n;
+    let rate_ticks = (f_before / (cfg.actuators.force_rate_limit_n_per_s * 1e-3)).ceil() as usize;
+    let passive = (t0..h.forces.len())
+        .find(|&k| h.forces[k][2].abs() < 0.01 * limit && h.forces[k][3].abs() < 0.01 * limit)
+        .expect("force fell below 1 %");
+    assert!(
+        passive - t0 <= rate_ticks,
+        "passive after {} ticks, rate limit allows {rate_ticks}",
+        passive - t0
+    );
+    for k in passive..h.forces.len() {
+        assert!(
+            h.forces[k][2] == 0.0 && h.forces[k][3] == 0.0,
+            "pushing again at tick {k}"
+        );
+        assert_eq!(h.permits[k], [1, 1, 0, 0]);
+    }
+    assert!(
+        h.forces[h.forces.len() - 1][0].abs() > 1e3,
+        "bogie 1 still steers"
+    );
+    assert_eq!(out.faults.len(), 1);
+    assert_eq!(out.faults[0].code, supervisor::FaultCode::NonFinite);
+    assert_eq!(out.faults[0].detected_ns, fault_tick * 1_000_000);
+}

@@ -1,6 +1,7 @@
 //! The subcommands.
 
 pub mod analyze;
+pub mod compare;
 pub mod config;
 pub mod sim;
 

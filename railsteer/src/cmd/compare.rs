@@ -1,0 +1,89 @@
+//! `railsteer compare`: conventional and active vehicle on one scenario.
+
+use anyhow::Context;
+use railsteer::compare::{compare, Comparison};
+use railsteer::runfolder::new_run_dir;
+use std::path::PathBuf;
+
+/// Options of `railsteer compare`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// A config file; every key left out keeps its default.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Seed of the pseudo-random generators [default: the config's `run.seed`].
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Parent folder of the new comparison folder.
+    #[arg(long, default_value = "runs")]
+    pub out: PathBuf,
+    /// Print the comparison's summary.json to stdout instead of the table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs `railsteer compare`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let mut cfg = super::load_config(args.config.as_deref())?;
+    if let Some(seed) = args.seed {
+        cfg.run.seed = seed;
+    }
+    let dir = new_run_dir(&args.out, "compare")?;
+    let start = super::wall_now();
+    let clock = move || start.elapsed().as_secs_f64();
+    let cmp = compare(&cfg, &dir, &clock).with_context(|| format!("writing comparison folder {}", dir.display()))?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&cmp)?);
+    } else {
+        print_table(&cmp, &dir);
+    }
+    Ok(())
+}
+
+fn print_table(c: &Comparison, dir: &std::path::Path) {
+    let (a, v) = (&c.active, &c.conventional);
+    println!(
+        "{} km/h; means over {} s .. {} s; active controller: {}; supervisor at the end: {}",
+        a.speed_kmh,
+        a.window_s[0],
+        a.window_s[1],
+        a.controller.as_deref().unwrap_or("none"),
+        a.supervisor_mode_final.as_deref().unwrap_or("none")
+    );
+    println!();
+    println!("          offset mean (mm)    flange        wear outer              wear inner          active");
+    println!("wheelset  conv.   active   conv. active  conv.  active  cut      conv.  active  cut      force kN  stroke mm  error mm rms");
+    for ((wc, wa), r) in v.wheelsets.iter().zip(&a.wheelsets).zip(&c.wear_index_reduction_pct) {
+        println!(
+            "{:>8}  {:>5.2}  {:>6.2}   {:>5} {:>6}  {:>5.3}  {:>6.4}  {:>5.1}%  {:>5.3}  {:>6.4}  {:>5.1}%  {:>8.2}  {:>9.2}  {:>12.3}",
+            wc.wheelset,
+            wc.lateral_offset_mm_mean,
+            wa.lateral_offset_mm_mean,
+            if wc.flange_contact { "yes" } else { "no" },
+            if wa.flange_contact { "yes" } else { "no" },
+            wc.wear_index_outer_mean,
+            wa.wear_index_outer_mean,
+            r.outer,
+            wc.wear_index_inner_mean,
+            wa.wear_index_inner_mean,
+            r.inner,
+            wa.actuator_force_kn_max.unwrap_or(0.0),
+            wa.actuator_stroke_mm_max.unwrap_or(0.0),
+            wa.tracking_error_mm_rms.unwrap_or(f64::NAN),
+        );
+    }
+    if !a.faults.is_empty() {
+        println!();
+        for f in &a.faults {
+            println!(
+                "fault: {} on {} detected at {:.3} s, passive at {}",
+                f.code,
+                f.target,
+                f.detected_s,
+                f.passive_s.map_or("never".to_string(), |t| format!("{t:.3} s"))
+            );
+        }
+    }
+    println!();
+    println!("comparison folder: {}", dir.display());
+}
