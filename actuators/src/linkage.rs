@@ -105,13 +105,18 @@ pub struct LinkagePose {
 pub struct Linkage {
     p: LinkageParams,
     x_c0: f64,
+    theta_max: f64,
 }
 
 impl Linkage {
     /// A linkage of validated dimensions.
     pub fn new(p: LinkageParams) -> Self {
         let x_c0 = (p.steering_link_m.powi(2) - p.driving_link_m.powi(2)).sqrt();
-        Self { p, x_c0 }
+        // Where the actuator link would stand perpendicular to the mover's
+        // track (Eq. 14), with a margin, and never beyond a right angle.
+        let c = (1.0 - p.actuator_link_m / (p.lever_ratio * p.driving_link_m)).max(-1.0);
+        let theta_max = (0.9 * c.acos()).min(1.5);
+        Self { p, x_c0, theta_max }
     }
 
     /// The dimensions.
@@ -154,12 +159,9 @@ impl Linkage {
         (self.x_c(th) - self.x_c0) / self.p.axle_box_arm_m
     }
 
-    /// The largest driving-link angle the mechanism can take: where the
-    /// actuator link stands perpendicular to the mover's track (Eq. 14),
-    /// with a margin, and never beyond a right angle.
+    /// The largest driving-link angle the mechanism can take.
     pub fn theta_max(&self) -> f64 {
-        let c = (1.0 - self.p.actuator_link_m / self.kl1()).max(-1.0);
-        (0.9 * c.acos()).min(1.5)
+        self.theta_max
     }
 
     /// Newton's method on a monotone function of θ, started from `th`,
@@ -264,6 +266,13 @@ impl Linkage {
         torque_n_m * dpsi / self.dx_a(th)
     }
 
+    /// The actuator force that gives yaw torque `torque_n_m` with the
+    /// actuator at `stroke_m` (one inverse instead of two).
+    pub fn force_for_torque_at_stroke(&self, torque_n_m: f64, stroke_m: f64) -> f64 {
+        let th = self.theta_for_stroke(stroke_m);
+        torque_n_m * (self.dx_c(th) / self.p.axle_box_arm_m) / self.dx_a(th)
+    }
+
     /// The stroke at a steering angle.
     pub fn stroke_for_steering(&self, steering_rad: f64) -> f64 {
         self.x_a(self.theta_for_steering(steering_rad)) - self.p.actuator_link_m
@@ -342,6 +351,7 @@ mod tests {
         let psi = l.pose_at_stroke(0.02).steering_rad;
         let f = l.force_for_torque(30_000.0, psi);
         assert!((l.yaw_torque(f, psi) - 30_000.0).abs() < 1e-6);
+        assert!((l.force_for_torque_at_stroke(30_000.0, 0.02) - f).abs() < 1e-6 * f.abs());
     }
 
     #[test]

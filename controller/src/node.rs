@@ -120,8 +120,9 @@ where
             ..ControlCommand::default()
         };
         for w in 0..WHEELSETS {
-            let steering = self.linkage.pose_at_stroke(self.stroke_m[w]).steering_rad;
-            cmd.force_n[w] = self.linkage.force_for_torque(out.torque_n_m[w], steering);
+            cmd.force_n[w] = self
+                .linkage
+                .force_for_torque_at_stroke(out.torque_n_m[w], self.stroke_m[w]);
         }
         if self.command.send(&cmd).is_err() {
             self.send_failures += 1;

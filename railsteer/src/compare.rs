@@ -41,7 +41,11 @@ fn reduction(active: f64, conventional: f64) -> f64 {
 /// Runs both vehicles and writes `dir/conventional/`, `dir/active/` (full
 /// run folders), the figures with both vehicles and `dir/summary.json`.
 /// `wall_clock` times each run for its realtime factor.
-pub fn compare(cfg: &Config, dir: &Path, wall_clock: &dyn Fn() -> f64) -> Result<Comparison, RunFolderError> {
+pub fn compare(
+    cfg: &Config,
+    dir: &Path,
+    wall_clock: &dyn Fn() -> f64,
+) -> Result<Comparison, RunFolderError> {
     let mut summaries = Vec::new();
     let mut outcomes = Vec::new();
     for variant in [Variant::Conventional, Variant::Active] {

@@ -2,10 +2,10 @@
 //! work of a run (building nodes, stepping them, recording, summarising,
 //! plotting) lives here so tests call it directly.
 
+pub mod compare;
 pub mod config;
 pub mod plot;
 pub mod record;
 pub mod runfolder;
 pub mod simrun;
 pub mod summary;
-pub mod compare;

@@ -170,7 +170,10 @@ pub fn write_plots(dir: &Path, runs: &[(&str, &[Row])]) -> Result<(), RunFolderE
     }
     // The active bogie's actuators (the paper's Fig. 14 and 15), and its
     // offsets against their references.
-    if let Some((name, rows)) = runs.iter().find(|(_, r)| r.first().is_some_and(|x| x.active.is_some())) {
+    if let Some((name, rows)) = runs
+        .iter()
+        .find(|(_, r)| r.first().is_some_and(|x| x.active.is_some()))
+    {
         let series = |pick: fn(&crate::record::ActuationRow) -> f64| -> Vec<Series> {
             (0..4)
                 .map(|i| Series {
@@ -194,12 +197,16 @@ pub fn write_plots(dir: &Path, runs: &[(&str, &[Row])]) -> Result<(), RunFolderE
             y_label: "force (kN)".into(),
             series: series(|a| a.force_n.abs() * 1e-3),
         };
-        line_chart(&dir.join("actuators.png"), "time (s)", &[stroke, force]).map_err(RunFolderError::Plot)?;
+        line_chart(&dir.join("actuators.png"), "time (s)", &[stroke, force])
+            .map_err(RunFolderError::Plot)?;
         let mut tracking = Vec::new();
         for i in 0..4 {
             tracking.push(Series {
                 label: format!("wheelset {}", i + 1),
-                points: rows.iter().map(|r| (r.t_s, r.wheelsets[i].lateral_m * 1e3)).collect(),
+                points: rows
+                    .iter()
+                    .map(|r| (r.t_s, r.wheelsets[i].lateral_m * 1e3))
+                    .collect(),
                 dashed: false,
                 colour: i,
             });
@@ -218,7 +225,8 @@ pub fn write_plots(dir: &Path, runs: &[(&str, &[Row])]) -> Result<(), RunFolderE
             y_label: "lateral offset (mm)".into(),
             series: tracking,
         };
-        line_chart(&dir.join("tracking.png"), "time (s)", &[panel]).map_err(RunFolderError::Plot)?;
+        line_chart(&dir.join("tracking.png"), "time (s)", &[panel])
+            .map_err(RunFolderError::Plot)?;
     }
     Ok(())
 }

@@ -194,10 +194,18 @@ fn compare_writes_both_runs_and_the_wear_reduction() {
     for r in red {
         // The figures are consistent with the two summaries.
         let w = r["wheelset"].as_u64().unwrap() as usize - 1;
-        let conv = c["conventional"]["wheelsets"][w]["wear_index_outer_mean"].as_f64().unwrap();
-        let act = c["active"]["wheelsets"][w]["wear_index_outer_mean"].as_f64().unwrap();
+        let conv = c["conventional"]["wheelsets"][w]["wear_index_outer_mean"]
+            .as_f64()
+            .unwrap();
+        let act = c["active"]["wheelsets"][w]["wear_index_outer_mean"]
+            .as_f64()
+            .unwrap();
         assert!((r["outer"].as_f64().unwrap() - 100.0 * (1.0 - act / conv)).abs() < 1e-9);
-        for key in ["actuator_force_kn_max", "actuator_stroke_mm_max", "tracking_error_mm_rms"] {
+        for key in [
+            "actuator_force_kn_max",
+            "actuator_stroke_mm_max",
+            "tracking_error_mm_rms",
+        ] {
             assert!(c["active"]["wheelsets"][w][key].as_f64().is_some(), "{key}");
             assert!(c["conventional"]["wheelsets"][w][key].is_null(), "{key}");
         }
@@ -218,7 +226,12 @@ fn compare_writes_both_runs_and_the_wear_reduction() {
     }
     let header = std::fs::read_to_string(dir.join("active/timeseries.csv")).unwrap();
     let header = header.lines().next().unwrap();
-    for col in ["supervisor_mode", "ws1_stroke_mm", "ws4_actuator_force_kn", "ws2_reference_mm"] {
+    for col in [
+        "supervisor_mode",
+        "ws1_stroke_mm",
+        "ws4_actuator_force_kn",
+        "ws2_reference_mm",
+    ] {
         assert!(header.contains(col), "active CSV lacks {col}");
     }
 }

@@ -58,7 +58,11 @@ impl Hooks for Window {
 fn the_control_loop_allocates_nothing_per_tick() {
     // Through the entry transition and into the curve, the supervisor armed
     // and the controller steering: every branch of the loop runs.
-    let cfg = Config::parse("[run]\nduration-s = 12\nwindow-s = [10, 12]\n", std::path::Path::new("t.toml")).unwrap();
+    let cfg = Config::parse(
+        "[run]\nduration-s = 12\nwindow-s = [10, 12]\n",
+        std::path::Path::new("t.toml"),
+    )
+    .unwrap();
     let mut w = Window {
         from: 1_000,
         to: 11_999,
@@ -67,7 +71,11 @@ fn the_control_loop_allocates_nothing_per_tick() {
     };
     let out = simrun::run_with(&cfg, Variant::Active, &mut w);
     assert!(w.at_from > 0, "the counter runs");
-    assert_eq!(w.at_to - w.at_from, 0, "allocations in 11 000 ticks of the loop");
+    assert_eq!(
+        w.at_to - w.at_from,
+        0,
+        "allocations in 11 000 ticks of the loop"
+    );
     // It really was steering in that window.
     let last = out.rows.last().unwrap().active.unwrap();
     assert!(last.wheelsets[0].force_n.abs() > 1e3);

@@ -31,7 +31,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let dir = new_run_dir(&args.out, "compare")?;
     let start = super::wall_now();
     let clock = move || start.elapsed().as_secs_f64();
-    let cmp = compare(&cfg, &dir, &clock).with_context(|| format!("writing comparison folder {}", dir.display()))?;
+    let cmp = compare(&cfg, &dir, &clock)
+        .with_context(|| format!("writing comparison folder {}", dir.display()))?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&cmp)?);
     } else {
@@ -53,7 +54,12 @@ fn print_table(c: &Comparison, dir: &std::path::Path) {
     println!();
     println!("          offset mean (mm)    flange        wear outer              wear inner          active");
     println!("wheelset  conv.   active   conv. active  conv.  active  cut      conv.  active  cut      force kN  stroke mm  error mm rms");
-    for ((wc, wa), r) in v.wheelsets.iter().zip(&a.wheelsets).zip(&c.wear_index_reduction_pct) {
+    for ((wc, wa), r) in v
+        .wheelsets
+        .iter()
+        .zip(&a.wheelsets)
+        .zip(&c.wear_index_reduction_pct)
+    {
         println!(
             "{:>8}  {:>5.2}  {:>6.2}   {:>5} {:>6}  {:>5.3}  {:>6.4}  {:>5.1}%  {:>5.3}  {:>6.4}  {:>5.1}%  {:>8.2}  {:>9.2}  {:>12.3}",
             wc.wheelset,
@@ -80,7 +86,8 @@ fn print_table(c: &Comparison, dir: &std::path::Path) {
                 f.code,
                 f.target,
                 f.detected_s,
-                f.passive_s.map_or("never".to_string(), |t| format!("{t:.3} s"))
+                f.passive_s
+                    .map_or("never".to_string(), |t| format!("{t:.3} s"))
             );
         }
     }
