@@ -205,7 +205,13 @@ impl SteeringLaw {
                         * kappa
                 }
             };
-            let u = self.pids[w].update(reference - i.offset_m[w], ff);
+            let error = reference - i.offset_m[w];
+            let d_input = if self.pids[w].gains().derivative_on_measurement {
+                -i.offset_m[w]
+            } else {
+                error
+            };
+            let u = self.pids[w].update_with(error, d_input, ff);
             let fade = if self.p.soft_start_s > 0.0 {
                 (self.on_for_s[w] / self.p.soft_start_s).min(1.0)
             } else {

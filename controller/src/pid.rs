@@ -24,6 +24,11 @@ pub struct PidGains {
     pub derivative_filter_s: f64,
     /// Output limit either side of zero, N m.
     pub output_limit: f64,
+    /// Differentiate the measurement (true) instead of the error (false,
+    /// the textbook and the paper's form). On the measurement, the
+    /// derivative does not see the reference move: no kick when it steps,
+    /// and no path from the reference's own estimator into the D term.
+    pub derivative_on_measurement: bool,
 }
 
 impl Default for PidGains {
@@ -34,6 +39,7 @@ impl Default for PidGains {
             d: 4.3e6,
             derivative_filter_s: 0.005,
             output_limit: 80e3,
+            derivative_on_measurement: false,
         }
     }
 }
@@ -84,14 +90,22 @@ impl Pid {
 
     /// One sample: the error (reference minus measurement) and a
     /// feed-forward added before the limit; returns the limited output.
+    /// The derivative acts on the error.
     pub fn update(&mut self, error: f64, feedforward: f64) -> f64 {
+        self.update_with(error, error, feedforward)
+    }
+
+    /// One sample with the quantity to differentiate given apart: the error
+    /// itself, or minus the measurement (derivative on measurement), as the
+    /// gains' `derivative_on_measurement` says the caller should pass.
+    pub fn update_with(&mut self, error: f64, derivative_input: f64, feedforward: f64) -> f64 {
         let rate = if self.primed {
-            (error - self.last_error) / self.dt_s
+            (derivative_input - self.last_error) / self.dt_s
         } else {
             0.0
         };
         self.primed = true;
-        self.last_error = error;
+        self.last_error = derivative_input;
         let alpha = self.dt_s / (self.g.derivative_filter_s + self.dt_s);
         self.rate_filtered += alpha * (rate - self.rate_filtered);
         let unlimited_without_i = self.g.p * error + self.g.d * self.rate_filtered + feedforward;
@@ -119,7 +133,34 @@ mod tests {
             d: 0.5,
             derivative_filter_s: 0.0,
             output_limit: 100.0,
+            derivative_on_measurement: false,
         }
+    }
+
+    #[test]
+    fn derivative_on_measurement_ignores_a_reference_step() {
+        let mut pid = Pid::new(
+            PidGains {
+                p: 0.0,
+                i: 0.0,
+                ..gains()
+            },
+            0.01,
+        );
+        // Measurement steady at 0, reference steps 0 -> 1: the error-based
+        // derivative kicks, the measurement-based one does not.
+        pid.update_with(0.0, -0.0, 0.0);
+        assert_eq!(pid.update_with(1.0, -0.0, 0.0), 0.0);
+        let mut kick = Pid::new(
+            PidGains {
+                p: 0.0,
+                i: 0.0,
+                ..gains()
+            },
+            0.01,
+        );
+        kick.update(0.0, 0.0);
+        assert!((kick.update(1.0, 0.0) - 50.0).abs() < 1e-9);
     }
 
     #[test]
