@@ -7,6 +7,7 @@
 //! its own: time comes from a [`Clock`] implementation chosen by `main`.
 
 pub mod clock;
+pub mod ipc;
 pub mod msg;
 pub mod node;
 pub mod param;

@@ -10,6 +10,8 @@
 //! the left rail, which is the outer rail in a right-hand (clockwise) curve
 //! such as the paper's.
 
+use iceoryx2::prelude::ZeroCopySend;
+
 /// Number of wheelsets of the car.
 pub const WHEELSETS: usize = 4;
 /// Number of bogies of the car.
@@ -21,8 +23,9 @@ pub const fn bogie_of(wheelset: usize) -> usize {
 }
 
 /// The header every sample starts with.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
 #[repr(C)]
+#[type_name("railsteer::Header")]
 pub struct Header {
     /// Sequence number, one more for every sample a publisher sends; a gap
     /// means samples were lost.
@@ -35,8 +38,9 @@ pub struct Header {
 }
 
 /// The true state of one wheelset, as the plant computes it.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
+#[type_name("railsteer::WheelsetTruth")]
 pub struct WheelsetTruth {
     /// Lateral offset from the track centre line.
     pub lateral_m: f64,
@@ -55,8 +59,9 @@ pub struct WheelsetTruth {
 }
 
 /// The true state of one bogie frame.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
+#[type_name("railsteer::BogieTruth")]
 pub struct BogieTruth {
     /// Lateral offset from the track centre line.
     pub lateral_m: f64,
@@ -68,8 +73,9 @@ pub struct BogieTruth {
 
 /// `plant/truth`: everything the simulated vehicle knows about itself. Only
 /// the sensors read it; the controller and supervisor never do.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
+#[type_name("railsteer::PlantTruth")]
 pub struct PlantTruth {
     /// Sample header; `origin_ns` equals `stamp_ns`.
     pub header: Header,
@@ -106,8 +112,9 @@ pub mod validity {
 }
 
 /// `sensors/frame`: what the bogie's sensors measured.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
+#[type_name("railsteer::SensorFrame")]
 pub struct SensorFrame {
     /// Sample header; `origin_ns` is the sampling instant.
     pub header: Header,
@@ -126,8 +133,9 @@ pub struct SensorFrame {
 }
 
 /// `controller/command`: what the controller asks the actuators for.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
+#[type_name("railsteer::ControlCommand")]
 pub struct ControlCommand {
     /// Sample header; `origin_ns` is copied from the frame.
     pub header: Header,
@@ -177,8 +185,9 @@ impl Mode {
 }
 
 /// `supervisor/permit`: may each actuator push.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
+#[type_name("railsteer::Permit")]
 pub struct Permit {
     /// Sample header.
     pub header: Header,
@@ -197,8 +206,9 @@ pub struct Permit {
 }
 
 /// `actuators/state`: what the actuators did.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
+#[type_name("railsteer::ActuatorState")]
 pub struct ActuatorState {
     /// Sample header; `origin_ns` is copied from the applied command.
     pub header: Header,

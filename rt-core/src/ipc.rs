@@ -1,0 +1,248 @@
+//! Ports over iceoryx2 shared memory (`ipc::Service`), for process mode.
+//!
+//! Every service of one run shares a prefix (iceoryx2's `global.prefix`),
+//! so two launches, or two tests, on one machine never see each other's
+//! samples. Publishing loans a sample in shared memory, writes the value in
+//! place and sends it; receiving drains the subscriber's buffer and keeps
+//! the newest sample (the header's sequence number tells how many were
+//! skipped).
+
+use crate::port::{Publisher, SendError, Subscriber};
+use iceoryx2::prelude::*;
+use std::fmt::Debug;
+
+/// Why an iceoryx2 port could not be set up.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct IpcError {
+    /// What was being set up.
+    pub what: String,
+    /// What iceoryx2 said.
+    pub detail: String,
+}
+
+impl std::fmt::Display for IpcError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "iceoryx2: cannot {}: {}", self.what, self.detail)
+    }
+}
+
+impl std::error::Error for IpcError {}
+
+fn err(what: impl Into<String>, e: impl Debug) -> IpcError {
+    IpcError {
+        what: what.into(),
+        detail: format!("{e:?}"),
+    }
+}
+
+fn config_for(prefix: &str) -> Result<iceoryx2::config::Config, IpcError> {
+    let mut config = iceoryx2::config::Config::default();
+    config.global.prefix =
+        FileName::new(prefix.as_bytes()).map_err(|e| err(format!("use prefix `{prefix}`"), e))?;
+    Ok(config)
+}
+
+/// Removes what iceoryx2 keeps of a prefix after its last node is gone:
+/// the domain's global management segment (a node counter that iceoryx2
+/// deliberately leaves in /dev/shm), and the resources of nodes that died
+/// without cleaning up. Returns whether anything was removed.
+///
+/// Call it only when no process of this prefix is running any more: the
+/// launcher after it has reaped every child, a test after dropping its
+/// nodes. Each run has its own prefix, so no other run is touched.
+pub fn remove_domain_leftovers(prefix: &str) -> Result<bool, IpcError> {
+    let config = config_for(prefix)?;
+    // Dead nodes first (their services), then the domain's own segment.
+    let mut dead = 0usize;
+    let listed = Node::<ipc::Service>::list(&config, |state| {
+        if let NodeState::Dead(view) = state {
+            if view.try_remove_stale_resources().is_ok() {
+                dead += 1;
+            }
+        }
+        CallbackProgression::Continue
+    });
+    listed.map_err(|e| err(format!("list the nodes of `{prefix}`"), e))?;
+    // SAFETY: the caller guarantees that no process uses this prefix (this
+    // iceoryx2 domain) any more, which is the function's one precondition.
+    #[allow(unsafe_code)]
+    let removed = unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&config) };
+    let removed =
+        removed.map_err(|e| err(format!("remove the domain segment of `{prefix}`"), e))?;
+    Ok(removed || dead > 0)
+}
+
+/// One process's iceoryx2 node, with the run's prefix.
+pub struct IpcNode {
+    node: Node<ipc::Service>,
+}
+
+impl IpcNode {
+    /// A node named `name` among the services of prefix `prefix` (letters,
+    /// digits, `_` and `-`; it becomes part of file names in /dev/shm).
+    pub fn new(name: &str, prefix: &str) -> Result<Self, IpcError> {
+        let config = config_for(prefix)?;
+        let node_name =
+            NodeName::new(name).map_err(|e| err(format!("use node name `{name}`"), e))?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .config(&config)
+            .create::<ipc::Service>()
+            .map_err(|e| err(format!("create node `{name}`"), e))?;
+        Ok(Self { node })
+    }
+
+    fn service<T: Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        topic: &str,
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+        IpcError,
+    > {
+        let name =
+            ServiceName::new(topic).map_err(|e| err(format!("use service name `{topic}`"), e))?;
+        self.node
+            .service_builder(&name)
+            .publish_subscribe::<T>()
+            .max_publishers(1)
+            .max_subscribers(8)
+            .subscriber_max_buffer_size(4)
+            .history_size(0)
+            .open_or_create()
+            .map_err(|e| err(format!("open service `{topic}`"), e))
+    }
+
+    /// The publisher of `topic`.
+    pub fn publisher<T: Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        topic: &str,
+    ) -> Result<IpcPublisher<T>, IpcError> {
+        let port = self
+            .service::<T>(topic)?
+            .publisher_builder()
+            .create()
+            .map_err(|e| err(format!("create publisher of `{topic}`"), e))?;
+        Ok(IpcPublisher { port })
+    }
+
+    /// A subscriber of `topic`.
+    pub fn subscriber<T: Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        topic: &str,
+    ) -> Result<IpcSubscriber<T>, IpcError> {
+        let port = self
+            .service::<T>(topic)?
+            .subscriber_builder()
+            .create()
+            .map_err(|e| err(format!("create subscriber of `{topic}`"), e))?;
+        Ok(IpcSubscriber { port })
+    }
+}
+
+/// A publisher over iceoryx2.
+pub struct IpcPublisher<T: Debug + ZeroCopySend + 'static> {
+    port: iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Publisher<T> for IpcPublisher<T> {
+    fn send(&mut self, sample: &T) -> Result<(), SendError> {
+        let slot = self
+            .port
+            .loan_uninit()
+            .map_err(|_| SendError::OutOfSamples)?;
+        slot.write_payload(*sample)
+            .send()
+            .map_err(|_| SendError::Transport)?;
+        Ok(())
+    }
+}
+
+/// A subscriber over iceoryx2.
+pub struct IpcSubscriber<T: Debug + ZeroCopySend + 'static> {
+    port: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> for IpcSubscriber<T> {
+    fn latest(&mut self) -> Option<T> {
+        let mut newest = None;
+        // Drain: the buffer holds the samples since the last call; a receive
+        // error (the publisher gone mid-read) ends the drain like an empty
+        // buffer, and the caller's deadline notices the silence.
+        while let Ok(Some(sample)) = self.port.receive() {
+            newest = Some(*sample.payload());
+        }
+        newest
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::msg::{Header, SensorFrame};
+
+    fn shm_entries(prefix: &str) -> Vec<String> {
+        std::fs::read_dir("/dev/shm")
+            .map(|d| {
+                d.filter_map(|e| e.ok())
+                    .map(|e| e.file_name().to_string_lossy().into_owned())
+                    .filter(|n| n.contains(prefix))
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+
+    #[test]
+    fn samples_cross_an_ipc_service_and_nothing_is_left_behind() {
+        let prefix = format!("rstest_{}_", std::process::id());
+        {
+            let node = IpcNode::new("test", &prefix).unwrap();
+            let mut tx = node.publisher::<SensorFrame>("sensors/frame").unwrap();
+            let mut rx = node.subscriber::<SensorFrame>("sensors/frame").unwrap();
+            assert_eq!(rx.latest(), None);
+            for seq in 1..=3 {
+                let f = SensorFrame {
+                    header: Header {
+                        seq,
+                        stamp_ns: seq * 1000,
+                        origin_ns: seq * 1000,
+                    },
+                    speed_mps: 20.0,
+                    ..SensorFrame::default()
+                };
+                tx.send(&f).unwrap();
+            }
+            // The newest of the three, once.
+            let got = rx.latest().unwrap();
+            assert_eq!(got.header.seq, 3);
+            assert_eq!(got.speed_mps, 20.0);
+            assert_eq!(rx.latest(), None);
+            assert!(
+                !shm_entries(&prefix).is_empty(),
+                "the service lives in /dev/shm"
+            );
+            // Another prefix sees nothing of this one.
+            let other = IpcNode::new("test", &format!("{prefix}other_")).unwrap();
+            let mut rx2 = other.subscriber::<SensorFrame>("sensors/frame").unwrap();
+            tx.send(&SensorFrame::default()).unwrap();
+            assert_eq!(rx2.latest(), None);
+        }
+        // Dropping the ports and nodes removes the services; the domains'
+        // counters stay until the owner of the prefix removes them.
+        assert!(remove_domain_leftovers(&prefix).unwrap());
+        assert!(remove_domain_leftovers(&format!("{prefix}other_")).unwrap());
+        assert_eq!(
+            shm_entries(&prefix),
+            Vec::<String>::new(),
+            "stale shared memory"
+        );
+        assert!(
+            !remove_domain_leftovers(&prefix).unwrap(),
+            "nothing left to remove"
+        );
+    }
+
+    #[test]
+    fn a_bad_prefix_is_an_error_not_a_panic() {
+        assert!(IpcNode::new("test", "no/slashes").is_err());
+    }
+}
