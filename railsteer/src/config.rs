@@ -196,6 +196,16 @@ impl Config {
         self.controller.validate("controller").map_err(range)?;
         self.actuators.validate("actuators").map_err(range)?;
         self.supervisor.validate("supervisor").map_err(range)?;
+        if self.supervisor.end_stop_stroke_m >= self.actuators.linkage.stroke_limit_m {
+            return Err(range(ParamError {
+                key: "supervisor.end-stop-stroke-m".into(),
+                value: self.supervisor.end_stop_stroke_m.to_string(),
+                expected: format!(
+                    "less than `actuators.linkage.stroke-limit-m` ({}): the actuator stops there",
+                    self.actuators.linkage.stroke_limit_m
+                ),
+            }));
+        }
         let r = &self.run;
         check_range("run.speed-kmh", r.speed_kmh, 1.0, 500.0).map_err(range)?;
         check_range("run.duration-s", r.duration_s, 0.01, 86_400.0).map_err(range)?;

@@ -192,6 +192,8 @@ pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimO
     let mut supervisor_node = SupervisorNode::new(
         Supervisor::new(cfg.supervisor.clone()),
         frame_rx.clone(),
+        state_rx.clone(),
+        command_rx.clone(),
         permit_tx,
     );
     let law = SteeringLaw::new(cfg.controller.clone(), vehicle_design(cfg), dt_s);

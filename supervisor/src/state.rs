@@ -1,7 +1,10 @@
 //! The supervisor's state machine and its checks.
 
 use crate::fault::{source, Fault, FaultCode};
-use rt_core::msg::{bogie_of, validity, Header, Mode, Permit, SensorFrame, BOGIES, WHEELSETS};
+use rt_core::msg::{
+    bogie_of, validity, ActuatorState, ControlCommand, Header, Mode, Permit, SensorFrame, BOGIES,
+    WHEELSETS,
+};
 use rt_core::param::{check_range, ParamError};
 use serde::{Deserialize, Serialize};
 
@@ -23,6 +26,17 @@ pub struct SupervisorParams {
     /// For this many consecutive frames before it is a fault (noise may
     /// exceed the threshold for a single frame).
     pub channel_disagreement_frames: u32,
+    /// An actuator whose stroke magnitude reaches this is at its end stop
+    /// (the linkage's 30 mm limit less half a millimetre).
+    pub end_stop_stroke_m: f64,
+    /// At the end stop for this long while permitted is a fault.
+    pub end_stop_ms: f64,
+    /// A force demand of this magnitude or more counts as the controller at
+    /// its output limit (the default law's 80 kN m through k·La = 5 m is
+    /// 16 kN; steady curving needs about 13 kN at most).
+    pub saturated_force_n: f64,
+    /// At the limit for this long is a fault.
+    pub saturated_ms: f64,
 }
 
 impl Default for SupervisorParams {
@@ -33,6 +47,10 @@ impl Default for SupervisorParams {
             offset_limit_m: 0.0105,
             channel_disagreement_m: 1.0e-3,
             channel_disagreement_frames: 3,
+            end_stop_stroke_m: 0.0295,
+            end_stop_ms: 100.0,
+            saturated_force_n: 15.5e3,
+            saturated_ms: 500.0,
         }
     }
 }
@@ -70,6 +88,40 @@ impl SupervisorParams {
 pub struct Inputs {
     /// A sensor frame received this tick, if any.
     pub frame: Option<SensorFrame>,
+    /// An actuator state received this tick, if any.
+    pub actuators: Option<ActuatorState>,
+    /// A controller command received this tick, if any.
+    pub command: Option<ControlCommand>,
+}
+
+/// How long a condition has held, counted so that an oscillation through it
+/// counts too: the level rises with time while the condition holds and
+/// falls at half that rate while it does not. A condition held without a
+/// break trips after exactly the limit; one that holds more than a third of
+/// the time trips eventually; brief excursions drain away.
+#[derive(Debug, Clone, Copy, Default)]
+struct Leaky {
+    level_ms: f64,
+    last_ns: Option<u64>,
+    was: bool,
+}
+
+impl Leaky {
+    fn update(&mut self, now_ns: u64, condition: bool, limit_ms: f64) -> bool {
+        let dt_ms = self
+            .last_ns
+            .map_or(0.0, |t| now_ns.saturating_sub(t) as f64 * 1e-6);
+        self.last_ns = Some(now_ns);
+        // The interval since the last sample counts for whatever held then:
+        // the first sample of a condition starts it, like a timer.
+        if self.was {
+            self.level_ms += dt_ms;
+        } else {
+            self.level_ms = (self.level_ms - 0.5 * dt_ms).max(0.0);
+        }
+        self.was = condition;
+        condition && self.level_ms >= limit_ms
+    }
 }
 
 /// Faults kept in the log (the first ones; later ones are counted).
@@ -85,6 +137,8 @@ pub struct Supervisor {
     last_origin_ns: u64,
     blocked: [bool; BOGIES],
     disagreeing: [u32; WHEELSETS],
+    at_end_stop: [Leaky; WHEELSETS],
+    saturated: [Leaky; WHEELSETS],
     log: [Option<Fault>; FAULT_LOG],
     faults: usize,
     seq: u64,
@@ -101,6 +155,8 @@ impl Supervisor {
             last_origin_ns: 0,
             blocked: [false; BOGIES],
             disagreeing: [0; WHEELSETS],
+            at_end_stop: [Leaky::default(); WHEELSETS],
+            saturated: [Leaky::default(); WHEELSETS],
             log: [None; FAULT_LOG],
             faults: 0,
             seq: 0,
@@ -129,6 +185,8 @@ impl Supervisor {
         if self.mode == Mode::Latched {
             self.blocked = [false; BOGIES];
             self.disagreeing = [0; WHEELSETS];
+            self.at_end_stop = [Leaky::default(); WHEELSETS];
+            self.saturated = [Leaky::default(); WHEELSETS];
             self.mode = Mode::Passive;
             self.healthy_since_ns = None;
         }
@@ -170,6 +228,35 @@ impl Supervisor {
         None
     }
 
+    /// Consistency of what the actuators and the controller do: an actuator
+    /// held at its end stop, or a force demand pinned at the controller's
+    /// limit, for too long. Both mean the loop is not in control.
+    fn check_consistency(&mut self, inputs: &Inputs, now_ns: u64) -> Option<(FaultCode, u16, u64)> {
+        for w in 0..WHEELSETS {
+            if let Some(a) = &inputs.actuators {
+                let at_stop = a.enabled[w] != 0 && a.stroke_m[w].abs() >= self.p.end_stop_stroke_m;
+                if self.at_end_stop[w].update(now_ns, at_stop, self.p.end_stop_ms) {
+                    return Some((
+                        FaultCode::ActuatorEndStop,
+                        source::wheelset(w),
+                        a.header.stamp_ns,
+                    ));
+                }
+            }
+            if let Some(c) = &inputs.command {
+                let pinned = c.force_n[w].abs() >= self.p.saturated_force_n;
+                if self.saturated[w].update(now_ns, pinned, self.p.saturated_ms) {
+                    return Some((
+                        FaultCode::ControllerSaturated,
+                        source::wheelset(w),
+                        c.header.stamp_ns,
+                    ));
+                }
+            }
+        }
+        None
+    }
+
     fn latch(&mut self, code: FaultCode, src: u16, now_ns: u64, evidence_ns: u64) {
         match source::bogie(src) {
             Some(b) if self.blocked[b] => return,
@@ -207,6 +294,9 @@ impl Supervisor {
                 // Within the deadline: the held frame still counts.
                 healthy = true;
             }
+        }
+        if let Some((code, src, evidence)) = self.check_consistency(inputs, now_ns) {
+            self.latch(code, src, now_ns, evidence);
         }
         match self.mode {
             Mode::Passive | Mode::Arming if healthy => {
@@ -274,7 +364,13 @@ mod tests {
     ) -> Permit {
         let mut p = Permit::default();
         for t in from_ms..to_ms {
-            p = s.step(t * MS, &Inputs { frame: f(t * MS) });
+            p = s.step(
+                t * MS,
+                &Inputs {
+                    frame: f(t * MS),
+                    ..Inputs::default()
+                },
+            );
         }
         p
     }
@@ -336,6 +432,88 @@ mod tests {
         assert_eq!(Mode::from_u8(p.mode), Mode::Latched);
         assert_eq!(p.permit, [0; 4]);
         assert_eq!(p.fault_code, FaultCode::SensorFrameStale as u16);
+    }
+
+    #[test]
+    fn an_actuator_held_at_its_end_stop_or_a_pinned_controller_is_a_fault() {
+        let step = |s: &mut Supervisor, t: u64, stroke: f64, force: f64| {
+            let mut a = ActuatorState {
+                enabled: [1; 4],
+                ..ActuatorState::default()
+            };
+            a.stroke_m[1] = stroke;
+            let mut c = ControlCommand::default();
+            c.force_n[3] = force;
+            s.step(
+                t * MS,
+                &Inputs {
+                    frame: Some(frame(t * MS)),
+                    actuators: Some(a),
+                    command: Some(c),
+                },
+            )
+        };
+        let mut s = Supervisor::new(SupervisorParams::default());
+        for t in 0..600 {
+            step(&mut s, t, 0.0, 0.0);
+        }
+        // At the stop for 99 ms is tolerated; the 100th ms is a fault.
+        for t in 600..700 {
+            assert_eq!(step(&mut s, t, 0.0296, 0.0).permit, [1; 4], "t = {t}");
+        }
+        let p = step(&mut s, 700, 0.0296, 0.0);
+        assert_eq!(p.fault_code, FaultCode::ActuatorEndStop as u16);
+        assert_eq!(p.permit, [0, 0, 1, 1]);
+
+        let mut s = Supervisor::new(SupervisorParams::default());
+        for t in 0..600 {
+            step(&mut s, t, 0.0, 0.0);
+        }
+        // 400 ms at the limit, then 800 ms off it: the level drains away,
+        // and a full 500 ms at the limit is needed again.
+        for t in 600..1000 {
+            step(&mut s, t, 0.0, 16e3);
+        }
+        for t in 1000..1800 {
+            step(&mut s, t, 0.0, 10e3);
+        }
+        for t in 1800..2300 {
+            assert_eq!(step(&mut s, t, 0.0, -16e3).permit, [1; 4], "t = {t}");
+        }
+        let p = step(&mut s, 2300, 0.0, -16e3);
+        assert_eq!(p.fault_code, FaultCode::ControllerSaturated as u16);
+        assert_eq!(p.permit, [1, 1, 0, 0]);
+    }
+
+    #[test]
+    fn an_oscillation_through_the_limit_is_caught_and_brief_excursions_are_not() {
+        let step = |s: &mut Supervisor, t: u64, force: f64| {
+            let mut c = ControlCommand::default();
+            c.force_n[0] = force;
+            s.step(
+                t * MS,
+                &Inputs {
+                    frame: Some(frame(t * MS)),
+                    command: Some(c),
+                    ..Inputs::default()
+                },
+            )
+        };
+        // A 38 Hz oscillation (26 ms period) half the time at ±16 kN.
+        let osc = |t: u64| if (t % 26) < 13 { 16e3 } else { -2e3 };
+        let mut s = Supervisor::new(SupervisorParams::default());
+        for t in 0..600 {
+            step(&mut s, t, 0.0);
+        }
+        let caught = (600..5000).find(|&t| step(&mut s, t, osc(t)).fault_code != 0);
+        let t = caught.expect("the oscillation is caught");
+        assert!(t < 600 + 2100, "caught after {} ms", t - 600);
+        // 20 ms at the limit every second: never a fault.
+        let mut s = Supervisor::new(SupervisorParams::default());
+        for t in 0..20_000 {
+            let f = if t > 600 && t % 1000 < 20 { 16e3 } else { 5e3 };
+            assert_eq!(step(&mut s, t, f).fault_code, 0, "t = {t}");
+        }
     }
 
     #[test]

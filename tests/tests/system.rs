@@ -274,3 +274,49 @@ fn a_nan_channel_withdraws_its_bogie_within_ticks_and_the_force_ramps_to_zero() 
     assert_eq!(out.faults[0].code, supervisor::FaultCode::NonFinite);
     assert_eq!(out.faults[0].detected_ns, fault_tick * 1_000_000);
 }
+
+/// A controller that loses control is caught. The paper's PID, exactly as
+/// published, is unstable in this model's curving state (see ARCHITECTURE.md):
+/// it drives the steering into the end stops. The supervisor must latch
+/// every bogie it does that to, the forces must fall below 1 % within 50 ms
+/// of detection, and no actuator of a latched bogie may push again.
+#[test]
+fn an_unstable_controller_is_caught_and_its_bogies_end_passive() {
+    let cfg = tests::config("[controller]\nkind = \"paper\"\n");
+    let out = simrun::run(&cfg, Variant::Active);
+    let s = summarise(&cfg, &out, "", 0.0);
+    assert_eq!(s.controller.as_deref(), Some("paper"));
+    assert!(!s.faults.is_empty(), "the oscillation went unnoticed");
+    let mut latched_bogies = std::collections::BTreeSet::new();
+    for (f, raw) in s.faults.iter().zip(&out.faults) {
+        let passive = f
+            .passive_s
+            .unwrap_or_else(|| panic!("{} never went passive", f.target));
+        assert!(
+            passive - f.detected_s <= 0.050 + 1e-9,
+            "{}: {} s to passive",
+            f.target,
+            passive - f.detected_s
+        );
+        let bogie = supervisor::fault::source::bogie(raw.source)
+            .expect("a consistency fault names a wheelset");
+        latched_bogies.insert(bogie);
+        for r in out.rows.iter().filter(|r| r.t_s >= passive) {
+            let a = r.active.unwrap();
+            for w in [2 * bogie, 2 * bogie + 1] {
+                assert_eq!(
+                    a.wheelsets[w].force_n, 0.0,
+                    "{} pushing at {} s",
+                    f.target, r.t_s
+                );
+                assert!(!a.wheelsets[w].enabled);
+            }
+        }
+    }
+    assert_eq!(
+        latched_bogies.len(),
+        2,
+        "both bogies were driven into their stops"
+    );
+    assert_eq!(s.supervisor_mode_final.as_deref(), Some("latched"));
+}
