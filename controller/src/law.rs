@@ -58,7 +58,12 @@ impl Default for ControllerParams {
     fn default() -> Self {
         Self {
             kind: ControllerKind::Feedforward,
-            paper: PidGains::default(),
+            // The paper gives no derivative filter; one sample (1 ms) is the
+            // least filtering that means anything at 1 kHz.
+            paper: PidGains {
+                derivative_filter_s: 0.001,
+                ..PidGains::default()
+            },
             feedforward: PidGains {
                 d: 0.0,
                 ..PidGains::default()

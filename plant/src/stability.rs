@@ -84,10 +84,61 @@ pub fn linearise_at(
 /// on a badly scaled matrix). A decomposition that does not converge gives
 /// NaN eigenvalues, which every caller treats as unstable.
 pub fn eigenvalues(a: &DMatrix<f64>) -> Vec<Complex64> {
-    match a.clone().try_schur(1e-14, 100_000) {
+    match balance(a).try_schur(1e-14, 100_000) {
         Some(schur) => schur.complex_eigenvalues().iter().copied().collect(),
         None => vec![Complex64::new(f64::NAN, f64::NAN); a.nrows()],
     }
+}
+
+/// Parlett-Reinsch balancing: a diagonal similarity D⁻¹ A D, with powers
+/// of two so it is exact, that makes each row and its column about equally
+/// large. The eigenvalues are unchanged; their computed accuracy is not:
+/// a closed loop whose gains are 1e10 next to plant terms of 1 loses every
+/// digit of its slow modes without it.
+pub fn balance(a: &DMatrix<f64>) -> DMatrix<f64> {
+    let n = a.nrows();
+    let mut m = a.clone();
+    let radix = 2.0_f64;
+    for _ in 0..100 {
+        let mut converged = true;
+        for i in 0..n {
+            let (mut c, mut r) = (0.0, 0.0);
+            for j in 0..n {
+                if j != i {
+                    c += m[(j, i)].abs();
+                    r += m[(i, j)].abs();
+                }
+            }
+            if c == 0.0 || r == 0.0 {
+                continue;
+            }
+            let (mut f, s) = (1.0, c + r);
+            let (mut cc, mut rr) = (c, r);
+            while cc < rr / radix {
+                cc *= radix;
+                rr /= radix;
+                f *= radix;
+            }
+            while cc >= rr * radix {
+                cc /= radix;
+                rr *= radix;
+                f /= radix;
+            }
+            if (cc + rr) < 0.95 * s {
+                converged = false;
+                for j in 0..n {
+                    m[(i, j)] /= f;
+                }
+                for j in 0..n {
+                    m[(j, i)] *= f;
+                }
+            }
+        }
+        if converged {
+            break;
+        }
+    }
+    m
 }
 
 /// Every mode of the linearised vehicle: oscillatory ones once (Im λ > 0),
@@ -246,6 +297,31 @@ mod tests {
                 };
                 assert!((b[(r, i)] - expect).abs() < 1e-12, "row {r} col {i}");
             }
+        }
+    }
+
+    #[test]
+    fn balancing_keeps_the_eigenvalues_of_a_badly_scaled_matrix() {
+        // A similarity with factors 1e-6 .. 1e6 of a matrix with known
+        // eigenvalues -1, -2, -3 ± 4j.
+        let base = DMatrix::from_row_slice(
+            4,
+            4,
+            &[
+                -1.0, 1.0, 0.0, 0.0, //
+                0.0, -2.0, 1.0, 0.0, //
+                0.0, 0.0, -3.0, 4.0, //
+                0.0, 0.0, -4.0, -3.0,
+            ],
+        );
+        let d = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![1e-6, 1.0, 1e3, 1e6]));
+        let di = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![1e6, 1.0, 1e-3, 1e-6]));
+        let scaled = &di * &base * &d;
+        let mut ev = eigenvalues(&scaled);
+        ev.sort_by(|a, b| a.re.total_cmp(&b.re).then(a.im.total_cmp(&b.im)));
+        let expect = [(-3.0, -4.0), (-3.0, 4.0), (-2.0, 0.0), (-1.0, 0.0)];
+        for (l, (re, im)) in ev.iter().zip(expect) {
+            assert!((l.re - re).abs() < 1e-9 && (l.im - im).abs() < 1e-9, "{l}");
         }
     }
 

@@ -4,6 +4,7 @@
 
 pub mod compare;
 pub mod config;
+pub mod control_analysis;
 pub mod plot;
 pub mod record;
 pub mod runfolder;

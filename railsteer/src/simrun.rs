@@ -42,6 +42,9 @@ pub struct SimOutcome {
     pub final_mode: Option<Mode>,
     /// Every fault the supervisor latched.
     pub faults: Vec<Fault>,
+    /// The plant's state, track geometry and yaw torques at the end: the
+    /// operating point for a linearisation.
+    pub final_point: (State, plant::model::Geometry, [f64; WHEELSETS]),
 }
 
 /// Something a test or a fault plan does to the run as it goes.
@@ -162,6 +165,8 @@ pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimO
                 recorder.record(plant_node.plant(), None);
             }
         }
+        let p = plant_node.plant();
+        let final_point = (*p.state(), *p.geometry(), plant_node.torque_n_m());
         return SimOutcome {
             variant,
             rows: recorder.into_rows(),
@@ -171,6 +176,7 @@ pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimO
             controller: None,
             final_mode: None,
             faults: Vec::new(),
+            final_point,
         };
     }
 
@@ -249,6 +255,8 @@ pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimO
         }
     }
     let sup = supervisor_node.supervisor();
+    let p = plant_node.plant();
+    let final_point = (*p.state(), *p.geometry(), plant_node.torque_n_m());
     SimOutcome {
         variant,
         rows: recorder.into_rows(),
@@ -258,6 +266,7 @@ pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimO
         controller: Some(kind),
         final_mode: Some(sup.mode()),
         faults: sup.faults().copied().collect(),
+        final_point,
     }
 }
 

@@ -25,6 +25,19 @@ pub enum Analysis {
         #[arg(long)]
         json: bool,
     },
+    /// The closed steering loop of each control law, linearised on straight
+    /// track and in the curving state: stable or not, least damped modes.
+    Control {
+        /// A config file; every key left out keeps its default.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Time into the run at which the curving state is taken.
+        #[arg(long, default_value_t = 20.0)]
+        at_s: f64,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Serialize)]
@@ -61,12 +74,15 @@ fn mode_out(m: &plant::stability::Mode) -> ModeOut {
 
 /// Runs an analysis.
 pub fn run(a: Analysis) -> anyhow::Result<()> {
-    let Analysis::Stability {
-        config,
-        speed_kmh,
-        max_speed_kmh,
-        json,
-    } = a;
+    let (config, speed_kmh, max_speed_kmh, json) = match a {
+        Analysis::Stability {
+            config,
+            speed_kmh,
+            max_speed_kmh,
+            json,
+        } => (config, speed_kmh, max_speed_kmh, json),
+        Analysis::Control { config, at_s, json } => return control(config, at_s, json),
+    };
     let cfg = super::load_config(config.as_deref())?;
     let speed_kmh = speed_kmh.unwrap_or(cfg.run.speed_kmh);
     for (name, v) in [
@@ -148,6 +164,39 @@ pub fn run(a: Analysis) -> anyhow::Result<()> {
             );
         }
         println!();
+    }
+    Ok(())
+}
+
+fn control(config: Option<PathBuf>, at_s: f64, json: bool) -> anyhow::Result<()> {
+    let cfg = super::load_config(config.as_deref())?;
+    rt_core::param::check_range("--at-s", at_s, 1.0, cfg.run.duration_s)?;
+    let reports = railsteer::control_analysis::analyse(&cfg, at_s);
+    if json {
+        println!("{}", serde_json::to_string_pretty(&reports)?);
+        return Ok(());
+    }
+    println!(
+        "closed steering loop, linearised; delay 1.5 ticks (Pade), actuator lag {} s",
+        cfg.actuators.lag_s
+    );
+    println!(
+        "{:<12} {:<9} {:<7} least damped modes (Hz, damping)",
+        "controller", "point", "stable"
+    );
+    for r in &reports {
+        let modes: Vec<String> = r
+            .least_damped
+            .iter()
+            .map(|m| format!("{:.2} Hz {:+.1}%", m.frequency_hz, m.damping_ratio * 100.0))
+            .collect();
+        println!(
+            "{:<12} {:<9} {:<7} {}",
+            r.controller,
+            r.point,
+            if r.stable { "yes" } else { "NO" },
+            modes.join(", ")
+        );
     }
     Ok(())
 }
