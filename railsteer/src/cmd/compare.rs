@@ -3,31 +3,18 @@
 use anyhow::Context;
 use railsteer::compare::{compare, Comparison};
 use railsteer::runfolder::new_run_dir;
-use std::path::PathBuf;
 
 /// Options of `railsteer compare`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// A config file; every key left out keeps its default.
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Seed of the pseudo-random generators [default: the config's `run.seed`].
-    #[arg(long)]
-    pub seed: Option<u64>,
-    /// Parent folder of the new comparison folder.
-    #[arg(long, default_value = "runs")]
-    pub out: PathBuf,
-    /// Print the comparison's summary.json to stdout instead of the table.
-    #[arg(long)]
-    pub json: bool,
+    #[command(flatten)]
+    run: super::RunArgs,
 }
 
 /// Runs `railsteer compare`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let mut cfg = super::load_config(args.config.as_deref())?;
-    if let Some(seed) = args.seed {
-        cfg.run.seed = seed;
-    }
+    let args = args.run;
+    let cfg = args.load()?;
     let dir = new_run_dir(&args.out, "compare")?;
     let start = super::wall_now();
     let clock = move || start.elapsed().as_secs_f64();

@@ -20,6 +20,34 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
     }
 }
 
+/// The options every run command takes.
+#[derive(clap::Args)]
+pub struct RunArgs {
+    /// A config file; every key left out keeps its default.
+    #[arg(long)]
+    pub config: Option<std::path::PathBuf>,
+    /// Seed of the pseudo-random generators [default: the config's `run.seed`].
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Parent folder of the new run folder.
+    #[arg(long, default_value = "runs")]
+    pub out: std::path::PathBuf,
+    /// Print summary.json to stdout instead of the table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl RunArgs {
+    /// The config these options name, with `--seed` applied.
+    pub fn load(&self) -> Result<Config, ConfigError> {
+        let mut cfg = load_config(self.config.as_deref())?;
+        if let Some(seed) = self.seed {
+            cfg.run.seed = seed;
+        }
+        Ok(cfg)
+    }
+}
+
 /// The config from `--config`, or the built-in defaults.
 pub fn load_config(path: Option<&Path>) -> Result<Config, ConfigError> {
     match path {

@@ -5,7 +5,6 @@ use plant::Variant;
 use railsteer::runfolder::{new_run_dir, write_sim_run};
 use railsteer::simrun;
 use railsteer::summary::Summary;
-use std::path::PathBuf;
 
 /// Options of `railsteer sim`.
 #[derive(clap::Args)]
@@ -13,18 +12,8 @@ pub struct Args {
     /// Which bogie the car runs on [default: the config's `run.vehicle`].
     #[arg(long, value_enum)]
     pub vehicle: Option<VehicleArg>,
-    /// A config file; every key left out keeps its default.
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Seed of the pseudo-random generators [default: the config's `run.seed`].
-    #[arg(long)]
-    pub seed: Option<u64>,
-    /// Parent folder of the new run folder.
-    #[arg(long, default_value = "runs")]
-    pub out: PathBuf,
-    /// Print summary.json to stdout instead of the table.
-    #[arg(long)]
-    pub json: bool,
+    #[command(flatten)]
+    run: super::RunArgs,
 }
 
 /// The bogie variant, as typed on the command line.
@@ -47,21 +36,20 @@ impl From<VehicleArg> for Variant {
 
 /// Runs `railsteer sim`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let mut cfg = super::load_config(args.config.as_deref())?;
+    let mut cfg = args.run.load()?;
     if let Some(v) = args.vehicle {
         cfg.run.vehicle = v.into();
     }
-    if let Some(seed) = args.seed {
-        cfg.run.seed = seed;
-    }
+    let args_out = &args.run.out;
+    let json = args.run.json;
     let variant = cfg.run.vehicle;
     let t0 = super::wall_now();
     let out = simrun::run(&cfg, variant);
     let wall_s = t0.elapsed().as_secs_f64();
-    let dir = new_run_dir(&args.out, &format!("sim-{}", variant.name()))?;
+    let dir = new_run_dir(args_out, &format!("sim-{}", variant.name()))?;
     let summary = write_sim_run(&dir, &cfg, &out, cfg.run.duration_s / wall_s.max(1e-9))
         .with_context(|| format!("writing run folder {}", dir.display()))?;
-    if args.json {
+    if json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         print_table(&summary, &dir);
