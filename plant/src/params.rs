@@ -207,24 +207,33 @@ impl VehicleParams {
     /// table the fields live in (e.g. `vehicle`).
     pub fn validate(&self, prefix: &str) -> Result<(), ParamError> {
         let k = |name: &str| format!("{prefix}.{name}");
-        check_positive(&k("car-body-mass-kg"), self.car_body_mass_kg, 1e6)?;
-        check_positive(
-            &k("car-body-yaw-inertia-kg-m2"),
-            self.car_body_yaw_inertia_kg_m2,
-            1e8,
-        )?;
-        check_positive(&k("bogie-mass-kg"), self.bogie_mass_kg, 1e5)?;
-        check_positive(
-            &k("bogie-yaw-inertia-kg-m2"),
-            self.bogie_yaw_inertia_kg_m2,
-            1e6,
-        )?;
-        check_positive(&k("wheelset-mass-kg"), self.wheelset_mass_kg, 1e4)?;
-        check_positive(
-            &k("wheelset-yaw-inertia-kg-m2"),
-            self.wheelset_yaw_inertia_kg_m2,
-            1e5,
-        )?;
+        // Bounds wide enough for any rail vehicle from a 1/5 scale model to
+        // a locomotive, narrow enough to catch a unit slip.
+        for (name, v, lo, hi) in [
+            ("car-body-mass-kg", self.car_body_mass_kg, 100.0, 1e6),
+            (
+                "car-body-yaw-inertia-kg-m2",
+                self.car_body_yaw_inertia_kg_m2,
+                10.0,
+                1e8,
+            ),
+            ("bogie-mass-kg", self.bogie_mass_kg, 10.0, 1e5),
+            (
+                "bogie-yaw-inertia-kg-m2",
+                self.bogie_yaw_inertia_kg_m2,
+                1.0,
+                1e6,
+            ),
+            ("wheelset-mass-kg", self.wheelset_mass_kg, 10.0, 1e4),
+            (
+                "wheelset-yaw-inertia-kg-m2",
+                self.wheelset_yaw_inertia_kg_m2,
+                1.0,
+                1e5,
+            ),
+        ] {
+            check_range(&k(name), v, lo, hi)?;
+        }
         check_range(&k("semi-wheelbase-m"), self.semi_wheelbase_m, 0.3, 3.0)?;
         check_range(
             &k("bogie-half-distance-m"),
@@ -387,5 +396,13 @@ mod tests {
         v.primary.lateral_stiffness_n_per_m = -1.0;
         let e = v.validate("vehicle").unwrap_err();
         assert_eq!(e.key, "vehicle.primary.lateral-stiffness-n-per-m");
+        let v = VehicleParams {
+            wheelset_mass_kg: 1e-300,
+            ..VehicleParams::default()
+        };
+        assert_eq!(
+            v.validate("vehicle").unwrap_err().key,
+            "vehicle.wheelset-mass-kg"
+        );
     }
 }

@@ -8,6 +8,9 @@ use rt_core::param::{check_range, ParamError};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+/// The most rows a run records.
+pub const MAX_ROWS: f64 = 500_000.0;
+
 /// Everything a run needs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
@@ -234,6 +237,20 @@ impl Config {
                 expected: format!("a whole number of ticks of {} us", r.tick_us),
             }));
         }
+        // The time series lives in memory until the run ends (about 0.6 kB
+        // a row, twice that as CSV text): bound it.
+        let rows = r.duration_s * 1e3 / r.record_interval_ms as f64;
+        if rows > MAX_ROWS {
+            let need_ms = (r.duration_s * 1e3 / MAX_ROWS).ceil();
+            return Err(range(ParamError {
+                key: "run.record-interval-ms".into(),
+                value: r.record_interval_ms.to_string(),
+                expected: format!(
+                    "at least {need_ms} for a {} s run: at most {MAX_ROWS} rows are recorded",
+                    r.duration_s
+                ),
+            }));
+        }
         for (i, y) in r.initial_lateral_offset_mm.iter().enumerate() {
             check_range(
                 &format!("run.initial-lateral-offset-mm[{i}]"),
@@ -329,6 +346,16 @@ mod tests {
         let e = parse("[[track.segment]]\nkind = \"curve\"\nlength-m = 10\nradius-m = 2\ncant-mm = 0\ndirection = \"left\"\n")
             .unwrap_err();
         assert!(e.to_string().contains("track.segment[0].radius-m"), "{e}");
+    }
+
+    #[test]
+    fn a_run_too_long_for_its_record_interval_is_refused_before_it_allocates() {
+        let e = parse("[run]\nduration-s = 86400.0\nrecord-interval-ms = 1\n").unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.contains("run.record-interval-ms") && msg.contains("at least 173"),
+            "{msg}"
+        );
     }
 
     #[test]

@@ -36,7 +36,7 @@ pub fn check_range(key: &str, value: f64, min: f64, max: f64) -> Result<(), Para
     } else {
         Err(ParamError {
             key: key.to_string(),
-            value: format!("{value}"),
+            value: format!("{value:?}"),
             expected: format!("a number from {min} to {max}"),
         })
     }
@@ -49,7 +49,7 @@ pub fn check_positive(key: &str, value: f64, max: f64) -> Result<(), ParamError>
     } else {
         Err(ParamError {
             key: key.to_string(),
-            value: format!("{value}"),
+            value: format!("{value:?}"),
             expected: format!("a number above 0 and at most {max}"),
         })
     }
