@@ -14,6 +14,7 @@ use crate::config::Config;
 use crate::simrun;
 use controller::{ControllerKind, PidGains};
 use nalgebra::DMatrix;
+
 use plant::model::{wheelset_dof, Geometry, State, NX};
 use plant::stability::{eigenvalues, linearise_at};
 use plant::{Variant, Vehicle};
@@ -42,9 +43,84 @@ pub struct LoopReport {
     pub stable: bool,
     /// The least damped oscillatory modes above 0.5 Hz, worst first.
     pub least_damped: Vec<LoopMode>,
+    /// Where the response of wheelset 1's offset to its reference falls
+    /// 3 dB below its value at 0.05 Hz (stable loops only; null if it stays
+    /// above up to 100 Hz).
+    pub bandwidth_hz: Option<f64>,
 }
 
 const EXTRA: usize = 4; // integral, derivative filter, delay, actuator lag
+
+/// The input column of wheelset `i`'s reference in [`closed_loop`]'s state
+/// equation: the reference enters the error e = r - y like -y does.
+pub fn reference_input(gains: &PidGains, delay_s: f64, lag_s: f64, i: usize) -> Vec<f64> {
+    let n = NX + EXTRA * WHEELSETS;
+    let tf = gains.derivative_filter_s.max(1e-4);
+    let lag = lag_s.max(1e-5);
+    let (z, f, w, t) = (
+        NX + EXTRA * i,
+        NX + EXTRA * i + 1,
+        NX + EXTRA * i + 2,
+        NX + EXTRA * i + 3,
+    );
+    let mut b = vec![0.0; n];
+    let u_r = gains.p + gains.d / tf;
+    b[z] = 1.0;
+    b[f] = 1.0 / tf;
+    if delay_s > 0.0 {
+        b[w] = 2.0 / delay_s * u_r;
+        b[t] = -u_r / lag;
+    } else {
+        b[t] = u_r / lag;
+    }
+    b
+}
+
+/// |y_i / r_i| of the closed loop `m` at `freq_hz`, by one complex solve.
+pub fn reference_gain(m: &DMatrix<f64>, b: &[f64], output: usize, freq_hz: f64) -> f64 {
+    use num_complex::Complex64;
+    let n = m.nrows();
+    let jw = Complex64::new(0.0, 2.0 * std::f64::consts::PI * freq_hz);
+    let a = DMatrix::<Complex64>::from_fn(n, n, |r, c| {
+        let v = Complex64::new(-m[(r, c)], 0.0);
+        if r == c {
+            v + jw
+        } else {
+            v
+        }
+    });
+    let rhs = nalgebra::DVector::<Complex64>::from_fn(n, |r, _| Complex64::new(b[r], 0.0));
+    a.lu().solve(&rhs).map_or(f64::NAN, |x| x[output].norm())
+}
+
+/// The -3 dB bandwidth of wheelset 1's reference-to-offset response.
+fn bandwidth(m: &DMatrix<f64>, b: &[f64]) -> Option<f64> {
+    let out = wheelset_dof(0);
+    let dc = reference_gain(m, b, out, 0.05);
+    let target = dc / std::f64::consts::SQRT_2;
+    // Log sweep, then bisection on the first crossing.
+    let mut lo = 0.05_f64;
+    let mut f = lo;
+    while f < 100.0 {
+        let next = f * 1.05;
+        if reference_gain(m, b, out, next) < target {
+            let (mut a, mut c) = (f, next);
+            for _ in 0..40 {
+                let mid = (a * c).sqrt();
+                if reference_gain(m, b, out, mid) < target {
+                    c = mid;
+                } else {
+                    a = mid;
+                }
+            }
+            return Some(c);
+        }
+        lo = next;
+        f = next;
+    }
+    let _ = lo;
+    None
+}
 
 /// The closed-loop system matrix about (`x`, `g`, `torque`).
 pub fn closed_loop(
@@ -99,7 +175,7 @@ pub fn closed_loop(
     m
 }
 
-fn report(controller: &str, point: &str, m: &DMatrix<f64>) -> LoopReport {
+fn report(controller: &str, point: &str, m: &DMatrix<f64>, b: &[f64]) -> LoopReport {
     let ev = eigenvalues(m);
     let stable = ev.iter().all(|l| l.re < 0.0);
     let mut modes: Vec<LoopMode> = ev
@@ -118,6 +194,7 @@ fn report(controller: &str, point: &str, m: &DMatrix<f64>) -> LoopReport {
         point: point.into(),
         stable,
         least_damped: modes,
+        bandwidth_hz: if stable { bandwidth(m, b) } else { None },
     }
 }
 
@@ -142,6 +219,7 @@ pub fn analyse(cfg: &Config, curve_s: f64) -> Vec<LoopReport> {
         ("feedforward", &cfg.controller.feedforward),
     ] {
         let zero = State::zeros();
+        let b = reference_input(gains, delay_s, lag_s, 0);
         let m = closed_loop(
             &vehicle,
             (&zero, &straight_g, &[0.0; 4]),
@@ -149,9 +227,9 @@ pub fn analyse(cfg: &Config, curve_s: f64) -> Vec<LoopReport> {
             delay_s,
             lag_s,
         );
-        out.push(report(name, "straight", &m));
+        out.push(report(name, "straight", &m, &b));
         let m = closed_loop(&vehicle, (&xc, &gc, &tc), gains, delay_s, lag_s);
-        out.push(report(name, "curve", &m));
+        out.push(report(name, "curve", &m, &b));
     }
     out
 }
@@ -203,11 +281,28 @@ mod tests {
     }
 
     #[test]
-    fn the_default_law_is_stable_on_straight_track_and_in_the_curve() {
+    fn the_default_law_is_stable_and_keeps_the_3_hz_bandwidth_of_the_design() {
         let r = analyse(&Config::baseline(), 20.0);
         for x in r.iter().filter(|x| x.controller == "feedforward") {
             assert!(x.stable, "{x:?}");
+            let bw = x.bandwidth_hz.expect("a bandwidth");
+            assert!(bw > 3.0, "{}: {bw} Hz", x.point);
         }
+    }
+
+    #[test]
+    fn reference_gain_is_one_at_low_frequency_with_integral_action() {
+        // The integral drives the offset to the reference: |y/r| -> 1.
+        let cfg = Config::baseline();
+        let v = Vehicle::new(&cfg.vehicle, &cfg.contact, Variant::Active, 75.0 / 3.6);
+        let g = v.straight_geometry();
+        let gains = &cfg.controller.feedforward;
+        let m = closed_loop(&v, (&State::zeros(), &g, &[0.0; 4]), gains, 0.0015, 0.002);
+        let b = reference_input(gains, 0.0015, 0.002, 0);
+        let k = reference_gain(&m, &b, wheelset_dof(0), 0.001);
+        assert!((k - 1.0).abs() < 0.01, "{k}");
+        // And it rolls off well above the bandwidth.
+        assert!(reference_gain(&m, &b, wheelset_dof(0), 50.0) < 0.3);
     }
 
     /// What the baseline notes state of the paper's gains, checked on this

@@ -181,8 +181,8 @@ fn control(config: Option<PathBuf>, at_s: f64, json: bool) -> anyhow::Result<()>
         cfg.actuators.lag_s
     );
     println!(
-        "{:<12} {:<9} {:<7} least damped modes (Hz, damping)",
-        "controller", "point", "stable"
+        "{:<12} {:<9} {:<7} {:>10}  least damped modes (Hz, damping)",
+        "controller", "point", "stable", "bandwidth"
     );
     for r in &reports {
         let modes: Vec<String> = r
@@ -191,10 +191,12 @@ fn control(config: Option<PathBuf>, at_s: f64, json: bool) -> anyhow::Result<()>
             .map(|m| format!("{:.2} Hz {:+.1}%", m.frequency_hz, m.damping_ratio * 100.0))
             .collect();
         println!(
-            "{:<12} {:<9} {:<7} {}",
+            "{:<12} {:<9} {:<7} {:>10}  {}",
             r.controller,
             r.point,
             if r.stable { "yes" } else { "NO" },
+            r.bandwidth_hz
+                .map_or("-".to_string(), |b| format!("{b:.2} Hz")),
             modes.join(", ")
         );
     }
