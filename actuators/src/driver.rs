@@ -101,7 +101,7 @@ impl ForceServo {
         {
             target = 0.0;
         }
-        let alpha = self.dt_s / (self.p.lag_s + self.dt_s);
+        let alpha = rt_core::first_order_gain(self.p.lag_s, self.dt_s);
         self.lagged_n += alpha * (target - self.lagged_n);
         if !permitted {
             // Withdrawing: no lag to wait for, straight down the rate limit.
@@ -124,8 +124,8 @@ mod tests {
     #[test]
     fn follows_a_step_with_a_first_order_lag_and_rate_limit() {
         let mut s = servo();
-        // 10 kN demand: the lag's first step is a third of it (dt / (τ + dt)
-        // = 1/3), capped by 2 MN/s * 1 ms = 2 kN.
+        // 10 kN demand: the lag's first step is 1 - e^(-1/2) = 39 % of it,
+        // capped by 2 MN/s * 1 ms = 2 kN.
         assert!((s.step(10e3, true, 0.0) - 2e3).abs() < 1e-9);
         for _ in 0..100 {
             s.step(10e3, true, 0.0);

@@ -58,12 +58,7 @@ impl Default for ControllerParams {
     fn default() -> Self {
         Self {
             kind: ControllerKind::Feedforward,
-            // The paper gives no derivative filter; one sample (1 ms) is the
-            // least filtering that means anything at 1 kHz.
-            paper: PidGains {
-                derivative_filter_s: 0.001,
-                ..PidGains::default()
-            },
+            paper: PidGains::default(),
             feedforward: PidGains {
                 d: 0.0,
                 ..PidGains::default()
@@ -251,6 +246,13 @@ mod tests {
             speed_mps: v,
             permitted: [permitted; 4],
         }
+    }
+
+    /// Regression: a partial `[controller.paper]` table must not change
+    /// the keys it leaves out (serde fills them from `PidGains::default`).
+    #[test]
+    fn the_paper_defaults_are_the_gains_defaults() {
+        assert_eq!(ControllerParams::default().paper, PidGains::default());
     }
 
     #[test]

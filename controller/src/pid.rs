@@ -37,7 +37,9 @@ impl Default for PidGains {
             p: 1e7,
             i: 2e6,
             d: 4.3e6,
-            derivative_filter_s: 0.005,
+            // The paper gives no derivative filter; one sample (1 ms) is the
+            // least filtering that means anything at 1 kHz.
+            derivative_filter_s: 0.001,
             output_limit: 80e3,
             derivative_on_measurement: false,
         }
@@ -106,7 +108,7 @@ impl Pid {
         };
         self.primed = true;
         self.last_error = derivative_input;
-        let alpha = self.dt_s / (self.g.derivative_filter_s + self.dt_s);
+        let alpha = rt_core::first_order_gain(self.g.derivative_filter_s, self.dt_s);
         self.rate_filtered += alpha * (rate - self.rate_filtered);
         let unlimited_without_i = self.g.p * error + self.g.d * self.rate_filtered + feedforward;
         let candidate = self.integral + self.g.i * error * self.dt_s;
@@ -191,7 +193,7 @@ mod tests {
         let u = pid.update(0.01, 0.0);
         assert!((u - 0.5).abs() < 1e-9, "{u}");
         // With a filter of 0.09 s at dt 0.01 s, a step's first derivative
-        // sample is a tenth of the unfiltered one.
+        // sample is 1 - e^(-1/9) of the unfiltered one.
         let mut f = Pid::new(
             PidGains {
                 p: 0.0,
@@ -203,7 +205,10 @@ mod tests {
         );
         f.update(0.0, 0.0);
         let u = f.update(0.001, 0.0);
-        assert!((u - 0.5 * 0.1 * 0.1).abs() < 1e-12, "{u}");
+        assert!(
+            (u - 0.5 * 0.1 * (1.0 - (-1.0f64 / 9.0).exp())).abs() < 1e-12,
+            "{u}"
+        );
     }
 
     #[test]

@@ -31,7 +31,7 @@ impl CurvatureEstimator {
     pub fn new(tau_s: f64, dt_s: f64, min_speed_mps: f64) -> Self {
         assert!(tau_s >= 0.0 && dt_s > 0.0);
         Self {
-            alpha: dt_s / (tau_s + dt_s),
+            alpha: rt_core::first_order_gain(tau_s, dt_s),
             min_speed_mps,
             estimate_1pm: 0.0,
         }

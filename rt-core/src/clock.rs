@@ -48,9 +48,32 @@ impl Clock for SimClock {
     }
 }
 
+/// The gain of a first-order low-pass of time constant `tau_s` sampled
+/// every `dt_s`, discretised exactly for a held input:
+/// y += (1 - e^(-dt/τ)) (u - y). A zero time constant passes the input.
+pub fn first_order_gain(tau_s: f64, dt_s: f64) -> f64 {
+    if tau_s <= 0.0 {
+        1.0
+    } else {
+        1.0 - (-dt_s / tau_s).exp()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn first_order_gain_reaches_63_percent_in_one_time_constant() {
+        let (tau, dt) = (0.002, 1e-4);
+        let a = first_order_gain(tau, dt);
+        let mut y = 0.0;
+        for _ in 0..20 {
+            y += a * (1.0 - y);
+        }
+        assert!((y - (1.0 - (-1.0f64).exp())).abs() < 1e-12, "{y}");
+        assert_eq!(first_order_gain(0.0, dt), 1.0);
+    }
 
     #[test]
     fn sim_clock_moves_only_when_advanced() {

@@ -14,7 +14,7 @@ pub mod param;
 pub mod port;
 pub mod sim;
 
-pub use clock::{Clock, SimClock, NS_PER_MS, NS_PER_S};
+pub use clock::{first_order_gain, Clock, SimClock, NS_PER_MS, NS_PER_S};
 pub use msg::*;
 pub use node::Node;
 pub use port::{local_topic, LocalPublisher, LocalSubscriber, Publisher, Subscriber};

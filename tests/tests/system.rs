@@ -320,3 +320,87 @@ fn an_unstable_controller_is_caught_and_its_bogies_end_passive() {
     );
     assert_eq!(s.supervisor_mode_final.as_deref(), Some("latched"));
 }
+
+/// Adds a sine to wheelset 1's measured offset and records its true offset.
+struct Sine {
+    amplitude_m: f64,
+    freq_hz: f64,
+    dt_s: f64,
+    start_tick: u64,
+    response: Vec<(f64, f64)>,
+}
+
+impl simrun::Hooks for Sine {
+    fn on_frame(&mut self, tick: u64, f: &mut rt_core::msg::SensorFrame) {
+        if tick >= self.start_tick {
+            let t = (tick - self.start_tick) as f64 * self.dt_s;
+            let d = self.amplitude_m * (2.0 * std::f64::consts::PI * self.freq_hz * t).sin();
+            f.offset_a_m[0] += d;
+            f.offset_b_m[0] += d;
+        }
+    }
+}
+
+/// The linear closed-loop analysis agrees with the nonlinear loop: a sine
+/// on wheelset 1's measurement (|y/d| = |y/r|, the loop's complementary
+/// sensitivity) through the whole simulation, sensors, supervisor,
+/// controller, actuators and plant, gives the amplitude ratio that
+/// `railsteer analyze control` predicts, at 0.5, 1, 2 and 5 Hz (off the
+/// car body's lightly damped 3 Hz mode, where the peak makes the ratio too
+/// sensitive to a small frequency shift to compare).
+#[test]
+fn a_frequency_sweep_of_the_nonlinear_loop_matches_the_linear_prediction() {
+    use plant::model::{wheelset_dof, State};
+    use railsteer::control_analysis::{closed_loop, reference_gain, reference_input, Estimator};
+    let base = "[run]\nduration-s = 8.0\nwindow-s = [0.0, 8.0]\n\
+                [controller]\nmin-curvature-1pm = 0.0\nsoft-start-s = 0.0\n\
+                [sensors]\noffset-noise-m = 0.0\ngyro-noise-radps = 0.0\nspeed-noise-mps = 0.0\n\
+                offset-quantisation-m = 0.0\ngyro-quantisation-radps = 0.0\n\
+                [[track.segment]]\nkind = \"straight\"\nlength-m = 1000.0\n";
+    let cfg = tests::config(base);
+    let v = Vehicle::new(
+        &cfg.vehicle,
+        &cfg.contact,
+        Variant::Active,
+        cfg.run.speed_kmh / 3.6,
+    );
+    let gains = &cfg.controller.feedforward;
+    let (delay, lag) = (1.5e-3, cfg.actuators.lag_s);
+    let est = Estimator::of(&cfg, controller::ControllerKind::Feedforward);
+    let m = closed_loop(
+        &v,
+        (&State::zeros(), &v.straight_geometry(), &[0.0; 4]),
+        gains,
+        delay,
+        lag,
+        Some(&est),
+    );
+    let b = reference_input(gains, delay, lag, 0);
+    for freq in [0.5, 1.0, 2.0, 5.0] {
+        let mut h = Sine {
+            amplitude_m: 0.5e-3,
+            freq_hz: freq,
+            dt_s: 1e-3,
+            start_tick: 1000,
+            response: Vec::new(),
+        };
+        let out = simrun::run_with(&cfg, Variant::Active, &mut h);
+        let _ = &h.response;
+        // Lock-in over whole periods after 3 s of settling.
+        let (mut s, mut c, mut n) = (0.0, 0.0, 0.0);
+        for r in out.rows.iter().filter(|r| r.t_s >= 4.0 && r.t_s < 8.0) {
+            let t = r.t_s - 1.0;
+            let w = 2.0 * std::f64::consts::PI * freq;
+            s += r.wheelsets[0].lateral_m * (w * t).sin();
+            c += r.wheelsets[0].lateral_m * (w * t).cos();
+            n += 1.0;
+        }
+        let amplitude = 2.0 * (s * s + c * c).sqrt() / n;
+        let measured = amplitude / 0.5e-3;
+        let predicted = reference_gain(&m, &b, wheelset_dof(0), freq);
+        assert!(
+            (measured / predicted - 1.0).abs() < 0.1,
+            "{freq} Hz: nonlinear {measured:.3}, linear {predicted:.3}"
+        );
+    }
+}

@@ -177,12 +177,15 @@ fn control(config: Option<PathBuf>, at_s: f64, json: bool) -> anyhow::Result<()>
         return Ok(());
     }
     println!(
-        "closed steering loop, linearised; delay 1.5 ticks (Pade), actuator lag {} s",
+        "closed steering loop, linearised: plant, PID, curvature estimate, delay 1.5 ticks (Pade), actuator lag {} s",
         cfg.actuators.lag_s
     );
     println!(
-        "{:<12} {:<9} {:<7} {:>10}  least damped modes (Hz, damping)",
-        "controller", "point", "stable", "bandwidth"
+        "-3 dB: offset/reference first below 1/sqrt(2) of DC; roll-off: below it for the last time"
+    );
+    println!(
+        "{:<12} {:<9} {:<7} {:>19} {:>9} {:>9}  least damped modes above 0.5 Hz",
+        "controller", "point", "stable", "rightmost eigenvalue", "-3 dB", "roll-off"
     );
     for r in &reports {
         let modes: Vec<String> = r
@@ -190,13 +193,16 @@ fn control(config: Option<PathBuf>, at_s: f64, json: bool) -> anyhow::Result<()>
             .iter()
             .map(|m| format!("{:.2} Hz {:+.1}%", m.frequency_hz, m.damping_ratio * 100.0))
             .collect();
+        let hz = |x: Option<f64>| x.map_or("-".to_string(), |b| format!("{b:.3} Hz"));
         println!(
-            "{:<12} {:<9} {:<7} {:>10}  {}",
+            "{:<12} {:<9} {:<7} {:>+9.3}/s {:>6.2} Hz {:>9} {:>9}  {}",
             r.controller,
             r.point,
             if r.stable { "yes" } else { "NO" },
-            r.bandwidth_hz
-                .map_or("-".to_string(), |b| format!("{b:.2} Hz")),
+            r.rightmost.re,
+            r.rightmost.frequency_hz,
+            hz(r.bandwidth_hz),
+            hz(r.rolloff_hz),
             modes.join(", ")
         );
     }
