@@ -90,18 +90,21 @@ impl Estimator {
     }
 }
 
+/// The closed loop's own states of wheelset `i`, after the plant's: the
+/// PID's integral, its derivative filter, the delay's Padé state and the
+/// applied torque (the actuator's lag).
+fn loop_states(i: usize) -> (usize, usize, usize, usize) {
+    let base = NX + EXTRA * i;
+    (base, base + 1, base + 2, base + 3)
+}
+
 /// The input column of wheelset `i`'s reference in [`closed_loop`]'s state
 /// equation: the reference enters the error e = r - y like -y does.
 pub fn reference_input(gains: &PidGains, delay_s: f64, lag_s: f64, i: usize) -> Vec<f64> {
     let n = NX + EXTRA * WHEELSETS + BOGIES;
     let tf = gains.derivative_filter_s.max(1e-4);
     let lag = lag_s.max(1e-5);
-    let (z, f, w, t) = (
-        NX + EXTRA * i,
-        NX + EXTRA * i + 1,
-        NX + EXTRA * i + 2,
-        NX + EXTRA * i + 3,
-    );
+    let (z, f, w, t) = loop_states(i);
     let mut b = vec![0.0; n];
     let u_r = gains.p + gains.d / tf;
     b[z] = 1.0;
@@ -194,12 +197,7 @@ pub fn closed_loop(
     }
     for i in 0..WHEELSETS {
         let y = wheelset_dof(i);
-        let (z, f, w, t) = (
-            NX + EXTRA * i,
-            NX + EXTRA * i + 1,
-            NX + EXTRA * i + 2,
-            NX + EXTRA * i + 3,
-        );
+        let (z, f, w, t) = loop_states(i);
         // u = P e + I z + D (e - f) / Tf + ff, with e = r - y about the
         // operating point; r and ff follow the bogie's curvature estimate.
         let mut u = vec![0.0; n];
