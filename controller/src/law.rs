@@ -169,11 +169,6 @@ impl SteeringLaw {
         self.p.kind
     }
 
-    /// The largest torque the law asks for.
-    pub fn output_limit_n_m(&self) -> f64 {
-        self.pids[0].gains().output_limit
-    }
-
     /// One tick.
     pub fn update(&mut self, i: &LawInputs) -> LawOutputs {
         let mut out = LawOutputs::default();

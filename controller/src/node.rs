@@ -53,11 +53,6 @@ where
         }
     }
 
-    /// The law inside.
-    pub fn law(&self) -> &SteeringLaw {
-        &self.law
-    }
-
     /// Commands that could not be published.
     pub fn send_failures(&self) -> u64 {
         self.send_failures

@@ -291,12 +291,6 @@ impl Vehicle {
         g
     }
 
-    /// The reference offset of Eq. (7) for a curvature with this vehicle's
-    /// conicity and the given half gauge: y = a r0 κ / λ.
-    pub fn pure_rolling_offset_m(&self, half_gauge_m: f64, curvature_1pm: f64) -> f64 {
-        half_gauge_m * self.wheel_radius_m * curvature_1pm / self.conicity
-    }
-
     /// Creepages, creep forces, wear and flange force of wheelset `i`.
     ///
     /// `cant_sin_cos` is the sine and cosine of the cant angle under the
@@ -488,7 +482,7 @@ mod tests {
         let g = v.geometry(&track, 500.0);
         let kappa = g.points[wheelset_body(0)].curvature_1pm;
         let mut x = State::zeros();
-        x[wheelset_dof(0)] = v.pure_rolling_offset_m(v.contact_half_spacing_m, kappa);
+        x[wheelset_dof(0)] = v.contact_half_spacing_m * v.wheel_radius_m * kappa / v.conicity;
         let c = v.wheelset_contact(
             0,
             &x,

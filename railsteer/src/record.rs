@@ -150,11 +150,6 @@ impl Recorder {
     pub fn into_rows(self) -> Vec<Row> {
         self.rows
     }
-
-    /// Whether the outer wheel is the left one.
-    pub fn outer_is_left(&self) -> bool {
-        self.outer_is_left
-    }
 }
 
 const ACTIVE_COLUMNS: [&str; 4] = ["reference_mm", "stroke_mm", "actuator_force_kn", "enabled"];

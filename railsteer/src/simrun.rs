@@ -269,9 +269,3 @@ pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimO
         final_point,
     }
 }
-
-/// The actuators' forces of the last row, for checks.
-pub fn final_forces_n(out: &SimOutcome) -> [f64; WHEELSETS] {
-    let last = out.rows.last().and_then(|r| r.active);
-    std::array::from_fn(|w| last.map_or(0.0, |a| a.wheelsets[w].force_n))
-}

@@ -189,10 +189,12 @@ pub fn summarise(cfg: &Config, out: &SimOutcome, digest: &str, realtime_factor: 
         vehicle: out.variant.name().to_string(),
         mode: "sim".into(),
         speed_kmh: cfg.run.speed_kmh,
-        reference_offset_mm: out
-            .vehicle
-            .pure_rolling_offset_m(cfg.vehicle.half_gauge_m, kappa)
-            * 1e3,
+        reference_offset_mm: controller::pure_rolling_offset_m(
+            cfg.vehicle.half_gauge_m,
+            cfg.vehicle.wheel_radius_m,
+            out.vehicle.conicity,
+            kappa,
+        ) * 1e3,
         window_s: w,
         duration_s: cfg.run.duration_s,
         realtime_factor,

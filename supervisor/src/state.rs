@@ -173,11 +173,6 @@ impl Supervisor {
         self.log.iter().flatten()
     }
 
-    /// How many faults were detected in all.
-    pub fn fault_count(&self) -> usize {
-        self.faults
-    }
-
     /// An explicit reset: latched faults are cleared and the supervisor
     /// starts again from passive, so it re-arms only after a healthy
     /// interval.
@@ -192,7 +187,7 @@ impl Supervisor {
         }
     }
 
-    fn check_frame(&mut self, f: &SensorFrame, now_ns: u64) -> Option<(FaultCode, u16)> {
+    fn check_frame(&mut self, f: &SensorFrame) -> Option<(FaultCode, u16)> {
         for w in 0..WHEELSETS {
             for (v, bit, src) in [
                 (f.offset_a_m[w], validity::offset_a(w), source::channel_a(w)),
@@ -224,7 +219,6 @@ impl Supervisor {
                 self.disagreeing[w] = 0;
             }
         }
-        let _ = now_ns;
         None
     }
 
@@ -283,7 +277,7 @@ impl Supervisor {
         if let Some(f) = &inputs.frame {
             self.last_frame_ns = Some(now_ns);
             self.last_origin_ns = f.header.origin_ns;
-            match self.check_frame(f, now_ns) {
+            match self.check_frame(f) {
                 Some((code, src)) => self.latch(code, src, now_ns, f.header.origin_ns),
                 None => healthy = true,
             }
@@ -315,10 +309,12 @@ impl Supervisor {
         }
         self.seq += 1;
         let may_push = matches!(self.mode, Mode::Active | Mode::Latched);
-        let last = self.log[..self.faults.min(FAULT_LOG)]
-            .iter()
-            .flatten()
-            .last();
+        // The log fills in order: the newest logged fault is its last entry.
+        let last = self
+            .faults
+            .min(FAULT_LOG)
+            .checked_sub(1)
+            .and_then(|k| self.log[k]);
         Permit {
             header: Header {
                 seq: self.seq,
