@@ -86,7 +86,7 @@ where
     /// Computes a command for each new frame; with no new frame it sends
     /// nothing (the actuators hold the last command, the supervisor watches
     /// the frames' freshness).
-    fn step(&mut self, _now_ns: u64) {
+    fn step(&mut self, now_ns: u64) {
         if let Some(p) = self.permits.latest() {
             self.permit = p;
         }
@@ -107,7 +107,7 @@ where
         let mut cmd = ControlCommand {
             header: Header {
                 seq: self.seq,
-                stamp_ns: frame.header.stamp_ns,
+                stamp_ns: now_ns,
                 origin_ns: frame.header.origin_ns,
             },
             reference_m: out.reference_m,

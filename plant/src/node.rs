@@ -21,6 +21,8 @@ pub struct PlantNode<P, A> {
     torque_n_m: [f64; WHEELSETS],
     seq: u64,
     send_failures: u64,
+    actuator_timeout_ns: u64,
+    last_actuation_ns: u64,
 }
 
 impl<P: Publisher<PlantTruth>, A: Subscriber<ActuatorState>> PlantNode<P, A> {
@@ -35,6 +37,33 @@ impl<P: Publisher<PlantTruth>, A: Subscriber<ActuatorState>> PlantNode<P, A> {
             torque_n_m: [0.0; WHEELSETS],
             seq: 0,
             send_failures: 0,
+            actuator_timeout_ns: u64::MAX,
+            last_actuation_ns: 0,
+        }
+    }
+
+    /// Actuator forces that have not been heard of for `timeout_ns` fall to
+    /// zero: a dead actuator driver leaves its power stage de-energised and
+    /// the mechanism free. In simulation mode the state arrives every tick,
+    /// so the default (never) changes nothing.
+    pub fn with_actuator_timeout(mut self, timeout_ns: u64) -> Self {
+        self.actuator_timeout_ns = timeout_ns;
+        self
+    }
+
+    /// Publishes the present state without advancing the simulation: the
+    /// vehicle held at its start point while the other nodes come up.
+    pub fn hold(&mut self, now_ns: u64) {
+        self.seq += 1;
+        let truth = self.plant.truth(self.seq, now_ns);
+        if self.truth.send(&truth).is_err() {
+            self.send_failures += 1;
+        }
+        if let Some((_, actuators)) = &mut self.actuation {
+            // Drain, so the first step after the hold uses fresh forces.
+            if actuators.latest().is_some() {
+                self.last_actuation_ns = now_ns;
+            }
         }
     }
 
@@ -71,6 +100,9 @@ impl<P: Publisher<PlantTruth>, A: Subscriber<ActuatorState>> Node for PlantNode<
         if let Some((linkage, actuators)) = &mut self.actuation {
             if let Some(a) = actuators.latest() {
                 self.forces_n = a.force_n;
+                self.last_actuation_ns = now_ns;
+            } else if now_ns.saturating_sub(self.last_actuation_ns) > self.actuator_timeout_ns {
+                self.forces_n = [0.0; WHEELSETS];
             }
             for w in 0..WHEELSETS {
                 let psi = truth.wheelsets[w].yaw_rel_bogie_rad;

@@ -31,6 +31,146 @@ pub struct Config {
     pub actuators: actuators::ActuatorParams,
     /// The fail-safe supervisor (active vehicle).
     pub supervisor: supervisor::SupervisorParams,
+    /// Process mode: the launcher and each node's real-time set-up.
+    pub launch: LaunchConfig,
+}
+
+/// Process mode (`railsteer launch`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
+pub struct LaunchConfig {
+    /// Prefix of the run's iceoryx2 services (letters, digits, `_`, `-`);
+    /// empty: one is generated per launch, so launches never meet.
+    pub prefix: String,
+    /// Fail instead of warning when a node's real-time set-up is refused.
+    pub require_rt: bool,
+    /// Each node holds `/dev/cpu_dma_latency` at 0 while it runs.
+    pub dma_latency: bool,
+    /// How long each node may take to come up.
+    pub ready_timeout_s: f64,
+    /// How long the orderly stop may take before stragglers are killed.
+    pub stop_timeout_s: f64,
+    /// The controller's deadline: no sensor frame for this long is a missed
+    /// deadline (and it checks its other inputs).
+    pub controller_deadline_ms: f64,
+    /// The actuators step at least this often without a command, so their
+    /// ramp-down and permit watchdog run when the controller is silent.
+    pub actuators_deadline_ms: f64,
+    /// The simulated sensors stop measuring when the plant's truth is older
+    /// than this (a dead plant is no world to measure).
+    pub sensors_truth_timeout_ms: f64,
+    /// Offset of the sensors' period against the plant's.
+    pub sensors_phase_us: u64,
+    /// Offset of the supervisor's period against the plant's.
+    pub supervisor_phase_us: u64,
+    /// The plant node.
+    pub plant: crate::process::rt::RtParams,
+    /// The sensors node.
+    pub sensors: crate::process::rt::RtParams,
+    /// The supervisor node.
+    pub supervisor: crate::process::rt::RtParams,
+    /// The actuators node.
+    pub actuators: crate::process::rt::RtParams,
+    /// The controller node.
+    pub controller: crate::process::rt::RtParams,
+}
+
+impl Default for LaunchConfig {
+    fn default() -> Self {
+        use crate::process::rt::RtParams;
+        let rt = |priority: u8, cpu: usize| RtParams {
+            priority,
+            cpus: vec![cpu],
+            ..RtParams::default()
+        };
+        Self {
+            prefix: String::new(),
+            require_rt: false,
+            dma_latency: true,
+            ready_timeout_s: 20.0,
+            stop_timeout_s: 5.0,
+            controller_deadline_ms: 5.0,
+            actuators_deadline_ms: 1.5,
+            sensors_truth_timeout_ms: 20.0,
+            sensors_phase_us: 200,
+            supervisor_phase_us: 600,
+            // The plant (which a vehicle does not have) and the supervisor
+            // share CPU 0; the sensor-controller-actuator chain runs on
+            // CPU 1, so it never waits behind a plant step. The supervisor
+            // has the highest priority: it is the safety layer.
+            plant: rt(70, 0),
+            supervisor: rt(85, 0),
+            sensors: rt(80, 1),
+            controller: rt(80, 1),
+            actuators: rt(80, 1),
+        }
+    }
+}
+
+impl LaunchConfig {
+    /// The real-time set-up of node `kind`.
+    pub fn rt(&self, kind: rt_core::NodeKind) -> &crate::process::rt::RtParams {
+        use rt_core::NodeKind::*;
+        match kind {
+            Plant => &self.plant,
+            Sensors => &self.sensors,
+            Supervisor => &self.supervisor,
+            Actuators => &self.actuators,
+            Controller => &self.controller,
+        }
+    }
+
+    fn validate(&self) -> Result<(), ParamError> {
+        if !self
+            .prefix
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+            || self.prefix.len() > 40
+        {
+            return Err(ParamError {
+                key: "launch.prefix".into(),
+                value: format!("{:?}", self.prefix),
+                expected: "at most 40 letters, digits, `_` or `-` (it names files in /dev/shm)"
+                    .into(),
+            });
+        }
+        check_range("launch.ready-timeout-s", self.ready_timeout_s, 0.1, 600.0)?;
+        check_range("launch.stop-timeout-s", self.stop_timeout_s, 0.1, 600.0)?;
+        check_range(
+            "launch.controller-deadline-ms",
+            self.controller_deadline_ms,
+            0.1,
+            1000.0,
+        )?;
+        check_range(
+            "launch.actuators-deadline-ms",
+            self.actuators_deadline_ms,
+            0.1,
+            100.0,
+        )?;
+        check_range(
+            "launch.sensors-truth-timeout-ms",
+            self.sensors_truth_timeout_ms,
+            1.0,
+            1000.0,
+        )?;
+        check_range(
+            "launch.sensors-phase-us",
+            self.sensors_phase_us as f64,
+            0.0,
+            999.0,
+        )?;
+        check_range(
+            "launch.supervisor-phase-us",
+            self.supervisor_phase_us as f64,
+            0.0,
+            999.0,
+        )?;
+        for k in rt_core::NodeKind::ALL {
+            self.rt(k).validate(&format!("launch.{}", k.name()))?;
+        }
+        Ok(())
+    }
 }
 
 /// The scenario and how it is recorded.
@@ -199,6 +339,7 @@ impl Config {
         self.controller.validate("controller").map_err(range)?;
         self.actuators.validate("actuators").map_err(range)?;
         self.supervisor.validate("supervisor").map_err(range)?;
+        self.launch.validate().map_err(range)?;
         if self.supervisor.end_stop_stroke_m >= self.actuators.linkage.stroke_limit_m {
             return Err(range(ParamError {
                 key: "supervisor.end-stop-stroke-m".into(),

@@ -290,7 +290,10 @@ pub fn analyse(cfg: &Config, curve_s: f64) -> Vec<LoopReport> {
     run_cfg.run.window_s = [0.0, curve_s];
     run_cfg.controller.kind = ControllerKind::Feedforward;
     let curving = simrun::run(&run_cfg, Variant::Active);
-    let (xc, gc, tc) = curving.final_point;
+    // A simulation run always has its final point.
+    let (xc, gc, tc) = curving
+        .final_point
+        .expect("simrun::run records the final operating point");
     let vehicle = curving.vehicle;
     let straight_g = vehicle.straight_geometry();
     let tick_s = cfg.run.tick_us as f64 * 1e-6;

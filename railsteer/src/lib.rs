@@ -6,6 +6,7 @@ pub mod compare;
 pub mod config;
 pub mod control_analysis;
 pub mod plot;
+pub mod process;
 pub mod record;
 pub mod runfolder;
 pub mod simrun;

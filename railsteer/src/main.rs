@@ -28,18 +28,35 @@ enum Command {
     /// Show the configuration.
     #[command(subcommand)]
     Config(cmd::config::ConfigCommand),
+    /// Run the process set (plant, sensors, supervisor, actuators,
+    /// controller) over iceoryx2 on the real clock, with real-time
+    /// scheduling, and write a run folder.
+    Launch(cmd::launch::Args),
+    /// One node of a launch (the launcher starts these).
+    #[command(hide = true)]
+    Node(cmd::node::Args),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // Logs to stderr; `RUST_LOG` chooses the level (default: info).
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .init();
     let result = match cli.command {
-        Command::Sim(args) => cmd::sim::run(args),
-        Command::Compare(args) => cmd::compare::run(args),
-        Command::Analyze(a) => cmd::analyze::run(a),
-        Command::Config(c) => cmd::config::run(c),
+        Command::Sim(args) => cmd::sim::run(args).map(|()| 0),
+        Command::Compare(args) => cmd::compare::run(args).map(|()| 0),
+        Command::Analyze(a) => cmd::analyze::run(a).map(|()| 0),
+        Command::Config(c) => cmd::config::run(c).map(|()| 0),
+        Command::Launch(args) => cmd::launch::run(args),
+        Command::Node(args) => cmd::node::run(args),
     };
     match result {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => ExitCode::from(code),
         Err(e) => {
             eprintln!("railsteer: error: {e:#}");
             ExitCode::from(cmd::exit_code(&e))

@@ -11,7 +11,7 @@ use rt_core::msg::WHEELSETS;
 use std::fmt::Write as _;
 
 /// One wheel's recorded quantities.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct WheelRow {
     /// Longitudinal creepage.
     pub xi_x: f64,
@@ -38,7 +38,7 @@ impl From<&WheelContact> for WheelRow {
 }
 
 /// One wheelset's recorded quantities.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct WheelsetRow {
     /// Lateral offset from the track centre line.
     pub lateral_m: f64,
@@ -55,7 +55,7 @@ pub struct WheelsetRow {
 }
 
 /// What the steering did at one wheelset.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ActuationRow {
     /// The controller's reference offset.
     pub reference_m: f64,
@@ -68,7 +68,7 @@ pub struct ActuationRow {
 }
 
 /// The active bogie's part of a row.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ActiveRow {
     /// The supervisor's mode, as its `u8`.
     pub mode: u8,
@@ -77,7 +77,7 @@ pub struct ActiveRow {
 }
 
 /// One row of the time series.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Row {
     /// Simulated time.
     pub t_s: f64,

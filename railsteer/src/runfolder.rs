@@ -76,6 +76,29 @@ pub fn write_sim_run(
     Ok(summary)
 }
 
+/// Writes time series, plots, attestation and summary of a launch into
+/// `dir` (the config and the nodes' files are there already), and returns
+/// the summary.
+pub fn write_launch_run(
+    dir: &Path,
+    cfg: &Config,
+    out: &SimOutcome,
+    launch: crate::summary::LaunchSummary,
+) -> Result<Summary, RunFolderError> {
+    let csv = to_csv(&out.rows);
+    write(&dir.join("timeseries.csv"), &csv)?;
+    // A launch runs in real time by construction.
+    let mut summary = summarise(cfg, out, &sha256_hex(csv.as_bytes()), 1.0);
+    summary.mode = "launch".into();
+    let att = serde_json::to_string_pretty(&launch.attestation).expect("plain data serialises");
+    write(&dir.join("attestation.json"), &(att + "\n"))?;
+    summary.launch = Some(launch);
+    write_plots(dir, &[(out.variant.name(), &out.rows)])?;
+    let json = serde_json::to_string_pretty(&summary).expect("a summary always serialises");
+    write(&dir.join("summary.json"), &(json + "\n"))?;
+    Ok(summary)
+}
+
 /// The paper-style figures of one or more runs (several runs: the second is
 /// dashed, so two vehicles compare on one figure).
 pub fn write_plots(dir: &Path, runs: &[(&str, &[Row])]) -> Result<(), RunFolderError> {

@@ -43,8 +43,8 @@ pub struct SimOutcome {
     /// Every fault the supervisor latched.
     pub faults: Vec<Fault>,
     /// The plant's state, track geometry and yaw torques at the end: the
-    /// operating point for a linearisation.
-    pub final_point: (State, plant::model::Geometry, [f64; WHEELSETS]),
+    /// operating point for a linearisation (simulation runs).
+    pub final_point: Option<(State, plant::model::Geometry, [f64; WHEELSETS])>,
 }
 
 /// Something a test or a fault plan does to the run as it goes.
@@ -166,7 +166,7 @@ pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimO
             }
         }
         let p = plant_node.plant();
-        let final_point = (*p.state(), *p.geometry(), plant_node.torque_n_m());
+        let final_point = Some((*p.state(), *p.geometry(), plant_node.torque_n_m()));
         return SimOutcome {
             variant,
             rows: recorder.into_rows(),
@@ -196,7 +196,7 @@ pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimO
         tick: 0,
     };
     let mut supervisor_node = SupervisorNode::new(
-        Supervisor::new(cfg.supervisor.clone()),
+        Supervisor::with_period(cfg.supervisor.clone(), tick_ns),
         frame_rx.clone(),
         state_rx.clone(),
         command_rx.clone(),
@@ -256,7 +256,7 @@ pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimO
     }
     let sup = supervisor_node.supervisor();
     let p = plant_node.plant();
-    let final_point = (*p.state(), *p.geometry(), plant_node.torque_n_m());
+    let final_point = Some((*p.state(), *p.geometry(), plant_node.torque_n_m()));
     SimOutcome {
         variant,
         rows: recorder.into_rows(),

@@ -85,6 +85,50 @@ pub struct Summary {
     pub creep_coefficients_mn: [f64; 2],
     /// Per wheelset, front to rear.
     pub wheelsets: Vec<WheelsetSummary>,
+    /// Process mode only: the nodes' timing, counters and set-up.
+    #[serde(flatten, skip_serializing_if = "Option::is_none")]
+    pub launch: Option<LaunchSummary>,
+}
+
+/// How a node of a launch ended.
+#[derive(Debug, Clone, Serialize, serde::Deserialize, PartialEq)]
+pub struct NodeExit {
+    /// The node kind.
+    pub node: String,
+    /// `exit code 0`, `killed by SIGKILL`, ...
+    pub how: String,
+    /// Exit code 0 after the orderly stop.
+    pub clean: bool,
+    /// Seconds after the start of the run, when it ended during the run
+    /// (null: at the orderly stop).
+    pub at_s: f64,
+}
+
+/// What a launch adds to the summary.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct LaunchSummary {
+    /// Deadlines missed per node.
+    pub deadline_misses: std::collections::BTreeMap<String, u64>,
+    /// Input samples lost per node (sequence gaps).
+    pub lost_samples: std::collections::BTreeMap<String, u64>,
+    /// What each node's real-time set-up really got.
+    pub attestation: Vec<crate::process::rt::Attestation>,
+    /// Percentiles per node and metric (`lateness`, `step`, `hop`,
+    /// `end-to-end`), microseconds.
+    pub timing: std::collections::BTreeMap<
+        String,
+        std::collections::BTreeMap<String, crate::process::timing::Percentiles>,
+    >,
+    /// The hop each node measures (its `hop` histogram).
+    pub hops: std::collections::BTreeMap<String, String>,
+    /// CPU time per node.
+    pub cpu_s: std::collections::BTreeMap<String, f64>,
+    /// Peak resident set size per node.
+    pub rss_mib: std::collections::BTreeMap<String, f64>,
+    /// How each node ended.
+    pub node_exits: Vec<NodeExit>,
+    /// Why and how the run stopped.
+    pub stop: String,
 }
 
 fn in_window(rows: &[Row], w: [f64; 2]) -> impl Iterator<Item = &Row> {
@@ -215,5 +259,6 @@ pub fn summarise(cfg: &Config, out: &SimOutcome, digest: &str, realtime_factor: 
             out.vehicle.creep.f22_n * 1e-6,
         ],
         wheelsets,
+        launch: None,
     }
 }

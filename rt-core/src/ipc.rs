@@ -7,7 +7,11 @@
 //! the newest sample (the header's sequence number tells how many were
 //! skipped).
 
+use crate::msg::Stamped;
 use crate::port::{Publisher, SendError, Subscriber};
+/// The trait every IPC payload implements (re-exported for the generic code
+/// of process mode).
+pub use iceoryx2::prelude::ZeroCopySend;
 use iceoryx2::prelude::*;
 use std::fmt::Debug;
 
@@ -72,6 +76,20 @@ pub fn remove_domain_leftovers(prefix: &str) -> Result<bool, IpcError> {
     Ok(removed || dead > 0)
 }
 
+/// How many nodes of prefix `prefix` are alive (their process runs).
+pub fn alive_nodes(prefix: &str) -> Result<usize, IpcError> {
+    let config = config_for(prefix)?;
+    let mut alive = 0usize;
+    Node::<ipc::Service>::list(&config, |state| {
+        if let NodeState::Alive(_) = state {
+            alive += 1;
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| err(format!("list the nodes of `{prefix}`"), e))?;
+    Ok(alive)
+}
+
 /// One process's iceoryx2 node, with the run's prefix.
 pub struct IpcNode {
     node: Node<ipc::Service>,
@@ -84,9 +102,12 @@ impl IpcNode {
         let config = config_for(prefix)?;
         let node_name =
             NodeName::new(name).map_err(|e| err(format!("use node name `{name}`"), e))?;
+        // The process handles its own signals (a node must withdraw before
+        // it exits); iceoryx2 must not install handlers of its own.
         let node = NodeBuilder::new()
             .name(&node_name)
             .config(&config)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
             .map_err(|e| err(format!("create node `{name}`"), e))?;
         Ok(Self { node })
@@ -104,7 +125,7 @@ impl IpcNode {
         self.node
             .service_builder(&name)
             .publish_subscribe::<T>()
-            .max_publishers(1)
+            .max_publishers(2)
             .max_subscribers(8)
             .subscriber_max_buffer_size(4)
             .history_size(0)
@@ -125,6 +146,50 @@ impl IpcNode {
         Ok(IpcPublisher { port })
     }
 
+    fn event_service(
+        &self,
+        topic: &str,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, IpcError> {
+        let name =
+            ServiceName::new(topic).map_err(|e| err(format!("use event name `{topic}`"), e))?;
+        self.node
+            .service_builder(&name)
+            .event()
+            .max_notifiers(2)
+            .max_listeners(8)
+            .open_or_create()
+            .map_err(|e| err(format!("open event service `{topic}`"), e))
+    }
+
+    /// The publisher of `topic`, which also wakes the listeners of the
+    /// event service of the same name after every sample.
+    pub fn notifying_publisher<T: Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        topic: &str,
+    ) -> Result<NotifyingPublisher<T>, IpcError> {
+        let publisher = self.publisher(topic)?;
+        let notifier = self
+            .event_service(topic)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| err(format!("create notifier of `{topic}`"), e))?;
+        Ok(NotifyingPublisher {
+            publisher,
+            notifier,
+        })
+    }
+
+    /// A listener on the event service of `topic`: wakes when its
+    /// notifying publisher has sent.
+    pub fn listener(&self, topic: &str) -> Result<IpcListener, IpcError> {
+        let port = self
+            .event_service(topic)?
+            .listener_builder()
+            .create()
+            .map_err(|e| err(format!("create listener of `{topic}`"), e))?;
+        Ok(IpcListener { port })
+    }
+
     /// A subscriber of `topic`.
     pub fn subscriber<T: Debug + ZeroCopySend + Copy + 'static>(
         &self,
@@ -135,7 +200,11 @@ impl IpcNode {
             .subscriber_builder()
             .create()
             .map_err(|e| err(format!("create subscriber of `{topic}`"), e))?;
-        Ok(IpcSubscriber { port })
+        Ok(IpcSubscriber {
+            port,
+            last_seq: 0,
+            lost: 0,
+        })
     }
 }
 
@@ -157,19 +226,73 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Publisher<T> for IpcPublisher<T> 
     }
 }
 
-/// A subscriber over iceoryx2.
-pub struct IpcSubscriber<T: Debug + ZeroCopySend + 'static> {
-    port: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+/// A publisher that notifies the listeners of its topic after each sample.
+pub struct NotifyingPublisher<T: Debug + ZeroCopySend + 'static> {
+    publisher: IpcPublisher<T>,
+    notifier: iceoryx2::port::notifier::Notifier<ipc::Service>,
 }
 
-impl<T: Debug + ZeroCopySend + Copy + 'static> Subscriber<T> for IpcSubscriber<T> {
+impl<T: Debug + ZeroCopySend + Copy + 'static> Publisher<T> for NotifyingPublisher<T> {
+    fn send(&mut self, sample: &T) -> Result<(), SendError> {
+        self.publisher.send(sample)?;
+        // `notify` reports a missed deadline as an error although the
+        // notification was delivered; only the sample's fate counts here,
+        // and a listener that was not woken still finds the sample on its
+        // own deadline.
+        let _ = self.notifier.notify();
+        Ok(())
+    }
+}
+
+/// The waiting side of an event service.
+pub struct IpcListener {
+    port: iceoryx2::port::listener::Listener<ipc::Service>,
+}
+
+impl IpcListener {
+    /// Blocks until a notification arrives or `timeout` has passed; takes
+    /// every pending notification. Returns whether one arrived. An error of
+    /// the wait (an interrupted call) reads as a timeout: the caller's
+    /// deadline logic decides what silence means.
+    pub fn wait(&self, timeout: std::time::Duration) -> bool {
+        let mut woken = false;
+        let _ = self.port.timed_wait(|_| woken = true, timeout);
+        woken
+    }
+}
+
+/// A subscriber over iceoryx2. It counts the samples it never received
+/// (gaps in the sequence numbers: the buffer overflowed, or the publisher
+/// skipped), as distinct from those it received and superseded by a newer
+/// one in the same drain.
+pub struct IpcSubscriber<T: Debug + ZeroCopySend + 'static> {
+    port: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+    last_seq: u64,
+    lost: u64,
+}
+
+impl<T: Debug + ZeroCopySend + 'static> IpcSubscriber<T> {
+    /// Samples lost so far.
+    pub fn lost_samples(&self) -> u64 {
+        self.lost
+    }
+}
+
+impl<T: Debug + ZeroCopySend + Copy + Stamped + 'static> Subscriber<T> for IpcSubscriber<T> {
     fn latest(&mut self) -> Option<T> {
         let mut newest = None;
         // Drain: the buffer holds the samples since the last call; a receive
         // error (the publisher gone mid-read) ends the drain like an empty
         // buffer, and the caller's deadline notices the silence.
         while let Ok(Some(sample)) = self.port.receive() {
-            newest = Some(*sample.payload());
+            let v = *sample.payload();
+            let seq = v.header().seq;
+            // A lower number is a restarted publisher, not a loss.
+            if self.last_seq != 0 && seq > self.last_seq + 1 {
+                self.lost += seq - self.last_seq - 1;
+            }
+            self.last_seq = seq;
+            newest = Some(v);
         }
         newest
     }
@@ -216,6 +339,13 @@ mod tests {
             assert_eq!(got.header.seq, 3);
             assert_eq!(got.speed_mps, 20.0);
             assert_eq!(rx.latest(), None);
+            assert_eq!(rx.lost_samples(), 0, "superseded is not lost");
+            // Seq 4 never sent: one lost.
+            let mut f5 = SensorFrame::default();
+            f5.header.seq = 5;
+            tx.send(&f5).unwrap();
+            assert_eq!(rx.latest().unwrap().header.seq, 5);
+            assert_eq!(rx.lost_samples(), 1);
             assert!(
                 !shm_entries(&prefix).is_empty(),
                 "the service lives in /dev/shm"

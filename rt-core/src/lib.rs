@@ -16,6 +16,6 @@ pub mod sim;
 
 pub use clock::{first_order_gain, Clock, SimClock, NS_PER_MS, NS_PER_S};
 pub use msg::*;
-pub use node::Node;
+pub use node::{Node, NodeKind};
 pub use port::{local_topic, LocalPublisher, LocalSubscriber, Publisher, Subscriber};
 pub use sim::SimRuntime;

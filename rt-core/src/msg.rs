@@ -224,6 +224,93 @@ pub struct ActuatorState {
     pub command_seq: u64,
 }
 
+/// A sample with a [`Header`]: what a transport or a timing probe needs to
+/// know about any message.
+pub trait Stamped {
+    /// The sample's header.
+    fn header(&self) -> &Header;
+}
+
+macro_rules! stamped {
+    ($($t:ty),*) => {$(
+        impl Stamped for $t {
+            fn header(&self) -> &Header {
+                &self.header
+            }
+        }
+    )*};
+}
+
+stamped!(
+    PlantTruth,
+    SensorFrame,
+    ControlCommand,
+    Permit,
+    ActuatorState,
+    LaunchControl,
+    NodeHealth
+);
+
+/// The phases of a launched run, as carried in [`LaunchControl::phase`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+#[repr(u8)]
+pub enum Phase {
+    /// Every node runs; the plant holds the vehicle at its start point.
+    Hold = 0,
+    /// The plant runs the scenario.
+    Run = 1,
+    /// The orderly stop has begun: the supervisor withdraws every permit.
+    Withdraw = 2,
+    /// Every node leaves its loop, writes its report and exits.
+    Exit = 3,
+}
+
+impl Phase {
+    /// Decodes a phase byte; an unknown byte reads as `Withdraw`, the safe
+    /// side (no actuation, nodes keep running until told to exit).
+    pub fn from_u8(v: u8) -> Self {
+        match v {
+            0 => Phase::Hold,
+            1 => Phase::Run,
+            3 => Phase::Exit,
+            _ => Phase::Withdraw,
+        }
+    }
+}
+
+/// `launch/control`: what the launcher tells its nodes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("railsteer::LaunchControl")]
+pub struct LaunchControl {
+    /// Sample header.
+    pub header: Header,
+    /// A [`Phase`] as its `u8` value.
+    pub phase: u8,
+    /// Bit `k` set: node kind `k` has ended (the launcher saw its exit).
+    pub ended: u8,
+    /// Explicit padding.
+    pub reserved: [u8; 6],
+    /// Incremented by every reset request (`railsteer reset`).
+    pub reset_count: u64,
+}
+
+/// `health/<node>`: a node's own counters, a few times a second.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("railsteer::NodeHealth")]
+pub struct NodeHealth {
+    /// Sample header.
+    pub header: Header,
+    /// Steps run.
+    pub steps: u64,
+    /// Deadlines missed: periods skipped or overrun (time-triggered nodes),
+    /// input not arrived within its deadline (event-triggered ones).
+    pub deadline_misses: u64,
+    /// Input samples lost (gaps in their sequence numbers).
+    pub lost_samples: u64,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -240,6 +327,8 @@ mod tests {
         assert_eq!(size_of::<ControlCommand>(), 24 + 32 + 32 + 8);
         assert_eq!(size_of::<Permit>(), 24 + 1 + 4 + 3 + 2 + 2 + 4);
         assert_eq!(size_of::<ActuatorState>(), 24 + 32 + 32 + 4 + 4 + 8);
+        assert_eq!(size_of::<LaunchControl>(), 24 + 8 + 8);
+        assert_eq!(size_of::<NodeHealth>(), 24 + 24);
         assert_eq!(align_of::<Permit>(), 8);
     }
 

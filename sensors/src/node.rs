@@ -11,6 +11,7 @@ pub struct SensorsNode<S, P> {
     truth: S,
     frame: P,
     last_truth: Option<PlantTruth>,
+    truth_timeout_ns: u64,
     send_failures: u64,
 }
 
@@ -22,8 +23,18 @@ impl<S: Subscriber<PlantTruth>, P: Publisher<SensorFrame>> SensorsNode<S, P> {
             truth,
             frame,
             last_truth: None,
+            truth_timeout_ns: u64::MAX,
             send_failures: 0,
         }
+    }
+
+    /// Stops measuring when the newest truth is older than `timeout_ns`:
+    /// the simulated lasers look at a simulated world, and a plant that
+    /// stopped publishing is no world (the supervisor then sees the frames
+    /// go stale). In simulation mode truth arrives every tick.
+    pub fn with_truth_timeout(mut self, timeout_ns: u64) -> Self {
+        self.truth_timeout_ns = timeout_ns;
+        self
     }
 
     /// Frames that could not be published.
@@ -43,7 +54,10 @@ impl<S: Subscriber<PlantTruth>, P: Publisher<SensorFrame>> Node for SensorsNode<
         if let Some(t) = self.truth.latest() {
             self.last_truth = Some(t);
         }
-        if let Some(t) = self.last_truth {
+        if let Some(t) = self
+            .last_truth
+            .filter(|t| now_ns.saturating_sub(t.header.stamp_ns) <= self.truth_timeout_ns)
+        {
             let f = self.sensors.measure(&t, now_ns);
             if self.frame.send(&f).is_err() {
                 self.send_failures += 1;

@@ -1,10 +1,10 @@
 //! Fault codes: what went wrong, and where.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// The kind of fault. The numeric value travels in `Permit::fault_code`;
 /// codes are stable, so reports from different versions compare.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 #[repr(u16)]
 pub enum FaultCode {
@@ -83,6 +83,10 @@ pub mod source {
     }
     /// The speed sensor.
     pub const SPEED: u16 = 0x40;
+    /// A node of the process set (0x50..0x55).
+    pub const fn node(kind: rt_core::NodeKind) -> u16 {
+        0x50 + kind as u16
+    }
 
     /// A readable name of a source number.
     pub fn describe(s: u16) -> String {
@@ -93,6 +97,10 @@ pub mod source {
             0x20..=0x21 => format!("bogie {} gyro", s - 0x20 + 1),
             0x30..=0x33 => format!("wheelset {}", s - 0x30 + 1),
             SPEED => "speed sensor".into(),
+            0x50..=0x54 => match rt_core::NodeKind::from_index((s - 0x50) as usize) {
+                Some(k) => format!("node {}", k.name()),
+                None => format!("source {s:#x}"),
+            },
             other => format!("source {other:#x}"),
         }
     }
@@ -110,7 +118,7 @@ pub mod source {
 }
 
 /// A detected fault.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Fault {
     /// What.
     pub code: FaultCode,
@@ -138,5 +146,8 @@ mod tests {
             source::describe(source::channel_b(2)),
             "wheelset 3 channel B"
         );
+        let n = source::node(rt_core::NodeKind::Controller);
+        assert_eq!(source::describe(n), "node controller");
+        assert_eq!(source::bogie(n), None, "a node concerns the whole car");
     }
 }

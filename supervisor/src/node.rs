@@ -12,6 +12,8 @@ pub struct SupervisorNode<S, A, C, P> {
     actuators: A,
     commands: C,
     permit: P,
+    ended: u8,
+    withdraw: bool,
     send_failures: u64,
 }
 
@@ -31,8 +33,42 @@ where
             actuators,
             commands,
             permit,
+            ended: 0,
+            withdraw: false,
             send_failures: 0,
         }
+    }
+
+    /// What the launcher reports (process mode): the nodes that have
+    /// ended, and whether the orderly stop has begun.
+    pub fn set_launch_state(&mut self, ended: u8, withdraw: bool) {
+        self.ended = ended;
+        self.withdraw = withdraw;
+    }
+
+    /// Publishes a passive permit without running the checks: the process
+    /// set is still coming up (a starting node makes the others' ports
+    /// pause while iceoryx2 connects them), so silence means nothing yet.
+    /// The checks, and the healthy interval before arming, start with the
+    /// first [`Node::step`].
+    pub fn idle(&mut self, now_ns: u64) {
+        let p = Permit {
+            header: rt_core::msg::Header {
+                seq: 0,
+                stamp_ns: now_ns,
+                origin_ns: 0,
+            },
+            mode: rt_core::msg::Mode::Passive as u8,
+            ..Permit::default()
+        };
+        if self.permit.send(&p).is_err() {
+            self.send_failures += 1;
+        }
+    }
+
+    /// An explicit reset of latched faults (see [`Supervisor::reset`]).
+    pub fn reset(&mut self) {
+        self.supervisor.reset();
     }
 
     /// The state machine inside.
@@ -62,6 +98,8 @@ where
             frame: self.frames.latest(),
             actuators: self.actuators.latest(),
             command: self.commands.latest(),
+            ended: self.ended,
+            withdraw: self.withdraw,
         };
         let permit = self.supervisor.step(now_ns, &inputs);
         if self.permit.send(&permit).is_err() {

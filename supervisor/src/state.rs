@@ -6,6 +6,7 @@ use rt_core::msg::{
     WHEELSETS,
 };
 use rt_core::param::{check_range, ParamError};
+use rt_core::NodeKind;
 use serde::{Deserialize, Serialize};
 
 /// Thresholds and intervals of the checks.
@@ -14,8 +15,16 @@ use serde::{Deserialize, Serialize};
 pub struct SupervisorParams {
     /// Healthy data needed before the permit is granted.
     pub arming_interval_ms: f64,
-    /// Age of the newest sensor frame beyond which the data is stale.
+    /// Age of the newest sensor frame beyond which the data is stale. Ages
+    /// count in the supervisor's own steps, so a stall of the whole machine
+    /// (which stops the supervisor too) is not mistaken for silence; the
+    /// default leaves room for this VM's few-millisecond stalls of one
+    /// process.
     pub frame_timeout_ms: f64,
+    /// The same for the controller's commands, once the first has arrived.
+    pub command_timeout_ms: f64,
+    /// The same for the actuators' states, once the first has arrived.
+    pub actuator_timeout_ms: f64,
     /// A measured offset beyond this is implausible: the flange stops the
     /// wheelset at the flangeway clearance (7.5 mm) plus what the flange
     /// contact yields under load (about 1.6 mm at 48 kN and 30 MN/m), so
@@ -43,7 +52,9 @@ impl Default for SupervisorParams {
     fn default() -> Self {
         Self {
             arming_interval_ms: 500.0,
-            frame_timeout_ms: 5.0,
+            frame_timeout_ms: 10.0,
+            command_timeout_ms: 10.0,
+            actuator_timeout_ms: 10.0,
             offset_limit_m: 0.0105,
             channel_disagreement_m: 1.0e-3,
             channel_disagreement_frames: 3,
@@ -66,6 +77,18 @@ impl SupervisorParams {
             600_000.0,
         )?;
         check_range(&k("frame-timeout-ms"), self.frame_timeout_ms, 1.0, 10_000.0)?;
+        check_range(
+            &k("command-timeout-ms"),
+            self.command_timeout_ms,
+            1.0,
+            10_000.0,
+        )?;
+        check_range(
+            &k("actuator-timeout-ms"),
+            self.actuator_timeout_ms,
+            1.0,
+            10_000.0,
+        )?;
         check_range(&k("offset-limit-m"), self.offset_limit_m, 1e-4, 0.05)?;
         check_range(
             &k("channel-disagreement-m"),
@@ -92,6 +115,35 @@ pub struct Inputs {
     pub actuators: Option<ActuatorState>,
     /// A controller command received this tick, if any.
     pub command: Option<ControlCommand>,
+    /// Bit `k` set: node kind `k` has ended ([`rt_core::NodeKind`]); in
+    /// process mode the launcher reports its children's exits.
+    pub ended: u8,
+    /// The orderly stop: withdraw every permit and stay passive.
+    pub withdraw: bool,
+}
+
+/// How many steps a topic has been silent, once it has spoken.
+#[derive(Debug, Clone, Copy, Default)]
+struct Silence {
+    seen: bool,
+    steps: u64,
+}
+
+impl Silence {
+    /// Counts one step; returns whether the topic has been silent for more
+    /// than `limit_ns` of steps of `period_ns`.
+    fn update(&mut self, arrived: bool, period_ns: u64, limit_ms: f64) -> bool {
+        if arrived {
+            self.seen = true;
+            self.steps = 0;
+            return false;
+        }
+        if !self.seen {
+            return false;
+        }
+        self.steps += 1;
+        (self.steps * period_ns) as f64 > limit_ms * 1e6
+    }
 }
 
 /// How long a condition has held, counted so that an oscillation through it
@@ -132,8 +184,13 @@ pub const FAULT_LOG: usize = 16;
 pub struct Supervisor {
     p: SupervisorParams,
     mode: Mode,
+    period_ns: u64,
     healthy_since_ns: Option<u64>,
-    last_frame_ns: Option<u64>,
+    frame_silence: Silence,
+    command_silence: Silence,
+    actuator_silence: Silence,
+    ended_seen: u8,
+    last_frame_ns: u64,
     last_origin_ns: u64,
     blocked: [bool; BOGIES],
     disagreeing: [u32; WHEELSETS],
@@ -145,13 +202,23 @@ pub struct Supervisor {
 }
 
 impl Supervisor {
-    /// A supervisor in the passive state.
+    /// A supervisor in the passive state, stepped every millisecond.
     pub fn new(p: SupervisorParams) -> Self {
+        Self::with_period(p, 1_000_000)
+    }
+
+    /// A supervisor stepped every `period_ns`.
+    pub fn with_period(p: SupervisorParams, period_ns: u64) -> Self {
         Self {
             p,
             mode: Mode::Passive,
+            period_ns: period_ns.max(1),
             healthy_since_ns: None,
-            last_frame_ns: None,
+            frame_silence: Silence::default(),
+            command_silence: Silence::default(),
+            actuator_silence: Silence::default(),
+            ended_seen: 0,
+            last_frame_ns: 0,
             last_origin_ns: 0,
             blocked: [false; BOGIES],
             disagreeing: [0; WHEELSETS],
@@ -275,24 +342,64 @@ impl Supervisor {
     pub fn step(&mut self, now_ns: u64, inputs: &Inputs) -> Permit {
         let mut healthy = false;
         if let Some(f) = &inputs.frame {
-            self.last_frame_ns = Some(now_ns);
+            self.last_frame_ns = now_ns;
             self.last_origin_ns = f.header.origin_ns;
             match self.check_frame(f) {
                 Some((code, src)) => self.latch(code, src, now_ns, f.header.origin_ns),
                 None => healthy = true,
             }
-        } else if let Some(last) = self.last_frame_ns {
-            if (now_ns - last) as f64 > self.p.frame_timeout_ms * 1e6 {
-                self.latch(FaultCode::SensorFrameStale, source::VEHICLE, now_ns, last);
-            } else {
-                // Within the deadline: the held frame still counts.
-                healthy = true;
+        }
+        let period = self.period_ns;
+        if self
+            .frame_silence
+            .update(inputs.frame.is_some(), period, self.p.frame_timeout_ms)
+        {
+            let last = self.last_frame_ns;
+            self.latch(FaultCode::SensorFrameStale, source::VEHICLE, now_ns, last);
+        } else if inputs.frame.is_none() && self.frame_silence.seen {
+            // Within the deadline: the held frame still counts.
+            healthy = true;
+        }
+        if self
+            .command_silence
+            .update(inputs.command.is_some(), period, self.p.command_timeout_ms)
+        {
+            let since = now_ns.saturating_sub(self.command_silence.steps * period);
+            self.latch(
+                FaultCode::CommandStale,
+                source::node(NodeKind::Controller),
+                now_ns,
+                since,
+            );
+        }
+        if self.actuator_silence.update(
+            inputs.actuators.is_some(),
+            period,
+            self.p.actuator_timeout_ms,
+        ) {
+            let since = now_ns.saturating_sub(self.actuator_silence.steps * period);
+            self.latch(
+                FaultCode::ActuatorStateStale,
+                source::node(NodeKind::Actuators),
+                now_ns,
+                since,
+            );
+        }
+        let newly_ended = inputs.ended & !self.ended_seen;
+        if newly_ended != 0 {
+            self.ended_seen |= inputs.ended;
+            if let Some(k) = NodeKind::ALL.iter().find(|k| newly_ended & k.bit() != 0) {
+                self.latch(FaultCode::NodeDead, source::node(*k), now_ns, now_ns);
             }
         }
         if let Some((code, src, evidence)) = self.check_consistency(inputs, now_ns) {
             self.latch(code, src, now_ns, evidence);
         }
         match self.mode {
+            Mode::Passive | Mode::Arming | Mode::Active if inputs.withdraw => {
+                self.healthy_since_ns = None;
+                self.mode = Mode::Passive;
+            }
             Mode::Passive | Mode::Arming if healthy => {
                 let since = *self.healthy_since_ns.get_or_insert(now_ns);
                 self.mode = if (now_ns - since) as f64 >= self.p.arming_interval_ms * 1e6 {
@@ -308,7 +415,7 @@ impl Supervisor {
             Mode::Active | Mode::Latched => {}
         }
         self.seq += 1;
-        let may_push = matches!(self.mode, Mode::Active | Mode::Latched);
+        let may_push = matches!(self.mode, Mode::Active | Mode::Latched) && !inputs.withdraw;
         // The log fills in order: the newest logged fault is its last entry.
         let last = self
             .faults
@@ -421,10 +528,10 @@ mod tests {
     fn silence_beyond_the_timeout_withdraws_everything() {
         let mut s = Supervisor::new(SupervisorParams::default());
         run(&mut s, 0, 600, |t| Some(frame(t)));
-        // Frames stop after 599 ms; 5 ms are tolerated, the 6th is a fault.
-        let p = run(&mut s, 600, 605, |_| None);
+        // Frames stop after 599 ms; 10 ms are tolerated, the 11th is a fault.
+        let p = run(&mut s, 600, 610, |_| None);
         assert_eq!(Mode::from_u8(p.mode), Mode::Active);
-        let p = run(&mut s, 605, 606, |_| None);
+        let p = run(&mut s, 610, 611, |_| None);
         assert_eq!(Mode::from_u8(p.mode), Mode::Latched);
         assert_eq!(p.permit, [0; 4]);
         assert_eq!(p.fault_code, FaultCode::SensorFrameStale as u16);
@@ -446,6 +553,7 @@ mod tests {
                     frame: Some(frame(t * MS)),
                     actuators: Some(a),
                     command: Some(c),
+                    ..Inputs::default()
                 },
             )
         };
@@ -539,5 +647,76 @@ mod tests {
         assert_eq!(p.fault_code, FaultCode::ChannelDisagreement as u16);
         assert_eq!(p.fault_source, source::wheelset(3));
         assert_eq!(p.permit, [1, 1, 0, 0]);
+    }
+
+    #[test]
+    fn silence_counts_in_steps_so_a_stall_of_the_whole_machine_is_not_a_fault() {
+        let mut s = Supervisor::new(SupervisorParams::default());
+        run(&mut s, 0, 600, |t| Some(frame(t)));
+        // The clock jumps 50 ms between two steps (every process was
+        // frozen), and the next frame is there: no fault.
+        let p = run(&mut s, 650, 700, |t| Some(frame(t)));
+        assert_eq!(Mode::from_u8(p.mode), Mode::Active);
+        assert_eq!(s.faults().count(), 0);
+    }
+
+    #[test]
+    fn a_silent_controller_or_actuator_is_a_fault_once_it_has_spoken() {
+        let with = |t: u64, cmd: bool, act: bool| Inputs {
+            frame: Some(frame(t * MS)),
+            command: cmd.then(ControlCommand::default),
+            actuators: act.then(ActuatorState::default),
+            ..Inputs::default()
+        };
+        // Never heard of: no check (the controller may start last).
+        let mut s = Supervisor::new(SupervisorParams::default());
+        for t in 0..700 {
+            s.step(t * MS, &with(t, false, true));
+        }
+        assert_eq!(s.mode(), Mode::Active);
+        // Heard of, then silent beyond 10 steps: latched, whole car.
+        for t in 700..710 {
+            s.step(t * MS, &with(t, true, true));
+        }
+        let mut p = Permit::default();
+        for t in 710..721 {
+            p = s.step(t * MS, &with(t, false, true));
+        }
+        assert_eq!(Mode::from_u8(p.mode), Mode::Latched);
+        assert_eq!(p.permit, [0; 4]);
+        assert_eq!(p.fault_code, FaultCode::CommandStale as u16);
+        assert_eq!(p.fault_source, source::node(NodeKind::Controller));
+        let f = s.faults().next().unwrap();
+        assert_eq!(f.detected_ns, 720 * MS);
+        assert_eq!(f.evidence_ns, 709 * MS, "the last step with a command");
+    }
+
+    #[test]
+    fn an_ended_node_latches_and_the_orderly_stop_withdraws_without_a_fault() {
+        let mut s = Supervisor::new(SupervisorParams::default());
+        run(&mut s, 0, 600, |t| Some(frame(t)));
+        let stop = Inputs {
+            frame: Some(frame(600 * MS)),
+            withdraw: true,
+            ..Inputs::default()
+        };
+        let p = s.step(600 * MS, &stop);
+        assert_eq!((Mode::from_u8(p.mode), p.permit), (Mode::Passive, [0; 4]));
+        assert_eq!(s.faults().count(), 0, "a stop is not a fault");
+
+        let mut s = Supervisor::new(SupervisorParams::default());
+        run(&mut s, 0, 600, |t| Some(frame(t)));
+        let dead = Inputs {
+            frame: Some(frame(600 * MS)),
+            ended: NodeKind::Sensors.bit(),
+            ..Inputs::default()
+        };
+        let p = s.step(600 * MS, &dead);
+        assert_eq!(Mode::from_u8(p.mode), Mode::Latched);
+        assert_eq!(p.fault_code, FaultCode::NodeDead as u16);
+        assert_eq!(p.fault_source, source::node(NodeKind::Sensors));
+        // Reported once, not every step.
+        s.step(601 * MS, &dead);
+        assert_eq!(s.faults().count(), 1);
     }
 }

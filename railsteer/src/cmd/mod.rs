@@ -3,6 +3,8 @@
 pub mod analyze;
 pub mod compare;
 pub mod config;
+pub mod launch;
+pub mod node;
 pub mod sim;
 
 use railsteer::config::{Config, ConfigError};

@@ -57,7 +57,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn print_table(s: &Summary, dir: &std::path::Path) {
+pub fn print_table(s: &Summary, dir: &std::path::Path) {
     println!(
         "{} vehicle, {} km/h, {} s simulated at {:.0}x real time",
         s.vehicle, s.speed_kmh, s.duration_s, s.realtime_factor

@@ -1,0 +1,83 @@
+//! `railsteer launch`: the process set on the real clock.
+
+use railsteer::process::launch::{launch, LaunchOptions};
+
+/// Options of `railsteer launch`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// A config file; every key left out keeps its default.
+    #[arg(long)]
+    pub config: Option<std::path::PathBuf>,
+    /// Scenario length in seconds [default: the config's `run.duration-s`].
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Parent folder of the new run folder.
+    #[arg(long, default_value = "runs")]
+    pub out: std::path::PathBuf,
+    /// Print summary.json to stdout instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// No live status line, even on a terminal.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Exit code of a launch in which a node ended abnormally (the run folder
+/// is still written).
+pub const EXIT_NODE_FAILED: u8 = 3;
+
+/// Runs `railsteer launch`; returns the exit code.
+pub fn run(args: Args) -> anyhow::Result<u8> {
+    let cfg = super::load_config(args.config.as_deref())?;
+    if let Some(d) = args.duration {
+        if !(d.is_finite() && d > 0.0 && d <= 86_400.0) {
+            return Err(railsteer::config::ConfigError::Range {
+                path: "--duration".into(),
+                error: rt_core::param::ParamError {
+                    key: "--duration".into(),
+                    value: format!("{d:?}"),
+                    expected: "seconds in (0, 86400]".into(),
+                },
+            }
+            .into());
+        }
+    }
+    let out = launch(LaunchOptions {
+        cfg,
+        duration_s: args.duration,
+        out: args.out,
+        status: !args.quiet,
+    })?;
+    let s = &out.summary;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(s)?);
+    } else {
+        super::sim::print_table(s, &out.dir);
+        if let Some(l) = &s.launch {
+            println!("node        steps-missed  lost  exit");
+            for e in &l.node_exits {
+                println!(
+                    "{:<11} {:>12}  {:>4}  {}",
+                    e.node,
+                    l.deadline_misses.get(&e.node).copied().unwrap_or(0),
+                    l.lost_samples.get(&e.node).copied().unwrap_or(0),
+                    e.how
+                );
+            }
+            println!(
+                "faults: {}",
+                if s.faults.is_empty() {
+                    "none".to_string()
+                } else {
+                    s.faults
+                        .iter()
+                        .map(|f| format!("{} at {} ({:.3} s)", f.code, f.target, f.detected_s))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                }
+            );
+            println!("stop: {}", l.stop);
+        }
+    }
+    Ok(if out.clean { 0 } else { EXIT_NODE_FAILED })
+}

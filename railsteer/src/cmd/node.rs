@@ -1,0 +1,63 @@
+//! `railsteer node <kind>`: one node of a launch (started by the launcher,
+//! not by hand).
+
+use railsteer::process::node::{run as run_node, NodeArgs};
+use rt_core::NodeKind;
+
+/// The node kinds, as typed.
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum KindArg {
+    /// The simulated vehicle.
+    Plant,
+    /// The sensors.
+    Sensors,
+    /// The supervisor.
+    Supervisor,
+    /// The actuator drivers.
+    Actuators,
+    /// The controller.
+    Controller,
+}
+
+/// Options of `railsteer node`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Which node.
+    #[arg(value_enum)]
+    kind: KindArg,
+    /// The run's effective config.
+    #[arg(long)]
+    config: std::path::PathBuf,
+    /// The run's iceoryx2 prefix.
+    #[arg(long)]
+    prefix: String,
+    /// The run's zero, CLOCK_MONOTONIC nanoseconds.
+    #[arg(long)]
+    epoch_ns: u64,
+    /// The run folder.
+    #[arg(long)]
+    dir: std::path::PathBuf,
+    /// The launcher's pid.
+    #[arg(long)]
+    launcher_pid: u32,
+}
+
+/// Runs one node; returns its exit code.
+pub fn run(args: Args) -> anyhow::Result<u8> {
+    let kind = match args.kind {
+        KindArg::Plant => NodeKind::Plant,
+        KindArg::Sensors => NodeKind::Sensors,
+        KindArg::Supervisor => NodeKind::Supervisor,
+        KindArg::Actuators => NodeKind::Actuators,
+        KindArg::Controller => NodeKind::Controller,
+    };
+    let code = run_node(&NodeArgs {
+        kind,
+        config: args.config,
+        prefix: args.prefix,
+        epoch_ns: args.epoch_ns,
+        dir: args.dir,
+        launcher_pid: args.launcher_pid,
+    })?;
+    Ok(code as u8)
+}

@@ -1,0 +1,620 @@
+//! `railsteer launch`: the five nodes as child processes, started in
+//! dependency order and each gated on readiness, run on the real clock,
+//! watched, stopped in order, and their results gathered into a run
+//! folder like a simulation run's.
+//!
+//! Stop sequence (end of the scenario, Ctrl-C, SIGTERM): the launcher
+//! tells the supervisor to withdraw every permit, waits until the
+//! actuators report zero force and no permit, then tells every node to
+//! exit, and kills what has not exited after `launch.stop-timeout-s`.
+//! Children run in their own process group (a Ctrl-C at the terminal
+//! reaches only the launcher, which then stops them in order) and carry a
+//! parent-death signal, so none survives a launcher killed with SIGKILL.
+
+use super::clock::{monotonic_ns, sleep_until};
+use super::domain::DomainLease;
+use super::node::{
+    read_json, read_report, topic, NodeReport, PlantReport, SupervisorReport, EXIT_RT_REFUSED,
+};
+use super::rt::{self, Attestation};
+use crate::config::Config;
+use crate::runfolder::{new_run_dir, write_launch_run};
+use crate::simrun::SimOutcome;
+use crate::summary::{LaunchSummary, NodeExit, Summary};
+use anyhow::{bail, Context};
+use rt_core::ipc::{IpcNode, IpcPublisher, IpcSubscriber};
+use rt_core::msg::{
+    ActuatorState, ControlCommand, Header, LaunchControl, Mode, NodeHealth, Permit, Phase,
+    PlantTruth, SensorFrame, WHEELSETS,
+};
+use rt_core::port::{Publisher, Subscriber};
+use rt_core::NodeKind;
+use std::io::{IsTerminal, Write as _};
+use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+/// What the user asked for.
+#[derive(Debug, Clone)]
+pub struct LaunchOptions {
+    /// The config (already loaded and validated).
+    pub cfg: Config,
+    /// Overrides `run.duration-s`.
+    pub duration_s: Option<f64>,
+    /// Parent folder of the run folder.
+    pub out: PathBuf,
+    /// Show the live status line (on a terminal).
+    pub status: bool,
+}
+
+/// What a launch produced.
+#[derive(Debug)]
+pub struct LaunchOutcome {
+    /// The run folder.
+    pub dir: PathBuf,
+    /// Its summary.
+    pub summary: Summary,
+    /// Whether every node ran to the end and exited cleanly.
+    pub clean: bool,
+}
+
+/// The launcher's view of one child.
+struct Child_ {
+    kind: NodeKind,
+    child: Child,
+    exit: Option<NodeExit>,
+}
+
+fn describe_status(s: std::process::ExitStatus) -> (String, bool) {
+    if let Some(code) = s.code() {
+        let what = if code == EXIT_RT_REFUSED {
+            format!("exit code {code} (real-time set-up refused and launch.require-rt = true)")
+        } else {
+            format!("exit code {code}")
+        };
+        (what, code == 0)
+    } else if let Some(sig) = s.signal() {
+        let name = nix::sys::signal::Signal::try_from(sig)
+            .map(|s| s.as_str().to_string())
+            .unwrap_or_else(|_| format!("signal {sig}"));
+        (format!("killed by {name}"), false)
+    } else {
+        ("ended".into(), false)
+    }
+}
+
+/// The launcher's ports: it publishes the control topic and observes every
+/// other topic, like any subscriber (it never touches a node's loop).
+struct Observer {
+    control: IpcPublisher<LaunchControl>,
+    control_seq: u64,
+    truth: IpcSubscriber<PlantTruth>,
+    frames: IpcSubscriber<SensorFrame>,
+    commands: IpcSubscriber<ControlCommand>,
+    permits: IpcSubscriber<Permit>,
+    states: IpcSubscriber<ActuatorState>,
+    health: Vec<(NodeKind, IpcSubscriber<NodeHealth>)>,
+    last_truth: Option<PlantTruth>,
+    last_frame: Option<SensorFrame>,
+    last_command: Option<ControlCommand>,
+    last_permit: Option<Permit>,
+    last_state: Option<ActuatorState>,
+    last_health: [NodeHealth; 5],
+    ready: [bool; 5],
+}
+
+impl Observer {
+    fn new(ipc: &IpcNode) -> anyhow::Result<Self> {
+        Ok(Self {
+            control: ipc.publisher(topic::CONTROL)?,
+            control_seq: 0,
+            truth: ipc.subscriber(topic::TRUTH)?,
+            frames: ipc.subscriber(topic::FRAME)?,
+            commands: ipc.subscriber(topic::COMMAND)?,
+            permits: ipc.subscriber(topic::PERMIT)?,
+            states: ipc.subscriber(topic::STATE)?,
+            health: NodeKind::ALL
+                .iter()
+                .map(|&k| Ok((k, ipc.subscriber(&topic::health(k))?)))
+                .collect::<anyhow::Result<_>>()?,
+            last_truth: None,
+            last_frame: None,
+            last_command: None,
+            last_permit: None,
+            last_state: None,
+            last_health: [NodeHealth::default(); 5],
+            ready: [false; 5],
+        })
+    }
+
+    fn publish(&mut self, phase: Phase, ended: u8, now_ns: u64) {
+        self.control_seq += 1;
+        let _ = self.control.send(&LaunchControl {
+            header: Header {
+                seq: self.control_seq,
+                stamp_ns: now_ns,
+                origin_ns: 0,
+            },
+            phase: phase as u8,
+            ended,
+            ..LaunchControl::default()
+        });
+    }
+
+    /// Takes what arrived; returns the actuator state if a new one came.
+    fn poll(&mut self) -> Option<ActuatorState> {
+        if let Some(t) = self.truth.latest() {
+            self.last_truth = Some(t);
+            self.ready[NodeKind::Plant as usize] = true;
+        }
+        if let Some(f) = self.frames.latest() {
+            self.last_frame = Some(f);
+            self.ready[NodeKind::Sensors as usize] = true;
+        }
+        if let Some(p) = self.permits.latest() {
+            self.last_permit = Some(p);
+            self.ready[NodeKind::Supervisor as usize] = true;
+        }
+        if let Some(c) = self.commands.latest() {
+            self.last_command = Some(c);
+            self.ready[NodeKind::Controller as usize] = true;
+        }
+        let state = self.states.latest();
+        if let Some(s) = state {
+            self.last_state = Some(s);
+            self.ready[NodeKind::Actuators as usize] = true;
+        }
+        for (k, h) in &mut self.health {
+            if let Some(v) = h.latest() {
+                self.last_health[*k as usize] = v;
+            }
+        }
+        state
+    }
+
+    /// The one-line status: elapsed time, position, mode, offsets against
+    /// their references, missed deadlines and lost samples of all nodes.
+    fn status_line(&self, elapsed_s: f64) -> String {
+        let t = self.last_truth.unwrap_or_default();
+        let mode = self
+            .last_permit
+            .map_or("-", |p| Mode::from_u8(p.mode).name());
+        let mut offsets = String::new();
+        for w in 0..WHEELSETS {
+            let y = t.wheelsets[w].lateral_m * 1e3;
+            let r = self.last_command.map_or(0.0, |c| c.reference_m[w] * 1e3);
+            offsets.push_str(&format!(" {y:+5.2}/{r:+5.2}"));
+        }
+        let misses: u64 = self.last_health.iter().map(|h| h.deadline_misses).sum();
+        let lost: u64 = self.last_health.iter().map(|h| h.lost_samples).sum();
+        format!(
+            "t {elapsed_s:6.1} s  sim {:6.2} s  x {:7.1} m  {mode:<7}  y/yref mm{offsets}  missed {misses}  lost {lost}",
+            t.sim_time_ns as f64 * 1e-9,
+            t.position_m,
+        )
+    }
+}
+
+/// Sleeps `ms` milliseconds on the monotonic clock (the launcher is not on
+/// the 1 kHz path).
+fn nap(ms: u64) {
+    sleep_until(monotonic_ns() + ms * 1_000_000);
+}
+
+fn generated_prefix() -> String {
+    format!(
+        "rs{}_{}_",
+        std::process::id(),
+        (monotonic_ns() / 1_000_000) % 1_000_000
+    )
+}
+
+/// Runs a launch to its end and writes its run folder.
+pub fn launch(opts: LaunchOptions) -> anyhow::Result<LaunchOutcome> {
+    let mut cfg = opts.cfg.clone();
+    if cfg.run.vehicle != plant::Variant::Active {
+        return Err(crate::config::ConfigError::Range {
+            path: "<launch>".into(),
+            error: rt_core::param::ParamError {
+                key: "run.vehicle".into(),
+                value: cfg.run.vehicle.name().into(),
+                expected: "`active`: a launch runs the active bogie's process set \
+                           (`railsteer sim --vehicle conventional` runs the passive one)"
+                    .into(),
+            },
+        }
+        .into());
+    }
+    if let Some(d) = opts.duration_s {
+        cfg.run.duration_s = d;
+        // A shorter run keeps as much of the analysis window as fits.
+        cfg.run.window_s[1] = cfg.run.window_s[1].min(d);
+        cfg.run.window_s[0] = cfg.run.window_s[0].min(cfg.run.window_s[1]);
+        cfg.validate(Path::new("--duration"))?;
+    }
+    let prefix = if cfg.launch.prefix.is_empty() {
+        generated_prefix()
+    } else {
+        cfg.launch.prefix.clone()
+    };
+    // A configured prefix may be in use by another launch: never clean
+    // under a live run; otherwise remove what a dead one left.
+    let alive = rt_core::ipc::alive_nodes(&prefix)?;
+    if alive > 0 {
+        bail!(
+            "iceoryx2 prefix `{prefix}` is in use by {alive} running node(s) of another launch; \
+             choose another `launch.prefix` or leave it empty"
+        );
+    }
+    if rt_core::ipc::remove_domain_leftovers(&prefix)? {
+        tracing::info!("removed stale iceoryx2 resources of prefix `{prefix}`");
+    }
+    let dir = new_run_dir(&opts.out, "launch-active")?;
+    let config_path = dir.join("config.toml");
+    std::fs::write(&config_path, cfg.to_toml())
+        .with_context(|| format!("writing {}", config_path.display()))?;
+    let lease = DomainLease::join(&dir, &prefix)?;
+    let result = run_launch(&cfg, &opts, &dir, &config_path, &prefix);
+    lease.leave();
+    let (clean, exits, stop_note) = result?;
+    let outcome = gather(&cfg, &dir, exits, stop_note)?;
+    Ok(LaunchOutcome {
+        dir,
+        summary: outcome,
+        clean,
+    })
+}
+
+type Ran = (bool, Vec<NodeExit>, String);
+
+fn run_launch(
+    cfg: &Config,
+    opts: &LaunchOptions,
+    dir: &Path,
+    config_path: &Path,
+    prefix: &str,
+) -> anyhow::Result<Ran> {
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [
+        signal_hook::consts::SIGTERM,
+        signal_hook::consts::SIGINT,
+        signal_hook::consts::SIGHUP,
+    ] {
+        signal_hook::flag::register(sig, Arc::clone(&stop)).context("installing signal flags")?;
+    }
+    let ipc = IpcNode::new("launcher", prefix)?;
+    let mut obs = Observer::new(&ipc)?;
+    let epoch = monotonic_ns();
+    let now = || monotonic_ns().saturating_sub(epoch);
+    let exe = std::env::current_exe().context("finding the railsteer binary")?;
+    let mut children: Vec<Child_> = Vec::new();
+    let ready_timeout_ns = (cfg.launch.ready_timeout_s * 1e9) as u64;
+
+    // Start in dependency order, each once the one before is up.
+    let mut started_ok = Ok(());
+    for kind in NodeKind::ALL {
+        let spawned = Command::new(&exe)
+            .arg("node")
+            .arg(kind.name())
+            .arg("--config")
+            .arg(config_path)
+            .arg("--prefix")
+            .arg(prefix)
+            .arg("--epoch-ns")
+            .arg(epoch.to_string())
+            .arg("--dir")
+            .arg(dir)
+            .arg("--launcher-pid")
+            .arg(std::process::id().to_string())
+            .stdin(Stdio::null())
+            .process_group(0)
+            .spawn();
+        let child = match spawned {
+            Ok(c) => c,
+            Err(e) => {
+                started_ok = Err(anyhow::anyhow!("cannot start node `{}`: {e}", kind.name()));
+                break;
+            }
+        };
+        tracing::debug!(node = kind.name(), pid = child.id(), "started");
+        children.push(Child_ {
+            kind,
+            child,
+            exit: None,
+        });
+        let since = now();
+        let up = loop {
+            obs.publish(Phase::Hold, 0, now());
+            obs.poll();
+            if obs.ready[kind as usize] {
+                break Ok(());
+            }
+            let c = children.last_mut().expect("just pushed");
+            if let Ok(Some(status)) = c.child.try_wait() {
+                let (what, _) = describe_status(status);
+                break Err(anyhow::anyhow!(
+                    "node `{}` ended while coming up: {what}",
+                    kind.name()
+                ));
+            }
+            if now() - since > ready_timeout_ns {
+                break Err(anyhow::anyhow!(
+                    "node `{}` did not come up within {} s (no sample on `{}`)",
+                    kind.name(),
+                    cfg.launch.ready_timeout_s,
+                    ready_topic(kind)
+                ));
+            }
+            if stop.load(Ordering::Relaxed) {
+                break Err(anyhow::anyhow!(
+                    "interrupted while starting `{}`",
+                    kind.name()
+                ));
+            }
+            nap(2);
+        };
+        if let Err(e) = up {
+            started_ok = Err(e);
+            break;
+        }
+    }
+    if let Err(e) = started_ok {
+        shut_down(&mut obs, &mut children, cfg, &now, 0);
+        drop(obs);
+        drop(ipc);
+        return Err(e);
+    }
+
+    // Attestation: what each node really got.
+    let attestations: Vec<Attestation> = NodeKind::ALL
+        .iter()
+        .filter_map(|k| {
+            read_json(
+                &dir.join("nodes")
+                    .join(format!("{}.attestation.json", k.name())),
+            )
+            .ok()
+        })
+        .collect();
+    let table = rt::table(&attestations);
+    let _ = std::fs::write(dir.join("attestation.txt"), &table);
+    eprintln!("real-time set-up, as the kernel reports it:\n{table}");
+    for a in attestations.iter().filter(|a| !a.complete()) {
+        tracing::warn!(
+            "node `{}` runs without part of its real-time set-up: {}",
+            a.node,
+            a.refused.join("; ")
+        );
+    }
+
+    // Run.
+    let duration_ns = (cfg.run.duration_s * 1e9) as u64;
+    let run_start = now();
+    let mut ended: u8 = 0;
+    let mut exits = Vec::new();
+    let show_status = opts.status && std::io::stderr().is_terminal();
+    let mut last_status = 0u64;
+    let mut next = monotonic_ns();
+    let reason = loop {
+        obs.publish(Phase::Run, ended, now());
+        obs.poll();
+        for c in children.iter_mut().filter(|c| c.exit.is_none()) {
+            if let Ok(Some(status)) = c.child.try_wait() {
+                let (what, ok) = describe_status(status);
+                let e = NodeExit {
+                    node: c.kind.name().into(),
+                    how: what.clone(),
+                    clean: ok,
+                    at_s: (now() - run_start) as f64 * 1e-9,
+                };
+                if show_status {
+                    eprint!("\r\x1b[2K");
+                }
+                tracing::warn!("node `{}` ended during the run: {what}", c.kind.name());
+                ended |= c.kind.bit();
+                c.exit = Some(e.clone());
+                exits.push(e);
+            }
+        }
+        let sim_ns = obs.last_truth.map_or(0, |t| t.sim_time_ns);
+        if sim_ns >= duration_ns {
+            break "end of the scenario".to_string();
+        }
+        if stop.load(Ordering::Relaxed) {
+            break "stop requested (signal)".to_string();
+        }
+        if ended & NodeKind::Plant.bit() != 0 {
+            break "the plant ended".to_string();
+        }
+        if now() - run_start > duration_ns + 10_000_000_000 {
+            break "the scenario did not end within 10 s of its duration".to_string();
+        }
+        if show_status && now() - last_status >= 100_000_000 {
+            last_status = now();
+            let line = obs.status_line((now() - run_start) as f64 * 1e-9);
+            eprint!("\r\x1b[2K{line}");
+            let _ = std::io::stderr().flush();
+        }
+        next += 5_000_000;
+        sleep_until(next);
+    };
+    if show_status {
+        eprintln!();
+    }
+    tracing::info!("stopping: {reason}");
+    let note = shut_down(&mut obs, &mut children, cfg, &now, ended);
+    for c in &children {
+        if let Some(e) = &c.exit {
+            if !exits.iter().any(|x: &NodeExit| x.node == e.node) {
+                exits.push(e.clone());
+            }
+        }
+    }
+    let clean = exits.iter().all(|e| e.clean);
+    drop(obs);
+    drop(ipc);
+    Ok((clean, exits, format!("{reason}; {note}")))
+}
+
+fn ready_topic(kind: NodeKind) -> &'static str {
+    match kind {
+        NodeKind::Plant => topic::TRUTH,
+        NodeKind::Sensors => topic::FRAME,
+        NodeKind::Supervisor => topic::PERMIT,
+        NodeKind::Actuators => topic::STATE,
+        NodeKind::Controller => topic::COMMAND,
+    }
+}
+
+/// The orderly stop: withdraw, confirm zero force, exit, reap; kill what
+/// does not exit in time. Returns a note of how it went.
+fn shut_down(
+    obs: &mut Observer,
+    children: &mut [Child_],
+    cfg: &Config,
+    now: &dyn Fn() -> u64,
+    ended: u8,
+) -> String {
+    let alive = |children: &mut [Child_], kind: NodeKind| {
+        children
+            .iter_mut()
+            .find(|c| c.kind == kind)
+            .is_some_and(|c| matches!(c.child.try_wait(), Ok(None)))
+    };
+    let mut note = String::new();
+    // 1. Withdraw: the supervisor goes passive; the actuators ramp down.
+    let t0 = now();
+    let mut confirmed = !alive(children, NodeKind::Actuators);
+    let withdraw_limit = 1_000_000_000u64;
+    while !confirmed && now() - t0 < withdraw_limit {
+        obs.publish(Phase::Withdraw, ended, now());
+        if let Some(s) = obs.poll() {
+            // A state stamped after the withdrawal began, with no permit
+            // and no force, is the confirmation.
+            confirmed = s.enabled.iter().all(|&e| e == 0) && s.force_n.iter().all(|&f| f == 0.0);
+        }
+        if !alive(children, NodeKind::Actuators) {
+            break;
+        }
+        nap(2);
+    }
+    if confirmed {
+        note.push_str(&format!(
+            "actuators confirmed zero force {:.0} ms after the withdrawal",
+            (now() - t0) as f64 * 1e-6
+        ));
+    } else if !alive(children, NodeKind::Actuators) {
+        note.push_str("actuators had ended (their drives de-energised)");
+    } else {
+        note.push_str("actuators did not confirm zero force within 1 s");
+    }
+    // 2. Exit: every node leaves its loop and writes its report.
+    let t1 = now();
+    let limit = (cfg.launch.stop_timeout_s * 1e9) as u64;
+    loop {
+        obs.publish(Phase::Exit, ended, now());
+        let mut all = true;
+        for c in children.iter_mut() {
+            if c.exit.is_none() {
+                match c.child.try_wait() {
+                    Ok(Some(status)) => {
+                        let (how, clean) = describe_status(status);
+                        c.exit = Some(NodeExit {
+                            node: c.kind.name().into(),
+                            how,
+                            clean,
+                            at_s: f64::NAN,
+                        });
+                    }
+                    _ => all = false,
+                }
+            }
+        }
+        if all {
+            break;
+        }
+        if now() - t1 > limit {
+            for c in children.iter_mut().filter(|c| c.exit.is_none()) {
+                tracing::warn!(
+                    "node `{}` did not exit within {} s: killing it",
+                    c.kind.name(),
+                    cfg.launch.stop_timeout_s
+                );
+                let _ = c.child.kill();
+                let status = c.child.wait();
+                c.exit = Some(NodeExit {
+                    node: c.kind.name().into(),
+                    how: status.map_or("killed".into(), |s| {
+                        format!("{} at the stop timeout", describe_status(s).0)
+                    }),
+                    clean: false,
+                    at_s: f64::NAN,
+                });
+            }
+            break;
+        }
+        nap(2);
+    }
+    note
+}
+
+/// Builds the run folder's contents from what the nodes wrote.
+fn gather(cfg: &Config, dir: &Path, exits: Vec<NodeExit>, stop: String) -> anyhow::Result<Summary> {
+    let plant: PlantReport = read_json(&dir.join("nodes").join("plant-rows.json"))
+        .context("the plant's recording (did the plant node end abnormally?)")?;
+    let sup: Option<SupervisorReport> =
+        read_json(&dir.join("nodes").join("supervisor-faults.json")).ok();
+    let reports: Vec<NodeReport> = NodeKind::ALL
+        .iter()
+        .filter_map(|&k| read_report(dir, k).ok())
+        .collect();
+    let vehicle = crate::simrun::build_plant(cfg, plant::Variant::Active)
+        .vehicle()
+        .clone();
+    let final_mode = sup.as_ref().map(|s| match s.mode_before_stop.as_str() {
+        "active" => Mode::Active,
+        "arming" => Mode::Arming,
+        "latched" => Mode::Latched,
+        _ => Mode::Passive,
+    });
+    let outcome = SimOutcome {
+        variant: plant::Variant::Active,
+        rows: plant.rows,
+        outer_is_left: plant.outer_is_left,
+        ticks: plant.ticks,
+        vehicle,
+        controller: Some(cfg.controller.kind),
+        final_mode,
+        faults: sup.map(|s| s.faults).unwrap_or_default(),
+        final_point: None,
+    };
+    let launch = LaunchSummary {
+        deadline_misses: reports
+            .iter()
+            .map(|r| (r.node.clone(), r.deadline_misses))
+            .collect(),
+        lost_samples: reports
+            .iter()
+            .map(|r| (r.node.clone(), r.lost_samples))
+            .collect(),
+        attestation: reports.iter().map(|r| r.attestation.clone()).collect(),
+        timing: reports
+            .iter()
+            .map(|r| (r.node.clone(), r.timing.clone()))
+            .collect(),
+        hops: reports
+            .iter()
+            .filter_map(|r| Some((r.node.clone(), r.hop.clone()?)))
+            .collect(),
+        cpu_s: reports.iter().map(|r| (r.node.clone(), r.cpu_s)).collect(),
+        rss_mib: reports
+            .iter()
+            .map(|r| (r.node.clone(), r.rss_mib))
+            .collect(),
+        node_exits: exits,
+        stop,
+    };
+    Ok(write_launch_run(dir, cfg, &outcome, launch)?)
+}

@@ -1,0 +1,272 @@
+//! Per-node timing, recorded off the 1 kHz path: the loop pushes plain
+//! numbers into a bounded lock-free queue (no allocation, no lock, no system
+//! call); a background thread of ordinary priority drains it into
+//! HdrHistograms and writes them out at the end as `.hgrm` files
+//! (HdrHistogram's percentile-distribution text format).
+
+use crossbeam_queue::ArrayQueue;
+use hdrhistogram::Histogram;
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+
+/// The quantities a node measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum Metric {
+    /// How late a time-triggered node woke against its absolute period.
+    Lateness = 0,
+    /// How long one step took.
+    Step = 1,
+    /// The hop from the publisher's stamp to this node's wake-up.
+    Hop = 2,
+    /// From the sensor sample's origin to this node (the actuators: to the
+    /// force derived from it).
+    EndToEnd = 3,
+}
+
+const METRICS: usize = 4;
+
+impl Metric {
+    fn name(self) -> &'static str {
+        match self {
+            Metric::Lateness => "lateness",
+            Metric::Step => "step",
+            Metric::Hop => "hop",
+            Metric::EndToEnd => "end-to-end",
+        }
+    }
+    fn from_u8(v: u8) -> Option<Self> {
+        [
+            Metric::Lateness,
+            Metric::Step,
+            Metric::Hop,
+            Metric::EndToEnd,
+        ]
+        .get(v as usize)
+        .copied()
+    }
+}
+
+/// One measurement: metric and value in nanoseconds.
+#[derive(Debug, Clone, Copy)]
+struct Sample {
+    metric: u8,
+    ns: u64,
+}
+
+/// The loop's end of the timing channel. Cloning shares the queue.
+#[derive(Clone)]
+pub struct Probe {
+    queue: Arc<ArrayQueue<Sample>>,
+    dropped: Arc<AtomicU64>,
+}
+
+impl Probe {
+    /// Records `ns` for `metric`. Never blocks: if the background thread
+    /// fell behind and the queue is full, the sample is counted as dropped.
+    pub fn record(&self, metric: Metric, ns: u64) {
+        if self
+            .queue
+            .push(Sample {
+                metric: metric as u8,
+                ns,
+            })
+            .is_err()
+        {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+}
+
+/// Percentiles of one histogram, in microseconds.
+#[derive(Debug, Clone, Serialize, serde::Deserialize, PartialEq)]
+pub struct Percentiles {
+    /// Median.
+    pub p50_us: f64,
+    /// 90th percentile.
+    pub p90_us: f64,
+    /// 99th percentile.
+    pub p99_us: f64,
+    /// 99.9th percentile.
+    pub p999_us: f64,
+    /// 99.99th percentile.
+    pub p9999_us: f64,
+    /// Largest value.
+    pub max_us: f64,
+    /// Number of values.
+    pub count: u64,
+}
+
+/// Reads the percentiles of a histogram recorded in nanoseconds.
+pub fn percentiles(h: &Histogram<u64>) -> Percentiles {
+    let us = |q: f64| h.value_at_quantile(q) as f64 * 1e-3;
+    Percentiles {
+        p50_us: us(0.5),
+        p90_us: us(0.9),
+        p99_us: us(0.99),
+        p999_us: us(0.999),
+        p9999_us: us(0.9999),
+        max_us: h.max() as f64 * 1e-3,
+        count: h.len(),
+    }
+}
+
+/// The histograms, filled by the background thread.
+pub struct Recorder {
+    probe: Probe,
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<Vec<Histogram<u64>>>>,
+}
+
+fn new_histogram() -> Histogram<u64> {
+    // 1 ns .. 60 s at 3 significant digits: a stall of any length fits.
+    Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("constant, valid bounds")
+}
+
+impl Recorder {
+    /// Starts the background thread. Call it before the real-time set-up,
+    /// so the thread keeps the ordinary policy.
+    pub fn start() -> std::io::Result<Self> {
+        let queue = Arc::new(ArrayQueue::<Sample>::new(1 << 16));
+        let stop = Arc::new(AtomicBool::new(false));
+        let (q, s) = (Arc::clone(&queue), Arc::clone(&stop));
+        let thread = std::thread::Builder::new()
+            .name("timing".into())
+            .spawn(move || {
+                let mut hist: Vec<Histogram<u64>> = (0..METRICS).map(|_| new_histogram()).collect();
+                loop {
+                    let done = s.load(Ordering::Acquire);
+                    while let Some(x) = q.pop() {
+                        if let Some(m) = Metric::from_u8(x.metric) {
+                            hist[m as usize].saturating_record(x.ns.max(1));
+                        }
+                    }
+                    if done {
+                        return hist;
+                    }
+                    // Off the 1 kHz path: this thread may sleep.
+                    #[allow(clippy::disallowed_methods)]
+                    std::thread::sleep(std::time::Duration::from_millis(20));
+                }
+            })?;
+        Ok(Self {
+            probe: Probe {
+                queue,
+                dropped: Arc::new(AtomicU64::new(0)),
+            },
+            stop,
+            thread: Some(thread),
+        })
+    }
+
+    /// The loop's end.
+    pub fn probe(&self) -> Probe {
+        self.probe.clone()
+    }
+
+    /// Stops the thread and returns the histograms that hold values, by
+    /// metric name, and the number of samples dropped.
+    pub fn finish(mut self) -> (Vec<(&'static str, Histogram<u64>)>, u64) {
+        self.stop.store(true, Ordering::Release);
+        let hist = self
+            .thread
+            .take()
+            .and_then(|t| t.join().ok())
+            .unwrap_or_default();
+        let named = hist
+            .into_iter()
+            .enumerate()
+            .filter(|(_, h)| !h.is_empty())
+            .filter_map(|(i, h)| Metric::from_u8(i as u8).map(|m| (m.name(), h)))
+            .collect();
+        (named, self.probe.dropped.load(Ordering::Relaxed))
+    }
+}
+
+/// HdrHistogram's percentile-distribution text (`.hgrm`), values in
+/// microseconds, as `HistogramLogProcessor` and the usual plotters read it.
+pub fn hgrm(h: &Histogram<u64>) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{:>12} {:>14} {:>10} {:>14}\n",
+        "Value", "Percentile", "TotalCount", "1/(1-Percentile)"
+    );
+    let mut total = 0u64;
+    for v in h.iter_quantiles(5) {
+        let q = v.quantile_iterated_to();
+        let value = v.value_iterated_to() as f64 * 1e-3;
+        total += v.count_since_last_iteration();
+        if q < 1.0 {
+            let _ = writeln!(
+                s,
+                "{:>12.3} {:>2.12} {:>10} {:>14.2}",
+                value,
+                q,
+                total,
+                1.0 / (1.0 - q)
+            );
+        } else {
+            let _ = writeln!(s, "{:>12.3} {:>2.12} {:>10}", value, q, total);
+        }
+    }
+    let _ = writeln!(
+        s,
+        "#[Mean    = {:>12.3}, StdDeviation   = {:>12.3}]",
+        h.mean() * 1e-3,
+        h.stdev() * 1e-3
+    );
+    let _ = writeln!(
+        s,
+        "#[Max     = {:>12.3}, Total count    = {:>12}]",
+        h.max() as f64 * 1e-3,
+        h.len()
+    );
+    let _ = writeln!(
+        s,
+        "#[Buckets = {:>12}, SubBuckets     = {:>12}]",
+        h.buckets(),
+        h.distinct_values()
+    );
+    s
+}
+
+/// Writes `h` to `path` as `.hgrm` text.
+pub fn write_hgrm(path: &Path, h: &Histogram<u64>) -> std::io::Result<()> {
+    std::fs::write(path, hgrm(h))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_background_thread_histograms_what_the_probe_records() {
+        let r = Recorder::start().unwrap();
+        let p = r.probe();
+        for i in 1..=1000u64 {
+            p.record(Metric::Lateness, i * 1000);
+        }
+        p.record(Metric::Hop, 5_000);
+        let (hist, dropped) = r.finish();
+        assert_eq!(dropped, 0);
+        let lat = &hist.iter().find(|(n, _)| *n == "lateness").unwrap().1;
+        let pc = percentiles(lat);
+        assert_eq!(pc.count, 1000);
+        assert!((pc.p50_us - 500.0).abs() < 1.0, "{pc:?}");
+        assert!((pc.max_us - 1000.0).abs() < 1.0, "{pc:?}");
+        let text = hgrm(lat);
+        assert!(text.contains("Percentile"));
+        assert!(text.contains("#[Max     =     1000.447"), "{text}");
+        // The cumulative count column reaches the total at the last line.
+        let last = text.lines().rfind(|l| !l.starts_with('#')).unwrap();
+        assert!(last.split_whitespace().nth(2) == Some("1000"), "{last}");
+        assert!(
+            hist.iter().all(|(n, _)| *n != "step"),
+            "empty ones are left out"
+        );
+    }
+}
