@@ -99,9 +99,9 @@ pub struct NodeExit {
     pub how: String,
     /// Exit code 0 after the orderly stop.
     pub clean: bool,
-    /// Seconds after the start of the run, when it ended during the run
-    /// (null: at the orderly stop).
-    pub at_s: f64,
+    /// Plant time when the launcher saw it end during the run (null: at
+    /// the orderly stop).
+    pub at_s: Option<f64>,
 }
 
 /// What a launch adds to the summary.

@@ -230,8 +230,14 @@ pub fn launch(opts: LaunchOptions) -> anyhow::Result<LaunchOutcome> {
     if let Some(d) = opts.duration_s {
         cfg.run.duration_s = d;
         // A shorter run keeps as much of the analysis window as fits.
-        cfg.run.window_s[1] = cfg.run.window_s[1].min(d);
-        cfg.run.window_s[0] = cfg.run.window_s[0].min(cfg.run.window_s[1]);
+        let w = &mut cfg.run.window_s;
+        if w[1] > d {
+            w[1] = d;
+            if w[0] >= w[1] {
+                w[0] = 0.5 * d;
+            }
+            tracing::info!("analysis window shortened to [{}, {}] s", w[0], w[1]);
+        }
         cfg.validate(Path::new("--duration"))?;
     }
     let prefix = if cfg.launch.prefix.is_empty() {
@@ -407,7 +413,8 @@ fn run_launch(
                     node: c.kind.name().into(),
                     how: what.clone(),
                     clean: ok,
-                    at_s: (now() - run_start) as f64 * 1e-9,
+                    // Run-clock seconds here; plant time once gathered.
+                    at_s: Some(now() as f64 * 1e-9),
                 };
                 if show_status {
                     eprint!("\r\x1b[2K");
@@ -525,7 +532,7 @@ fn shut_down(
                             node: c.kind.name().into(),
                             how,
                             clean,
-                            at_s: f64::NAN,
+                            at_s: None,
                         });
                     }
                     _ => all = false,
@@ -550,7 +557,7 @@ fn shut_down(
                         format!("{} at the stop timeout", describe_status(s).0)
                     }),
                     clean: false,
-                    at_s: f64::NAN,
+                    at_s: None,
                 });
             }
             break;
@@ -561,9 +568,19 @@ fn shut_down(
 }
 
 /// Builds the run folder's contents from what the nodes wrote.
-fn gather(cfg: &Config, dir: &Path, exits: Vec<NodeExit>, stop: String) -> anyhow::Result<Summary> {
+fn gather(
+    cfg: &Config,
+    dir: &Path,
+    mut exits: Vec<NodeExit>,
+    stop: String,
+) -> anyhow::Result<Summary> {
     let plant: PlantReport = read_json(&dir.join("nodes").join("plant-rows.json"))
         .context("the plant's recording (did the plant node end abnormally?)")?;
+    // Every time in the summary is plant time, the rows' time axis.
+    let zero_ns = plant.run_start_ns;
+    for e in &mut exits {
+        e.at_s = e.at_s.map(|t| t - zero_ns as f64 * 1e-9);
+    }
     let sup: Option<SupervisorReport> =
         read_json(&dir.join("nodes").join("supervisor-faults.json")).ok();
     let reports: Vec<NodeReport> = NodeKind::ALL
@@ -587,7 +604,16 @@ fn gather(cfg: &Config, dir: &Path, exits: Vec<NodeExit>, stop: String) -> anyho
         vehicle,
         controller: Some(cfg.controller.kind),
         final_mode,
-        faults: sup.map(|s| s.faults).unwrap_or_default(),
+        faults: sup
+            .map(|s| s.faults)
+            .unwrap_or_default()
+            .into_iter()
+            .map(|mut f| {
+                f.detected_ns = f.detected_ns.saturating_sub(zero_ns);
+                f.evidence_ns = f.evidence_ns.saturating_sub(zero_ns);
+                f
+            })
+            .collect(),
         final_point: None,
     };
     let launch = LaunchSummary {

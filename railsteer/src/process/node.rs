@@ -114,6 +114,10 @@ pub struct PlantReport {
     pub outer_is_left: bool,
     /// Ticks simulated.
     pub ticks: u64,
+    /// Run-clock time of the first simulated tick: plant time zero (the
+    /// plant holds while the set comes up). Other nodes' times minus this
+    /// are plant times, the time axis of the rows.
+    pub run_start_ns: u64,
 }
 
 /// What the supervisor hands the run folder (`nodes/supervisor-faults.json`).
@@ -419,6 +423,7 @@ fn run_plant(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
         return Ok((0, None, None));
     };
     let mut tick = 0u64;
+    let mut run_start_ns = None;
     let (mut permit, mut command) = (Permit::default(), ControlCommand::default());
     let mut actuation = ActuatorState::default();
     let observe = |recorder: &mut Recorder,
@@ -455,6 +460,7 @@ fn run_plant(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
         if phase == Phase::Hold {
             node.hold(now);
         } else {
+            run_start_ns.get_or_insert(now);
             // The world does not wait: a late wake-up catches up the
             // periods it missed (bounded, so a long stall cannot make the
             // next period late as well), all with the forces last received.
@@ -469,6 +475,17 @@ fn run_plant(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
         let _ = ctx;
         state.0.borrow().inner.lost_samples()
     });
+    // The time series ends with the state at the stop, whatever the
+    // recording interval: after an orderly stop, nothing pushes.
+    if let Some(a) = seen_state.latest() {
+        actuation = a;
+    }
+    if let Some(p) = permits.latest() {
+        permit = p;
+    }
+    if !tick.is_multiple_of(every) || tick > ticks {
+        observe(&mut recorder, &node, &actuation, &permit, &command);
+    }
     let lost = state.0.borrow().inner.lost_samples();
     write_json(
         &nodes.join("plant-rows.json"),
@@ -476,6 +493,7 @@ fn run_plant(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
             rows: recorder.into_rows(),
             outer_is_left,
             ticks: tick.min(ticks),
+            run_start_ns: run_start_ns.unwrap_or(0),
         },
     )?;
     Ok((lost, Some("actuators -> plant"), Some(att)))

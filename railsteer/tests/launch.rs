@@ -1,0 +1,389 @@
+//! The real process set: `railsteer launch` with its five children over
+//! iceoryx2, SCHED_FIFO where the machine allows it.
+//!
+//! No test asserts a wall-clock bound. The waits below only give the run
+//! time to reach a state; every assertion is on what the run reports (its
+//! summary, its recorded rows, its exit code) or on what it left behind.
+//! The tests take turns: five real-time processes each are enough for two
+//! cores.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::Mutex;
+use std::time::Duration;
+
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+/// Gives the run wall time to reach a state; nothing is asserted on it.
+#[allow(clippy::disallowed_methods)]
+fn pause(d: Duration) {
+    std::thread::sleep(d);
+}
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// The short scenario with a prefix of the test's own.
+fn config(dir: &Path, prefix: &str, duration_s: f64) -> PathBuf {
+    let base = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/short-curve.toml"),
+    )
+    .unwrap();
+    let text = base.replace(
+        "duration-s = 12.0\nwindow-s = [6.0, 12.0]",
+        &format!(
+            "duration-s = {duration_s}\nwindow-s = [{}, {duration_s}]",
+            duration_s / 2.0
+        ),
+    ) + &format!("\n[launch]\nprefix = \"{prefix}\"\n");
+    let path = dir.join(format!("{prefix}.toml"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn prefix(name: &str) -> String {
+    format!("rst{}{name}_", std::process::id())
+}
+
+fn start(dir: &Path, cfg: &Path) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_railsteer"))
+        .args(["launch", "--json", "--quiet", "--config"])
+        .arg(cfg)
+        .arg("--out")
+        .arg(dir.join("runs"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the binary starts")
+}
+
+fn finish(child: Child) -> (Output, serde_json::Value) {
+    let o = child.wait_with_output().unwrap();
+    let s = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| {
+        panic!(
+            "no summary on stdout ({e}); stderr:\n{}",
+            String::from_utf8_lossy(&o.stderr)
+        )
+    });
+    (o, s)
+}
+
+fn run_dir(dir: &Path) -> PathBuf {
+    dir.join("runs").join("launch-active-001")
+}
+
+/// Waits until every node has reported its real-time set-up (the set is
+/// up) and then `extra`; returns the pid of `node`.
+fn pid_once_running(dir: &Path, node: &str, extra: Duration) -> i32 {
+    let nodes = run_dir(dir).join("nodes");
+    for _ in 0..6000 {
+        let all = ["plant", "sensors", "supervisor", "actuators", "controller"]
+            .iter()
+            .all(|n| nodes.join(format!("{n}.attestation.json")).exists());
+        if all {
+            break;
+        }
+        pause(Duration::from_millis(10));
+    }
+    pause(extra);
+    let a: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(nodes.join(format!("{node}.attestation.json"))).unwrap(),
+    )
+    .unwrap();
+    a["pid"].as_i64().unwrap() as i32
+}
+
+fn kill(pid: i32, sig: &str) {
+    let ok = Command::new("kill")
+        .args([sig, &pid.to_string()])
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok, "kill {sig} {pid}");
+}
+
+/// What of `prefix` exists in shared memory and iceoryx2's folders.
+fn leftovers(prefix: &str) -> Vec<String> {
+    let mut found = Vec::new();
+    for root in ["/dev/shm", "/tmp/iceoryx2"] {
+        let mut stack = vec![PathBuf::from(root)];
+        while let Some(d) = stack.pop() {
+            let Ok(rd) = std::fs::read_dir(&d) else {
+                continue;
+            };
+            for e in rd.flatten() {
+                let p = e.path();
+                if p.is_dir() {
+                    stack.push(p.clone());
+                }
+                if e.file_name().to_string_lossy().contains(prefix) {
+                    found.push(p.display().to_string());
+                }
+            }
+        }
+    }
+    found
+}
+
+/// Processes whose command line mentions `prefix`.
+fn processes(prefix: &str) -> Vec<String> {
+    let mut found = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(cmd) = std::fs::read(e.path().join("cmdline")) else {
+            continue;
+        };
+        let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+        if cmd.contains(prefix) && cmd.contains("railsteer") {
+            found.push(format!("{}: {cmd}", e.file_name().to_string_lossy()));
+        }
+    }
+    found
+}
+
+fn rows(dir: &Path) -> Vec<Vec<String>> {
+    let text = std::fs::read_to_string(run_dir(dir).join("timeseries.csv")).unwrap();
+    text.lines()
+        .map(|l| l.split(',').map(String::from).collect())
+        .collect()
+}
+
+fn column(header: &[String], name: &str) -> usize {
+    header
+        .iter()
+        .position(|h| h == name)
+        .unwrap_or_else(|| panic!("no column {name} in {header:?}"))
+}
+
+#[test]
+fn an_orderly_launch_matches_the_simulation_and_leaves_nothing_behind() {
+    let _turn = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let p = prefix("ok");
+    let cfg_path = config(tmp.path(), &p, 8.0);
+    let (o, s) = finish(start(tmp.path(), &cfg_path));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "exit {:?}: {err}", o.status);
+    assert_eq!(s["mode"], "launch");
+    assert_eq!(s["faults"], serde_json::json!([]), "{err}");
+    assert_eq!(s["supervisor_mode_final"], "active");
+    for node in ["plant", "sensors", "supervisor", "actuators", "controller"] {
+        assert!(s["deadline_misses"][node].is_u64(), "{node}");
+        assert!(s["lost_samples"][node].is_u64(), "{node}");
+        assert!(s["timing"][node]["step"]["count"].as_u64().unwrap() > 1000);
+    }
+    assert_eq!(s["attestation"].as_array().unwrap().len(), 5);
+    assert!(s["node_exits"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|e| e["clean"] == true));
+    assert!(s["stop"]
+        .as_str()
+        .unwrap()
+        .contains("actuators confirmed zero force"));
+    // The run folder has what a simulation run has, and the timing.
+    let d = run_dir(tmp.path());
+    for f in [
+        "config.toml",
+        "timeseries.csv",
+        "summary.json",
+        "lateral_offset.png",
+        "attestation.txt",
+        "timing/actuators.end-to-end.hgrm",
+        "timing/plant.lateness.hgrm",
+    ] {
+        assert!(d.join(f).exists(), "{f}");
+    }
+    // The same physics as the simulation runtime: the plant is the same
+    // code, only the timing differs (a late wake-up of the plant catches up
+    // with the forces it last had).
+    let cfg = railsteer::config::Config::load(&cfg_path).unwrap();
+    let sim = railsteer::simrun::run(&cfg, plant::Variant::Active);
+    let sim = railsteer::summary::summarise(&cfg, &sim, "", 1.0);
+    for (w, ws) in sim.wheelsets.iter().enumerate() {
+        let l = &s["wheelsets"][w];
+        let close = |key: &str, sim_v: f64, tol: f64| {
+            let v = l[key].as_f64().unwrap();
+            assert!(
+                (v - sim_v).abs() <= tol,
+                "wheelset {}: {key} launch {v} sim {sim_v} (tolerance {tol})",
+                w + 1
+            );
+        };
+        close("lateral_offset_mm_mean", ws.lateral_offset_mm_mean, 0.02);
+        close(
+            "angle_of_attack_mrad_mean",
+            ws.angle_of_attack_mrad_mean,
+            0.02,
+        );
+        close("wear_index_outer_mean", ws.wear_index_outer_mean, 0.002);
+        close(
+            "actuator_force_kn_max",
+            ws.actuator_force_kn_max.unwrap(),
+            0.03 * ws.actuator_force_kn_max.unwrap(),
+        );
+    }
+    assert_eq!(leftovers(&p), Vec::<String>::new());
+    assert_eq!(processes(&p), Vec::<String>::new());
+}
+
+#[test]
+fn a_killed_controller_ends_passive_and_latched_with_the_cause() {
+    let _turn = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let p = prefix("kc");
+    let child = start(tmp.path(), &config(tmp.path(), &p, 6.0));
+    let pid = pid_once_running(tmp.path(), "controller", Duration::from_secs(2));
+    kill(pid, "-KILL");
+    let (o, s) = finish(child);
+    assert_eq!(o.status.code(), Some(3), "a node ended abnormally");
+    assert_eq!(s["supervisor_mode_final"], "latched");
+    let faults = s["faults"].as_array().unwrap();
+    assert!(!faults.is_empty());
+    let f = &faults[0];
+    assert!(
+        f["code"] == "command-stale" || f["code"] == "node-dead",
+        "{f}"
+    );
+    assert_eq!(f["target"], "node controller");
+    let exits = s["node_exits"].as_array().unwrap();
+    let c = exits.iter().find(|e| e["node"] == "controller").unwrap();
+    assert_eq!(c["how"], "killed by SIGKILL");
+    assert_eq!(c["clean"], false);
+    // Passive from the detection to the end: no force, no permit.
+    let detected = f["detected_s"].as_f64().unwrap();
+    let r = rows(tmp.path());
+    let (t, e1, f1) = (
+        column(&r[0], "t_s"),
+        column(&r[0], "ws1_enabled"),
+        column(&r[0], "ws1_actuator_force_kn"),
+    );
+    let after: Vec<_> = r[1..]
+        .iter()
+        .filter(|row| row[t].parse::<f64>().unwrap() > detected + 0.05)
+        .collect();
+    assert!(!after.is_empty());
+    for row in after {
+        assert_eq!(row[e1], "0", "{row:?}");
+        assert_eq!(row[f1].parse::<f64>().unwrap(), 0.0, "{row:?}");
+    }
+    assert_eq!(leftovers(&p), Vec::<String>::new());
+}
+
+#[test]
+fn a_killed_supervisor_ends_passive_through_the_actuators_own_timeout() {
+    let _turn = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let p = prefix("ks");
+    let child = start(tmp.path(), &config(tmp.path(), &p, 6.0));
+    let pid = pid_once_running(tmp.path(), "supervisor", Duration::from_secs(2));
+    kill(pid, "-KILL");
+    let (o, s) = finish(child);
+    assert_eq!(o.status.code(), Some(3));
+    let exits = s["node_exits"].as_array().unwrap();
+    let sup = exits.iter().find(|e| e["node"] == "supervisor").unwrap();
+    assert_eq!(sup["how"], "killed by SIGKILL");
+    let killed_at = sup["at_s"].as_f64().unwrap();
+    // The rows are in plant time, which started with the run: from shortly
+    // after the kill, every actuator is disabled and pushes nothing.
+    let r = rows(tmp.path());
+    let t = column(&r[0], "t_s");
+    let active_before = r[1..].iter().any(|row| {
+        row[t].parse::<f64>().unwrap() < killed_at && row[column(&r[0], "ws1_enabled")] == "1"
+    });
+    assert!(active_before, "the bogie steered before the kill");
+    let late: Vec<_> = r[1..]
+        .iter()
+        .filter(|row| row[t].parse::<f64>().unwrap() > killed_at + 0.2)
+        .collect();
+    assert!(!late.is_empty());
+    for row in late {
+        for w in 1..=4 {
+            assert_eq!(row[column(&r[0], &format!("ws{w}_enabled"))], "0");
+            assert_eq!(
+                row[column(&r[0], &format!("ws{w}_actuator_force_kn"))]
+                    .parse::<f64>()
+                    .unwrap(),
+                0.0
+            );
+        }
+    }
+    assert_eq!(leftovers(&p), Vec::<String>::new());
+}
+
+#[test]
+fn a_launcher_killed_with_sigkill_leaves_no_process_and_no_shared_memory() {
+    let _turn = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let p = prefix("kl");
+    let mut child = start(tmp.path(), &config(tmp.path(), &p, 30.0));
+    pid_once_running(tmp.path(), "plant", Duration::from_millis(500));
+    assert_eq!(processes(&p).len(), 6, "launcher and five nodes run");
+    assert!(!leftovers(&p).is_empty(), "the run lives in /dev/shm");
+    child.kill().unwrap();
+    child.wait().unwrap();
+    // The children get the parent-death signal, stop and clean up; give
+    // them time (not asserted: only the end state is).
+    for _ in 0..1000 {
+        if processes(&p).is_empty() && leftovers(&p).is_empty() {
+            break;
+        }
+        pause(Duration::from_millis(10));
+    }
+    assert_eq!(processes(&p), Vec::<String>::new());
+    assert_eq!(leftovers(&p), Vec::<String>::new());
+}
+
+#[test]
+fn sigterm_to_the_launcher_stops_in_order_and_exits_zero() {
+    let _turn = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let p = prefix("st");
+    let child = start(tmp.path(), &config(tmp.path(), &p, 30.0));
+    pid_once_running(tmp.path(), "plant", Duration::from_secs(1));
+    kill(child.id() as i32, "-TERM");
+    let (o, s) = finish(child);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stop = s["stop"].as_str().unwrap();
+    assert!(stop.starts_with("stop requested"), "{stop}");
+    assert!(stop.contains("actuators confirmed zero force"), "{stop}");
+    assert_eq!(s["faults"], serde_json::json!([]), "a stop is not a fault");
+    // The last recorded row: nothing pushes, nothing is permitted.
+    let r = rows(tmp.path());
+    let last = r.last().unwrap();
+    for w in 1..=4 {
+        assert_eq!(last[column(&r[0], &format!("ws{w}_enabled"))], "0");
+        assert_eq!(
+            last[column(&r[0], &format!("ws{w}_actuator_force_kn"))]
+                .parse::<f64>()
+                .unwrap(),
+            0.0
+        );
+    }
+    assert_eq!(processes(&p), Vec::<String>::new());
+    assert_eq!(leftovers(&p), Vec::<String>::new());
+}
+
+#[test]
+fn a_node_that_cannot_come_up_is_named_and_nothing_is_left_running() {
+    let _turn = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let p = prefix("rt");
+    let cfg = config(tmp.path(), &p, 5.0);
+    // CPU 1000 does not exist: the sensors' affinity is refused, and the
+    // config requires every real-time wish to be granted.
+    let mut text = std::fs::read_to_string(&cfg).unwrap();
+    text.push_str("require-rt = true\n[launch.sensors]\ncpus = [1000]\n");
+    std::fs::write(&cfg, text).unwrap();
+    let o = start(tmp.path(), &cfg).wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("node `sensors` ended while coming up: exit code 4"),
+        "{err}"
+    );
+    assert!(err.contains("require-rt"), "{err}");
+    assert_eq!(processes(&p), Vec::<String>::new());
+    assert_eq!(leftovers(&p), Vec::<String>::new());
+}
