@@ -6,6 +6,11 @@ mod cmd;
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+/// Counts what a node's loop allocates; each launch reports the count.
+#[global_allocator]
+static ALLOCATOR: railsteer::process::alloc::CountingAllocator =
+    railsteer::process::alloc::CountingAllocator;
+
 /// railsteer: the active steering bogie, simulated, launched and measured.
 #[derive(Parser)]
 #[command(version, about, long_about = None)]

@@ -121,6 +121,12 @@ pub struct LaunchSummary {
     >,
     /// The hop each node measures (its `hop` histogram).
     pub hops: std::collections::BTreeMap<String, String>,
+    /// Allocations each node's 1 kHz loop made beyond the one iceoryx2
+    /// 0.10 makes inside every sample loan (the rule: zero).
+    pub loop_allocations_own: std::collections::BTreeMap<String, u64>,
+    /// iceoryx2 sample loans per node's loop (one allocation each, inside
+    /// iceoryx2).
+    pub loop_loans: std::collections::BTreeMap<String, u64>,
     /// CPU time per node.
     pub cpu_s: std::collections::BTreeMap<String, f64>,
     /// Peak resident set size per node.

@@ -171,6 +171,10 @@ fn an_orderly_launch_matches_the_simulation_and_leaves_nothing_behind() {
         assert!(s["deadline_misses"][node].is_u64(), "{node}");
         assert!(s["lost_samples"][node].is_u64(), "{node}");
         assert!(s["timing"][node]["step"]["count"].as_u64().unwrap() > 1000);
+        // The loop's own code allocates nothing; iceoryx2 0.10 allocates
+        // once inside each sample loan, counted apart.
+        assert_eq!(s["loop_allocations_own"][node], 0, "{node}");
+        assert!(s["loop_loans"][node].as_u64().unwrap() > 1000, "{node}");
     }
     assert_eq!(s["attestation"].as_array().unwrap().len(), 5);
     assert!(s["node_exits"]

@@ -208,6 +208,16 @@ impl IpcNode {
     }
 }
 
+static LOANS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// Samples this process has loaned from iceoryx2. iceoryx2 0.10 allocates
+/// one small block on the heap for every loan (the sample's shared state,
+/// `ChunkMutSharedState`), which its public API offers no way around; the
+/// count lets a loop's allocations be told apart from that one.
+pub fn loans() -> u64 {
+    LOANS.load(std::sync::atomic::Ordering::Relaxed)
+}
+
 /// A publisher over iceoryx2.
 pub struct IpcPublisher<T: Debug + ZeroCopySend + 'static> {
     port: iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>,
@@ -215,6 +225,7 @@ pub struct IpcPublisher<T: Debug + ZeroCopySend + 'static> {
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> Publisher<T> for IpcPublisher<T> {
     fn send(&mut self, sample: &T) -> Result<(), SendError> {
+        LOANS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let slot = self
             .port
             .loan_uninit()

@@ -52,6 +52,11 @@ where
     /// The checks, and the healthy interval before arming, start with the
     /// first [`Node::step`].
     pub fn idle(&mut self, now_ns: u64) {
+        // Take (and drop) what arrived, so the ports are connected and
+        // the first real step sees only fresh samples.
+        let _ = self.frames.latest();
+        let _ = self.actuators.latest();
+        let _ = self.commands.latest();
         let p = Permit {
             header: rt_core::msg::Header {
                 seq: 0,

@@ -634,6 +634,17 @@ fn gather(
             .iter()
             .filter_map(|r| Some((r.node.clone(), r.hop.clone()?)))
             .collect(),
+        loop_allocations_own: reports
+            .iter()
+            .map(|r| {
+                let own = r.loop_allocations.saturating_sub(r.loop_loans);
+                (r.node.clone(), own)
+            })
+            .collect(),
+        loop_loans: reports
+            .iter()
+            .map(|r| (r.node.clone(), r.loop_loans))
+            .collect(),
         cpu_s: reports.iter().map(|r| (r.node.clone(), r.cpu_s)).collect(),
         rss_mib: reports
             .iter()

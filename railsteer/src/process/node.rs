@@ -99,6 +99,12 @@ pub struct NodeReport {
     pub hop: Option<String>,
     /// Percentiles per metric (`lateness`, `step`, `hop`, `end-to-end`).
     pub timing: BTreeMap<String, Percentiles>,
+    /// Allocations the 1 kHz loop made.
+    pub loop_allocations: u64,
+    /// iceoryx2 sample loans the loop made: iceoryx2 0.10 allocates once
+    /// per loan, so `loop_allocations - loop_loans` is what railsteer's own
+    /// code allocated (the rule: zero).
+    pub loop_loans: u64,
     /// CPU time used (user + system).
     pub cpu_s: f64,
     /// Peak resident set size.
@@ -241,6 +247,7 @@ impl Ctx {
         let period = self.cfg.run.tick_us * 1000;
         let now = self.clock.now();
         let mut k = now.saturating_sub(phase_ns) / period + 1;
+        let mut counted = None;
         loop {
             let release = k * period + phase_ns;
             self.clock.sleep_until(release);
@@ -249,6 +256,7 @@ impl Ctx {
             if phase == Phase::Exit {
                 return;
             }
+            count_allocations(&mut counted, phase);
             let late = woke.saturating_sub(release);
             self.probe.record(Metric::Lateness, late);
             let behind = late / period;
@@ -275,6 +283,7 @@ impl Ctx {
         deadline: Duration,
         mut body: impl FnMut(&mut Ctx, Phase, u64, bool) -> u64,
     ) {
+        let mut counted = None;
         loop {
             let woken = listener.wait(deadline);
             let woke = self.clock.now();
@@ -282,12 +291,24 @@ impl Ctx {
             if phase == Phase::Exit {
                 return;
             }
+            count_allocations(&mut counted, phase);
             self.now.set(woke);
             let lost = body(self, phase, woke, woken);
             let done = self.clock.now();
             self.probe.record(Metric::Step, done.saturating_sub(woke));
             self.count_step(lost);
         }
+    }
+}
+
+/// Counts the loop's allocations from the end of the start-up on: while
+/// the set comes up (the hold), iceoryx2 connects each publisher to the
+/// subscribers of every node that starts, which allocates.
+fn count_allocations(guard: &mut Option<super::alloc::LoopGuard>, phase: Phase) {
+    if phase == Phase::Hold {
+        *guard = None;
+    } else if guard.is_none() {
+        *guard = Some(super::alloc::LoopGuard::enter());
     }
 }
 
@@ -368,6 +389,8 @@ fn run_inner(args: &NodeArgs, stop: Arc<AtomicBool>) -> anyhow::Result<i32> {
         timing_dropped: dropped,
         hop: hop.map(String::from),
         timing: timing_pc,
+        loop_allocations: super::alloc::loop_allocations(),
+        loop_loans: super::alloc::loop_loans(),
         cpu_s: usage.map_or(0.0, |u| secs(u.user_time()) + secs(u.system_time())),
         rss_mib: usage.map_or(0.0, |u| u.max_rss() as f64 / 1024.0),
     };
@@ -639,6 +662,7 @@ fn run_actuators(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
     let deadline_ns = (cfg.launch.actuators_deadline_ms * 1e6) as u64;
     let mut last_step = ctx.clock.now();
     let mut started = false;
+    let mut counted = None;
     loop {
         // Wait for a command, but no longer than the deadline after the
         // last step: without commands the drivers still step, so their
@@ -646,9 +670,11 @@ fn run_actuators(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
         let left = (last_step + deadline_ns).saturating_sub(ctx.clock.now());
         let woken = listener.wait(Duration::from_nanos(left));
         let now = ctx.clock.now();
-        if ctx.phase() == Phase::Exit {
+        let phase = ctx.phase();
+        if phase == Phase::Exit {
             break;
         }
+        count_allocations(&mut counted, phase);
         if !woken && now < last_step + deadline_ns {
             continue;
         }
@@ -665,6 +691,7 @@ fn run_actuators(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
         let lost = commands.0.borrow().inner.lost_samples();
         ctx.count_step(lost);
     }
+    drop(counted);
     let lost = commands.0.borrow().inner.lost_samples();
     Ok((lost, Some("controller -> actuators"), Some(att)))
 }
