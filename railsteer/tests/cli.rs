@@ -235,3 +235,39 @@ fn compare_writes_both_runs_and_the_wear_reduction() {
         assert!(header.contains(col), "active CSV lacks {col}");
     }
 }
+
+#[test]
+fn launch_refuses_bad_input_before_starting_anything() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = railsteer(&["launch", "--duration", "0"], tmp.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--duration"), "{}", stderr(&o));
+    std::fs::write(tmp.path().join("p.toml"), "[launch]\nprefix = \"a/b\"\n").unwrap();
+    let o = railsteer(&["launch", "--config", "p.toml"], tmp.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("launch.prefix"), "{}", stderr(&o));
+    std::fs::write(
+        tmp.path().join("r.toml"),
+        "[launch.controller]\npolicy = \"fifo\"\npriority = 120\n",
+    )
+    .unwrap();
+    let o = railsteer(&["launch", "--config", "r.toml"], tmp.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("launch.controller.priority"),
+        "{}",
+        stderr(&o)
+    );
+    std::fs::write(
+        tmp.path().join("c.toml"),
+        "[run]\nvehicle = \"conventional\"\n",
+    )
+    .unwrap();
+    let o = railsteer(&["launch", "--config", "c.toml"], tmp.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("run.vehicle"), "{}", stderr(&o));
+    assert!(
+        !tmp.path().join("runs").exists(),
+        "no run folder for a refused launch"
+    );
+}
