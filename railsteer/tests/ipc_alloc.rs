@@ -28,9 +28,19 @@ fn counted(mut f: impl FnMut()) -> (u64, u64) {
     (loop_allocations() - a0, loans() - l0)
 }
 
+/// Removes the test's iceoryx2 domain when the test ends, failed or not.
+struct Domain(String);
+
+impl Drop for Domain {
+    fn drop(&mut self) {
+        let _ = remove_domain_leftovers(&self.0);
+    }
+}
+
 #[test]
 fn ipc_operations_of_the_loop_allocate_only_inside_iceoryx2_loans() {
     let prefix = format!("rsalloc{}_", std::process::id());
+    let _domain = Domain(prefix.clone());
     {
         let node = IpcNode::new("alloc", &prefix).unwrap();
         let mut tx = node
@@ -85,5 +95,4 @@ fn ipc_operations_of_the_loop_allocate_only_inside_iceoryx2_loans() {
             "the clock"
         );
     }
-    remove_domain_leftovers(&prefix).unwrap();
 }

@@ -391,3 +391,37 @@ fn a_node_that_cannot_come_up_is_named_and_nothing_is_left_running() {
     assert_eq!(processes(&p), Vec::<String>::new());
     assert_eq!(leftovers(&p), Vec::<String>::new());
 }
+
+#[test]
+fn a_launch_removes_what_a_run_killed_all_at_once_left_behind() {
+    let _turn = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    // The generated form `rs<launcher pid>_<n>_`, with a pid no process has
+    // (above the kernel's pid_max): the launcher a later launch must
+    // recognise as gone.
+    let stale = "rs99999999_1_";
+    let mut child = start(tmp.path(), &config(tmp.path(), stale, 30.0));
+    pid_once_running(tmp.path(), "plant", Duration::from_millis(300));
+    // Everything dies at once, as at a power cut: nobody cleans up.
+    let pids: Vec<i32> = ["plant", "sensors", "supervisor", "actuators", "controller"]
+        .iter()
+        .map(|n| pid_once_running(tmp.path(), n, Duration::ZERO))
+        .collect();
+    child.kill().unwrap();
+    for pid in pids {
+        kill(pid, "-KILL");
+    }
+    child.wait().unwrap();
+    for _ in 0..500 {
+        if processes(stale).is_empty() {
+            break;
+        }
+        pause(Duration::from_millis(10));
+    }
+    assert!(!leftovers(stale).is_empty(), "the dead run left its files");
+    // The next launch, with a prefix of its own, removes them first.
+    let next = tempfile::tempdir().unwrap();
+    let (o, _) = finish(start(next.path(), &config(next.path(), &prefix("nx"), 1.0)));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(leftovers(stale), Vec::<String>::new());
+}
