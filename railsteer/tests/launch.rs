@@ -370,16 +370,45 @@ fn sigterm_to_the_launcher_stops_in_order_and_exits_zero() {
 }
 
 #[test]
-fn a_node_that_cannot_come_up_is_named_and_nothing_is_left_running() {
+fn a_refused_rt_setup_warns_and_goes_on_and_with_require_rt_the_node_is_named() {
     let _turn = serial();
     let tmp = tempfile::tempdir().unwrap();
     let p = prefix("rt");
     let cfg = config(tmp.path(), &p, 5.0);
-    // CPU 1000 does not exist: the sensors' affinity is refused, and the
-    // config requires every real-time wish to be granted.
-    let mut text = std::fs::read_to_string(&cfg).unwrap();
-    text.push_str("require-rt = true\n[launch.sensors]\ncpus = [1000]\n");
-    std::fs::write(&cfg, text).unwrap();
+    // CPU 1000 does not exist: the sensors' affinity is refused. Without
+    // `require-rt` the launch warns, attests the refusal and goes on.
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    std::fs::write(&cfg, format!("{text}[launch.sensors]\ncpus = [1000]\n")).unwrap();
+    let (o, s) = finish(start(tmp.path(), &cfg));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("node `sensors` runs without part of its real-time set-up"),
+        "{err}"
+    );
+    let sensors = s["attestation"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|a| a["node"] == "sensors")
+        .unwrap()
+        .clone();
+    assert!(
+        sensors["refused"][0]
+            .as_str()
+            .unwrap()
+            .contains("cpus [1000]"),
+        "{sensors}"
+    );
+    assert_eq!(sensors["policy"], "fifo", "what was granted still is");
+    // With `require-rt`, the node refuses to run and the launch fails.
+    std::fs::remove_dir_all(tmp.path().join("runs")).unwrap();
+    std::fs::write(
+        &cfg,
+        text.replace("[launch]\n", "[launch]\nrequire-rt = true\n")
+            + "[launch.sensors]\ncpus = [1000]\n",
+    )
+    .unwrap();
     let o = start(tmp.path(), &cfg).wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
