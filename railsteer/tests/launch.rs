@@ -155,6 +155,21 @@ fn column(header: &[String], name: &str) -> usize {
         .unwrap_or_else(|| panic!("no column {name} in {header:?}"))
 }
 
+/// Every actuator of the row is disabled and pushes nothing.
+fn assert_passive(header: &[String], row: &[String]) {
+    for w in 1..=4 {
+        assert_eq!(
+            row[column(header, &format!("ws{w}_enabled"))],
+            "0",
+            "{row:?}"
+        );
+        let f: f64 = row[column(header, &format!("ws{w}_actuator_force_kn"))]
+            .parse()
+            .unwrap();
+        assert_eq!(f, 0.0, "{row:?}");
+    }
+}
+
 #[test]
 fn an_orderly_launch_matches_the_simulation_and_leaves_nothing_behind() {
     let _turn = serial();
@@ -303,15 +318,7 @@ fn a_killed_supervisor_ends_passive_through_the_actuators_own_timeout() {
         .collect();
     assert!(!late.is_empty());
     for row in late {
-        for w in 1..=4 {
-            assert_eq!(row[column(&r[0], &format!("ws{w}_enabled"))], "0");
-            assert_eq!(
-                row[column(&r[0], &format!("ws{w}_actuator_force_kn"))]
-                    .parse::<f64>()
-                    .unwrap(),
-                0.0
-            );
-        }
+        assert_passive(&r[0], row);
     }
     assert_eq!(leftovers(&p), Vec::<String>::new());
 }
@@ -355,16 +362,7 @@ fn sigterm_to_the_launcher_stops_in_order_and_exits_zero() {
     assert_eq!(s["faults"], serde_json::json!([]), "a stop is not a fault");
     // The last recorded row: nothing pushes, nothing is permitted.
     let r = rows(tmp.path());
-    let last = r.last().unwrap();
-    for w in 1..=4 {
-        assert_eq!(last[column(&r[0], &format!("ws{w}_enabled"))], "0");
-        assert_eq!(
-            last[column(&r[0], &format!("ws{w}_actuator_force_kn"))]
-                .parse::<f64>()
-                .unwrap(),
-            0.0
-        );
-    }
+    assert_passive(&r[0], r.last().unwrap());
     assert_eq!(processes(&p), Vec::<String>::new());
     assert_eq!(leftovers(&p), Vec::<String>::new());
 }

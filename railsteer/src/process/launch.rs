@@ -33,8 +33,7 @@ use std::io::{IsTerminal, Write as _};
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::atomic::Ordering;
 
 /// What the user asked for.
 #[derive(Debug, Clone)]
@@ -322,14 +321,7 @@ fn run_launch(
     config_path: &Path,
     prefix: &str,
 ) -> anyhow::Result<Ran> {
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [
-        signal_hook::consts::SIGTERM,
-        signal_hook::consts::SIGINT,
-        signal_hook::consts::SIGHUP,
-    ] {
-        signal_hook::flag::register(sig, Arc::clone(&stop)).context("installing signal flags")?;
-    }
+    let stop = super::stop_flag()?;
     let ipc = IpcNode::new("launcher", prefix)?;
     let mut obs = Observer::new(&ipc)?;
     let epoch = monotonic_ns();

@@ -16,3 +16,20 @@ pub mod launch;
 pub mod node;
 pub mod rt;
 pub mod timing;
+
+/// A flag raised by SIGTERM, SIGINT or SIGHUP: every process of a run
+/// handles these itself, to stop in order (iceoryx2 installs no handler
+/// until its first wait, and ours are disabled).
+pub fn stop_flag() -> anyhow::Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
+    use anyhow::Context;
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    for sig in [
+        signal_hook::consts::SIGTERM,
+        signal_hook::consts::SIGINT,
+        signal_hook::consts::SIGHUP,
+    ] {
+        signal_hook::flag::register(sig, std::sync::Arc::clone(&stop))
+            .context("installing signal flags")?;
+    }
+    Ok(stop)
+}

@@ -322,14 +322,7 @@ pub fn run(args: &NodeArgs) -> anyhow::Result<i32> {
     if nix::unistd::getppid().as_raw() as u32 != args.launcher_pid {
         bail!("the launcher (pid {}) is gone", args.launcher_pid);
     }
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [
-        signal_hook::consts::SIGTERM,
-        signal_hook::consts::SIGINT,
-        signal_hook::consts::SIGHUP,
-    ] {
-        signal_hook::flag::register(sig, Arc::clone(&stop)).context("installing signal flags")?;
-    }
+    let stop = super::stop_flag()?;
     let lease = super::domain::DomainLease::join(&args.dir, &args.prefix)?;
     let result = run_inner(args, stop);
     // Every port and the node are dropped by now.
