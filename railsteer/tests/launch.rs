@@ -434,10 +434,15 @@ fn a_launch_removes_what_a_run_killed_all_at_once_left_behind() {
         .iter()
         .map(|n| pid_once_running(tmp.path(), n, Duration::ZERO))
         .collect();
-    child.kill().unwrap();
-    for pid in pids {
-        kill(pid, "-KILL");
+    // The nodes first, in one signal call, so none lives on to get the
+    // parent-death signal and clean up; then the launcher.
+    let mut all = Command::new("kill");
+    all.arg("-KILL");
+    for pid in &pids {
+        all.arg(pid.to_string());
     }
+    assert!(all.status().unwrap().success());
+    child.kill().unwrap();
     child.wait().unwrap();
     for _ in 0..500 {
         if processes(stale).is_empty() {

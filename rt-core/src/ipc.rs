@@ -127,7 +127,7 @@ impl IpcNode {
             .publish_subscribe::<T>()
             .max_publishers(2)
             .max_subscribers(8)
-            .subscriber_max_buffer_size(4)
+            .subscriber_max_buffer_size(16)
             .history_size(0)
             .open_or_create()
             .map_err(|e| err(format!("open service `{topic}`"), e))

@@ -46,6 +46,33 @@ pub struct SupervisorParams {
     pub saturated_force_n: f64,
     /// At the limit for this long is a fault.
     pub saturated_ms: f64,
+    /// No wheelset moves laterally faster than this (hunting into the
+    /// flange stays well below): a faster change between two samples is a
+    /// sensor fault, visible in one sample.
+    pub max_offset_rate_mps: f64,
+    /// A channel whose value does not change by more than
+    /// `stuck-floor` between samples for this long is stuck (a live laser
+    /// or gyro always shows its noise).
+    pub stuck_ms: f64,
+    /// The change that counts as no change (offsets in m, gyros in rad/s).
+    pub stuck_floor: f64,
+    /// The two bogies' gyros may differ by this much (in a transition they
+    /// differ by V Δκ, about 0.011 rad/s on the baseline)...
+    pub gyro_disagreement_radps: f64,
+    /// ...for this long before it is a fault.
+    pub gyro_disagreement_ms: f64,
+    /// A yaw rate above speed / this radius is implausible in one sample.
+    pub min_radius_m: f64,
+    /// An enabled actuator's force may differ from its command by this
+    /// much (lag and rate limit take a few milliseconds to close a step)...
+    pub follow_error_n: f64,
+    /// ...for this long before it is a fault.
+    pub follow_ms: f64,
+    /// More frames than this lost at once is a fault: as long as the frame
+    /// timeout, so a frame that is fresh after a short loss is not one
+    /// (the IPC buffer of 16 hides a stall of the supervisor shorter than
+    /// that).
+    pub max_sequence_gap: u64,
 }
 
 impl Default for SupervisorParams {
@@ -62,6 +89,15 @@ impl Default for SupervisorParams {
             end_stop_ms: 100.0,
             saturated_force_n: 15.5e3,
             saturated_ms: 500.0,
+            max_offset_rate_mps: 0.5,
+            stuck_ms: 50.0,
+            stuck_floor: 1e-9,
+            gyro_disagreement_radps: 0.05,
+            gyro_disagreement_ms: 20.0,
+            min_radius_m: 50.0,
+            follow_error_n: 2000.0,
+            follow_ms: 30.0,
+            max_sequence_gap: 10,
         }
     }
 }
@@ -101,6 +137,37 @@ impl SupervisorParams {
             self.channel_disagreement_frames as f64,
             1.0,
             10_000.0,
+        )?;
+        check_range(&k("end-stop-ms"), self.end_stop_ms, 1.0, 60_000.0)?;
+        check_range(&k("saturated-ms"), self.saturated_ms, 1.0, 60_000.0)?;
+        check_range(
+            &k("max-offset-rate-mps"),
+            self.max_offset_rate_mps,
+            0.01,
+            100.0,
+        )?;
+        check_range(&k("stuck-ms"), self.stuck_ms, 2.0, 60_000.0)?;
+        check_range(&k("stuck-floor"), self.stuck_floor, 0.0, 1e-3)?;
+        check_range(
+            &k("gyro-disagreement-radps"),
+            self.gyro_disagreement_radps,
+            1e-3,
+            10.0,
+        )?;
+        check_range(
+            &k("gyro-disagreement-ms"),
+            self.gyro_disagreement_ms,
+            1.0,
+            60_000.0,
+        )?;
+        check_range(&k("min-radius-m"), self.min_radius_m, 1.0, 10_000.0)?;
+        check_range(&k("follow-error-n"), self.follow_error_n, 1.0, 1e6)?;
+        check_range(&k("follow-ms"), self.follow_ms, 1.0, 60_000.0)?;
+        check_range(
+            &k("max-sequence-gap"),
+            self.max_sequence_gap as f64,
+            1.0,
+            1e6,
         )?;
         Ok(())
     }
@@ -196,6 +263,15 @@ pub struct Supervisor {
     disagreeing: [u32; WHEELSETS],
     at_end_stop: [Leaky; WHEELSETS],
     saturated: [Leaky; WHEELSETS],
+    not_following: [Leaky; WHEELSETS],
+    gyros_apart: Leaky,
+    /// The last frame that carried a new sample (a new origin).
+    last_sample: Option<SensorFrame>,
+    last_frame_seq: u64,
+    /// How long each channel has not changed: offsets A 0..4, B 4..8,
+    /// gyros 8..10.
+    unchanged_ms: [f64; 10],
+    last_command: Option<ControlCommand>,
     log: [Option<Fault>; FAULT_LOG],
     faults: usize,
     seq: u64,
@@ -224,6 +300,12 @@ impl Supervisor {
             disagreeing: [0; WHEELSETS],
             at_end_stop: [Leaky::default(); WHEELSETS],
             saturated: [Leaky::default(); WHEELSETS],
+            not_following: [Leaky::default(); WHEELSETS],
+            gyros_apart: Leaky::default(),
+            last_sample: None,
+            last_frame_seq: 0,
+            unchanged_ms: [0.0; 10],
+            last_command: None,
             log: [None; FAULT_LOG],
             faults: 0,
             seq: 0,
@@ -249,6 +331,9 @@ impl Supervisor {
             self.disagreeing = [0; WHEELSETS];
             self.at_end_stop = [Leaky::default(); WHEELSETS];
             self.saturated = [Leaky::default(); WHEELSETS];
+            self.not_following = [Leaky::default(); WHEELSETS];
+            self.gyros_apart = Leaky::default();
+            self.unchanged_ms = [0.0; 10];
             self.mode = Mode::Passive;
             self.healthy_since_ns = None;
         }
@@ -286,6 +371,67 @@ impl Supervisor {
                 self.disagreeing[w] = 0;
             }
         }
+        // Samples lost at once.
+        let gap = f.header.seq.saturating_sub(self.last_frame_seq + 1);
+        let first = self.last_frame_seq == 0;
+        self.last_frame_seq = f.header.seq;
+        if !first && gap > self.p.max_sequence_gap {
+            return Some((FaultCode::SequenceGap, source::VEHICLE));
+        }
+        // One sample: a yaw rate no curve of this line can give.
+        let max_rate = f.speed_mps.abs() / self.p.min_radius_m + self.p.gyro_disagreement_radps;
+        for b in 0..BOGIES {
+            if f.bogie_yaw_rate_radps[b].abs() > max_rate {
+                return Some((FaultCode::GyroInconsistent, source::gyro(b)));
+            }
+        }
+        // Between new samples (a held sample repeats its origin): rate of
+        // change, stuck channels.
+        let prev = self
+            .last_sample
+            .filter(|p| p.header.origin_ns < f.header.origin_ns);
+        if let Some(p) = prev {
+            let dt_s = (f.header.origin_ns - p.header.origin_ns) as f64 * 1e-9;
+            let max_step = self.p.max_offset_rate_mps * dt_s;
+            for w in 0..WHEELSETS {
+                for (now, was, src) in [
+                    (f.offset_a_m[w], p.offset_a_m[w], source::channel_a(w)),
+                    (f.offset_b_m[w], p.offset_b_m[w], source::channel_b(w)),
+                ] {
+                    if (now - was).abs() > max_step {
+                        self.last_sample = Some(*f);
+                        return Some((FaultCode::RateImplausible, src));
+                    }
+                }
+            }
+            let values = |x: &SensorFrame| -> [f64; 10] {
+                let mut v = [0.0; 10];
+                v[..4].copy_from_slice(&x.offset_a_m);
+                v[4..8].copy_from_slice(&x.offset_b_m);
+                v[8..].copy_from_slice(&x.bogie_yaw_rate_radps);
+                v
+            };
+            let (now, was) = (values(f), values(&p));
+            for i in 0..10 {
+                if (now[i] - was[i]).abs() <= self.p.stuck_floor {
+                    self.unchanged_ms[i] += dt_s * 1e3;
+                } else {
+                    self.unchanged_ms[i] = 0.0;
+                }
+                if self.unchanged_ms[i] >= self.p.stuck_ms {
+                    let src = match i {
+                        0..=3 => source::channel_a(i),
+                        4..=7 => source::channel_b(i - 4),
+                        _ => source::gyro(i - 8),
+                    };
+                    self.last_sample = Some(*f);
+                    return Some((FaultCode::ChannelStuck, src));
+                }
+            }
+        }
+        if prev.is_some() || self.last_sample.is_none() {
+            self.last_sample = Some(*f);
+        }
         None
     }
 
@@ -293,6 +439,40 @@ impl Supervisor {
     /// held at its end stop, or a force demand pinned at the controller's
     /// limit, for too long. Both mean the loop is not in control.
     fn check_consistency(&mut self, inputs: &Inputs, now_ns: u64) -> Option<(FaultCode, u16, u64)> {
+        if let Some(f) = &inputs.frame {
+            let [a, b] = f.bogie_yaw_rate_radps;
+            let apart = (a - b).abs() > self.p.gyro_disagreement_radps;
+            if self
+                .gyros_apart
+                .update(now_ns, apart, self.p.gyro_disagreement_ms)
+            {
+                // Two gyros cannot say which is wrong: the whole car.
+                return Some((
+                    FaultCode::GyroInconsistent,
+                    source::VEHICLE,
+                    f.header.origin_ns,
+                ));
+            }
+        }
+        if let Some(c) = inputs.command {
+            self.last_command = Some(c);
+        }
+        if let (Some(a), Some(c)) = (&inputs.actuators, self.last_command) {
+            for w in 0..WHEELSETS {
+                let demand = c.force_n[w];
+                // A demand beyond the controller's limit is the saturation
+                // check's business; the force cannot follow it.
+                let counts = a.enabled[w] != 0 && demand.abs() < self.p.saturated_force_n;
+                let off = counts && (a.force_n[w] - demand).abs() > self.p.follow_error_n;
+                if self.not_following[w].update(now_ns, off, self.p.follow_ms) {
+                    return Some((
+                        FaultCode::ActuatorNotFollowing,
+                        source::wheelset(w),
+                        a.header.stamp_ns,
+                    ));
+                }
+            }
+        }
         for w in 0..WHEELSETS {
             if let Some(a) = &inputs.actuators {
                 let at_stop = a.enabled[w] != 0 && a.stroke_m[w].abs() >= self.p.end_stop_stroke_m;
@@ -443,16 +623,20 @@ mod tests {
 
     const MS: u64 = 1_000_000;
 
+    /// A healthy frame at `t_ns`: every channel shows a little noise, as a
+    /// live sensor does (a constant one would be stuck).
     fn frame(t_ns: u64) -> SensorFrame {
+        let t_ms = t_ns / MS;
+        let wiggle = |k: u64| ((t_ms * 7 + k * 13) % 11) as f64 * 1e-6;
         SensorFrame {
             header: Header {
-                seq: t_ns / MS,
+                seq: t_ms,
                 stamp_ns: t_ns,
                 origin_ns: t_ns,
             },
-            offset_a_m: [0.005; 4],
-            offset_b_m: [0.005; 4],
-            bogie_yaw_rate_radps: [-0.07; 2],
+            offset_a_m: std::array::from_fn(|w| 0.005 + wiggle(w as u64)),
+            offset_b_m: std::array::from_fn(|w| 0.005 + wiggle(w as u64 + 4)),
+            bogie_yaw_rate_radps: std::array::from_fn(|b| -0.07 + wiggle(b as u64 + 8) * 10.0),
             speed_mps: 20.8,
             valid: validity::ALL,
             reserved: 0,
@@ -547,6 +731,9 @@ mod tests {
             a.stroke_m[1] = stroke;
             let mut c = ControlCommand::default();
             c.force_n[3] = force;
+            // The actuator follows its command (a pinned controller, not a
+            // lagging actuator, is what this test is about).
+            a.force_n[3] = force;
             s.step(
                 t * MS,
                 &Inputs {
@@ -634,16 +821,21 @@ mod tests {
         assert_eq!(p.permit, [0, 0, 1, 1]);
 
         let mut s = Supervisor::new(SupervisorParams::default());
-        run(&mut s, 0, 600, |t| Some(frame(t)));
-        let bad = |t| {
+        run(&mut s, 0, 590, |t| Some(frame(t)));
+        // Channel A drifts away from B at 0.1 mm per ms (a plausible rate),
+        // 1.1 mm apart at 601 ms.
+        let bad = |t: u64| {
             let mut f = frame(t);
-            f.offset_a_m[3] = 0.0065;
+            let d = (t / MS).saturating_sub(590) as f64 * 0.1e-3;
+            f.offset_a_m[3] = f.offset_b_m[3] + d;
             Some(f)
         };
-        // Two frames of disagreement are tolerated, the third is a fault.
-        let p = run(&mut s, 600, 602, bad);
+        let p = run(&mut s, 590, 601, bad);
         assert_eq!(Mode::from_u8(p.mode), Mode::Active);
-        let p = run(&mut s, 602, 603, bad);
+        // Two frames of disagreement are tolerated, the third is a fault.
+        let p = run(&mut s, 601, 603, bad);
+        assert_eq!(Mode::from_u8(p.mode), Mode::Active);
+        let p = run(&mut s, 603, 604, bad);
         assert_eq!(p.fault_code, FaultCode::ChannelDisagreement as u16);
         assert_eq!(p.fault_source, source::wheelset(3));
         assert_eq!(p.permit, [1, 1, 0, 0]);
@@ -654,8 +846,13 @@ mod tests {
         let mut s = Supervisor::new(SupervisorParams::default());
         run(&mut s, 0, 600, |t| Some(frame(t)));
         // The clock jumps 50 ms between two steps (every process was
-        // frozen), and the next frame is there: no fault.
-        let p = run(&mut s, 650, 700, |t| Some(frame(t)));
+        // frozen, the sensors too: their numbering goes on), and the next
+        // frame is there: no fault.
+        let p = run(&mut s, 650, 700, |t| {
+            let mut f = frame(t);
+            f.header.seq -= 50;
+            Some(f)
+        });
         assert_eq!(Mode::from_u8(p.mode), Mode::Active);
         assert_eq!(s.faults().count(), 0);
     }
@@ -718,5 +915,161 @@ mod tests {
         // Reported once, not every step.
         s.step(601 * MS, &dead);
         assert_eq!(s.faults().count(), 1);
+    }
+
+    fn live(t_ms: u64) -> SensorFrame {
+        frame(t_ms * MS)
+    }
+
+    fn first_fault(
+        s: &mut Supervisor,
+        from: u64,
+        to: u64,
+        f: impl Fn(u64) -> SensorFrame,
+    ) -> Option<Fault> {
+        run(s, from, to, |t| Some(f(t / MS)));
+        s.faults().next().copied()
+    }
+
+    #[test]
+    fn healthy_noisy_data_trips_none_of_the_plausibility_checks() {
+        let mut s = Supervisor::new(SupervisorParams::default());
+        assert_eq!(first_fault(&mut s, 0, 5000, live), None);
+        assert_eq!(s.mode(), Mode::Active);
+    }
+
+    #[test]
+    fn a_jump_no_wheelset_can_make_is_caught_in_one_sample() {
+        let mut s = Supervisor::new(SupervisorParams::default());
+        let f = first_fault(&mut s, 0, 700, |t| {
+            let mut f = live(t);
+            if t >= 600 {
+                // 1 mm in 1 ms is 1 m/s.
+                f.offset_a_m[1] += 1e-3;
+            }
+            f
+        })
+        .unwrap();
+        assert_eq!(
+            (f.code, f.source),
+            (FaultCode::RateImplausible, source::channel_a(1))
+        );
+        assert_eq!(f.detected_ns, 600 * MS);
+    }
+
+    #[test]
+    fn a_channel_that_stops_changing_is_stuck_after_its_interval() {
+        let mut s = Supervisor::new(SupervisorParams::default());
+        let f = first_fault(&mut s, 0, 800, |t| {
+            let mut f = live(t);
+            if t >= 600 {
+                f.offset_b_m[3] = live(600).offset_b_m[3];
+            }
+            f
+        })
+        .unwrap();
+        assert_eq!(
+            (f.code, f.source),
+            (FaultCode::ChannelStuck, source::channel_b(3))
+        );
+        assert_eq!(f.detected_ns, 650 * MS, "50 ms without change");
+    }
+
+    #[test]
+    fn gyros_that_disagree_or_report_an_impossible_rate_are_faults() {
+        let mut s = Supervisor::new(SupervisorParams::default());
+        let f = first_fault(&mut s, 0, 700, |t| {
+            let mut f = live(t);
+            if t >= 600 {
+                f.bogie_yaw_rate_radps[0] += 0.1;
+            }
+            f
+        })
+        .unwrap();
+        assert_eq!(
+            (f.code, f.source),
+            (FaultCode::GyroInconsistent, source::VEHICLE)
+        );
+        assert_eq!(f.detected_ns, 620 * MS);
+        let mut s = Supervisor::new(SupervisorParams::default());
+        let f = first_fault(&mut s, 0, 700, |t| {
+            let mut f = live(t);
+            if t >= 600 {
+                // 20.8 m/s on a 50 m radius is 0.42 rad/s.
+                f.bogie_yaw_rate_radps[1] = -0.6;
+            }
+            f
+        })
+        .unwrap();
+        assert_eq!(
+            (f.code, f.source),
+            (FaultCode::GyroInconsistent, source::gyro(1))
+        );
+        assert_eq!(f.detected_ns, 600 * MS);
+    }
+
+    #[test]
+    fn lost_frames_beyond_the_gap_limit_are_a_fault() {
+        let mut s = Supervisor::new(SupervisorParams::default());
+        let f = first_fault(&mut s, 0, 700, |t| {
+            let mut f = live(t);
+            if t >= 600 {
+                f.header.seq += 11;
+            }
+            f
+        })
+        .unwrap();
+        assert_eq!(
+            (f.code, f.source),
+            (FaultCode::SequenceGap, source::VEHICLE)
+        );
+        let mut s = Supervisor::new(SupervisorParams::default());
+        assert_eq!(
+            first_fault(&mut s, 0, 700, |t| {
+                let mut f = live(t);
+                if t >= 600 {
+                    f.header.seq += 10;
+                }
+                f
+            }),
+            None,
+            "ten lost at once are within the limit"
+        );
+    }
+
+    #[test]
+    fn an_actuator_whose_force_does_not_follow_its_command_is_a_fault() {
+        let mut s = Supervisor::new(SupervisorParams::default());
+        let mut p = Permit::default();
+        for t in 0..700u64 {
+            let c = ControlCommand {
+                force_n: [5e3; 4],
+                ..ControlCommand::default()
+            };
+            let mut a = ActuatorState {
+                enabled: [1; 4],
+                force_n: [5e3; 4],
+                ..ActuatorState::default()
+            };
+            if t >= 600 {
+                a.force_n[2] = 0.0;
+            }
+            p = s.step(
+                t * MS,
+                &Inputs {
+                    frame: Some(live(t)),
+                    command: Some(c),
+                    actuators: Some(a),
+                    ..Inputs::default()
+                },
+            );
+        }
+        let f = s.faults().next().copied().unwrap();
+        assert_eq!(
+            (f.code, f.source),
+            (FaultCode::ActuatorNotFollowing, source::wheelset(2))
+        );
+        assert_eq!(f.detected_ns, 630 * MS);
+        assert_eq!(p.permit, [1, 1, 0, 0], "its bogie only");
     }
 }
