@@ -65,6 +65,7 @@ pub struct ForceServo {
     p: ActuatorParams,
     stroke_limit_m: f64,
     dt_s: f64,
+    alpha: f64,
     lagged_n: f64,
     force_n: f64,
 }
@@ -73,6 +74,7 @@ impl ForceServo {
     /// A servo stepped every `dt_s`, with end stops at ±`stroke_limit_m`.
     pub fn new(p: ActuatorParams, stroke_limit_m: f64, dt_s: f64) -> Self {
         Self {
+            alpha: rt_core::first_order_gain(p.lag_s, dt_s),
             p,
             stroke_limit_m,
             dt_s,
@@ -86,9 +88,15 @@ impl ForceServo {
         self.force_n
     }
 
-    /// One step towards `demand_n` (ignored without `permitted`), at the
-    /// present `stroke_m`; returns the applied force.
+    /// One step of its nominal period towards `demand_n` (ignored without
+    /// `permitted`), at the present `stroke_m`; returns the applied force.
     pub fn step(&mut self, demand_n: f64, permitted: bool, stroke_m: f64) -> f64 {
+        self.step_over(demand_n, permitted, stroke_m, self.dt_s)
+    }
+
+    /// One step covering `dt_s` of real time (a driver woken late still
+    /// ramps down at its rate per second, not per step).
+    pub fn step_over(&mut self, demand_n: f64, permitted: bool, stroke_m: f64, dt_s: f64) -> f64 {
         let limit = self.p.force_limit_n;
         let mut target = if permitted && demand_n.is_finite() {
             demand_n.clamp(-limit, limit)
@@ -101,13 +109,17 @@ impl ForceServo {
         {
             target = 0.0;
         }
-        let alpha = rt_core::first_order_gain(self.p.lag_s, self.dt_s);
+        let alpha = if dt_s == self.dt_s {
+            self.alpha
+        } else {
+            rt_core::first_order_gain(self.p.lag_s, dt_s)
+        };
         self.lagged_n += alpha * (target - self.lagged_n);
         if !permitted {
             // Withdrawing: no lag to wait for, straight down the rate limit.
             self.lagged_n = 0.0;
         }
-        let max_step = self.p.force_rate_limit_n_per_s * self.dt_s;
+        let max_step = self.p.force_rate_limit_n_per_s * dt_s;
         self.force_n += (self.lagged_n - self.force_n).clamp(-max_step, max_step);
         self.force_n
     }

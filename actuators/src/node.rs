@@ -18,6 +18,8 @@ pub struct ActuatorsNode<C, P, T, O> {
     command: ControlCommand,
     permit: Option<(Permit, u64)>,
     stroke_m: [f64; WHEELSETS],
+    dt_s: f64,
+    last_step_ns: Option<u64>,
     seq: u64,
     send_failures: u64,
 }
@@ -53,6 +55,8 @@ where
             command: ControlCommand::default(),
             permit: None,
             stroke_m: [0.0; WHEELSETS],
+            dt_s,
+            last_step_ns: None,
             seq: 0,
             send_failures: 0,
         }
@@ -103,10 +107,21 @@ where
             stroke_m: self.stroke_m,
             ..ActuatorState::default()
         };
+        // The real time since the last step (a late step ramps as far as
+        // the time that passed), at most 50 ms (after a long freeze the
+        // servo does not leap).
+        let dt_s = self.last_step_ns.map_or(self.dt_s, |t| {
+            (now_ns.saturating_sub(t) as f64 * 1e-9).clamp(1e-6, 0.05)
+        });
+        self.last_step_ns = Some(now_ns);
         for w in 0..WHEELSETS {
             let permitted = fresh.is_some_and(|p| p.permit[w] != 0);
-            out.force_n[w] =
-                self.servos[w].step(self.command.force_n[w], permitted, self.stroke_m[w]);
+            out.force_n[w] = self.servos[w].step_over(
+                self.command.force_n[w],
+                permitted,
+                self.stroke_m[w],
+                dt_s,
+            );
             out.enabled[w] = u8::from(permitted);
         }
         self.seq += 1;

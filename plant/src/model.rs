@@ -166,6 +166,10 @@ pub struct Vehicle {
     /// of wheelset yaw relative to the bogie (low, high) and the stops'
     /// yaw stiffness beyond it.
     pub steering_stops: Option<(f64, f64, f64)>,
+    /// Per wheelset, a jammed steering mechanism: the yaw relative to the
+    /// bogie where the linkage is locked and the stiffness that holds it
+    /// there (a fault, injected).
+    pub jammed: [Option<(f64, f64)>; 4],
 }
 
 impl Vehicle {
@@ -238,6 +242,7 @@ impl Vehicle {
             gravity_mps2: contact.gravity_mps2,
             cant_base_m: contact.cant_base_m,
             steering_stops: None,
+            jammed: [None; 4],
         }
     }
 
@@ -405,6 +410,9 @@ impl Vehicle {
                 } else if dpsi < lo {
                     mp -= k * (dpsi - lo);
                 }
+            }
+            if let Some((at, k)) = self.jammed[i] {
+                mp -= k * (dpsi - at);
             }
 
             f[w] += creep_fy + c.flange_n + fp;

@@ -72,6 +72,16 @@ impl<P: Publisher<PlantTruth>, A: Subscriber<ActuatorState>> PlantNode<P, A> {
         &self.plant
     }
 
+    /// The plant, to change (fault injection).
+    pub fn plant_mut(&mut self) -> &mut Plant {
+        &mut self.plant
+    }
+
+    /// The actuator forces applied over the last tick.
+    pub fn forces_n(&self) -> [f64; WHEELSETS] {
+        self.forces_n
+    }
+
     /// The yaw torques applied over the last tick.
     pub fn torque_n_m(&self) -> [f64; WHEELSETS] {
         self.torque_n_m

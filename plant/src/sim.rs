@@ -50,6 +50,11 @@ impl Plant {
         }
     }
 
+    /// The model, to change (fault injection: a jammed mechanism).
+    pub fn vehicle_mut(&mut self) -> &mut Vehicle {
+        &mut self.vehicle
+    }
+
     /// The model constants.
     pub fn vehicle(&self) -> &Vehicle {
         &self.vehicle

@@ -33,6 +33,8 @@ pub struct Config {
     pub supervisor: supervisor::SupervisorParams,
     /// Process mode: the launcher and each node's real-time set-up.
     pub launch: LaunchConfig,
+    /// Fault campaigns: budgets and onsets.
+    pub campaign: crate::campaign::CampaignConfig,
 }
 
 /// Process mode (`railsteer launch`).
@@ -340,6 +342,7 @@ impl Config {
         self.actuators.validate("actuators").map_err(range)?;
         self.supervisor.validate("supervisor").map_err(range)?;
         self.launch.validate().map_err(range)?;
+        self.campaign.validate("campaign").map_err(range)?;
         if self.supervisor.end_stop_stroke_m >= self.actuators.linkage.stroke_limit_m {
             return Err(range(ParamError {
                 key: "supervisor.end-stop-stroke-m".into(),

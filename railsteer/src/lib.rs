@@ -2,9 +2,11 @@
 //! work of a run (building nodes, stepping them, recording, summarising,
 //! plotting) lives here so tests call it directly.
 
+pub mod campaign;
 pub mod compare;
 pub mod config;
 pub mod control_analysis;
+pub mod faults;
 pub mod plot;
 pub mod process;
 pub mod record;

@@ -37,6 +37,9 @@ enum Command {
     /// controller) over iceoryx2 on the real clock, with real-time
     /// scheduling, and write a run folder.
     Launch(cmd::launch::Args),
+    /// Fault injection: the built-in campaign.
+    #[command(subcommand)]
+    Faults(cmd::faults::FaultsCommand),
     /// One node of a launch (the launcher starts these).
     #[command(hide = true)]
     Node(cmd::node::Args),
@@ -60,6 +63,7 @@ fn main() -> ExitCode {
         Command::Config(c) => cmd::config::run(c).map(|()| 0),
         Command::Launch(args) => cmd::launch::run(args),
         Command::Node(args) => cmd::node::run(args),
+        Command::Faults(c) => cmd::faults::run(c),
     };
     match result {
         Ok(code) => ExitCode::from(code),

@@ -2,8 +2,9 @@
 //! clock, recorded, summarised.
 //!
 //! Stepping order each tick: plant (publishes the state at the tick, then
-//! integrates with the forces it last received), sensors, supervisor,
-//! controller, actuators. A force computed from the sample of tick k is
+//! integrates with the forces it last received), sensors, the frame relay
+//! (hooks: fault injection), supervisor, controller, actuators, the state
+//! relay. A force computed from the sample of tick k is
 //! applied from tick k+1: one sample of computation delay, as on the
 //! vehicle.
 
@@ -52,6 +53,22 @@ pub trait Hooks {
     /// Called with every sensor frame before the supervisor and the
     /// controller see it, at tick `tick`; may change it.
     fn on_frame(&mut self, _tick: u64, _frame: &mut SensorFrame) {}
+    /// Whether the frame of tick `tick` is delivered at all (a dropout).
+    fn keep_frame(&mut self, _tick: u64) -> bool {
+        true
+    }
+    /// Whether node `kind` runs in tick `tick` (killed, frozen, late or
+    /// silent nodes do not).
+    fn runs(&self, _tick: u64, _kind: rt_core::NodeKind) -> bool {
+        true
+    }
+    /// Called with every actuator state before anyone sees it; may change
+    /// it (a force lost between the drive and the linkage).
+    fn on_actuator_state(&mut self, _tick: u64, _state: &mut ActuatorState) {}
+    /// Called before each tick with the plant (a jammed mechanism).
+    fn before_tick(&mut self, _tick: u64, _plant: &mut Plant) {}
+    /// Called after each tick with the actuator forces the plant applied.
+    fn applied(&mut self, _tick: u64, _forces_n: &[f64; WHEELSETS]) {}
     /// Called after each tick with the supervisor's latest permit.
     fn after_tick(
         &mut self,
@@ -120,8 +137,32 @@ impl<H: Hooks> Node for FrameRelay<'_, H> {
     }
     fn step(&mut self, _now_ns: u64) {
         if let Some(mut f) = self.input.latest() {
-            self.hooks.borrow_mut().on_frame(self.tick, &mut f);
-            let _ = self.output.send(&f);
+            let mut hooks = self.hooks.borrow_mut();
+            if hooks.keep_frame(self.tick) {
+                hooks.on_frame(self.tick, &mut f);
+                let _ = self.output.send(&f);
+            }
+        }
+        self.tick += 1;
+    }
+}
+
+/// Passes actuator states on, through the hooks.
+struct StateRelay<'h, H> {
+    input: LocalSubscriber<ActuatorState>,
+    output: LocalPublisher<ActuatorState>,
+    hooks: &'h std::cell::RefCell<&'h mut H>,
+    tick: u64,
+}
+
+impl<H: Hooks> Node for StateRelay<'_, H> {
+    fn name(&self) -> &'static str {
+        "state-relay"
+    }
+    fn step(&mut self, _now_ns: u64) {
+        if let Some(mut a) = self.input.latest() {
+            self.hooks.borrow_mut().on_actuator_state(self.tick, &mut a);
+            let _ = self.output.send(&a);
         }
         self.tick += 1;
     }
@@ -149,11 +190,14 @@ pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimO
     let (truth_tx, truth_rx) = local_topic::<PlantTruth>();
     let (state_tx, state_rx) = local_topic::<ActuatorState>();
     let active = variant == Variant::Active;
+    // A driver that falls silent de-energises: its force is gone after the
+    // same timeout after which it would drop its own permit.
     let mut plant_node = PlantNode::new(
         plant,
         truth_tx,
         active.then(|| (linkage.clone(), state_rx.clone())),
-    );
+    )
+    .with_actuator_timeout((cfg.actuators.permit_timeout_ms * 1e6) as u64);
     let mut recorder = Recorder::new(outer_is_left, (ticks / every + 2) as usize);
     let mut rt = SimRuntime::new(tick_ns);
 
@@ -212,6 +256,7 @@ pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimO
         state_rx.clone(),
         command_tx,
     );
+    let (raw_state_tx, raw_state_rx) = local_topic::<ActuatorState>();
     let mut actuators_node = ActuatorsNode::new(
         cfg.actuators.clone(),
         linkage,
@@ -219,8 +264,14 @@ pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimO
         command_rx.clone(),
         permit_rx.clone(),
         truth_rx,
-        state_tx,
+        raw_state_tx,
     );
+    let mut state_relay = StateRelay {
+        input: raw_state_rx,
+        output: state_tx,
+        hooks: &hooks,
+        tick: 0,
+    };
     let observe = |recorder: &mut Recorder, plant: &Plant| {
         let permit = permit_rx.peek();
         let state = state_rx.peek();
@@ -239,17 +290,38 @@ pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimO
     observe(&mut recorder, plant_node.plant());
     while rt.tick() < ticks {
         let tick = rt.tick();
-        rt.step(&mut [
-            &mut plant_node,
-            &mut sensors_node,
-            &mut relay,
-            &mut supervisor_node,
-            &mut controller_node,
-            &mut actuators_node,
-        ]);
-        hooks
-            .borrow_mut()
-            .after_tick(tick, permit_rx.peek().as_ref(), state_rx.peek().as_ref());
+        hooks.borrow_mut().before_tick(tick, plant_node.plant_mut());
+        // The order of the nodes below; the relays always run.
+        use rt_core::NodeKind as K;
+        const KINDS: [Option<K>; 7] = [
+            Some(K::Plant),
+            Some(K::Sensors),
+            None,
+            Some(K::Supervisor),
+            Some(K::Controller),
+            Some(K::Actuators),
+            None,
+        ];
+        let runs: [bool; 7] = {
+            let h = hooks.borrow();
+            KINDS.map(|k| k.is_none_or(|k| h.runs(tick, k)))
+        };
+        rt.step_some(
+            &mut [
+                &mut plant_node,
+                &mut sensors_node,
+                &mut relay,
+                &mut supervisor_node,
+                &mut controller_node,
+                &mut actuators_node,
+                &mut state_relay,
+            ],
+            |i| runs[i],
+        );
+        let mut h = hooks.borrow_mut();
+        h.applied(tick, &plant_node.forces_n());
+        h.after_tick(tick, permit_rx.peek().as_ref(), state_rx.peek().as_ref());
+        drop(h);
         if rt.tick().is_multiple_of(every) {
             observe(&mut recorder, plant_node.plant());
         }

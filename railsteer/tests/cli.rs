@@ -271,3 +271,61 @@ fn launch_refuses_bad_input_before_starting_anything() {
         "no run folder for a refused launch"
     );
 }
+
+#[test]
+fn sim_applies_a_fault_plan_and_refuses_a_bad_one() {
+    let tmp = tempfile::tempdir().unwrap();
+    std::fs::write(
+        tmp.path().join("plan.toml"),
+        "[[fault]]\nkind = \"nan\"\ntarget = \"ws3-b\"\nat-s = 20.0\n",
+    )
+    .unwrap();
+    let s = json(&railsteer(
+        &["sim", "--faults", "plan.toml", "--out", "r", "--json"],
+        tmp.path(),
+    ));
+    let f = &s["faults"][0];
+    assert_eq!(f["code"], "non-finite");
+    assert_eq!(f["target"], "wheelset 3 channel B");
+    assert_eq!(f["detected_s"], 20.0);
+    assert_eq!(s["supervisor_mode_final"], "latched");
+    std::fs::write(
+        tmp.path().join("bad.toml"),
+        "[[fault]]\nkind = \"nan\"\ntarget = \"ws9-b\"\nat-s = 20.0\n",
+    )
+    .unwrap();
+    let o = railsteer(&["sim", "--faults", "bad.toml"], tmp.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("fault[0].target"), "{}", stderr(&o));
+    let o = railsteer(&["sim", "--faults", "missing.toml"], tmp.path());
+    assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn the_campaign_fails_with_exit_code_3_when_a_budget_is_missed() {
+    let tmp = tempfile::tempdir().unwrap();
+    // A detection budget no check can meet for loss of data (the frame
+    // timeout is 10 ms).
+    std::fs::write(
+        tmp.path().join("tight.toml"),
+        "[campaign]\ndetect-loss-ms = 5.0\n",
+    )
+    .unwrap();
+    let o = railsteer(
+        &[
+            "faults",
+            "campaign",
+            "--config",
+            "tight.toml",
+            "--out",
+            "c",
+            "--json",
+        ],
+        tmp.path(),
+    );
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(r["failed"].as_u64().unwrap() > 0);
+    let dir = only_run_dir(&tmp.path().join("c"));
+    assert!(dir.join("campaign.json").exists() && dir.join("campaign.txt").exists());
+}

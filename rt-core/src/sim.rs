@@ -48,9 +48,17 @@ impl SimRuntime {
     /// Steps every node once, in slice order, at the current time, then
     /// advances the clock by one period.
     pub fn step(&mut self, nodes: &mut [&mut dyn Node]) {
+        self.step_some(nodes, |_| true);
+    }
+
+    /// One tick in which only the nodes for whose index `runs` says yes
+    /// are stepped (a node killed, frozen or late in a fault plan).
+    pub fn step_some(&mut self, nodes: &mut [&mut dyn Node], runs: impl Fn(usize) -> bool) {
         let now = self.clock.now_ns();
-        for node in nodes.iter_mut() {
-            node.step(now);
+        for (i, node) in nodes.iter_mut().enumerate() {
+            if runs(i) {
+                node.step(now);
+            }
         }
         self.tick += 1;
         self.clock.advance(self.period_ns);

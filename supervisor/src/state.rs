@@ -52,7 +52,8 @@ pub struct SupervisorParams {
     pub max_offset_rate_mps: f64,
     /// A channel whose value does not change by more than
     /// `stuck-floor` between samples for this long is stuck (a live laser
-    /// or gyro always shows its noise).
+    /// or gyro always shows its noise); 0 switches the check off (for
+    /// noiseless simulated sensors).
     pub stuck_ms: f64,
     /// The change that counts as no change (offsets in m, gyros in rad/s).
     pub stuck_floor: f64,
@@ -146,7 +147,9 @@ impl SupervisorParams {
             0.01,
             100.0,
         )?;
-        check_range(&k("stuck-ms"), self.stuck_ms, 2.0, 60_000.0)?;
+        if self.stuck_ms != 0.0 {
+            check_range(&k("stuck-ms"), self.stuck_ms, 2.0, 60_000.0)?;
+        }
         check_range(&k("stuck-floor"), self.stuck_floor, 0.0, 1e-3)?;
         check_range(
             &k("gyro-disagreement-radps"),
@@ -418,7 +421,7 @@ impl Supervisor {
                 } else {
                     self.unchanged_ms[i] = 0.0;
                 }
-                if self.unchanged_ms[i] >= self.p.stuck_ms {
+                if self.p.stuck_ms > 0.0 && self.unchanged_ms[i] >= self.p.stuck_ms {
                     let src = match i {
                         0..=3 => source::channel_a(i),
                         4..=7 => source::channel_b(i - 4),

@@ -298,12 +298,16 @@ fn an_unstable_controller_is_caught_and_its_bogies_end_passive() {
             f.target,
             passive - f.detected_s
         );
-        let bogie = supervisor::fault::source::bogie(raw.source)
-            .expect("a consistency fault names a wheelset");
-        latched_bogies.insert(bogie);
+        // A wheelset's fault withdraws its bogie; one of the car (the
+        // gyros disagreeing as a bogie oscillates) withdraws both.
+        let bogies: Vec<usize> = match supervisor::fault::source::bogie(raw.source) {
+            Some(b) => vec![b],
+            None => vec![0, 1],
+        };
+        latched_bogies.extend(bogies.iter().copied());
         for r in out.rows.iter().filter(|r| r.t_s >= passive) {
             let a = r.active.unwrap();
-            for w in [2 * bogie, 2 * bogie + 1] {
+            for w in bogies.iter().flat_map(|&b| [2 * b, 2 * b + 1]) {
                 assert_eq!(
                     a.wheelsets[w].force_n, 0.0,
                     "{} pushing at {} s",
@@ -313,11 +317,7 @@ fn an_unstable_controller_is_caught_and_its_bogies_end_passive() {
             }
         }
     }
-    assert_eq!(
-        latched_bogies.len(),
-        2,
-        "both bogies were driven into their stops"
-    );
+    assert_eq!(latched_bogies.len(), 2, "both bogies end passive");
     assert_eq!(s.supervisor_mode_final.as_deref(), Some("latched"));
 }
 
@@ -348,6 +348,9 @@ impl simrun::Hooks for Sine {
 /// `railsteer analyze control` predicts, at 0.5, 1, 2 and 5 Hz (off the
 /// car body's lightly damped 3 Hz mode, where the peak makes the ratio too
 /// sensitive to a small frequency shift to compare).
+///
+/// The sensors are noiseless here, so their channels are constant on
+/// straight track: the stuck-channel check is switched off (`stuck-ms = 0`).
 #[test]
 fn a_frequency_sweep_of_the_nonlinear_loop_matches_the_linear_prediction() {
     use plant::model::{wheelset_dof, State};
@@ -356,6 +359,7 @@ fn a_frequency_sweep_of_the_nonlinear_loop_matches_the_linear_prediction() {
                 [controller]\nmin-curvature-1pm = 0.0\nsoft-start-s = 0.0\n\
                 [sensors]\noffset-noise-m = 0.0\ngyro-noise-radps = 0.0\nspeed-noise-mps = 0.0\n\
                 offset-quantisation-m = 0.0\ngyro-quantisation-radps = 0.0\n\
+                [supervisor]\nstuck-ms = 0.0\n\
                 [[track.segment]]\nkind = \"straight\"\nlength-m = 1000.0\n";
     let cfg = tests::config(base);
     let v = Vehicle::new(

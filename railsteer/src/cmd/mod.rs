@@ -3,6 +3,7 @@
 pub mod analyze;
 pub mod compare;
 pub mod config;
+pub mod faults;
 pub mod launch;
 pub mod node;
 pub mod sim;

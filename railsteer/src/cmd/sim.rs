@@ -12,6 +12,9 @@ pub struct Args {
     /// Which bogie the car runs on [default: the config's `run.vehicle`].
     #[arg(long, value_enum)]
     pub vehicle: Option<VehicleArg>,
+    /// A fault plan (TOML, `[[fault]]` tables) to apply, exactly in ticks.
+    #[arg(long)]
+    pub faults: Option<std::path::PathBuf>,
     #[command(flatten)]
     run: super::RunArgs,
 }
@@ -43,8 +46,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let args_out = &args.run.out;
     let json = args.run.json;
     let variant = cfg.run.vehicle;
+    let plan = match &args.faults {
+        Some(p) => railsteer::faults::FaultPlan::load(p)?,
+        None => Vec::new(),
+    };
+    if !plan.is_empty() && variant != Variant::Active {
+        anyhow::bail!("a fault plan needs the active vehicle (`--vehicle active`)");
+    }
     let t0 = super::wall_now();
-    let out = simrun::run(&cfg, variant);
+    let mut injector = railsteer::faults::SimInjector::new(
+        &plan,
+        cfg.run.tick_us as f64 * 1e-6,
+        cfg.run.seed,
+        cfg.actuators.linkage.end_stop_yaw_stiffness_n_m_per_rad,
+    );
+    let out = simrun::run_with(&cfg, variant, &mut injector);
     let wall_s = t0.elapsed().as_secs_f64();
     let dir = new_run_dir(args_out, &format!("sim-{}", variant.name()))?;
     let summary = write_sim_run(&dir, &cfg, &out, cfg.run.duration_s / wall_s.max(1e-9))

@@ -1,0 +1,528 @@
+//! Fault campaigns in simulation mode: every fault kind, at an onset on
+//! straight track, in the entry transition and in the circular curve, on a
+//! front and a rear target, each case measured in ticks against its budget.
+
+use crate::config::Config;
+use crate::faults::{Fault, FaultKind, Onset, SimInjector, Target};
+use crate::simrun::{self, Hooks};
+use plant::{Plant, Variant};
+use rt_core::msg::{bogie_of, ActuatorState, Mode, Permit, SensorFrame, WHEELSETS};
+use rt_core::param::{check_range, ParamError};
+use rt_core::NodeKind;
+use serde::{Deserialize, Serialize};
+
+/// Budgets and the matrix's onsets (`[campaign]` in the config).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
+pub struct CampaignConfig {
+    /// Detection budget of plausibility faults visible in one sample (NaN,
+    /// a bias step, a noise burst).
+    pub detect_sample_ms: f64,
+    /// Detection budget for the loss of data or of a node.
+    pub detect_loss_ms: f64,
+    /// Detection budget of faults that take time to show (a stuck channel,
+    /// a drift, a gyro off, an actuator that stops following).
+    pub detect_developing_ms: f64,
+    /// After detection, the force of every withdrawn actuator is below 1 %
+    /// of its limit within this.
+    pub passive_ms: f64,
+    /// Onsets: on straight track (after arming), in the entry transition,
+    /// in the circular curve (simulated seconds on the baseline track).
+    pub onsets_s: [f64; 3],
+    /// How long each case runs after its onset.
+    pub after_s: f64,
+}
+
+impl Default for CampaignConfig {
+    fn default() -> Self {
+        Self {
+            detect_sample_ms: 10.0,
+            detect_loss_ms: 20.0,
+            detect_developing_ms: 250.0,
+            passive_ms: 50.0,
+            onsets_s: [1.5, 4.5, 20.0],
+            after_s: 1.0,
+        }
+    }
+}
+
+impl CampaignConfig {
+    /// Checks every field.
+    pub fn validate(&self, prefix: &str) -> Result<(), ParamError> {
+        let k = |n: &str| format!("{prefix}.{n}");
+        check_range(&k("detect-sample-ms"), self.detect_sample_ms, 1.0, 10_000.0)?;
+        check_range(&k("detect-loss-ms"), self.detect_loss_ms, 1.0, 10_000.0)?;
+        check_range(
+            &k("detect-developing-ms"),
+            self.detect_developing_ms,
+            1.0,
+            60_000.0,
+        )?;
+        check_range(&k("passive-ms"), self.passive_ms, 1.0, 10_000.0)?;
+        for (i, t) in self.onsets_s.iter().enumerate() {
+            check_range(&format!("{}[{i}]", k("onsets-s")), *t, 0.0, 86_400.0)?;
+        }
+        check_range(&k("after-s"), self.after_s, 0.05, 600.0)?;
+        Ok(())
+    }
+
+    /// The detection budget of a kind.
+    pub fn budget_ms(&self, kind: FaultKind) -> f64 {
+        match class(kind) {
+            Class::Sample => self.detect_sample_ms,
+            Class::Loss => self.detect_loss_ms,
+            Class::Developing => self.detect_developing_ms,
+        }
+    }
+}
+
+enum Class {
+    Sample,
+    Loss,
+    Developing,
+}
+
+fn class(kind: FaultKind) -> Class {
+    match kind {
+        FaultKind::Nan | FaultKind::BiasStep | FaultKind::NoiseBurst => Class::Sample,
+        FaultKind::Dropout
+        | FaultKind::StopsPublishing
+        | FaultKind::Killed
+        | FaultKind::Frozen
+        | FaultKind::Late
+        | FaultKind::SupervisorKilled => Class::Loss,
+        _ => Class::Developing,
+    }
+}
+
+/// The kinds of the matrix. A jammed actuator is left out: no check sees a
+/// mechanism locked where the wheelset need not move (see the README).
+pub const MATRIX_KINDS: [FaultKind; 13] = [
+    FaultKind::Stuck,
+    FaultKind::Nan,
+    FaultKind::BiasStep,
+    FaultKind::Drift,
+    FaultKind::NoiseBurst,
+    FaultKind::Dropout,
+    FaultKind::Gyro,
+    FaultKind::StopsPublishing,
+    FaultKind::Killed,
+    FaultKind::Frozen,
+    FaultKind::Late,
+    FaultKind::ActuatorForceLost,
+    FaultKind::SupervisorKilled,
+];
+
+/// The targets of a kind: a front and a rear one where the kind has them.
+fn targets(kind: FaultKind) -> Vec<Target> {
+    match kind {
+        FaultKind::Stuck
+        | FaultKind::Nan
+        | FaultKind::BiasStep
+        | FaultKind::Drift
+        | FaultKind::NoiseBurst => vec![
+            Target::Channel { w: 0, b: false },
+            Target::Channel { w: 3, b: true },
+        ],
+        FaultKind::Gyro => vec![Target::Gyro(0), Target::Gyro(1)],
+        FaultKind::Dropout => vec![Target::Node(NodeKind::Sensors)],
+        FaultKind::StopsPublishing | FaultKind::Killed | FaultKind::Frozen | FaultKind::Late => {
+            vec![
+                Target::Node(NodeKind::Sensors),
+                Target::Node(NodeKind::Controller),
+                Target::Node(NodeKind::Actuators),
+            ]
+        }
+        FaultKind::ActuatorJammed | FaultKind::ActuatorForceLost => {
+            vec![Target::Actuator(0), Target::Actuator(3)]
+        }
+        FaultKind::SupervisorKilled => vec![Target::Node(NodeKind::Supervisor)],
+    }
+}
+
+/// One case's result.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct CaseReport {
+    /// The fault kind.
+    pub kind: String,
+    /// Its target.
+    pub target: String,
+    /// `straight`, `transition` or `curve`.
+    pub onset: String,
+    /// Onset, simulated seconds.
+    pub onset_s: f64,
+    /// Whether the fault was detected (by the supervisor, or, with the
+    /// supervisor dead, by the actuators' own permit timeout).
+    pub detected: bool,
+    /// The fault code (`permit-timeout` for the actuators' watchdog).
+    pub code: Option<String>,
+    /// Detection latency.
+    pub detection_ms: Option<f64>,
+    /// Its budget.
+    pub budget_ms: f64,
+    /// From detection until every withdrawn actuator's force is below 1 %
+    /// of its limit.
+    pub passive_ms: Option<f64>,
+    /// A withdrawn actuator pushed again after it was passive.
+    pub actuation_while_latched: bool,
+    /// Largest lateral offset of any wheelset after the onset.
+    pub max_offset_mm: f64,
+    /// Flange contact of any wheelset after the onset.
+    pub flange_contact: bool,
+    /// The passive bogie's largest offset over the same stretch.
+    pub passive_max_offset_mm: f64,
+    /// Flange contact the passive bogie would not have had (or 0.5 mm
+    /// further out than it): caused by the fault reaction.
+    pub flange_by_reaction: bool,
+    /// The supervisor's mode at the end.
+    pub final_mode: String,
+    /// The fault could have no effect and nothing could see it: no
+    /// actuation was asked of the faulty part.
+    pub latent: bool,
+    /// Within budget (latent cases pass).
+    pub pass: bool,
+}
+
+/// The whole campaign.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct CampaignReport {
+    /// `sim`.
+    pub mode: String,
+    /// Every case.
+    pub cases: Vec<CaseReport>,
+    /// Cases that failed.
+    pub failed: usize,
+    /// Per kind: the worst detection and passive times.
+    pub worst: Vec<WorstReport>,
+}
+
+/// The worst case of one kind.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct WorstReport {
+    /// The kind.
+    pub kind: String,
+    /// Worst detection latency over its cases.
+    pub detection_ms: Option<f64>,
+    /// Worst time to passive after detection.
+    pub passive_ms: Option<f64>,
+}
+
+/// Watches a case tick by tick around the injector.
+struct Probe {
+    inner: SimInjector,
+    onset_tick: u64,
+    watchdog_tick: Option<u64>,
+    /// Per wheelset: the first tick its force was below the floor after
+    /// its permit was withdrawn, and whether it pushed again after that.
+    passive_tick: [Option<u64>; WHEELSETS],
+    withdrawn_tick: [Option<u64>; WHEELSETS],
+    pushed_again: bool,
+    demanded: bool,
+    floor_n: f64,
+    max_offset_m: f64,
+    flange: bool,
+    target: Target,
+    applied_n: [f64; WHEELSETS],
+}
+
+impl Hooks for Probe {
+    fn before_tick(&mut self, tick: u64, plant: &mut Plant) {
+        self.inner.before_tick(tick, plant);
+        if tick >= self.onset_tick {
+            for w in 0..WHEELSETS {
+                let y = plant.state()[plant::model::wheelset_dof(w)];
+                self.max_offset_m = self.max_offset_m.max(y.abs());
+                if plant.contacts()[w].flange_n != 0.0 {
+                    self.flange = true;
+                }
+            }
+        }
+    }
+    fn keep_frame(&mut self, tick: u64) -> bool {
+        self.inner.keep_frame(tick)
+    }
+    fn on_frame(&mut self, tick: u64, f: &mut SensorFrame) {
+        self.inner.on_frame(tick, f);
+    }
+    fn runs(&self, tick: u64, kind: NodeKind) -> bool {
+        self.inner.runs(tick, kind)
+    }
+    fn on_actuator_state(&mut self, tick: u64, s: &mut ActuatorState) {
+        if tick >= self.onset_tick {
+            if let Target::Actuator(w) = self.target {
+                // What the actuator pushes, before the fault takes it away.
+                if s.force_n[w].abs() > self.floor_n {
+                    self.demanded = true;
+                }
+            }
+        }
+        self.inner.on_actuator_state(tick, s);
+    }
+    fn applied(&mut self, _tick: u64, forces_n: &[f64; WHEELSETS]) {
+        self.applied_n = *forces_n;
+    }
+    fn after_tick(&mut self, tick: u64, permit: Option<&Permit>, a: Option<&ActuatorState>) {
+        let Some(a) = a else {
+            return;
+        };
+        if tick < self.onset_tick {
+            return;
+        }
+        if self.watchdog_tick.is_none() && a.enabled.iter().all(|&e| e == 0) {
+            self.watchdog_tick = Some(tick);
+        }
+        for w in 0..WHEELSETS {
+            let withdrawn = permit.is_some_and(|p| p.permit[w] == 0) || a.enabled[w] == 0;
+            if withdrawn && self.withdrawn_tick[w].is_none() {
+                self.withdrawn_tick[w] = Some(tick);
+            }
+            if self.withdrawn_tick[w].is_some() {
+                // The force the plant applies: what reaches the wheelset,
+                // whatever a dead driver last reported.
+                let quiet = self.applied_n[w].abs() < self.floor_n;
+                match self.passive_tick[w] {
+                    None if quiet => self.passive_tick[w] = Some(tick),
+                    Some(_) if !quiet => self.pushed_again = true,
+                    _ => {}
+                }
+            }
+        }
+    }
+}
+
+/// The passive bogie over the same stretch: the controller never runs, so
+/// no actuator ever pushes. Returns the largest offset and whether a
+/// flange touched after `onset_s`.
+fn passive_reference(base: &Config, c: &CampaignConfig, onset_s: f64) -> (f64, bool) {
+    let never = Fault {
+        kind: FaultKind::Killed,
+        target: Target::Node(NodeKind::Controller),
+        onset: Onset::Time(0.0),
+        duration_s: None,
+        value: 0.0,
+    };
+    let (_, probe, _) = probe_run(base, c, never, onset_s);
+    (probe.max_offset_m, probe.flange)
+}
+
+fn probe_run(
+    base: &Config,
+    c: &CampaignConfig,
+    fault: Fault,
+    onset_s: f64,
+) -> (Config, Probe, simrun::SimOutcome) {
+    let mut cfg = base.clone();
+    cfg.run.duration_s = onset_s + c.after_s;
+    cfg.run.window_s = [0.0, cfg.run.duration_s];
+    let tick_s = cfg.run.tick_us as f64 * 1e-6;
+    let onset_tick = (onset_s / tick_s).round() as u64;
+    let mut probe = Probe {
+        inner: SimInjector::new(
+            &[fault],
+            tick_s,
+            cfg.run.seed,
+            cfg.actuators.linkage.end_stop_yaw_stiffness_n_m_per_rad,
+        ),
+        onset_tick,
+        watchdog_tick: None,
+        passive_tick: [None; WHEELSETS],
+        withdrawn_tick: [None; WHEELSETS],
+        pushed_again: false,
+        demanded: false,
+        floor_n: 0.01 * cfg.actuators.force_limit_n,
+        max_offset_m: 0.0,
+        flange: false,
+        target: fault.target,
+        applied_n: [0.0; WHEELSETS],
+    };
+    let out = simrun::run_with(&cfg, Variant::Active, &mut probe);
+    (cfg, probe, out)
+}
+
+/// Runs one case; `reference` is the passive bogie's largest offset and
+/// flange contact over the same stretch.
+fn run_case(
+    base: &Config,
+    c: &CampaignConfig,
+    kind: FaultKind,
+    target: Target,
+    (onset_label, onset_s): (&str, f64),
+    reference: (f64, bool),
+) -> CaseReport {
+    let fault = Fault {
+        kind,
+        target,
+        onset: Onset::Time(onset_s),
+        duration_s: match kind {
+            FaultKind::Frozen => Some(0.2),
+            _ => None,
+        },
+        value: kind.default_value(),
+    };
+    let (cfg, probe, out) = probe_run(base, c, fault, onset_s);
+    let tick_s = cfg.run.tick_us as f64 * 1e-6;
+    let onset_tick = probe.onset_tick;
+    let onset_ns = onset_tick * cfg.run.tick_us * 1000;
+    let fault_found = out.faults.iter().find(|f| f.detected_ns >= onset_ns);
+    let (detected_tick, code, wheelsets): (Option<u64>, Option<String>, Vec<usize>) =
+        match (fault_found, kind) {
+            (Some(f), _) => (
+                Some(f.detected_ns / (cfg.run.tick_us * 1000)),
+                Some(f.code.name().to_string()),
+                match supervisor::fault::source::bogie(f.source) {
+                    Some(b) => (0..WHEELSETS).filter(|&w| bogie_of(w) == b).collect(),
+                    None => (0..WHEELSETS).collect(),
+                },
+            ),
+            (None, FaultKind::SupervisorKilled) => (
+                probe.watchdog_tick,
+                probe.watchdog_tick.map(|_| "permit-timeout".to_string()),
+                (0..WHEELSETS).collect(),
+            ),
+            (None, _) => (None, None, Vec::new()),
+        };
+    let detection_ms = detected_tick.map(|t| (t.saturating_sub(onset_tick)) as f64 * tick_s * 1e3);
+    let passive_ms = detected_tick.and_then(|d| {
+        wheelsets
+            .iter()
+            .map(|&w| probe.passive_tick[w].map(|p| p.saturating_sub(d) as f64 * tick_s * 1e3))
+            .try_fold(0.0f64, |acc, x| x.map(|x| acc.max(x)))
+    });
+    let latent = detected_tick.is_none()
+        && matches!(
+            kind,
+            FaultKind::ActuatorForceLost | FaultKind::ActuatorJammed
+        )
+        && !probe.demanded;
+    let budget_ms = c.budget_ms(kind);
+    // The passive bogie may touch a flange in this curve by itself; the
+    // reaction is to blame only for contact the passive bogie would not
+    // have, or for running half a millimetre further out than it.
+    let (ref_offset_m, ref_flange) = reference;
+    let flange_by_reaction =
+        probe.flange && (!ref_flange || probe.max_offset_m > ref_offset_m + 0.5e-3);
+    let pass = latent
+        || (detection_ms.is_some_and(|d| d <= budget_ms)
+            && passive_ms.is_some_and(|p| p <= c.passive_ms)
+            && !probe.pushed_again
+            && !flange_by_reaction);
+    CaseReport {
+        kind: kind.name().into(),
+        target: target.name(),
+        onset: onset_label.into(),
+        onset_s,
+        detected: detected_tick.is_some(),
+        code,
+        detection_ms,
+        budget_ms,
+        passive_ms,
+        actuation_while_latched: probe.pushed_again,
+        max_offset_mm: probe.max_offset_m * 1e3,
+        flange_contact: probe.flange,
+        passive_max_offset_mm: ref_offset_m * 1e3,
+        flange_by_reaction,
+        final_mode: out.final_mode.unwrap_or(Mode::Passive).name().into(),
+        latent,
+        pass,
+    }
+}
+
+/// Runs the whole matrix on `cfg`'s vehicle and track.
+pub fn run(cfg: &Config) -> CampaignReport {
+    let c = &cfg.campaign;
+    let labels = ["straight", "transition", "curve"];
+    let references: Vec<(f64, bool)> = c
+        .onsets_s
+        .iter()
+        .map(|&t| passive_reference(cfg, c, t))
+        .collect();
+    let mut cases = Vec::new();
+    for kind in MATRIX_KINDS {
+        for target in targets(kind) {
+            for ((label, &onset), &reference) in
+                labels.iter().zip(c.onsets_s.iter()).zip(references.iter())
+            {
+                cases.push(run_case(cfg, c, kind, target, (label, onset), reference));
+            }
+        }
+    }
+    let worst = MATRIX_KINDS
+        .iter()
+        .map(|k| {
+            let of = || cases.iter().filter(|r| r.kind == k.name());
+            WorstReport {
+                kind: k.name().into(),
+                detection_ms: of().filter_map(|r| r.detection_ms).reduce(f64::max),
+                passive_ms: of().filter_map(|r| r.passive_ms).reduce(f64::max),
+            }
+        })
+        .collect();
+    CampaignReport {
+        mode: "sim".into(),
+        failed: cases.iter().filter(|r| !r.pass).count(),
+        cases,
+        worst,
+    }
+}
+
+/// The report as a plain-text table.
+pub fn table(r: &CampaignReport) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{:<20} {:<11} {:<10} {:<24} {:>6} {:>6} {:>7} {:>6} {:>7} {:>6} {:<8} result",
+        "kind",
+        "target",
+        "onset",
+        "code",
+        "det ms",
+        "budget",
+        "pass ms",
+        "max mm",
+        "passive",
+        "flange",
+        "final"
+    );
+    let ms = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.0}"));
+    for c in &r.cases {
+        let _ = writeln!(
+            s,
+            "{:<20} {:<11} {:<10} {:<24} {:>6} {:>6.0} {:>7} {:>6.2} {:>7.2} {:>6} {:<8} {}",
+            c.kind,
+            c.target,
+            c.onset,
+            c.code.as_deref().unwrap_or("UNDETECTED"),
+            ms(c.detection_ms),
+            c.budget_ms,
+            ms(c.passive_ms),
+            c.max_offset_mm,
+            c.passive_max_offset_mm,
+            match (c.flange_contact, c.flange_by_reaction) {
+                (_, true) => "CAUSED",
+                (true, false) => "yes",
+                _ => "no",
+            },
+            c.final_mode,
+            if c.latent {
+                "latent (nothing asked of it)"
+            } else if c.pass {
+                "ok"
+            } else {
+                "FAIL"
+            }
+        );
+    }
+    let _ = writeln!(s, "\nworst per kind: detection / to passive (ms)");
+    for w in &r.worst {
+        let _ = writeln!(
+            s,
+            "{:<20} {:>6} / {:>6}",
+            w.kind,
+            ms(w.detection_ms),
+            ms(w.passive_ms)
+        );
+    }
+    let _ = writeln!(s, "\n{} cases, {} failed", r.cases.len(), r.failed);
+    s
+}

@@ -1,0 +1,70 @@
+//! `railsteer faults campaign`: the built-in fault matrix.
+
+use anyhow::Context;
+use railsteer::campaign;
+use railsteer::runfolder::new_run_dir;
+
+/// `railsteer faults ...`
+#[derive(clap::Subcommand)]
+pub enum FaultsCommand {
+    /// Run every fault kind at an onset on straight track, in the entry
+    /// transition and in the circular curve, on a front and a rear target,
+    /// and report detection and reaction against the budgets. Exit code 3
+    /// when any case is undetected or over its budget.
+    Campaign(CampaignArgs),
+}
+
+/// Where the campaign runs.
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum ModeArg {
+    /// Simulation mode: exact, in ticks, in seconds of wall time.
+    Sim,
+}
+
+/// Options of `railsteer faults campaign`.
+#[derive(clap::Args)]
+pub struct CampaignArgs {
+    /// A config file (vehicle, track, supervisor, `[campaign]` budgets).
+    #[arg(long)]
+    config: Option<std::path::PathBuf>,
+    /// The runtime.
+    #[arg(long, value_enum, default_value = "sim")]
+    mode: ModeArg,
+    /// Parent folder of the new campaign folder.
+    #[arg(long, default_value = "runs")]
+    out: std::path::PathBuf,
+    /// Print the report as JSON instead of the table.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Exit code of a campaign with a failed case.
+pub const EXIT_CASE_FAILED: u8 = 3;
+
+/// Runs `railsteer faults`.
+pub fn run(c: FaultsCommand) -> anyhow::Result<u8> {
+    let FaultsCommand::Campaign(args) = c;
+    let cfg = super::load_config(args.config.as_deref())?;
+    let ModeArg::Sim = args.mode;
+    let report = campaign::run(&cfg);
+    let dir = new_run_dir(&args.out, "campaign-sim")?;
+    let json = serde_json::to_string_pretty(&report)?;
+    std::fs::write(dir.join("campaign.json"), format!("{json}\n"))
+        .with_context(|| format!("writing {}", dir.display()))?;
+    let text = campaign::table(&report);
+    std::fs::write(dir.join("campaign.txt"), &text)
+        .with_context(|| format!("writing {}", dir.display()))?;
+    std::fs::write(dir.join("config.toml"), cfg.to_toml())
+        .with_context(|| format!("writing {}", dir.display()))?;
+    if args.json {
+        println!("{json}");
+    } else {
+        print!("{text}");
+        println!("report: {}", dir.display());
+    }
+    Ok(if report.failed == 0 {
+        0
+    } else {
+        EXIT_CASE_FAILED
+    })
+}
