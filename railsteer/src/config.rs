@@ -46,6 +46,9 @@ pub struct LaunchConfig {
     pub prefix: String,
     /// Fail instead of warning when a node's real-time set-up is refused.
     pub require_rt: bool,
+    /// Refuse `--faults`: set it in every production config, so no node of
+    /// such a run ever applies injected faults.
+    pub forbid_fault_injection: bool,
     /// Each node holds `/dev/cpu_dma_latency` at 0 while it runs.
     pub dma_latency: bool,
     /// How long each node may take to come up.
@@ -88,6 +91,7 @@ impl Default for LaunchConfig {
         Self {
             prefix: String::new(),
             require_rt: false,
+            forbid_fault_injection: false,
             dma_latency: true,
             ready_timeout_s: 20.0,
             stop_timeout_s: 5.0,
@@ -96,12 +100,14 @@ impl Default for LaunchConfig {
             sensors_truth_timeout_ms: 20.0,
             sensors_phase_us: 200,
             supervisor_phase_us: 600,
-            // The plant (which a vehicle does not have) and the supervisor
-            // share CPU 0; the sensor-controller-actuator chain runs on
-            // CPU 1, so it never waits behind a plant step. The supervisor
-            // has the highest priority: it is the safety layer.
+            // The plant (which a vehicle does not have) runs alone on CPU
+            // 0; the control nodes share CPU 1, so a stall of one vCPU
+            // stops the supervisor together with what it watches (its
+            // timeouts count its own steps: such a stall is not silence),
+            // and the chain never waits behind a plant step. The
+            // supervisor has the highest priority: it is the safety layer.
             plant: rt(70, 0),
-            supervisor: rt(85, 0),
+            supervisor: rt(85, 1),
             sensors: rt(80, 1),
             controller: rt(80, 1),
             actuators: rt(80, 1),

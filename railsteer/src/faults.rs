@@ -450,6 +450,33 @@ impl SimInjector {
         (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
     }
 
+    /// Starts the faults whose onset has come at plant tick `tick`, with
+    /// the car body at `position_m`. Process mode calls it with the plant
+    /// time a node knows; simulation mode before every tick.
+    pub fn advance(&mut self, tick: u64, position_m: f64) {
+        let t = tick as f64 * self.tick_s;
+        for (i, a) in self.faults.iter_mut().enumerate() {
+            if a.from.is_none() {
+                let due = match a.fault.onset {
+                    Onset::Time(at) => t + 1e-9 >= at,
+                    Onset::Position(at) => position_m >= at,
+                };
+                if due {
+                    a.from = Some(tick);
+                    self.started[i] = Some(tick);
+                }
+            }
+        }
+    }
+
+    /// The faults that act at `tick`.
+    pub fn acting_now(&self, tick: u64) -> impl Iterator<Item = &Fault> {
+        self.faults
+            .iter()
+            .filter(move |a| self.acting(a, tick))
+            .map(|a| &a.fault)
+    }
+
     /// Whether fault `a` acts at `tick`.
     fn acting(&self, a: &Active, tick: u64) -> bool {
         match a.from {
@@ -464,20 +491,7 @@ impl SimInjector {
 
 impl Hooks for SimInjector {
     fn before_tick(&mut self, tick: u64, plant: &mut Plant) {
-        let t = tick as f64 * self.tick_s;
-        let x = plant.position_m();
-        for (i, a) in self.faults.iter_mut().enumerate() {
-            if a.from.is_none() {
-                let due = match a.fault.onset {
-                    Onset::Time(at) => t + 1e-9 >= at,
-                    Onset::Position(at) => x >= at,
-                };
-                if due {
-                    a.from = Some(tick);
-                    self.started[i] = Some(tick);
-                }
-            }
-        }
+        self.advance(tick, plant.position_m());
         // Jams: the mechanism locks where it stands at the onset.
         for idx in 0..self.faults.len() {
             let a = self.faults[idx];

@@ -37,6 +37,9 @@ enum Command {
     /// controller) over iceoryx2 on the real clock, with real-time
     /// scheduling, and write a run folder.
     Launch(cmd::launch::Args),
+    /// Clear the latched faults of a running launch (the supervisor re-arms
+    /// after a healthy interval).
+    Reset(cmd::reset::Args),
     /// Fault injection: the built-in campaign.
     #[command(subcommand)]
     Faults(cmd::faults::FaultsCommand),
@@ -64,6 +67,7 @@ fn main() -> ExitCode {
         Command::Launch(args) => cmd::launch::run(args),
         Command::Node(args) => cmd::node::run(args),
         Command::Faults(c) => cmd::faults::run(c),
+        Command::Reset(args) => cmd::reset::run(args),
     };
     match result {
         Ok(code) => ExitCode::from(code),

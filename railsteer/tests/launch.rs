@@ -457,3 +457,131 @@ fn a_launch_removes_what_a_run_killed_all_at_once_left_behind() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(leftovers(stale), Vec::<String>::new());
 }
+
+/// Runs the short scenario for `duration_s` with the fault plan `plan`.
+fn launch_with_plan(tmp: &Path, name: &str, duration_s: f64, plan: &str) -> Child {
+    let cfg = config(tmp, &prefix(name), duration_s);
+    let plan_path = tmp.join("plan.toml");
+    std::fs::write(&plan_path, plan).unwrap();
+    Command::new(env!("CARGO_BIN_EXE_railsteer"))
+        .args(["launch", "--json", "--quiet", "--config"])
+        .arg(cfg)
+        .arg("--faults")
+        .arg(plan_path)
+        .arg("--out")
+        .arg(tmp.join("runs"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn first_fault(s: &serde_json::Value) -> serde_json::Value {
+    s["faults"][0].clone()
+}
+
+#[test]
+fn injected_faults_in_process_mode_end_passive_with_the_right_code() {
+    let _turn = serial();
+    let cases: [(&str, &str, &[&str], &str); 3] = [
+        (
+            "fs",
+            "[[fault]]\nkind = \"killed\"\ntarget = \"sensors\"\nat-s = 1.5\n",
+            &["sensor-frame-stale", "node-dead"],
+            "sensors",
+        ),
+        (
+            "fc",
+            "[[fault]]\nkind = \"frozen\"\ntarget = \"controller\"\nat-s = 1.5\nduration-s = 0.2\n",
+            &["command-stale"],
+            "controller",
+        ),
+        (
+            "fn",
+            "[[fault]]\nkind = \"nan\"\ntarget = \"ws2-a\"\nat-s = 1.5\n",
+            &["non-finite"],
+            "",
+        ),
+    ];
+    for (name, plan, codes, node) in cases {
+        let tmp = tempfile::tempdir().unwrap();
+        let (o, s) = finish(launch_with_plan(tmp.path(), name, 4.0, plan));
+        let err = String::from_utf8_lossy(&o.stderr);
+        let f = first_fault(&s);
+        assert!(
+            codes.iter().any(|c| f["code"] == *c),
+            "{name}: {f} (expected one of {codes:?}); stderr:\n{err}"
+        );
+        let detected = f["detected_s"].as_f64().unwrap();
+        assert!(detected >= 1.5, "{name}: not before the onset: {f}");
+        assert_eq!(s["supervisor_mode_final"], "latched", "{name}");
+        if node == "sensors" {
+            assert_eq!(o.status.code(), Some(3), "{name}: a node was killed");
+        } else {
+            assert!(o.status.success(), "{name}: {err}");
+        }
+        if name == "fn" {
+            assert_eq!(f["target"], "wheelset 2 channel A");
+        }
+        // Passive from shortly after the detection to the end, on the
+        // bogie(s) the fault concerns.
+        let r = rows(tmp.path());
+        let t = column(&r[0], "t_s");
+        let bogie1_only = name == "fn";
+        for row in r[1..]
+            .iter()
+            .filter(|row| row[t].parse::<f64>().unwrap() > detected + 0.05)
+        {
+            for w in if bogie1_only { 1..=2 } else { 1..=4 } {
+                assert_eq!(
+                    row[column(&r[0], &format!("ws{w}_enabled"))],
+                    "0",
+                    "{name} {row:?}"
+                );
+            }
+        }
+        assert_eq!(leftovers(&prefix(name)), Vec::<String>::new());
+    }
+}
+
+#[test]
+fn after_a_latched_fault_railsteer_reset_rearms_once_the_data_is_healthy() {
+    let _turn = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let child = launch_with_plan(
+        tmp.path(),
+        "rs",
+        8.0,
+        "[[fault]]\nkind = \"nan\"\ntarget = \"ws2-a\"\nat-s = 1.5\nduration-s = 0.5\n",
+    );
+    // Past the fault's end (plant time about 3.5 s), reset.
+    pid_once_running(tmp.path(), "plant", Duration::from_millis(3500));
+    let o = Command::new(env!("CARGO_BIN_EXE_railsteer"))
+        .arg("reset")
+        .arg("--run")
+        .arg(run_dir(tmp.path()))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(said.contains("supervisor mode after the reset:"), "{said}");
+    let (o, s) = finish(child);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // One fault, the injected one, and active control again at the end.
+    let faults = s["faults"].as_array().unwrap();
+    assert_eq!(faults.len(), 1, "{faults:?}");
+    assert_eq!(faults[0]["code"], "non-finite", "{faults:?}");
+    assert_eq!(s["supervisor_mode_final"], "active");
+    // The mode went latched, then (after the reset) arming, then active.
+    let r = rows(tmp.path());
+    let m = column(&r[0], "supervisor_mode");
+    let modes: Vec<&str> = r[1..].iter().map(|row| row[m].as_str()).collect();
+    let first = |x: &str| modes.iter().position(|&v| v == x);
+    let latched = first("latched").expect("latched");
+    let rearming = modes[latched..]
+        .iter()
+        .position(|&v| v == "arming")
+        .expect("re-arming")
+        + latched;
+    assert!(modes[rearming..].contains(&"active"), "active again");
+}

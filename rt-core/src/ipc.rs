@@ -127,7 +127,7 @@ impl IpcNode {
             .publish_subscribe::<T>()
             .max_publishers(2)
             .max_subscribers(8)
-            .subscriber_max_buffer_size(16)
+            .subscriber_max_buffer_size(64)
             .history_size(0)
             .open_or_create()
             .map_err(|e| err(format!("open service `{topic}`"), e))
@@ -291,7 +291,11 @@ impl<T: Debug + ZeroCopySend + 'static> IpcSubscriber<T> {
 
 impl<T: Debug + ZeroCopySend + Copy + Stamped + 'static> Subscriber<T> for IpcSubscriber<T> {
     fn latest(&mut self) -> Option<T> {
-        let mut newest = None;
+        self.drain(&mut |_| {})
+    }
+
+    fn drain(&mut self, older: &mut dyn FnMut(T)) -> Option<T> {
+        let mut newest: Option<T> = None;
         // Drain: the buffer holds the samples since the last call; a receive
         // error (the publisher gone mid-read) ends the drain like an empty
         // buffer, and the caller's deadline notices the silence.
@@ -303,7 +307,9 @@ impl<T: Debug + ZeroCopySend + Copy + Stamped + 'static> Subscriber<T> for IpcSu
                 self.lost += seq - self.last_seq - 1;
             }
             self.last_seq = seq;
-            newest = Some(v);
+            if let Some(prev) = newest.replace(v) {
+                older(prev);
+            }
         }
         newest
     }
@@ -345,7 +351,18 @@ mod tests {
                 };
                 tx.send(&f).unwrap();
             }
-            // The newest of the three, once.
+            // Draining hands over every sample, oldest first.
+            let mut tx_all = node.publisher::<SensorFrame>("test/all").unwrap();
+            let mut all = node.subscriber::<SensorFrame>("test/all").unwrap();
+            for seq in 4..=6 {
+                let mut f = SensorFrame::default();
+                f.header.seq = seq;
+                tx_all.send(&f).unwrap();
+            }
+            let mut older = Vec::new();
+            let newest = all.drain(&mut |f| older.push(f.header.seq));
+            assert_eq!((older, newest.map(|f| f.header.seq)), (vec![4, 5], Some(6)));
+            // The newest of the first three, once.
             let got = rx.latest().unwrap();
             assert_eq!(got.header.seq, 3);
             assert_eq!(got.speed_mps, 20.0);

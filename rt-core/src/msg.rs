@@ -248,8 +248,19 @@ stamped!(
     Permit,
     ActuatorState,
     LaunchControl,
-    NodeHealth
+    NodeHealth,
+    ResetRequest
 );
+
+/// `launch/reset`: `railsteer reset` asks the supervisor to clear its
+/// latched faults (it re-arms only after a healthy interval).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("railsteer::ResetRequest")]
+pub struct ResetRequest {
+    /// Sample header.
+    pub header: Header,
+}
 
 /// The phases of a launched run, as carried in [`LaunchControl::phase`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -279,7 +290,7 @@ impl Phase {
 }
 
 /// `launch/control`: what the launcher tells its nodes.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
 #[type_name("railsteer::LaunchControl")]
 pub struct LaunchControl {
@@ -293,6 +304,10 @@ pub struct LaunchControl {
     pub reserved: [u8; 6],
     /// Incremented by every reset request (`railsteer reset`).
     pub reset_count: u64,
+    /// The plant time the launcher last saw (the time of fault plans).
+    pub plant_time_ns: u64,
+    /// The car body's track position the launcher last saw.
+    pub position_m: f64,
 }
 
 /// `health/<node>`: a node's own counters, a few times a second.
@@ -327,7 +342,7 @@ mod tests {
         assert_eq!(size_of::<ControlCommand>(), 24 + 32 + 32 + 8);
         assert_eq!(size_of::<Permit>(), 24 + 1 + 4 + 3 + 2 + 2 + 4);
         assert_eq!(size_of::<ActuatorState>(), 24 + 32 + 32 + 4 + 4 + 8);
-        assert_eq!(size_of::<LaunchControl>(), 24 + 8 + 8);
+        assert_eq!(size_of::<LaunchControl>(), 24 + 8 + 8 + 8 + 8);
         assert_eq!(size_of::<NodeHealth>(), 24 + 24);
         assert_eq!(align_of::<Permit>(), 8);
     }

@@ -46,6 +46,14 @@ pub trait Publisher<T: Copy> {
 pub trait Subscriber<T: Copy> {
     /// The newest sample not seen before, if any.
     fn latest(&mut self) -> Option<T>;
+
+    /// Every sample not seen before, oldest first, all but the newest to
+    /// `older` and the newest returned: for a reader that must look at
+    /// every sample (the supervisor), not only the newest. A transport that
+    /// keeps only the newest has no older ones.
+    fn drain(&mut self, _older: &mut dyn FnMut(T)) -> Option<T> {
+        self.latest()
+    }
 }
 
 #[derive(Debug)]

@@ -99,8 +99,15 @@ where
     }
 
     fn step(&mut self, now_ns: u64) {
+        // Every frame is checked, not only the newest: after a stall of the
+        // supervisor the buffer holds several, and a bad one among them
+        // must not go unseen.
+        let supervisor = &mut self.supervisor;
+        let frame = self
+            .frames
+            .drain(&mut |f| supervisor.observe_frame(now_ns, &f));
         let inputs = Inputs {
-            frame: self.frames.latest(),
+            frame,
             actuators: self.actuators.latest(),
             command: self.commands.latest(),
             ended: self.ended,

@@ -17,9 +17,8 @@ pub struct SupervisorParams {
     pub arming_interval_ms: f64,
     /// Age of the newest sensor frame beyond which the data is stale. Ages
     /// count in the supervisor's own steps, so a stall of the whole machine
-    /// (which stops the supervisor too) is not mistaken for silence; the
-    /// default leaves room for this VM's few-millisecond stalls of one
-    /// process.
+    /// (which stops the supervisor too) is not mistaken for silence. The
+    /// default, 15 ms, is the most the 20 ms detection budget leaves.
     pub frame_timeout_ms: f64,
     /// The same for the controller's commands, once the first has arrived.
     pub command_timeout_ms: f64,
@@ -69,10 +68,9 @@ pub struct SupervisorParams {
     pub follow_error_n: f64,
     /// ...for this long before it is a fault.
     pub follow_ms: f64,
-    /// More frames than this lost at once is a fault: as long as the frame
-    /// timeout, so a frame that is fresh after a short loss is not one
-    /// (the IPC buffer of 16 hides a stall of the supervisor shorter than
-    /// that).
+    /// More frames than this lost at once is a fault (frames the
+    /// supervisor received late, after a stall of its own, are not lost:
+    /// it checks every one).
     pub max_sequence_gap: u64,
 }
 
@@ -80,9 +78,9 @@ impl Default for SupervisorParams {
     fn default() -> Self {
         Self {
             arming_interval_ms: 500.0,
-            frame_timeout_ms: 10.0,
-            command_timeout_ms: 10.0,
-            actuator_timeout_ms: 10.0,
+            frame_timeout_ms: 15.0,
+            command_timeout_ms: 15.0,
+            actuator_timeout_ms: 15.0,
             offset_limit_m: 0.0105,
             channel_disagreement_m: 1.0e-3,
             channel_disagreement_frames: 3,
@@ -343,6 +341,14 @@ impl Supervisor {
     }
 
     fn check_frame(&mut self, f: &SensorFrame) -> Option<(FaultCode, u16)> {
+        // Samples lost at once (counted on every frame, whatever else it
+        // shows, so a fault of another kind leaves no false gap behind).
+        let gap = f.header.seq.saturating_sub(self.last_frame_seq + 1);
+        let first = self.last_frame_seq == 0;
+        self.last_frame_seq = f.header.seq;
+        if !first && gap > self.p.max_sequence_gap {
+            return Some((FaultCode::SequenceGap, source::VEHICLE));
+        }
         for w in 0..WHEELSETS {
             for (v, bit, src) in [
                 (f.offset_a_m[w], validity::offset_a(w), source::channel_a(w)),
@@ -373,13 +379,6 @@ impl Supervisor {
             } else {
                 self.disagreeing[w] = 0;
             }
-        }
-        // Samples lost at once.
-        let gap = f.header.seq.saturating_sub(self.last_frame_seq + 1);
-        let first = self.last_frame_seq == 0;
-        self.last_frame_seq = f.header.seq;
-        if !first && gap > self.p.max_sequence_gap {
-            return Some((FaultCode::SequenceGap, source::VEHICLE));
         }
         // One sample: a yaw rate no curve of this line can give.
         let max_rate = f.speed_mps.abs() / self.p.min_radius_m + self.p.gyro_disagreement_radps;
@@ -518,6 +517,14 @@ impl Supervisor {
         }
         self.faults += 1;
         self.mode = Mode::Latched;
+    }
+
+    /// Checks a frame that arrived with a newer one in the same step (the
+    /// newer one goes to [`Supervisor::step`]): a fault it shows latches.
+    pub fn observe_frame(&mut self, now_ns: u64, f: &SensorFrame) {
+        if let Some((code, src)) = self.check_frame(f) {
+            self.latch(code, src, now_ns, f.header.origin_ns);
+        }
     }
 
     /// One tick: check the inputs, move the state machine, return the
@@ -715,10 +722,10 @@ mod tests {
     fn silence_beyond_the_timeout_withdraws_everything() {
         let mut s = Supervisor::new(SupervisorParams::default());
         run(&mut s, 0, 600, |t| Some(frame(t)));
-        // Frames stop after 599 ms; 10 ms are tolerated, the 11th is a fault.
-        let p = run(&mut s, 600, 610, |_| None);
+        // Frames stop after 599 ms; 15 ms are tolerated, the 16th is a fault.
+        let p = run(&mut s, 600, 615, |_| None);
         assert_eq!(Mode::from_u8(p.mode), Mode::Active);
-        let p = run(&mut s, 610, 611, |_| None);
+        let p = run(&mut s, 615, 616, |_| None);
         assert_eq!(Mode::from_u8(p.mode), Mode::Latched);
         assert_eq!(p.permit, [0; 4]);
         assert_eq!(p.fault_code, FaultCode::SensorFrameStale as u16);
@@ -874,12 +881,12 @@ mod tests {
             s.step(t * MS, &with(t, false, true));
         }
         assert_eq!(s.mode(), Mode::Active);
-        // Heard of, then silent beyond 10 steps: latched, whole car.
+        // Heard of, then silent beyond 15 steps: latched, whole car.
         for t in 700..710 {
             s.step(t * MS, &with(t, true, true));
         }
         let mut p = Permit::default();
-        for t in 710..721 {
+        for t in 710..726 {
             p = s.step(t * MS, &with(t, false, true));
         }
         assert_eq!(Mode::from_u8(p.mode), Mode::Latched);
@@ -887,7 +894,7 @@ mod tests {
         assert_eq!(p.fault_code, FaultCode::CommandStale as u16);
         assert_eq!(p.fault_source, source::node(NodeKind::Controller));
         let f = s.faults().next().unwrap();
-        assert_eq!(f.detected_ns, 720 * MS);
+        assert_eq!(f.detected_ns, 725 * MS);
         assert_eq!(f.evidence_ns, 709 * MS, "the last step with a command");
     }
 

@@ -20,6 +20,11 @@ pub struct Args {
     /// No live status line, even on a terminal.
     #[arg(long)]
     pub quiet: bool,
+    /// A fault plan: the launcher kills and freezes nodes, the nodes apply
+    /// data faults (refused by a config with
+    /// `launch.forbid-fault-injection = true`).
+    #[arg(long)]
+    pub faults: Option<std::path::PathBuf>,
 }
 
 /// Exit code of a launch in which a node ended abnormally (the run folder
@@ -47,6 +52,7 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
         duration_s: args.duration,
         out: args.out,
         status: !args.quiet,
+        faults: args.faults,
     })?;
     let s = &out.summary;
     if args.json {

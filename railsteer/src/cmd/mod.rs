@@ -6,6 +6,7 @@ pub mod config;
 pub mod faults;
 pub mod launch;
 pub mod node;
+pub mod reset;
 pub mod sim;
 
 use railsteer::config::{Config, ConfigError};

@@ -40,6 +40,9 @@ pub struct Args {
     /// The launcher's pid.
     #[arg(long)]
     launcher_pid: u32,
+    /// The run's fault plan (injection enabled).
+    #[arg(long)]
+    faults: Option<std::path::PathBuf>,
 }
 
 /// Runs one node; returns its exit code.
@@ -58,6 +61,7 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
         epoch_ns: args.epoch_ns,
         dir: args.dir,
         launcher_pid: args.launcher_pid,
+        faults: args.faults,
     })?;
     Ok(code as u8)
 }

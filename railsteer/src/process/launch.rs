@@ -46,6 +46,9 @@ pub struct LaunchOptions {
     pub out: PathBuf,
     /// Show the live status line (on a terminal).
     pub status: bool,
+    /// A fault plan to apply (signals by the launcher, data faults by the
+    /// nodes).
+    pub faults: Option<PathBuf>,
 }
 
 /// What a launch produced.
@@ -130,6 +133,7 @@ impl Observer {
 
     fn publish(&mut self, phase: Phase, ended: u8, now_ns: u64) {
         self.control_seq += 1;
+        let t = self.last_truth.unwrap_or_default();
         let _ = self.control.send(&LaunchControl {
             header: Header {
                 seq: self.control_seq,
@@ -138,6 +142,8 @@ impl Observer {
             },
             phase: phase as u8,
             ended,
+            plant_time_ns: t.sim_time_ns,
+            position_m: t.position_m,
             ..LaunchControl::default()
         });
     }
@@ -296,12 +302,50 @@ pub fn launch(opts: LaunchOptions) -> anyhow::Result<LaunchOutcome> {
         tracing::info!("removed stale iceoryx2 resources of prefix `{prefix}`");
     }
     remove_stale_runs();
+    let plan = match &opts.faults {
+        Some(_) if cfg.launch.forbid_fault_injection => {
+            return Err(crate::config::ConfigError::Range {
+                path: "--faults".into(),
+                error: rt_core::param::ParamError {
+                    key: "launch.forbid-fault-injection".into(),
+                    value: "true".into(),
+                    expected: "false for a run with --faults (this config is a production one)"
+                        .into(),
+                },
+            }
+            .into());
+        }
+        Some(p) => Some((
+            crate::faults::FaultPlan::load(p)?,
+            std::fs::read_to_string(p)?,
+        )),
+        None => None,
+    };
     let dir = new_run_dir(&opts.out, "launch-active")?;
     let config_path = dir.join("config.toml");
     std::fs::write(&config_path, cfg.to_toml())
         .with_context(|| format!("writing {}", config_path.display()))?;
+    // `railsteer reset --run DIR` finds the run's services by this.
+    std::fs::write(dir.join("prefix"), &prefix)
+        .with_context(|| format!("writing {}", dir.display()))?;
+    let plan_path = match &plan {
+        Some((_, text)) => {
+            let p = dir.join("faults.toml");
+            std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))?;
+            Some(p)
+        }
+        None => None,
+    };
+    let plan = plan.map(|(faults, _)| faults).unwrap_or_default();
     let lease = DomainLease::join(&dir, &prefix)?;
-    let result = run_launch(&cfg, &opts, &dir, &config_path, &prefix);
+    let result = run_launch(
+        &cfg,
+        &opts,
+        &dir,
+        &config_path,
+        &prefix,
+        (&plan, plan_path.as_deref()),
+    );
     lease.leave();
     let (clean, exits, stop_note) = result?;
     let outcome = gather(&cfg, &dir, exits, stop_note)?;
@@ -320,6 +364,7 @@ fn run_launch(
     dir: &Path,
     config_path: &Path,
     prefix: &str,
+    (plan, plan_path): (&[crate::faults::Fault], Option<&Path>),
 ) -> anyhow::Result<Ran> {
     let stop = super::stop_flag()?;
     let ipc = IpcNode::new("launcher", prefix)?;
@@ -333,9 +378,12 @@ fn run_launch(
     // Start in dependency order, each once the one before is up.
     let mut started_ok = Ok(());
     for kind in NodeKind::ALL {
-        let spawned = Command::new(&exe)
-            .arg("node")
-            .arg(kind.name())
+        let mut cmd = Command::new(&exe);
+        cmd.arg("node").arg(kind.name());
+        if let Some(p) = plan_path {
+            cmd.arg("--faults").arg(p);
+        }
+        let spawned = cmd
             .arg("--config")
             .arg(config_path)
             .arg("--prefix")
@@ -435,9 +483,14 @@ fn run_launch(
     let show_status = opts.status && std::io::stderr().is_terminal();
     let mut last_status = 0u64;
     let mut next = monotonic_ns();
+    let tick_ns = cfg.run.tick_us * 1000;
+    let mut signals = SignalFaults::new(plan, cfg);
     let reason = loop {
         obs.publish(Phase::Run, ended, now());
         obs.poll();
+        if let Some(t) = obs.last_truth {
+            signals.apply(t.sim_time_ns / tick_ns, t.position_m, &mut children);
+        }
         for c in children.iter_mut().filter(|c| c.exit.is_none()) {
             if let Ok(Some(status)) = c.child.try_wait() {
                 let (what, ok) = describe_status(status);
@@ -483,6 +536,7 @@ fn run_launch(
         eprintln!();
     }
     tracing::info!("stopping: {reason}");
+    signals.release(&mut children);
     let note = shut_down(&mut obs, &mut children, cfg, &now, ended);
     for c in &children {
         if let Some(e) = &c.exit {
@@ -495,6 +549,82 @@ fn run_launch(
     drop(obs);
     drop(ipc);
     Ok((clean, exits, format!("{reason}; {note}")))
+}
+
+/// The faults of a plan that the launcher applies by signal: a node killed
+/// (SIGKILL), frozen (SIGSTOP, then SIGCONT after its duration), the
+/// supervisor killed.
+struct SignalFaults {
+    injector: crate::faults::SimInjector,
+    faults: Vec<crate::faults::Fault>,
+    done: Vec<bool>,
+    /// Frozen nodes and the monotonic time to thaw them.
+    frozen: Vec<(NodeKind, u64)>,
+}
+
+impl SignalFaults {
+    fn new(plan: &[crate::faults::Fault], cfg: &Config) -> Self {
+        Self {
+            injector: crate::faults::SimInjector::new(plan, cfg.run.tick_us as f64 * 1e-6, 0, 0.0),
+            faults: plan.to_vec(),
+            done: vec![false; plan.len()],
+            frozen: Vec::new(),
+        }
+    }
+
+    fn signal(children: &[Child_], kind: NodeKind, sig: nix::sys::signal::Signal) {
+        if let Some(c) = children.iter().find(|c| c.kind == kind && c.exit.is_none()) {
+            let pid = nix::unistd::Pid::from_raw(c.child.id() as i32);
+            if let Err(e) = nix::sys::signal::kill(pid, sig) {
+                tracing::warn!("fault plan: {sig} to `{}`: {e}", kind.name());
+            } else {
+                tracing::info!("fault plan: {sig} to `{}`", kind.name());
+            }
+        }
+    }
+
+    fn apply(&mut self, tick: u64, position_m: f64, children: &mut [Child_]) {
+        use crate::faults::{FaultKind, Target};
+        use nix::sys::signal::Signal;
+        self.injector.advance(tick, position_m);
+        for (i, f) in self.faults.iter().enumerate() {
+            if self.done[i] || self.injector.started[i].is_none() {
+                continue;
+            }
+            let Target::Node(kind) = f.target else {
+                self.done[i] = true;
+                continue;
+            };
+            match f.kind {
+                FaultKind::Killed | FaultKind::SupervisorKilled => {
+                    Self::signal(children, kind, Signal::SIGKILL);
+                }
+                FaultKind::Frozen => {
+                    Self::signal(children, kind, Signal::SIGSTOP);
+                    let d = f.duration_s.unwrap_or(0.0);
+                    self.frozen.push((kind, monotonic_ns() + (d * 1e9) as u64));
+                }
+                _ => {}
+            }
+            self.done[i] = true;
+        }
+        let now = monotonic_ns();
+        self.frozen.retain(|&(kind, until)| {
+            if now >= until {
+                Self::signal(children, kind, Signal::SIGCONT);
+                false
+            } else {
+                true
+            }
+        });
+    }
+
+    /// Thaws every node still frozen, so the orderly stop reaches it.
+    fn release(&mut self, children: &mut [Child_]) {
+        for (kind, _) in self.frozen.drain(..) {
+            Self::signal(children, kind, nix::sys::signal::Signal::SIGCONT);
+        }
+    }
 }
 
 fn ready_topic(kind: NodeKind) -> &'static str {

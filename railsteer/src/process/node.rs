@@ -15,7 +15,9 @@ use super::clock::RunClock;
 use super::rt::{self, Attestation};
 use super::timing::{self, Metric, Percentiles, Probe};
 use crate::config::Config;
+use crate::faults::{FaultKind, SimInjector};
 use crate::record::{ActiveRow, ActuationRow, Recorder, Row};
+use crate::simrun::Hooks;
 use crate::simrun::{build_plant, vehicle_design};
 use actuators::{ActuatorsNode, Linkage};
 use anyhow::{bail, Context};
@@ -53,6 +55,8 @@ pub mod topic {
     pub const STATE: &str = "actuators/state";
     /// `launch/control`.
     pub const CONTROL: &str = "launch/control";
+    /// `launch/reset`.
+    pub const RESET: &str = "launch/reset";
     /// `health/<node>`.
     pub fn health(kind: rt_core::NodeKind) -> String {
         format!("health/{}", kind.name())
@@ -78,6 +82,8 @@ pub struct NodeArgs {
     pub dir: PathBuf,
     /// The launcher's pid: the node exits when its parent is another one.
     pub launcher_pid: u32,
+    /// A fault plan to apply (only when the launch was started with one).
+    pub faults: Option<PathBuf>,
 }
 
 /// What every node reports at its end (`nodes/<kind>.json`).
@@ -164,6 +170,50 @@ where
     }
 }
 
+/// The sensors' publisher with the plan's data faults applied to every
+/// frame on its way out (a dropout sends nothing).
+struct FaultyFrames<P> {
+    inner: P,
+    faults: Option<Rc<std::cell::RefCell<SimInjector>>>,
+    plant_tick: Rc<Cell<u64>>,
+}
+
+impl<P: Publisher<SensorFrame>> Publisher<SensorFrame> for FaultyFrames<P> {
+    fn send(&mut self, sample: &SensorFrame) -> Result<(), rt_core::port::SendError> {
+        let Some(inj) = &self.faults else {
+            return self.inner.send(sample);
+        };
+        let tick = self.plant_tick.get();
+        let mut inj = inj.borrow_mut();
+        if !inj.keep_frame(tick) {
+            return Ok(());
+        }
+        let mut f = *sample;
+        inj.on_frame(tick, &mut f);
+        self.inner.send(&f)
+    }
+}
+
+/// The actuators' publisher with a lost force applied (the load cell reads
+/// what the lost force leaves: nothing).
+struct FaultyStates<P> {
+    inner: P,
+    faults: Option<Rc<std::cell::RefCell<SimInjector>>>,
+    plant_tick: Rc<Cell<u64>>,
+}
+
+impl<P: Publisher<ActuatorState>> Publisher<ActuatorState> for FaultyStates<P> {
+    fn send(&mut self, sample: &ActuatorState) -> Result<(), rt_core::port::SendError> {
+        let Some(inj) = &self.faults else {
+            return self.inner.send(sample);
+        };
+        let mut a = *sample;
+        inj.borrow_mut()
+            .on_actuator_state(self.plant_tick.get(), &mut a);
+        self.inner.send(&a)
+    }
+}
+
 /// A subscriber shared by the loop and the node it drives (both read it,
 /// one at a time, on the one thread).
 struct Shared<S>(Rc<std::cell::RefCell<S>>);
@@ -194,18 +244,94 @@ struct Ctx {
     health: IpcPublisher<NodeHealth>,
     steps: u64,
     misses: u64,
+    /// The run's fault plan, when injection is on.
+    faults: Option<Rc<std::cell::RefCell<SimInjector>>>,
+    /// The plant tick as this node knows it (from truth, or from the
+    /// launcher's control samples), for the plan's onsets.
+    plant_tick: Rc<Cell<u64>>,
+    /// Where sensors and actuators read plant time (their truth).
+    time_source: Option<IpcSubscriber<PlantTruth>>,
+}
+
+/// A node's faults, as the 1 kHz loop applies them.
+enum NodeFault {
+    /// Run normally.
+    None,
+    /// Run, but publish nothing: skip the step.
+    Silent,
+    /// Take this long more per step.
+    Late(Duration),
 }
 
 impl Ctx {
+    /// What the fault plan does to this node now. Killing and freezing
+    /// are the launcher's (signals); silence and lateness the node's own.
+    fn node_fault(&self) -> NodeFault {
+        let Some(inj) = &self.faults else {
+            return NodeFault::None;
+        };
+        let mut inj = inj.borrow_mut();
+        let tick = self.plant_tick.get();
+        let pos = self.last_control.position_m;
+        inj.advance(tick, pos);
+        let mut out = NodeFault::None;
+        for f in inj.acting_now(tick) {
+            if f.target != crate::faults::Target::Node(self.kind) {
+                continue;
+            }
+            match f.kind {
+                FaultKind::StopsPublishing => return NodeFault::Silent,
+                FaultKind::Late => out = NodeFault::Late(Duration::from_secs_f64(f.value * 1e-3)),
+                _ => {}
+            }
+        }
+        out
+    }
+
     /// The launcher's newest word; `Exit` also when a signal asked to stop.
     fn phase(&mut self) -> Phase {
         if let Some(c) = self.control.latest() {
             self.last_control = c;
+            if !self.truth_timed() {
+                let tick_ns = self.cfg.run.tick_us * 1000;
+                self.plant_tick.set(c.plant_time_ns / tick_ns);
+            }
+        }
+        if let Some(t) = self.time_source.as_mut().and_then(|s| s.latest()) {
+            let tick_ns = self.cfg.run.tick_us * 1000;
+            self.plant_tick.set(t.sim_time_ns / tick_ns);
         }
         if self.stop.load(Ordering::Relaxed) {
             return Phase::Exit;
         }
         Phase::from_u8(self.last_control.phase)
+    }
+
+    /// Whether this node knows plant time from the truth it reads.
+    fn truth_timed(&self) -> bool {
+        matches!(
+            self.kind,
+            NodeKind::Plant | NodeKind::Sensors | NodeKind::Actuators
+        )
+    }
+
+    /// Runs `step` unless the plan silences the node; sleeps after it when
+    /// the plan makes it late. Returns whether it ran.
+    fn faulty_step(&mut self, step: impl FnOnce(&mut Ctx)) -> bool {
+        match self.node_fault() {
+            NodeFault::Silent => false,
+            NodeFault::None => {
+                step(self);
+                true
+            }
+            NodeFault::Late(d) => {
+                step(self);
+                // An injected compute delay: the one sleep the loop makes.
+                let until = self.clock.now() + d.as_nanos() as u64;
+                self.clock.sleep_until(until);
+                true
+            }
+        }
     }
 
     fn timed<T>(&self, t: &str, hop: bool, end_to_end: bool) -> anyhow::Result<Timed<T>>
@@ -262,7 +388,8 @@ impl Ctx {
             let behind = late / period;
             self.misses += behind;
             self.now.set(woke);
-            let lost = body(self, phase, woke, behind);
+            let mut lost = 0;
+            self.faulty_step(|c| lost = body(c, phase, woke, behind));
             let done = self.clock.now();
             self.probe.record(Metric::Step, done.saturating_sub(woke));
             k += behind + 1;
@@ -293,7 +420,8 @@ impl Ctx {
             }
             count_allocations(&mut counted, phase);
             self.now.set(woke);
-            let lost = body(self, phase, woke, woken);
+            let mut lost = 0;
+            self.faulty_step(|c| lost = body(c, phase, woke, woken));
             let done = self.clock.now();
             self.probe.record(Metric::Step, done.saturating_sub(woke));
             self.count_step(lost);
@@ -335,7 +463,30 @@ fn run_inner(args: &NodeArgs, stop: Arc<AtomicBool>) -> anyhow::Result<i32> {
     let kind = args.kind;
     let recorder = timing::Recorder::start().context("starting the timing thread")?;
     let ipc = IpcNode::new(kind.name(), &args.prefix)?;
+    let faults = match &args.faults {
+        Some(path) if !cfg.launch.forbid_fault_injection => {
+            let plan = crate::faults::FaultPlan::load(path)?;
+            Some(Rc::new(std::cell::RefCell::new(SimInjector::new(
+                &plan,
+                cfg.run.tick_us as f64 * 1e-6,
+                cfg.run.seed,
+                cfg.actuators.linkage.end_stop_yaw_stiffness_n_m_per_rad,
+            ))))
+        }
+        Some(_) => {
+            bail!("fault injection is forbidden by this config (launch.forbid-fault-injection)")
+        }
+        None => None,
+    };
     let mut ctx = Ctx {
+        time_source: match (kind, &faults) {
+            (NodeKind::Sensors | NodeKind::Actuators, Some(_)) => {
+                Some(ipc.subscriber(topic::TRUTH)?)
+            }
+            _ => None,
+        },
+        faults,
+        plant_tick: Rc::new(Cell::new(0)),
         kind,
         clock: RunClock::new(args.epoch_ns),
         now: Rc::new(Cell::new(0)),
@@ -477,12 +628,18 @@ fn run_plant(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
             node.hold(now);
         } else {
             run_start_ns.get_or_insert(now);
+            if let Some(inj) = &ctx.faults {
+                // A jammed mechanism lives in the plant's equations.
+
+                inj.borrow_mut().before_tick(tick, node.plant_mut());
+            }
             // The world does not wait: a late wake-up catches up the
             // periods it missed (bounded, so a long stall cannot make the
             // next period late as well), all with the forces last received.
             for _ in 0..=behind.min(20) {
                 node.step(now);
                 tick += 1;
+                ctx.plant_tick.set(tick);
                 if tick <= ticks && tick.is_multiple_of(every) {
                     observe(&mut recorder, &node, &actuation, &permit, &command);
                 }
@@ -522,7 +679,11 @@ fn run_sensors(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
         true,
         false,
     )?)));
-    let frames = ctx.ipc.notifying_publisher::<SensorFrame>(topic::FRAME)?;
+    let frames = FaultyFrames {
+        inner: ctx.ipc.notifying_publisher::<SensorFrame>(topic::FRAME)?,
+        faults: ctx.faults.clone(),
+        plant_tick: Rc::clone(&ctx.plant_tick),
+    };
     let mut node = SensorsNode::new(
         SimSensors::new(cfg.sensors.clone(), cfg.run.seed),
         truth.clone(),
@@ -558,6 +719,9 @@ fn run_supervisor(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
         return Ok((0, None, None));
     };
     let mut resets = 0u64;
+    let mut reset_requests = ctx
+        .ipc
+        .subscriber::<rt_core::msg::ResetRequest>(topic::RESET)?;
     let mut mode_before_stop = Mode::Passive;
     ctx.periodic(
         cfg.launch.supervisor_phase_us * 1000,
@@ -565,6 +729,11 @@ fn run_supervisor(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
             let c = ctx.last_control;
             if c.reset_count > resets {
                 resets = c.reset_count;
+                node.reset();
+            }
+            if reset_requests.latest().is_some() {
+                // `railsteer reset`: latched faults clear, and the permit
+                // comes back only after a healthy interval.
                 node.reset();
             }
             let withdraw = phase >= Phase::Withdraw;
@@ -647,7 +816,11 @@ fn run_actuators(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
         commands.clone(),
         ctx.ipc.subscriber::<Permit>(topic::PERMIT)?,
         ctx.ipc.subscriber::<PlantTruth>(topic::TRUTH)?,
-        ctx.ipc.publisher::<ActuatorState>(topic::STATE)?,
+        FaultyStates {
+            inner: ctx.ipc.publisher::<ActuatorState>(topic::STATE)?,
+            faults: ctx.faults.clone(),
+            plant_tick: Rc::clone(&ctx.plant_tick),
+        },
     );
     let Some(att) = setup_rt(ctx, nodes)? else {
         return Ok((0, None, None));
@@ -677,7 +850,7 @@ fn run_actuators(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
             ctx.misses += 1;
         }
         ctx.now.set(now);
-        node.step(now);
+        ctx.faulty_step(|_| node.step(now));
         last_step = now;
         let done = ctx.clock.now();
         ctx.probe.record(Metric::Step, done.saturating_sub(now));
