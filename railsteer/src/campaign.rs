@@ -95,23 +95,13 @@ fn class(kind: FaultKind) -> Class {
     }
 }
 
-/// The kinds of the matrix. A jammed actuator is left out: no check sees a
-/// mechanism locked where the wheelset need not move (see the README).
-pub const MATRIX_KINDS: [FaultKind; 13] = [
-    FaultKind::Stuck,
-    FaultKind::Nan,
-    FaultKind::BiasStep,
-    FaultKind::Drift,
-    FaultKind::NoiseBurst,
-    FaultKind::Dropout,
-    FaultKind::Gyro,
-    FaultKind::StopsPublishing,
-    FaultKind::Killed,
-    FaultKind::Frozen,
-    FaultKind::Late,
-    FaultKind::ActuatorForceLost,
-    FaultKind::SupervisorKilled,
-];
+/// The kinds of the matrix: every kind but a jammed actuator, which no
+/// check sees while the wheelset need not move (see the README).
+pub fn matrix_kinds() -> impl Iterator<Item = FaultKind> {
+    FaultKind::ALL
+        .into_iter()
+        .filter(|&k| k != FaultKind::ActuatorJammed)
+}
 
 /// The targets of a kind: a front and a rear one where the kind has them.
 fn targets(kind: FaultKind) -> Vec<Target> {
@@ -437,7 +427,7 @@ pub fn run(cfg: &Config) -> CampaignReport {
         .map(|&t| passive_reference(cfg, c, t))
         .collect();
     let mut cases = Vec::new();
-    for kind in MATRIX_KINDS {
+    for kind in matrix_kinds() {
         for target in targets(kind) {
             for ((label, &onset), &reference) in
                 labels.iter().zip(c.onsets_s.iter()).zip(references.iter())
@@ -446,8 +436,7 @@ pub fn run(cfg: &Config) -> CampaignReport {
             }
         }
     }
-    let worst = MATRIX_KINDS
-        .iter()
+    let worst = matrix_kinds()
         .map(|k| {
             let of = || cases.iter().filter(|r| r.kind == k.name());
             WorstReport {
