@@ -31,7 +31,11 @@ impl Default for ActuatorParams {
             force_limit_n: 20e3,
             force_rate_limit_n_per_s: 2e6,
             lag_s: 0.002,
-            permit_timeout_ms: 20.0,
+            // A dead supervisor must end in passive within the 20 ms
+            // detection budget: 15 ms, plus the age of the last permit and
+            // the driver's own wake-up (in process mode the driver shares a
+            // CPU with the supervisor, so a stall of that vCPU stops both).
+            permit_timeout_ms: 15.0,
             linkage: LinkageParams::default(),
         }
     }

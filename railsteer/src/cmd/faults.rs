@@ -19,6 +19,9 @@ pub enum FaultsCommand {
 pub enum ModeArg {
     /// Simulation mode: exact, in ticks, in seconds of wall time.
     Sim,
+    /// Process mode: each kind once (first target, transition onset)
+    /// through a real launch, about 6 s per case.
+    Launch,
 }
 
 /// Options of `railsteer faults campaign`.
@@ -45,9 +48,13 @@ pub const EXIT_CASE_FAILED: u8 = 3;
 pub fn run(c: FaultsCommand) -> anyhow::Result<u8> {
     let FaultsCommand::Campaign(args) = c;
     let cfg = super::load_config(args.config.as_deref())?;
-    let ModeArg::Sim = args.mode;
-    let report = campaign::run(&cfg);
-    let dir = new_run_dir(&args.out, "campaign-sim")?;
+    let (report, dir) = match args.mode {
+        ModeArg::Sim => (campaign::run(&cfg), new_run_dir(&args.out, "campaign-sim")?),
+        ModeArg::Launch => {
+            let dir = new_run_dir(&args.out, "campaign-launch")?;
+            (campaign::run_launch(&cfg, &dir)?, dir)
+        }
+    };
     let json = serde_json::to_string_pretty(&report)?;
     std::fs::write(dir.join("campaign.json"), format!("{json}\n"))
         .with_context(|| format!("writing {}", dir.display()))?;

@@ -537,6 +537,12 @@ fn run_launch(
     }
     tracing::info!("stopping: {reason}");
     signals.release(&mut children);
+    if !plan.is_empty() {
+        // When each signal went out, in plant time (a campaign measures
+        // detection from there).
+        let sent = serde_json::to_string(&signals.sent_s).unwrap_or_default();
+        let _ = std::fs::write(dir.join("nodes").join("signals.json"), sent);
+    }
     let note = shut_down(&mut obs, &mut children, cfg, &now, ended);
     for c in &children {
         if let Some(e) = &c.exit {
@@ -556,19 +562,24 @@ fn run_launch(
 /// supervisor killed.
 struct SignalFaults {
     injector: crate::faults::SimInjector,
+    injector_tick_s: f64,
     faults: Vec<crate::faults::Fault>,
     done: Vec<bool>,
     /// Frozen nodes and the monotonic time to thaw them.
     frozen: Vec<(NodeKind, u64)>,
+    /// Plant time (s) at which each fault's signal went out.
+    pub sent_s: Vec<Option<f64>>,
 }
 
 impl SignalFaults {
     fn new(plan: &[crate::faults::Fault], cfg: &Config) -> Self {
         Self {
             injector: crate::faults::SimInjector::new(plan, cfg.run.tick_us as f64 * 1e-6, 0, 0.0),
+            injector_tick_s: cfg.run.tick_us as f64 * 1e-6,
             faults: plan.to_vec(),
             done: vec![false; plan.len()],
             frozen: Vec::new(),
+            sent_s: vec![None; plan.len()],
         }
     }
 
@@ -584,6 +595,7 @@ impl SignalFaults {
     }
 
     fn apply(&mut self, tick: u64, position_m: f64, children: &mut [Child_]) {
+        let tick_s = self.injector_tick_s;
         use crate::faults::{FaultKind, Target};
         use nix::sys::signal::Signal;
         self.injector.advance(tick, position_m);
@@ -598,9 +610,11 @@ impl SignalFaults {
             match f.kind {
                 FaultKind::Killed | FaultKind::SupervisorKilled => {
                     Self::signal(children, kind, Signal::SIGKILL);
+                    self.sent_s[i] = Some(tick as f64 * tick_s);
                 }
                 FaultKind::Frozen => {
                     Self::signal(children, kind, Signal::SIGSTOP);
+                    self.sent_s[i] = Some(tick as f64 * tick_s);
                     let d = f.duration_s.unwrap_or(0.0);
                     self.frozen.push((kind, monotonic_ns() + (d * 1e9) as u64));
                 }
