@@ -68,6 +68,10 @@ pub struct SupervisorParams {
     pub follow_error_n: f64,
     /// ...for this long before it is a fault.
     pub follow_ms: f64,
+    /// Auto re-arm: a latched supervisor resets itself after this long
+    /// without any fault check failing (and then arms after the healthy
+    /// interval). 0, the default, is off: only `railsteer reset` re-arms.
+    pub auto_rearm_s: f64,
     /// More frames than this lost at once is a fault (frames the
     /// supervisor received late, after a stall of its own, are not lost:
     /// it checks every one).
@@ -97,6 +101,7 @@ impl Default for SupervisorParams {
             follow_error_n: 2000.0,
             follow_ms: 30.0,
             max_sequence_gap: 10,
+            auto_rearm_s: 0.0,
         }
     }
 }
@@ -164,6 +169,7 @@ impl SupervisorParams {
         check_range(&k("min-radius-m"), self.min_radius_m, 1.0, 10_000.0)?;
         check_range(&k("follow-error-n"), self.follow_error_n, 1.0, 1e6)?;
         check_range(&k("follow-ms"), self.follow_ms, 1.0, 60_000.0)?;
+        check_range(&k("auto-rearm-s"), self.auto_rearm_s, 0.0, 86_400.0)?;
         check_range(
             &k("max-sequence-gap"),
             self.max_sequence_gap as f64,
@@ -273,6 +279,8 @@ pub struct Supervisor {
     /// gyros 8..10.
     unchanged_ms: [f64; 10],
     last_command: Option<ControlCommand>,
+    /// Since when no check has failed while latched (auto re-arm).
+    quiet_since_ns: Option<u64>,
     log: [Option<Fault>; FAULT_LOG],
     faults: usize,
     seq: u64,
@@ -307,6 +315,7 @@ impl Supervisor {
             last_frame_seq: 0,
             unchanged_ms: [0.0; 10],
             last_command: None,
+            quiet_since_ns: None,
             log: [None; FAULT_LOG],
             faults: 0,
             seq: 0,
@@ -527,9 +536,28 @@ impl Supervisor {
         }
     }
 
+    /// The configured auto re-arm: latched, and no check has failed for
+    /// `auto-rearm-s` of healthy data, so the supervisor resets itself.
+    fn auto_rearm(&mut self, now_ns: u64, faults_before: usize, healthy: bool) {
+        if self.p.auto_rearm_s <= 0.0 || self.mode != Mode::Latched {
+            self.quiet_since_ns = None;
+            return;
+        }
+        if self.faults != faults_before || !healthy {
+            self.quiet_since_ns = None;
+            return;
+        }
+        let since = *self.quiet_since_ns.get_or_insert(now_ns);
+        if (now_ns - since) as f64 >= self.p.auto_rearm_s * 1e9 {
+            self.quiet_since_ns = None;
+            self.reset();
+        }
+    }
+
     /// One tick: check the inputs, move the state machine, return the
     /// permit to publish.
     pub fn step(&mut self, now_ns: u64, inputs: &Inputs) -> Permit {
+        let faults_before = self.faults;
         let mut healthy = false;
         if let Some(f) = &inputs.frame {
             self.last_frame_ns = now_ns;
@@ -585,6 +613,7 @@ impl Supervisor {
         if let Some((code, src, evidence)) = self.check_consistency(inputs, now_ns) {
             self.latch(code, src, now_ns, evidence);
         }
+        self.auto_rearm(now_ns, faults_before, healthy);
         match self.mode {
             Mode::Passive | Mode::Arming | Mode::Active if inputs.withdraw => {
                 self.healthy_since_ns = None;
@@ -1081,5 +1110,38 @@ mod tests {
         );
         assert_eq!(f.detected_ns, 630 * MS);
         assert_eq!(p.permit, [1, 1, 0, 0], "its bogie only");
+    }
+
+    #[test]
+    fn auto_rearm_is_off_by_default_and_when_configured_waits_for_quiet_data() {
+        let nan_between = |t: u64| {
+            let mut f = live(t);
+            if (600..1100).contains(&t) {
+                f.offset_a_m[0] = f64::NAN;
+            }
+            f
+        };
+        let mut s = Supervisor::new(SupervisorParams::default());
+        run(&mut s, 0, 5000, |t| Some(nan_between(t / MS)));
+        assert_eq!(
+            s.mode(),
+            Mode::Latched,
+            "off by default: only a reset re-arms"
+        );
+
+        let p = SupervisorParams {
+            auto_rearm_s: 1.0,
+            ..SupervisorParams::default()
+        };
+        let mut s = Supervisor::new(p);
+        // The NaN ends at 1100 ms; a second of quiet data, then the
+        // healthy interval of 500 ms.
+        let q = run(&mut s, 0, 2099, |t| Some(nan_between(t / MS)));
+        assert_eq!(Mode::from_u8(q.mode), Mode::Latched);
+        let q = run(&mut s, 2099, 2101, |t| Some(nan_between(t / MS)));
+        assert_eq!(Mode::from_u8(q.mode), Mode::Arming);
+        let q = run(&mut s, 2101, 2700, |t| Some(nan_between(t / MS)));
+        assert_eq!((Mode::from_u8(q.mode), q.permit), (Mode::Active, [1; 4]));
+        assert_eq!(s.faults().count(), 1);
     }
 }
