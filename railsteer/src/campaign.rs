@@ -436,6 +436,12 @@ pub fn run(cfg: &Config) -> CampaignReport {
             }
         }
     }
+    report("sim", cases)
+}
+
+/// The report of a set of cases: the failures counted, the worst times per
+/// kind.
+fn report(mode: &str, cases: Vec<CaseReport>) -> CampaignReport {
     let worst = matrix_kinds()
         .map(|k| {
             let of = || cases.iter().filter(|r| r.kind == k.name());
@@ -447,7 +453,7 @@ pub fn run(cfg: &Config) -> CampaignReport {
         })
         .collect();
     CampaignReport {
-        mode: "sim".into(),
+        mode: mode.into(),
         failed: cases.iter().filter(|r| !r.pass).count(),
         cases,
         worst,
@@ -670,20 +676,5 @@ pub fn run_launch(cfg: &Config, out: &std::path::Path) -> anyhow::Result<Campaig
             pass,
         });
     }
-    let worst = matrix_kinds()
-        .map(|k| {
-            let of = || cases.iter().filter(|r| r.kind == k.name());
-            WorstReport {
-                kind: k.name().into(),
-                detection_ms: of().filter_map(|r| r.detection_ms).reduce(f64::max),
-                passive_ms: of().filter_map(|r| r.passive_ms).reduce(f64::max),
-            }
-        })
-        .collect();
-    Ok(CampaignReport {
-        mode: "launch".into(),
-        failed: cases.iter().filter(|r| !r.pass).count(),
-        cases,
-        worst,
-    })
+    Ok(report("launch", cases))
 }
