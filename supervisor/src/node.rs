@@ -119,3 +119,61 @@ where
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rt_core::msg::{validity, Header};
+    use rt_core::port::local_topic;
+
+    /// Hands out a batch of frames at once, as an IPC buffer does after a
+    /// stall of the reader.
+    struct Batch(Vec<SensorFrame>);
+
+    impl Subscriber<SensorFrame> for Batch {
+        fn latest(&mut self) -> Option<SensorFrame> {
+            self.drain(&mut |_| {})
+        }
+        fn drain(&mut self, older: &mut dyn FnMut(SensorFrame)) -> Option<SensorFrame> {
+            let newest = self.0.pop();
+            for f in self.0.drain(..) {
+                older(f);
+            }
+            newest
+        }
+    }
+
+    #[test]
+    fn a_bad_frame_among_several_received_at_once_is_not_missed() {
+        let frame = |seq: u64, y: f64| SensorFrame {
+            header: Header {
+                seq,
+                stamp_ns: seq * 1_000_000,
+                origin_ns: seq * 1_000_000,
+            },
+            offset_a_m: [y; 4],
+            offset_b_m: [y; 4],
+            speed_mps: 20.0,
+            valid: validity::ALL,
+            ..SensorFrame::default()
+        };
+        let (_a_tx, a_rx) = local_topic::<ActuatorState>();
+        let (_c_tx, c_rx) = local_topic::<ControlCommand>();
+        let (p_tx, p_rx) = local_topic::<Permit>();
+        let frames = Batch(vec![frame(1, 0.001), frame(2, f64::NAN), frame(3, 0.001)]);
+        let mut node = SupervisorNode::new(
+            Supervisor::new(crate::state::SupervisorParams::default()),
+            frames,
+            a_rx,
+            c_rx,
+            p_tx,
+        );
+        node.step(3_000_000);
+        let f = node.supervisor().faults().next().copied();
+        assert_eq!(f.map(|f| f.code), Some(crate::fault::FaultCode::NonFinite));
+        assert_eq!(
+            p_rx.peek().map(|p| p.mode),
+            Some(rt_core::msg::Mode::Latched as u8)
+        );
+    }
+}

@@ -156,7 +156,11 @@ where
     T: std::fmt::Debug + rt_core::ipc::ZeroCopySend + Copy + Stamped + 'static,
 {
     fn latest(&mut self) -> Option<T> {
-        let v = self.inner.latest()?;
+        self.drain(&mut |_| {})
+    }
+
+    fn drain(&mut self, older: &mut dyn FnMut(T)) -> Option<T> {
+        let v = self.inner.drain(older)?;
         let now = self.now.get();
         if self.hop {
             self.probe
@@ -227,6 +231,10 @@ impl<S> Clone for Shared<S> {
 impl<T: Copy, S: Subscriber<T>> Subscriber<T> for Shared<S> {
     fn latest(&mut self) -> Option<T> {
         self.0.borrow_mut().latest()
+    }
+
+    fn drain(&mut self, older: &mut dyn FnMut(T)) -> Option<T> {
+        self.0.borrow_mut().drain(older)
     }
 }
 
@@ -872,4 +880,39 @@ pub fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> anyhow::Result<T>
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The supervisor must see every frame, so the wrappers around its
+    /// subscriber pass the whole drain on, not only the newest sample.
+    #[test]
+    fn the_timing_and_sharing_wrappers_hand_over_every_sample() {
+        let prefix = format!("rswrap{}_", std::process::id());
+        {
+            let ipc = IpcNode::new("wrap", &prefix).unwrap();
+            let mut tx = ipc.publisher::<SensorFrame>(topic::FRAME).unwrap();
+            let recorder = timing::Recorder::start().unwrap();
+            let timed = Timed {
+                inner: ipc.subscriber::<SensorFrame>(topic::FRAME).unwrap(),
+                now: Rc::new(Cell::new(0)),
+                probe: recorder.probe(),
+                hop: true,
+                end_to_end: false,
+            };
+            let mut rx = Shared(Rc::new(std::cell::RefCell::new(timed)));
+            for seq in 1..=3 {
+                let mut f = SensorFrame::default();
+                f.header.seq = seq;
+                tx.send(&f).unwrap();
+            }
+            let mut older = Vec::new();
+            let newest = rx.drain(&mut |f| older.push(f.header.seq));
+            assert_eq!((older, newest.map(|f| f.header.seq)), (vec![1, 2], Some(3)));
+            let _ = recorder.finish();
+        }
+        rt_core::ipc::remove_domain_leftovers(&prefix).unwrap();
+    }
 }
