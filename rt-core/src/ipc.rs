@@ -331,9 +331,21 @@ mod tests {
             .unwrap_or_default()
     }
 
+    /// Removes a test's domains when the test ends, passed or failed.
+    struct Domains(Vec<String>);
+
+    impl Drop for Domains {
+        fn drop(&mut self) {
+            for p in &self.0 {
+                let _ = remove_domain_leftovers(p);
+            }
+        }
+    }
+
     #[test]
     fn samples_cross_an_ipc_service_and_nothing_is_left_behind() {
         let prefix = format!("rstest_{}_", std::process::id());
+        let _cleanup = Domains(vec![prefix.clone(), format!("{prefix}other_")]);
         {
             let node = IpcNode::new("test", &prefix).unwrap();
             let mut tx = node.publisher::<SensorFrame>("sensors/frame").unwrap();
