@@ -222,6 +222,13 @@ impl<P: Publisher<ActuatorState>> Publisher<ActuatorState> for FaultyStates<P> {
 /// one at a time, on the one thread).
 struct Shared<S>(Rc<std::cell::RefCell<S>>);
 
+impl<T: std::fmt::Debug + rt_core::ipc::ZeroCopySend + 'static> Shared<Timed<T>> {
+    /// Samples the subscriber never received.
+    fn lost_samples(&self) -> u64 {
+        self.0.borrow().inner.lost_samples()
+    }
+}
+
 impl<S> Clone for Shared<S> {
     fn clone(&self) -> Self {
         Self(Rc::clone(&self.0))
@@ -342,17 +349,19 @@ impl Ctx {
         }
     }
 
-    fn timed<T>(&self, t: &str, hop: bool, end_to_end: bool) -> anyhow::Result<Timed<T>>
+    /// A subscriber of `t` that measures its hop and end-to-end times,
+    /// shared by the loop (for its lost-sample count) and the node.
+    fn timed<T>(&self, t: &str, hop: bool, end_to_end: bool) -> anyhow::Result<Shared<Timed<T>>>
     where
         T: std::fmt::Debug + rt_core::ipc::ZeroCopySend + Copy + 'static,
     {
-        Ok(Timed {
+        Ok(Shared(Rc::new(std::cell::RefCell::new(Timed {
             inner: self.ipc.subscriber(t)?,
             now: Rc::clone(&self.now),
             probe: self.probe.clone(),
             hop,
             end_to_end,
-        })
+        }))))
     }
 
     /// Counts a step and, ten times a second, publishes the counters.
@@ -585,9 +594,7 @@ fn run_plant(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
     let plant = build_plant(&cfg, plant::Variant::Active);
     let outer_is_left = plant.track().dominant_curvature_1pm() >= 0.0;
     let linkage = Linkage::new(cfg.actuators.linkage.clone());
-    let state = Shared(Rc::new(std::cell::RefCell::new(
-        ctx.timed::<ActuatorState>(topic::STATE, true, false)?,
-    )));
+    let state = ctx.timed::<ActuatorState>(topic::STATE, true, false)?;
     let truth = ctx.ipc.publisher::<PlantTruth>(topic::TRUTH)?;
     let mut permits = ctx.ipc.subscriber::<Permit>(topic::PERMIT)?;
     let mut commands = ctx.ipc.subscriber::<ControlCommand>(topic::COMMAND)?;
@@ -654,7 +661,7 @@ fn run_plant(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
             }
         }
         let _ = ctx;
-        state.0.borrow().inner.lost_samples()
+        state.lost_samples()
     });
     // The time series ends with the state at the stop, whatever the
     // recording interval: after an orderly stop, nothing pushes.
@@ -667,7 +674,7 @@ fn run_plant(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
     if !tick.is_multiple_of(every) || tick > ticks {
         observe(&mut recorder, &node, &actuation, &permit, &command);
     }
-    let lost = state.0.borrow().inner.lost_samples();
+    let lost = state.lost_samples();
     write_json(
         &nodes.join("plant-rows.json"),
         &PlantReport {
@@ -682,11 +689,7 @@ fn run_plant(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
 
 fn run_sensors(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
     let cfg = ctx.cfg.clone();
-    let truth = Shared(Rc::new(std::cell::RefCell::new(ctx.timed::<PlantTruth>(
-        topic::TRUTH,
-        true,
-        false,
-    )?)));
+    let truth = ctx.timed::<PlantTruth>(topic::TRUTH, true, false)?;
     let frames = FaultyFrames {
         inner: ctx.ipc.notifying_publisher::<SensorFrame>(topic::FRAME)?,
         faults: ctx.faults.clone(),
@@ -703,19 +706,15 @@ fn run_sensors(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
     };
     ctx.periodic(cfg.launch.sensors_phase_us * 1000, |_, _, now, _| {
         node.step(now);
-        truth.0.borrow().inner.lost_samples()
+        truth.lost_samples()
     });
-    let lost = truth.0.borrow().inner.lost_samples();
+    let lost = truth.lost_samples();
     Ok((lost, Some("plant -> sensors"), Some(att)))
 }
 
 fn run_supervisor(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
     let cfg = ctx.cfg.clone();
-    let frames = Shared(Rc::new(std::cell::RefCell::new(ctx.timed::<SensorFrame>(
-        topic::FRAME,
-        true,
-        false,
-    )?)));
+    let frames = ctx.timed::<SensorFrame>(topic::FRAME, true, false)?;
     let mut node = SupervisorNode::new(
         Supervisor::with_period(cfg.supervisor.clone(), cfg.run.tick_us * 1000),
         frames.clone(),
@@ -754,7 +753,7 @@ fn run_supervisor(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
             } else {
                 node.step(now);
             }
-            frames.0.borrow().inner.lost_samples()
+            frames.lost_samples()
         },
     );
     // Leaving, for whatever reason: a last permit that withdraws everything
@@ -768,18 +767,14 @@ fn run_supervisor(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
             faults: node.supervisor().faults().copied().collect(),
         },
     )?;
-    let lost = frames.0.borrow().inner.lost_samples();
+    let lost = frames.lost_samples();
     Ok((lost, Some("sensors -> supervisor"), Some(att)))
 }
 
 fn run_controller(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
     let cfg = ctx.cfg.clone();
     let dt_s = cfg.run.tick_us as f64 * 1e-6;
-    let frames = Shared(Rc::new(std::cell::RefCell::new(ctx.timed::<SensorFrame>(
-        topic::FRAME,
-        true,
-        true,
-    )?)));
+    let frames = ctx.timed::<SensorFrame>(topic::FRAME, true, true)?;
     let listener = ctx.ipc.listener(topic::FRAME)?;
     let law = SteeringLaw::new(cfg.controller.clone(), vehicle_design(&cfg), dt_s);
     let mut node = ControllerNode::new(
@@ -804,18 +799,16 @@ fn run_controller(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
             ctx.misses += 1;
         }
         node.step(now);
-        frames.0.borrow().inner.lost_samples()
+        frames.lost_samples()
     });
-    let lost = frames.0.borrow().inner.lost_samples();
+    let lost = frames.lost_samples();
     Ok((lost, Some("sensors -> controller"), Some(att)))
 }
 
 fn run_actuators(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
     let cfg = ctx.cfg.clone();
     let dt_s = cfg.run.tick_us as f64 * 1e-6;
-    let commands = Shared(Rc::new(std::cell::RefCell::new(
-        ctx.timed::<ControlCommand>(topic::COMMAND, true, true)?,
-    )));
+    let commands = ctx.timed::<ControlCommand>(topic::COMMAND, true, true)?;
     let listener = ctx.ipc.listener(topic::COMMAND)?;
     let mut node = ActuatorsNode::new(
         cfg.actuators.clone(),
@@ -862,11 +855,11 @@ fn run_actuators(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
         last_step = now;
         let done = ctx.clock.now();
         ctx.probe.record(Metric::Step, done.saturating_sub(now));
-        let lost = commands.0.borrow().inner.lost_samples();
+        let lost = commands.lost_samples();
         ctx.count_step(lost);
     }
     drop(counted);
-    let lost = commands.0.borrow().inner.lost_samples();
+    let lost = commands.lost_samples();
     Ok((lost, Some("controller -> actuators"), Some(att)))
 }
 
