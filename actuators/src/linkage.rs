@@ -41,6 +41,10 @@ pub struct LinkageParams {
     /// Yaw stiffness of the end stops, felt by the wheelset once the
     /// stroke would pass its limit (assumed: the paper gives none).
     pub end_stop_yaw_stiffness_n_m_per_rad: f64,
+    /// Yaw stiffness of the mechanism with the actuator's rod locked (the
+    /// `actuator-jammed` fault): what the rod, links and bearings yield,
+    /// assumed 1e9 N m/rad (a rod of about 4e7 N/m through the 5 m lever).
+    pub locked_yaw_stiffness_n_m_per_rad: f64,
 }
 
 impl Default for LinkageParams {
@@ -53,6 +57,7 @@ impl Default for LinkageParams {
             axle_box_arm_m: 1.0,
             stroke_limit_m: 0.030,
             end_stop_yaw_stiffness_n_m_per_rad: 50e6,
+            locked_yaw_stiffness_n_m_per_rad: 1e9,
         }
     }
 }
@@ -80,6 +85,18 @@ impl LinkageParams {
             self.stroke_limit_m,
             0.001,
             0.9 * reach,
+        )?;
+        check_range(
+            &k("end-stop-yaw-stiffness-n-m-per-rad"),
+            self.end_stop_yaw_stiffness_n_m_per_rad,
+            1e5,
+            1e10,
+        )?;
+        check_range(
+            &k("locked-yaw-stiffness-n-m-per-rad"),
+            self.locked_yaw_stiffness_n_m_per_rad,
+            1e5,
+            1e10,
         )?;
         Ok(())
     }

@@ -95,12 +95,9 @@ fn class(kind: FaultKind) -> Class {
     }
 }
 
-/// The kinds of the matrix: every kind but a jammed actuator, which no
-/// check sees while the wheelset need not move (see the README).
+/// The kinds of the matrix: every kind.
 pub fn matrix_kinds() -> impl Iterator<Item = FaultKind> {
-    FaultKind::ALL
-        .into_iter()
-        .filter(|&k| k != FaultKind::ActuatorJammed)
+    FaultKind::ALL.into_iter()
 }
 
 /// The targets of a kind: a front and a rear one where the kind has them.
@@ -208,6 +205,10 @@ struct Probe {
     withdrawn_tick: [Option<u64>; WHEELSETS],
     pushed_again: bool,
     demanded: bool,
+    /// For a jam: the force change that would have moved a free stroke
+    /// (the supervisor's `jam-force-change-n`), and the force at onset.
+    jam_threshold_n: Option<f64>,
+    onset_force_n: Option<f64>,
     floor_n: f64,
     max_offset_m: f64,
     flange: bool,
@@ -240,9 +241,19 @@ impl Hooks for Probe {
     fn on_actuator_state(&mut self, tick: u64, s: &mut ActuatorState) {
         if tick >= self.onset_tick {
             if let Target::Actuator(w) = self.target {
-                // What the actuator pushes, before the fault takes it away.
-                if s.force_n[w].abs() > self.floor_n {
-                    self.demanded = true;
+                let f = s.force_n[w];
+                match self.jam_threshold_n {
+                    // A jam matters once the force has to change.
+                    Some(dn) => {
+                        let f0 = *self.onset_force_n.get_or_insert(f);
+                        if (f - f0).abs() > dn {
+                            self.demanded = true;
+                        }
+                    }
+                    // What the actuator pushes, before the fault takes it
+                    // away.
+                    None if f.abs() > self.floor_n => self.demanded = true,
+                    None => {}
                 }
             }
         }
@@ -311,7 +322,7 @@ fn probe_run(
             &[fault],
             tick_s,
             cfg.run.seed,
-            cfg.actuators.linkage.end_stop_yaw_stiffness_n_m_per_rad,
+            cfg.actuators.linkage.locked_yaw_stiffness_n_m_per_rad,
         ),
         onset_tick,
         watchdog_tick: None,
@@ -319,6 +330,9 @@ fn probe_run(
         withdrawn_tick: [None; WHEELSETS],
         pushed_again: false,
         demanded: false,
+        jam_threshold_n: (fault.kind == FaultKind::ActuatorJammed)
+            .then_some(cfg.supervisor.jam_force_change_n),
+        onset_force_n: None,
         floor_n: 0.01 * cfg.actuators.force_limit_n,
         max_offset_m: 0.0,
         flange: false,
@@ -633,8 +647,16 @@ pub fn run_launch(cfg: &Config, out: &std::path::Path) -> anyhow::Result<Campaig
         let flange = after
             .iter()
             .any(|r| r.wheelsets.iter().any(|w| w.flange_n != 0.0));
-        let demanded = match target {
-            Target::Actuator(w) => after.iter().any(|r| {
+        let demanded = match (target, kind) {
+            // A jam matters once the force has to change.
+            (Target::Actuator(w), FaultKind::ActuatorJammed) => {
+                let mut forces = after
+                    .iter()
+                    .filter_map(|r| r.active.map(|a| a.wheelsets[w].force_n));
+                let f0 = forces.next().unwrap_or(0.0);
+                forces.any(|f| (f - f0).abs() > cfg.supervisor.jam_force_change_n)
+            }
+            (Target::Actuator(w), _) => after.iter().any(|r| {
                 r.active
                     .is_some_and(|a| a.wheelsets[w].reference_m.abs() > 0.0)
             }),
@@ -645,7 +667,12 @@ pub fn run_launch(cfg: &Config, out: &std::path::Path) -> anyhow::Result<Campaig
             (Some(p), Some(d)) => Some(((p - d) * 1e3).max(0.0)),
             _ => None,
         };
-        let latent = detected_s.is_none() && kind == FaultKind::ActuatorForceLost && !demanded;
+        let latent = detected_s.is_none()
+            && matches!(
+                kind,
+                FaultKind::ActuatorForceLost | FaultKind::ActuatorJammed
+            )
+            && !demanded;
         let budget_ms = c.budget_ms(kind);
         let flange_by_reaction = flange && (!reference.1 || max_offset_m > reference.0 + 0.5e-3);
         let pass = latent

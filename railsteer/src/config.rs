@@ -437,6 +437,32 @@ impl Config {
                 ),
             }));
         }
+        // The same for the stiffest spring on a wheelset's yaw: an end
+        // stop, or the locked mechanism of a jam.
+        let l = &self.actuators.linkage;
+        for (key, k) in [
+            (
+                "actuators.linkage.end-stop-yaw-stiffness-n-m-per-rad",
+                l.end_stop_yaw_stiffness_n_m_per_rad,
+            ),
+            (
+                "actuators.linkage.locked-yaw-stiffness-n-m-per-rad",
+                l.locked_yaw_stiffness_n_m_per_rad,
+            ),
+        ] {
+            let max = (2.0 / h).powi(2) * self.vehicle.wheelset_yaw_inertia_kg_m2;
+            if k > max {
+                return Err(range(ParamError {
+                    key: key.into(),
+                    value: format!("{k:e}"),
+                    expected: format!(
+                        "at most {max:.3e} at a step of {} µs (more `run.substeps` allow more): \
+                         the integrator would be unstable",
+                        h * 1e6
+                    ),
+                }));
+            }
+        }
         Ok(())
     }
 
@@ -506,6 +532,20 @@ mod tests {
             msg.contains("run.record-interval-ms") && msg.contains("at least 173"),
             "{msg}"
         );
+    }
+
+    #[test]
+    fn a_jam_stiffer_than_the_step_can_integrate_is_refused() {
+        let e = parse("[actuators.linkage]\nlocked-yaw-stiffness-n-m-per-rad = 9e9\n").unwrap_err();
+        let m = e.to_string();
+        assert!(
+            m.contains("actuators.linkage.locked-yaw-stiffness-n-m-per-rad"),
+            "{m}"
+        );
+        assert!(m.contains("run.substeps"), "{m}");
+        // More substeps make it fine.
+        parse("[run]\nsubsteps = 4\n[actuators.linkage]\nlocked-yaw-stiffness-n-m-per-rad = 9e9\n")
+            .unwrap();
     }
 
     #[test]

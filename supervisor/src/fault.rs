@@ -37,6 +37,9 @@ pub enum FaultCode {
     ControllerSaturated = 21,
     /// Consistency: an actuator at its stroke end stop.
     ActuatorEndStop = 22,
+    /// Consistency: an actuator's force changed but its stroke did not
+    /// move (a jammed rod or linkage).
+    StrokeNotFollowing = 23,
 }
 
 impl FaultCode {
@@ -57,6 +60,7 @@ impl FaultCode {
             FaultCode::ActuatorNotFollowing => "actuator-not-following",
             FaultCode::ControllerSaturated => "controller-saturated",
             FaultCode::ActuatorEndStop => "actuator-end-stop",
+            FaultCode::StrokeNotFollowing => "stroke-not-following",
         }
     }
 }

@@ -68,6 +68,26 @@ pub struct SupervisorParams {
     pub follow_error_n: f64,
     /// ...for this long before it is a fault.
     pub follow_ms: f64,
+    /// A free mechanism yields to its actuator: the wheelset turns, and
+    /// its stroke moves, with every change of force (about 1 mm per kN
+    /// quasi-statically, through its creep and primary yaw stiffness of
+    /// about 2e7 N m/rad and the 5 m lever), while a locked one moves
+    /// about 0.03 mm per kN. An enabled actuator whose force has changed by
+    /// `jam-force-change-n` (following its command) while its stroke stayed
+    /// within `jam-stroke-change-m` (or within the same compliance, as the
+    /// force grows further), for `jam-ms`, is jammed. On the
+    /// baseline, healthy runs come to at most 170 N within 0.03 mm (where
+    /// the rear stroke turns in the entry transition, and a falling force
+    /// and the rising curvature cancel for a moment); jams are seen in
+    /// 80-220 ms in a transition. A mechanism softer than about 3e8 N m/rad
+    /// when locked moves more than 0.03 mm by 400 N. A jam that nothing asks
+    /// to move (steady curving, straight track) cannot be seen.
+    pub jam_force_change_n: f64,
+    /// See `jam-force-change-n`.
+    pub jam_stroke_change_m: f64,
+    /// The force must stay that far off for this long (the wheelset takes
+    /// a few milliseconds to turn, and a lost force is the follow check's).
+    pub jam_ms: f64,
     /// Auto re-arm: a latched supervisor resets itself after this long
     /// without any fault check failing (and then arms after the healthy
     /// interval). 0, the default, is off: only `railsteer reset` re-arms.
@@ -100,6 +120,9 @@ impl Default for SupervisorParams {
             min_radius_m: 50.0,
             follow_error_n: 2000.0,
             follow_ms: 30.0,
+            jam_force_change_n: 400.0,
+            jam_stroke_change_m: 0.03e-3,
+            jam_ms: 20.0,
             max_sequence_gap: 10,
             auto_rearm_s: 0.0,
         }
@@ -169,6 +192,14 @@ impl SupervisorParams {
         check_range(&k("min-radius-m"), self.min_radius_m, 1.0, 10_000.0)?;
         check_range(&k("follow-error-n"), self.follow_error_n, 1.0, 1e6)?;
         check_range(&k("follow-ms"), self.follow_ms, 1.0, 60_000.0)?;
+        check_range(&k("jam-force-change-n"), self.jam_force_change_n, 10.0, 1e6)?;
+        check_range(&k("jam-ms"), self.jam_ms, 1.0, 60_000.0)?;
+        check_range(
+            &k("jam-stroke-change-m"),
+            self.jam_stroke_change_m,
+            1e-6,
+            0.01,
+        )?;
         check_range(&k("auto-rearm-s"), self.auto_rearm_s, 0.0, 86_400.0)?;
         check_range(
             &k("max-sequence-gap"),
@@ -253,6 +284,16 @@ impl Leaky {
 /// Faults kept in the log (the first ones; later ones are counted).
 pub const FAULT_LOG: usize = 16;
 
+/// Where an actuator's stroke has stood, and with which force.
+#[derive(Debug, Clone, Copy)]
+struct StrokeAnchor {
+    stroke_m: f64,
+    force_n: f64,
+    since_ns: u64,
+    /// Since when the force has been `jam-force-change-n` off `force_n`.
+    off_since_ns: Option<u64>,
+}
+
 /// The supervisor.
 #[derive(Debug, Clone)]
 pub struct Supervisor {
@@ -271,6 +312,8 @@ pub struct Supervisor {
     at_end_stop: [Leaky; WHEELSETS],
     saturated: [Leaky; WHEELSETS],
     not_following: [Leaky; WHEELSETS],
+    /// Per enabled actuator, where its stroke has stood (the jam check).
+    stroke_anchor: [Option<StrokeAnchor>; WHEELSETS],
     gyros_apart: Leaky,
     /// The last frame that carried a new sample (a new origin).
     last_sample: Option<SensorFrame>,
@@ -310,6 +353,7 @@ impl Supervisor {
             at_end_stop: [Leaky::default(); WHEELSETS],
             saturated: [Leaky::default(); WHEELSETS],
             not_following: [Leaky::default(); WHEELSETS],
+            stroke_anchor: [None; WHEELSETS],
             gyros_apart: Leaky::default(),
             last_sample: None,
             last_frame_seq: 0,
@@ -342,6 +386,7 @@ impl Supervisor {
             self.at_end_stop = [Leaky::default(); WHEELSETS];
             self.saturated = [Leaky::default(); WHEELSETS];
             self.not_following = [Leaky::default(); WHEELSETS];
+            self.stroke_anchor = [None; WHEELSETS];
             self.gyros_apart = Leaky::default();
             self.unchanged_ms = [0.0; 10];
             self.mode = Mode::Passive;
@@ -484,6 +529,16 @@ impl Supervisor {
                 }
             }
         }
+        if let Some(a) = &inputs.actuators {
+            for w in 0..WHEELSETS {
+                let follows = self
+                    .last_command
+                    .is_some_and(|c| (a.force_n[w] - c.force_n[w]).abs() <= self.p.follow_error_n);
+                if let Some(since_ns) = self.stroke_jammed(w, a, follows, now_ns) {
+                    return Some((FaultCode::StrokeNotFollowing, source::wheelset(w), since_ns));
+                }
+            }
+        }
         for w in 0..WHEELSETS {
             if let Some(a) = &inputs.actuators {
                 let at_stop = a.enabled[w] != 0 && a.stroke_m[w].abs() >= self.p.end_stop_stroke_m;
@@ -507,6 +562,49 @@ impl Supervisor {
             }
         }
         None
+    }
+
+    /// The jam check of actuator `w` on a new state: the force moved by
+    /// `jam-force-change-n` since the stroke last moved by
+    /// `jam-stroke-change-m`, and stayed that far off for `jam-ms`.
+    /// Returns the stamp of the state since which the stroke has stood
+    /// (the fault's evidence).
+    /// Only a force that follows its command counts: one that does not is
+    /// the follow check's business.
+    fn stroke_jammed(
+        &mut self,
+        w: usize,
+        a: &ActuatorState,
+        follows: bool,
+        now: u64,
+    ) -> Option<u64> {
+        let (stroke, force) = (a.stroke_m[w], a.force_n[w]);
+        if a.enabled[w] == 0 || !stroke.is_finite() || !force.is_finite() {
+            self.stroke_anchor[w] = None;
+            return None;
+        }
+        let fresh = StrokeAnchor {
+            stroke_m: stroke,
+            force_n: force,
+            since_ns: now,
+            off_since_ns: None,
+        };
+        let anchor = self.stroke_anchor[w].get_or_insert(fresh);
+        // The band grows with the force change at the same compliance, so
+        // the little a locked mechanism yields under a growing force does
+        // not restart the count.
+        let df = (force - anchor.force_n).abs();
+        let band = self.p.jam_stroke_change_m * (df / self.p.jam_force_change_n).max(1.0);
+        if (stroke - anchor.stroke_m).abs() > band {
+            *anchor = fresh;
+            return None;
+        }
+        if !follows || df <= self.p.jam_force_change_n {
+            anchor.off_since_ns = None;
+            return None;
+        }
+        let off = *anchor.off_since_ns.get_or_insert(now);
+        (now.saturating_sub(off) as f64 >= self.p.jam_ms * 1e6).then_some(anchor.since_ns)
     }
 
     fn latch(&mut self, code: FaultCode, src: u16, now_ns: u64, evidence_ns: u64) {
@@ -768,6 +866,8 @@ mod tests {
                 ..ActuatorState::default()
             };
             a.stroke_m[1] = stroke;
+            // A free mechanism: the stroke yields to the force.
+            a.stroke_m[3] = force * 1e-6;
             let mut c = ControlCommand::default();
             c.force_n[3] = force;
             // The actuator follows its command (a pinned controller, not a
@@ -813,6 +913,81 @@ mod tests {
         let p = step(&mut s, 2300, 0.0, -16e3);
         assert_eq!(p.fault_code, FaultCode::ControllerSaturated as u16);
         assert_eq!(p.permit, [1, 1, 0, 0]);
+    }
+
+    #[test]
+    fn a_stroke_that_does_not_yield_to_a_changing_force_is_a_jam() {
+        // Actuator 2 (bogie 1) ramps its force by 10 N per ms; its stroke
+        // moves `compliance` m per N of that change.
+        let run = |compliance: f64, ms: u64| {
+            let mut s = Supervisor::new(SupervisorParams::default());
+            let mut out = None;
+            for t in 0..(600 + ms) {
+                let f = if t < 600 {
+                    0.0
+                } else {
+                    (t - 600) as f64 * 10.0
+                };
+                let mut a = ActuatorState {
+                    enabled: [1; 4],
+                    ..ActuatorState::default()
+                };
+                a.force_n[1] = f;
+                a.stroke_m[1] = 0.01 + f * compliance;
+                let mut c = ControlCommand::default();
+                c.force_n[1] = f;
+                let p = s.step(
+                    t * MS,
+                    &Inputs {
+                        frame: Some(frame(t * MS)),
+                        actuators: Some(a),
+                        command: Some(c),
+                        ..Inputs::default()
+                    },
+                );
+                if out.is_none() && p.fault_code != 0 {
+                    out = Some((t, p));
+                }
+            }
+            let first = s.faults().next().copied();
+            (out, first)
+        };
+        // Free (1 mm per kN): 2 s of ramp to 20 kN trips no jam.
+        let (out, _) = run(1e-6, 1500);
+        assert!(out.is_none(), "{out:?}");
+        // Jammed (0.03 mm per kN): 400 N are reached at 640 ms, and the
+        // fault stands 20 ms later, blaming bogie 1 only.
+        let (out, fault) = run(0.03e-6, 1000);
+        let (t, p) = out.expect("a jam is detected");
+        assert_eq!(p.fault_code, FaultCode::StrokeNotFollowing as u16);
+        assert_eq!(p.permit, [0, 0, 1, 1]);
+        assert_eq!(t, 661);
+        // The evidence is when the stroke last moved: the ramp's start.
+        assert!(fault.unwrap().evidence_ns <= 601 * MS, "{fault:?}");
+        // A step of force that the stroke follows within the 20 ms is
+        // tolerated (the wheelset takes a moment to turn).
+        let mut s = Supervisor::new(SupervisorParams::default());
+        for t in 0..700 {
+            let f = if t < 600 { 0.0 } else { 2000.0 };
+            let mut a = ActuatorState {
+                enabled: [1; 4],
+                ..ActuatorState::default()
+            };
+            a.force_n[0] = f;
+            a.stroke_m[0] = if t < 615 { 0.0 } else { 2e-3 };
+            let mut c = ControlCommand::default();
+            c.force_n[0] = f;
+            let p = s.step(
+                t * MS,
+                &Inputs {
+                    frame: Some(frame(t * MS)),
+                    actuators: Some(a),
+                    command: Some(c),
+                    ..Inputs::default()
+                },
+            );
+            assert_eq!(p.fault_code, 0, "t = {t}");
+        }
     }
 
     #[test]

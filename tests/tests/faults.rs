@@ -20,10 +20,15 @@ fn every_case_of_the_campaign_is_detected_in_budget_and_ends_passive() {
     for c in &r.cases {
         let what = format!("{} {} {}", c.kind, c.target, c.onset);
         if c.latent {
-            // Only a lost actuator force on straight track, where the
-            // actuators are asked for nothing, may go unseen.
-            assert_eq!(c.kind, "actuator-force-lost", "{what}");
-            assert_eq!(c.onset, "straight", "{what}");
+            // Only an actuator asked for nothing may go unseen: a lost
+            // force on straight track, or a jam where the stroke need not
+            // move (straight track, steady curving). In the transition
+            // every actuator fault must be seen.
+            match c.kind.as_str() {
+                "actuator-force-lost" => assert_eq!(c.onset, "straight", "{what}"),
+                "actuator-jammed" => assert_ne!(c.onset, "transition", "{what}"),
+                _ => panic!("{what} may not be latent"),
+            }
             continue;
         }
         assert!(c.detected, "{what}");

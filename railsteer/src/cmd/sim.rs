@@ -58,7 +58,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &plan,
         cfg.run.tick_us as f64 * 1e-6,
         cfg.run.seed,
-        cfg.actuators.linkage.end_stop_yaw_stiffness_n_m_per_rad,
+        cfg.actuators.linkage.locked_yaw_stiffness_n_m_per_rad,
     );
     let out = simrun::run_with(&cfg, variant, &mut injector);
     let wall_s = t0.elapsed().as_secs_f64();

@@ -487,7 +487,7 @@ fn run_inner(args: &NodeArgs, stop: Arc<AtomicBool>) -> anyhow::Result<i32> {
                 &plan,
                 cfg.run.tick_us as f64 * 1e-6,
                 cfg.run.seed,
-                cfg.actuators.linkage.end_stop_yaw_stiffness_n_m_per_rad,
+                cfg.actuators.linkage.locked_yaw_stiffness_n_m_per_rad,
             ))))
         }
         Some(_) => {
