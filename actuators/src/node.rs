@@ -62,6 +62,11 @@ where
         }
     }
 
+    /// The sensor origin of the command the drivers apply (0: none yet).
+    pub fn command_origin_ns(&self) -> u64 {
+        self.command.header.origin_ns
+    }
+
     /// States that could not be published.
     pub fn send_failures(&self) -> u64 {
         self.send_failures

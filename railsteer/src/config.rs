@@ -35,6 +35,8 @@ pub struct Config {
     pub launch: LaunchConfig,
     /// Fault campaigns: budgets and onsets.
     pub campaign: crate::campaign::CampaignConfig,
+    /// Latency benchmark (`railsteer bench`): its verdict.
+    pub bench: crate::bench::BenchConfig,
 }
 
 /// Process mode (`railsteer launch`).
@@ -349,6 +351,7 @@ impl Config {
         self.supervisor.validate("supervisor").map_err(range)?;
         self.launch.validate().map_err(range)?;
         self.campaign.validate("campaign").map_err(range)?;
+        self.bench.validate("bench").map_err(range)?;
         if self.supervisor.end_stop_stroke_m >= self.actuators.linkage.stroke_limit_m {
             return Err(range(ParamError {
                 key: "supervisor.end-stop-stroke-m".into(),

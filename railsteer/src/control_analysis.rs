@@ -120,6 +120,16 @@ pub fn reference_input(gains: &PidGains, delay_s: f64, lag_s: f64, i: usize) -> 
 
 /// |y_i / r_i| of the closed loop `m` at `freq_hz`, by one complex solve.
 pub fn reference_gain(m: &DMatrix<f64>, b: &[f64], output: usize, freq_hz: f64) -> f64 {
+    reference_phasor(m, b, output, freq_hz).norm()
+}
+
+/// y_i / r_i of the closed loop `m` at `freq_hz`.
+pub fn reference_phasor(
+    m: &DMatrix<f64>,
+    b: &[f64],
+    output: usize,
+    freq_hz: f64,
+) -> num_complex::Complex64 {
     use num_complex::Complex64;
     let n = m.nrows();
     let jw = Complex64::new(0.0, 2.0 * std::f64::consts::PI * freq_hz);
@@ -132,7 +142,9 @@ pub fn reference_gain(m: &DMatrix<f64>, b: &[f64], output: usize, freq_hz: f64) 
         }
     });
     let rhs = nalgebra::DVector::<Complex64>::from_fn(n, |r, _| Complex64::new(b[r], 0.0));
-    a.lu().solve(&rhs).map_or(f64::NAN, |x| x[output].norm())
+    a.lu()
+        .solve(&rhs)
+        .map_or(Complex64::new(f64::NAN, f64::NAN), |x| x[output])
 }
 
 /// The -3 dB bandwidth and the roll-off of wheelset 1's reference-to-offset
@@ -242,6 +254,236 @@ pub fn closed_loop(
     m
 }
 
+/// A frequency where one wheelset's loop gain crosses 1, and the phase
+/// margin there.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Crossover {
+    /// `straight` or `curve`.
+    pub point: String,
+    /// The wheelset whose loop is broken (1..4), the others closed.
+    pub wheelset: usize,
+    /// Where |L| = 1.
+    pub frequency_hz: f64,
+    /// 180° + arg L there, without any loop delay.
+    pub phase_margin_deg: f64,
+}
+
+impl Crossover {
+    /// The margin left when a pure delay of `delay_s` is added to the loop.
+    pub fn margin_with_delay_deg(&self, delay_s: f64) -> f64 {
+        self.phase_margin_deg - 360.0 * self.frequency_hz * delay_s
+    }
+}
+
+/// The loop of wheelset `i` broken at its plant input, from a closed loop
+/// `m` built without delay ([`closed_loop`] with `delay_s` = 0) and the
+/// plant's input matrix `b`: returns L(j 2π f) = -(applied torque / injected
+/// torque), the return ratio of the negative-feedback loop, the other three
+/// loops closed.
+pub struct BrokenLoop {
+    m: DMatrix<f64>,
+    input: Vec<f64>,
+    output: usize,
+}
+
+impl BrokenLoop {
+    /// Breaks wheelset `i`'s loop of `m`; `b` is the plant's input matrix.
+    pub fn new(m: &DMatrix<f64>, b: &DMatrix<f64>, i: usize) -> Self {
+        let (_, _, _, t) = loop_states(i);
+        let mut m = m.clone();
+        let mut input = vec![0.0; m.nrows()];
+        for r in 0..NX {
+            m[(r, t)] -= b[(r, i)];
+            input[r] = b[(r, i)];
+        }
+        Self {
+            m,
+            input,
+            output: t,
+        }
+    }
+
+    /// L(j 2π f).
+    pub fn at(&self, freq_hz: f64) -> num_complex::Complex64 {
+        use num_complex::Complex64;
+        let n = self.m.nrows();
+        let jw = Complex64::new(0.0, 2.0 * std::f64::consts::PI * freq_hz);
+        let a = DMatrix::<Complex64>::from_fn(n, n, |r, c| {
+            let v = Complex64::new(-self.m[(r, c)], 0.0);
+            if r == c {
+                v + jw
+            } else {
+                v
+            }
+        });
+        let rhs =
+            nalgebra::DVector::<Complex64>::from_fn(n, |r, _| Complex64::new(self.input[r], 0.0));
+        a.lu()
+            .solve(&rhs)
+            .map_or(Complex64::new(f64::NAN, f64::NAN), |x| -x[self.output])
+    }
+
+    /// Every gain crossover from `lo` to `hi` Hz (log sweep, bisection).
+    pub fn crossovers(&self, lo: f64, hi: f64) -> Vec<(f64, f64)> {
+        let above = |f: f64| self.at(f).norm() >= 1.0;
+        let mut out = Vec::new();
+        let mut f = lo;
+        let mut was = above(f);
+        while f < hi {
+            let next = f * 1.02;
+            let now = above(next);
+            if now != was {
+                let (mut a, mut b) = (f, next);
+                for _ in 0..40 {
+                    let mid = (a * b).sqrt();
+                    if above(mid) == was {
+                        a = mid;
+                    } else {
+                        b = mid;
+                    }
+                }
+                let fc = (a * b).sqrt();
+                let pm = 180.0 + self.at(fc).arg().to_degrees();
+                // arg is in (-180, 180]: the margin in (0, 360] folded to
+                // (-180, 180].
+                let pm = if pm > 180.0 { pm - 360.0 } else { pm };
+                out.push((fc, pm));
+            }
+            was = now;
+            f = next;
+        }
+        out
+    }
+}
+
+/// The gains of `cfg`'s configured law.
+fn law_gains(cfg: &Config) -> &PidGains {
+    match cfg.controller.kind {
+        ControllerKind::Paper => &cfg.controller.paper,
+        ControllerKind::Feedforward => &cfg.controller.feedforward,
+    }
+}
+
+/// A named operating point: state, track geometry and yaw torques.
+type OperatingPoint = (&'static str, State, Geometry, [f64; WHEELSETS]);
+
+/// The operating points of `cfg`'s default-law run: straight track, and the
+/// curving state `curve_s` into the run.
+fn operating_points(cfg: &Config, curve_s: f64) -> (Vehicle, Vec<OperatingPoint>) {
+    let mut run_cfg = cfg.clone();
+    run_cfg.run.duration_s = curve_s;
+    run_cfg.run.window_s = [0.0, curve_s];
+    let curving = simrun::run(&run_cfg, Variant::Active);
+    let (xc, gc, tc) = curving
+        .final_point
+        .expect("simrun::run records the final operating point");
+    let vehicle = curving.vehicle;
+    let straight_g = vehicle.straight_geometry();
+    (
+        vehicle,
+        vec![
+            ("straight", State::zeros(), straight_g, [0.0; WHEELSETS]),
+            ("curve", xc, gc, tc),
+        ],
+    )
+}
+
+/// The loop crossovers of `cfg`'s control law (its `controller.kind`), on
+/// straight track and in the curving state `curve_s` into the run, every
+/// wheelset's loop broken in turn, without any loop delay (the actuator's
+/// lag and the curvature estimate included).
+pub fn crossovers(cfg: &Config, curve_s: f64) -> Vec<Crossover> {
+    let (vehicle, points) = operating_points(cfg, curve_s);
+    let gains = law_gains(cfg);
+    let est = Estimator::of(cfg, cfg.controller.kind);
+    let mut out = Vec::new();
+    for (name, x, g, t) in &points {
+        let m = closed_loop(
+            &vehicle,
+            (x, g, t),
+            gains,
+            0.0,
+            cfg.actuators.lag_s,
+            Some(&est),
+        );
+        let (_, b) = linearise_at(&vehicle, x, g, t);
+        for i in 0..WHEELSETS {
+            for (f, pm) in BrokenLoop::new(&m, &b, i).crossovers(0.01, 500.0) {
+                out.push(Crossover {
+                    point: (*name).into(),
+                    wheelset: i + 1,
+                    frequency_hz: f,
+                    phase_margin_deg: pm,
+                });
+            }
+        }
+    }
+    out
+}
+
+/// The closed loop of `cfg`'s law at operating point `point` (`straight`
+/// or `curve`, `curve_s` into the run) with a loop delay of `delay_s`
+/// (Padé), and wheelset 1's reference input.
+fn reference_loop(
+    cfg: &Config,
+    point: &str,
+    curve_s: f64,
+    delay_s: f64,
+) -> (DMatrix<f64>, Vec<f64>) {
+    let (vehicle, points) = operating_points(cfg, curve_s);
+    let (_, x, g, t) = points
+        .iter()
+        .find(|p| p.0 == point)
+        .unwrap_or(&points[points.len() - 1]);
+    let gains = law_gains(cfg);
+    let est = Estimator::of(cfg, cfg.controller.kind);
+    let m = closed_loop(
+        &vehicle,
+        (x, g, t),
+        gains,
+        delay_s,
+        cfg.actuators.lag_s,
+        Some(&est),
+    );
+    let b = reference_input(gains, delay_s, cfg.actuators.lag_s, 0);
+    (m, b)
+}
+
+/// |y/r| of wheelset 1 of `cfg`'s law at `point` (see [`reference_loop`])
+/// at each of `freqs`; and the -3 dB bandwidth and roll-off (see
+/// [`LoopReport`]).
+pub fn reference_response(
+    cfg: &Config,
+    point: &str,
+    curve_s: f64,
+    delay_s: f64,
+    freqs: &[f64],
+) -> (Vec<f64>, Option<f64>, Option<f64>) {
+    let (m, b) = reference_loop(cfg, point, curve_s, delay_s);
+    let gain: Vec<f64> = freqs
+        .iter()
+        .map(|&f| reference_gain(&m, &b, wheelset_dof(0), f))
+        .collect();
+    let (bw, roll) = bandwidth(&m, &b);
+    (gain, bw, roll)
+}
+
+/// y/r of wheelset 1 as complex numbers (magnitude and phase), as
+/// [`reference_response`].
+pub fn reference_phasors(
+    cfg: &Config,
+    point: &str,
+    curve_s: f64,
+    delay_s: f64,
+    freqs: &[f64],
+) -> Vec<num_complex::Complex64> {
+    let (m, b) = reference_loop(cfg, point, curve_s, delay_s);
+    freqs
+        .iter()
+        .map(|&f| reference_phasor(&m, &b, wheelset_dof(0), f))
+        .collect()
+}
+
 fn report(controller: &str, point: &str, m: &DMatrix<f64>, b: &[f64]) -> LoopReport {
     let ev = eigenvalues(m);
     let stable = ev.iter().all(|l| l.re < 0.0);
@@ -286,16 +528,10 @@ fn report(controller: &str, point: &str, m: &DMatrix<f64>, b: &[f64]) -> LoopRep
 /// the default controller holds `curve_s` seconds into the run.
 pub fn analyse(cfg: &Config, curve_s: f64) -> Vec<LoopReport> {
     let mut run_cfg = cfg.clone();
-    run_cfg.run.duration_s = curve_s;
-    run_cfg.run.window_s = [0.0, curve_s];
     run_cfg.controller.kind = ControllerKind::Feedforward;
-    let curving = simrun::run(&run_cfg, Variant::Active);
-    // A simulation run always has its final point.
-    let (xc, gc, tc) = curving
-        .final_point
-        .expect("simrun::run records the final operating point");
-    let vehicle = curving.vehicle;
-    let straight_g = vehicle.straight_geometry();
+    let (vehicle, points) = operating_points(&run_cfg, curve_s);
+    let (_, zero, straight_g, _) = &points[0];
+    let (_, xc, gc, tc) = &points[1];
     let tick_s = cfg.run.tick_us as f64 * 1e-6;
     // One sample of computation, half a sample of zero-order hold.
     let delay_s = 1.5 * tick_s;
@@ -305,7 +541,6 @@ pub fn analyse(cfg: &Config, curve_s: f64) -> Vec<LoopReport> {
         ("paper", &cfg.controller.paper),
         ("feedforward", &cfg.controller.feedforward),
     ] {
-        let zero = State::zeros();
         let b = reference_input(gains, delay_s, lag_s, 0);
         let kind = if name == "paper" {
             ControllerKind::Paper
@@ -315,14 +550,14 @@ pub fn analyse(cfg: &Config, curve_s: f64) -> Vec<LoopReport> {
         let est = Estimator::of(cfg, kind);
         let m = closed_loop(
             &vehicle,
-            (&zero, &straight_g, &[0.0; 4]),
+            (zero, straight_g, &[0.0; 4]),
             gains,
             delay_s,
             lag_s,
             Some(&est),
         );
         out.push(report(name, "straight", &m, &b));
-        let m = closed_loop(&vehicle, (&xc, &gc, &tc), gains, delay_s, lag_s, Some(&est));
+        let m = closed_loop(&vehicle, (xc, gc, tc), gains, delay_s, lag_s, Some(&est));
         out.push(report(name, "curve", &m, &b));
     }
     out
@@ -331,6 +566,46 @@ pub fn analyse(cfg: &Config, curve_s: f64) -> Vec<LoopReport> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The margins mean what they say: a loop delay that uses up the
+    /// worst crossover's phase margin (τ = PM / (360 f)) is where the
+    /// closed loop, with that delay (Padé) in every wheelset's loop, turns
+    /// unstable: stable at 0.7 τ, unstable at 1.4 τ.
+    #[test]
+    fn the_delay_that_uses_up_the_phase_margin_destabilises_the_loop() {
+        let cfg = Config::baseline();
+        let c = crossovers(&cfg, 20.0);
+        let worst = c
+            .iter()
+            .filter(|x| x.point == "straight")
+            .min_by(|a, b| a.phase_margin_deg.total_cmp(&b.phase_margin_deg))
+            .unwrap();
+        assert!(
+            (2.0..3.5).contains(&worst.frequency_hz) && worst.phase_margin_deg > 30.0,
+            "{worst:?}"
+        );
+        let tau = worst.phase_margin_deg / (360.0 * worst.frequency_hz);
+        let v = Vehicle::new(
+            &cfg.vehicle,
+            &cfg.contact,
+            Variant::Active,
+            cfg.run.speed_kmh / 3.6,
+        );
+        let est = Estimator::of(&cfg, cfg.controller.kind);
+        let stable = |delay: f64| {
+            let m = closed_loop(
+                &v,
+                (&State::zeros(), &v.straight_geometry(), &[0.0; 4]),
+                &cfg.controller.feedforward,
+                delay,
+                cfg.actuators.lag_s,
+                Some(&est),
+            );
+            eigenvalues(&m).iter().all(|l| l.re < 0.0)
+        };
+        assert!(stable(0.7 * tau), "τ = {tau}");
+        assert!(!stable(1.4 * tau), "τ = {tau}");
+    }
 
     #[test]
     fn without_control_the_loop_is_the_passive_vehicle() {

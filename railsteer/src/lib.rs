@@ -2,6 +2,7 @@
 //! work of a run (building nodes, stepping them, recording, summarising,
 //! plotting) lives here so tests call it directly.
 
+pub mod bench;
 pub mod campaign;
 pub mod compare;
 pub mod config;

@@ -43,6 +43,13 @@ enum Command {
     /// Fault injection: the built-in campaign.
     #[command(subcommand)]
     Faults(cmd::faults::FaultsCommand),
+    /// Benchmark the loop's latency against the 3 Hz design: the stack
+    /// alternated with a bare iceoryx2 chain and a bare sleep loop, and a
+    /// verdict from the linearised loop.
+    Bench(cmd::bench::Args),
+    /// One baseline process of a bench (the bench starts these).
+    #[command(hide = true)]
+    BenchNode(cmd::bench::NodeArgs),
     /// One node of a launch (the launcher starts these).
     #[command(hide = true)]
     Node(cmd::node::Args),
@@ -68,6 +75,8 @@ fn main() -> ExitCode {
         Command::Node(args) => cmd::node::run(args),
         Command::Faults(c) => cmd::faults::run(c),
         Command::Reset(args) => cmd::reset::run(args),
+        Command::Bench(args) => cmd::bench::run(args),
+        Command::BenchNode(args) => cmd::bench::run_node(args),
     };
     match result {
         Ok(code) => ExitCode::from(code),

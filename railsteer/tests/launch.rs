@@ -585,3 +585,158 @@ fn after_a_latched_fault_railsteer_reset_rearms_once_the_data_is_healthy() {
         + latched;
     assert!(modes[rearming..].contains(&"active"), "active again");
 }
+
+/// The rows of an `.hgrm` file: (value µs, percentile, total count), and its
+/// `#[Max = .., Total count = ..]` footer.
+fn hgrm_rows(path: &Path) -> (Vec<(f64, f64, u64)>, f64, u64) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut rows = Vec::new();
+    let (mut max, mut count) = (f64::NAN, 0);
+    for line in text.lines() {
+        if let Some(rest) = line.strip_prefix("#[Max     =") {
+            let (m, c) = rest.split_once(", Total count    =").unwrap();
+            max = m.trim().parse().unwrap();
+            count = c.trim_end_matches(']').trim().parse().unwrap();
+            continue;
+        }
+        let f: Vec<&str> = line.split_whitespace().collect();
+        if f.len() >= 3 {
+            if let (Ok(v), Ok(q), Ok(n)) = (f[0].parse(), f[1].parse(), f[2].parse()) {
+                rows.push((v, q, n));
+            }
+        }
+    }
+    (rows, max, count)
+}
+
+#[test]
+fn a_bench_reports_what_its_histogram_files_hold_and_judges_the_loop() {
+    let _g = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let child = Command::new(env!("CARGO_BIN_EXE_railsteer"))
+        .args(["bench", "--json", "--duration", "3", "--out"])
+        .arg(tmp.path().join("runs"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let generated = format!("rs{}_", child.id());
+    let o = child.wait_with_output().unwrap();
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| {
+        panic!(
+            "no summary ({e}); stderr:\n{}",
+            String::from_utf8_lossy(&o.stderr)
+        )
+    });
+    // The exit code is the verdict's (which one it is depends on the
+    // machine: not asserted).
+    let verdict = s["verdict"].as_str().unwrap();
+    assert_eq!(o.status.code(), Some(if verdict == "PASS" { 0 } else { 3 }));
+    assert!(
+        s["reason"].as_str().unwrap().contains("phase margin"),
+        "{s}"
+    );
+    let dir = tmp.path().join("runs").join("bench-001");
+
+    // Every histogram: the summary's numbers are the .hgrm file's, and the
+    // binary .hdr decodes to exactly the summary's percentiles.
+    let hists = s["histograms"].as_object().unwrap();
+    for name in [
+        "sensors -> controller",
+        "controller -> actuators",
+        "actuators -> plant",
+        "end to end",
+        "raw end to end",
+        "plant lateness",
+        "sensors lateness",
+        "supervisor lateness",
+        "controller step",
+    ] {
+        let h = &hists[name];
+        let file = dir.join(h["file"].as_str().unwrap());
+        let (rows, max, count) = hgrm_rows(&file);
+        assert_eq!(count, h["count"].as_u64().unwrap(), "{name}");
+        assert!(count > 1000, "{name}: {count}");
+        assert!((max - h["max_us"].as_f64().unwrap()).abs() < 1e-3, "{name}");
+        for (key, q) in [("p50_us", 0.5), ("p99_us", 0.99), ("p999_us", 0.999)] {
+            // The file's rows step through the percentiles; the summary's
+            // value lies between the rows either side of q.
+            let k = rows.iter().position(|r| r.1 >= q).unwrap();
+            let (lo, hi) = (rows[k.saturating_sub(1)].0, rows[k].0);
+            let want = h[key].as_f64().unwrap();
+            let tol = 1e-3 * want.max(1.0);
+            assert!(
+                lo - tol <= want && want <= hi + tol,
+                "{name} {key}: summary {want} outside the file's {lo}..{hi}"
+            );
+        }
+        let back = railsteer::process::timing::read_hdr(&file.with_extension("hdr")).unwrap();
+        let pc = railsteer::process::timing::percentiles(&back);
+        for (key, v) in [
+            ("p50_us", pc.p50_us),
+            ("p99_us", pc.p99_us),
+            ("max_us", pc.max_us),
+        ] {
+            let want = h[key].as_f64().unwrap();
+            assert!(
+                (v - want).abs() <= 1e-9 * want,
+                "{name} {key}: {v} vs {want}"
+            );
+        }
+        assert_eq!(pc.count, count, "{name}");
+    }
+    for key in ["p50", "p90", "p99", "p999", "p9999", "max"] {
+        assert!(
+            s["ratio_vs_raw_iceoryx2"][key].as_f64().unwrap() > 0.0,
+            "{key}"
+        );
+        assert!(
+            s["phase_lag_deg_at_3hz"][key].as_f64().unwrap() > 0.0,
+            "{key}"
+        );
+        for node in ["plant", "sensors", "supervisor"] {
+            assert!(s["ratio_vs_sleep_floor"][node][key].as_f64().unwrap() > 0.0);
+        }
+    }
+    // The phase lag is the latency plus half a period, at 3 Hz.
+    let p999 = hists["end to end"]["p999_us"].as_f64().unwrap();
+    let lag = s["phase_lag_deg_at_3hz"]["p999"].as_f64().unwrap();
+    assert!(
+        (lag - 360.0 * 3.0 * (p999 + 500.0) * 1e-6).abs() < 1e-9,
+        "{lag}"
+    );
+    let margins = s["phase_margin_deg"].as_array().unwrap();
+    assert!(!margins.is_empty());
+    for m in margins {
+        assert!(m["margin_left_deg"].as_f64() < m["phase_margin_deg"].as_f64());
+    }
+    assert!(s["bandwidth_hz"].as_f64().unwrap() > 0.0);
+    // Resources, and no allocation in any loop beyond iceoryx2's loans.
+    for (node, u) in s["nodes"].as_object().unwrap() {
+        assert!(u["cpu_pct"].as_f64().unwrap() > 0.0, "{node}");
+        assert!(u["rss_mib"].as_f64().unwrap() > 1.0, "{node}");
+        assert_eq!(u["loop_allocations"], 0, "{node}");
+    }
+    for (name, b) in s["baseline_loops"].as_object().unwrap() {
+        assert_eq!(b["loop_allocations"], b["loop_loans"], "{name}");
+    }
+    for png in ["latency.png", "bode.png", "bode-phase.png"] {
+        assert!(
+            std::fs::metadata(dir.join(png)).unwrap().len() > 10_000,
+            "{png}"
+        );
+    }
+    assert!(std::fs::read_to_string(dir.join("report.txt"))
+        .unwrap()
+        .contains(verdict));
+    assert!(
+        leftovers(&generated).is_empty(),
+        "{:?}",
+        leftovers(&generated)
+    );
+    assert!(
+        processes(&generated).is_empty(),
+        "{:?}",
+        processes(&generated)
+    );
+}

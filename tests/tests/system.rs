@@ -408,3 +408,54 @@ fn a_frequency_sweep_of_the_nonlinear_loop_matches_the_linear_prediction() {
         );
     }
 }
+
+/// The bandwidth figure `railsteer bench` reports is the nonlinear loop's:
+/// a sine reference at the linear model's -3 dB frequency, and at its
+/// roll-off, comes out of the whole simulated loop at 1/√2 of the DC
+/// response (within 10 %). Straight track, noiseless sensors, as in the
+/// sweep above.
+#[test]
+fn the_reported_bandwidth_is_where_the_nonlinear_loop_is_3_db_down() {
+    use railsteer::control_analysis::reference_response;
+    let base = "[run]\nduration-s = 20.0\nwindow-s = [0.0, 20.0]\n\
+                [controller]\nmin-curvature-1pm = 0.0\nsoft-start-s = 0.0\n\
+                [sensors]\noffset-noise-m = 0.0\ngyro-noise-radps = 0.0\nspeed-noise-mps = 0.0\n\
+                offset-quantisation-m = 0.0\ngyro-quantisation-radps = 0.0\n\
+                [supervisor]\nstuck-ms = 0.0\n\
+                [[track.segment]]\nkind = \"straight\"\nlength-m = 5000.0\n";
+    let cfg = tests::config(base);
+    let (dc, bw, roll) = reference_response(&cfg, "straight", 20.0, 1.5e-3, &[1e-4]);
+    let (bw, roll) = (bw.unwrap(), roll.unwrap());
+    assert!(bw < 0.1 && roll > 3.0, "{bw} {roll}");
+    for freq in [bw, roll] {
+        let period = 1.0 / freq;
+        // Two whole periods after one of settling (the integral's 5 s).
+        let (t0, t1) = (1.0 + period.max(6.0), 1.0 + period.max(6.0) + 2.0 * period);
+        let mut run = cfg.clone();
+        run.run.duration_s = t1 + 0.1;
+        run.run.window_s = [0.0, run.run.duration_s];
+        run.run.record_interval_ms = 1;
+        let mut h = Sine {
+            amplitude_m: 0.5e-3,
+            freq_hz: freq,
+            dt_s: 1e-3,
+            start_tick: 1000,
+            response: Vec::new(),
+        };
+        let out = simrun::run_with(&run, Variant::Active, &mut h);
+        let (mut s, mut c, mut n) = (0.0, 0.0, 0.0);
+        for r in out.rows.iter().filter(|r| r.t_s >= t0 && r.t_s < t1) {
+            let t = r.t_s - 1.0;
+            let w = 2.0 * std::f64::consts::PI * freq;
+            s += r.wheelsets[0].lateral_m * (w * t).sin();
+            c += r.wheelsets[0].lateral_m * (w * t).cos();
+            n += 1.0;
+        }
+        let measured = 2.0 * (s * s + c * c).sqrt() / n / 0.5e-3;
+        let half_power = dc[0] / std::f64::consts::SQRT_2;
+        assert!(
+            (measured / half_power - 1.0).abs() < 0.1,
+            "{freq:.3} Hz: nonlinear {measured:.3}, -3 dB of DC {half_power:.3}"
+        );
+    }
+}

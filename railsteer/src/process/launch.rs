@@ -247,7 +247,8 @@ fn remove_stale_runs() {
     }
 }
 
-fn generated_prefix() -> String {
+/// A prefix of the generated form, unique to this process and moment.
+pub(crate) fn generated_prefix() -> String {
     format!(
         "rs{}_{}_",
         std::process::id(),

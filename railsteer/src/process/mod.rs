@@ -8,8 +8,11 @@
 //! - [`domain`]: the last process of a run removes its iceoryx2 leftovers.
 //! - [`node`]: `railsteer node <kind>`, one node's process.
 //! - [`launch`]: `railsteer launch`, the launcher.
+//! - [`chain`]: the benchmark's baselines (a bare iceoryx2 chain, a bare
+//!   sleep loop).
 
 pub mod alloc;
+pub mod chain;
 pub mod clock;
 pub mod domain;
 pub mod launch;

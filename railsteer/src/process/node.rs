@@ -535,8 +535,7 @@ fn run_inner(args: &NodeArgs, stop: Arc<AtomicBool>) -> anyhow::Result<i32> {
     let (hist, dropped) = recorder.finish();
     let mut timing_pc = BTreeMap::new();
     for (name, h) in &hist {
-        let path = timing_dir.join(format!("{}.{name}.hgrm", kind.name()));
-        timing::write_hgrm(&path, h).with_context(|| format!("writing {}", path.display()))?;
+        timing::write_both(&timing_dir, &format!("{}.{name}", kind.name()), h)?;
         timing_pc.insert(name.to_string(), timing::percentiles(h));
     }
     let usage = nix::sys::resource::getrusage(nix::sys::resource::UsageWho::RUSAGE_SELF).ok();
@@ -808,7 +807,9 @@ fn run_controller(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
 fn run_actuators(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
     let cfg = ctx.cfg.clone();
     let dt_s = cfg.run.tick_us as f64 * 1e-6;
-    let commands = ctx.timed::<ControlCommand>(topic::COMMAND, true, true)?;
+    // End to end is measured after the step, when the force derived from
+    // the sample has been applied.
+    let commands = ctx.timed::<ControlCommand>(topic::COMMAND, true, false)?;
     let listener = ctx.ipc.listener(topic::COMMAND)?;
     let mut node = ActuatorsNode::new(
         cfg.actuators.clone(),
@@ -828,6 +829,7 @@ fn run_actuators(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
     };
     let deadline_ns = (cfg.launch.actuators_deadline_ms * 1e6) as u64;
     let mut last_step = ctx.clock.now();
+    let mut last_origin = 0;
     let mut started = false;
     let mut counted = None;
     loop {
@@ -855,6 +857,13 @@ fn run_actuators(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
         last_step = now;
         let done = ctx.clock.now();
         ctx.probe.record(Metric::Step, done.saturating_sub(now));
+        // Once per command (each carries its own sensor origin).
+        let origin = node.command_origin_ns();
+        if origin != 0 && origin != last_origin {
+            last_origin = origin;
+            ctx.probe
+                .record(Metric::EndToEnd, done.saturating_sub(origin));
+        }
         let lost = commands.lost_samples();
         ctx.count_step(lost);
     }

@@ -100,6 +100,29 @@ impl Attestation {
     pub fn complete(&self) -> bool {
         self.refused.is_empty()
     }
+
+    /// One line: policy, priority, CPUs, locked memory, DMA latency, and
+    /// anything refused.
+    pub fn describe(&self) -> String {
+        let cpus = self
+            .cpus
+            .iter()
+            .map(|c| c.to_string())
+            .collect::<Vec<_>>()
+            .join(",");
+        let mut s = format!(
+            "{} {} on CPU {cpus}, {} MiB locked, DMA latency {}",
+            self.policy,
+            self.priority,
+            self.locked_kib / 1024,
+            self.dma_latency_us
+                .map_or("not held".to_string(), |v| format!("{v} µs"))
+        );
+        if !self.refused.is_empty() {
+            s += &format!(" (refused: {})", self.refused.join("; "));
+        }
+        s
+    }
 }
 
 /// Keeps `/dev/cpu_dma_latency` open: the kernel honours the request only

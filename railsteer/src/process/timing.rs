@@ -239,9 +239,68 @@ pub fn write_hgrm(path: &Path, h: &Histogram<u64>) -> std::io::Result<()> {
     std::fs::write(path, hgrm(h))
 }
 
+/// Writes `h` to `path` in HdrHistogram's V2 binary encoding (values in
+/// nanoseconds), which keeps every bucket, so runs merge exactly.
+pub fn write_hdr(path: &Path, h: &Histogram<u64>) -> std::io::Result<()> {
+    use hdrhistogram::serialization::{Serializer, V2Serializer};
+    let mut buf = Vec::new();
+    V2Serializer::new()
+        .serialize(h, &mut buf)
+        .map_err(|e| std::io::Error::other(format!("encoding a histogram: {e:?}")))?;
+    std::fs::write(path, buf)
+}
+
+/// Reads a histogram that [`write_hdr`] wrote.
+pub fn read_hdr(path: &Path) -> anyhow::Result<Histogram<u64>> {
+    use hdrhistogram::serialization::Deserializer;
+    let bytes =
+        std::fs::read(path).map_err(|e| anyhow::anyhow!("reading {}: {e}", path.display()))?;
+    Deserializer::new()
+        .deserialize(&mut bytes.as_slice())
+        .map_err(|e| anyhow::anyhow!("{}: not an HdrHistogram V2 file: {e:?}", path.display()))
+}
+
+/// Writes `h` as `<stem>.hgrm` (text) and `<stem>.hdr` (binary) in `dir`.
+pub fn write_both(dir: &Path, stem: &str, h: &Histogram<u64>) -> anyhow::Result<()> {
+    for (ext, r) in [
+        ("hgrm", write_hgrm(&dir.join(format!("{stem}.hgrm")), h)),
+        ("hdr", write_hdr(&dir.join(format!("{stem}.hdr")), h)),
+    ] {
+        r.map_err(|e| {
+            anyhow::anyhow!(
+                "writing {}: {e}",
+                dir.join(format!("{stem}.{ext}")).display()
+            )
+        })?;
+    }
+    Ok(())
+}
+
+/// A new, empty histogram of the range every recorder uses.
+pub fn empty() -> Histogram<u64> {
+    new_histogram()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_binary_encoding_round_trips_and_a_bad_file_is_an_error() {
+        let mut h = empty();
+        for v in [1_000u64, 20_000, 300_000, 4_000_000_000] {
+            h.record(v).unwrap();
+        }
+        let dir = tempfile::tempdir().unwrap();
+        write_both(dir.path(), "x.hop", &h).unwrap();
+        let back = read_hdr(&dir.path().join("x.hop.hdr")).unwrap();
+        assert_eq!(back, h);
+        std::fs::write(dir.path().join("bad.hdr"), b"not a histogram").unwrap();
+        let e = read_hdr(&dir.path().join("bad.hdr"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("bad.hdr") && e.contains("HdrHistogram"), "{e}");
+    }
 
     #[test]
     fn the_background_thread_histograms_what_the_probe_records() {
