@@ -18,6 +18,7 @@ pub struct ControllerNode<F, P, A, O> {
     command: O,
     permit: Permit,
     stroke_m: [f64; WHEELSETS],
+    state_seq: u64,
     seq: u64,
     send_failures: u64,
 }
@@ -48,6 +49,7 @@ where
             command,
             permit: Permit::default(),
             stroke_m: [0.0; WHEELSETS],
+            state_seq: 0,
             seq: 0,
             send_failures: 0,
         }
@@ -92,6 +94,7 @@ where
         }
         if let Some(a) = self.actuators.latest() {
             self.stroke_m = a.stroke_m;
+            self.state_seq = a.header.seq;
         }
         let Some(frame) = self.frames.latest() else {
             return;
@@ -112,6 +115,8 @@ where
             },
             reference_m: out.reference_m,
             frame_seq: frame.header.seq,
+            permit_seq: self.permit.header.seq,
+            state_seq: self.state_seq,
             ..ControlCommand::default()
         };
         for w in 0..WHEELSETS {

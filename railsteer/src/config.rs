@@ -37,6 +37,23 @@ pub struct Config {
     pub campaign: crate::campaign::CampaignConfig,
     /// Latency benchmark (`railsteer bench`): its verdict.
     pub bench: crate::bench::BenchConfig,
+    /// Recording every topic of a run to `recording.mcap`.
+    pub recording: RecordingConfig,
+}
+
+/// `[recording]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
+pub struct RecordingConfig {
+    /// Record `sim` and `launch` runs (every topic, every sample) to
+    /// `recording.mcap` in the run folder.
+    pub enabled: bool,
+}
+
+impl Default for RecordingConfig {
+    fn default() -> Self {
+        Self { enabled: true }
+    }
 }
 
 /// Process mode (`railsteer launch`).

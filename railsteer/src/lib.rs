@@ -11,6 +11,8 @@ pub mod faults;
 pub mod plot;
 pub mod process;
 pub mod record;
+pub mod recording;
+pub mod replay;
 pub mod runfolder;
 pub mod simrun;
 pub mod summary;

@@ -50,6 +50,9 @@ enum Command {
     /// One baseline process of a bench (the bench starts these).
     #[command(hide = true)]
     BenchNode(cmd::bench::NodeArgs),
+    /// Rerun the controller and the supervisor on a recording's sensor
+    /// frames and report how the commands differ from the recorded ones.
+    Replay(cmd::replay::Args),
     /// One node of a launch (the launcher starts these).
     #[command(hide = true)]
     Node(cmd::node::Args),
@@ -76,6 +79,7 @@ fn main() -> ExitCode {
         Command::Faults(c) => cmd::faults::run(c),
         Command::Reset(args) => cmd::reset::run(args),
         Command::Bench(args) => cmd::bench::run(args),
+        Command::Replay(args) => cmd::replay::run(args),
         Command::BenchNode(args) => cmd::bench::run_node(args),
     };
     match result {

@@ -69,6 +69,9 @@ pub trait Hooks {
     fn before_tick(&mut self, _tick: u64, _plant: &mut Plant) {}
     /// Called after each tick with the actuator forces the plant applied.
     fn applied(&mut self, _tick: u64, _forces_n: &[f64; WHEELSETS]) {}
+    /// Called after each tick with the newest sample of every topic (a
+    /// recording keeps the ones it has not seen).
+    fn observe(&mut self, _tick: u64, _s: &Samples) {}
     /// Called after each tick with the supervisor's latest permit.
     fn after_tick(
         &mut self,
@@ -77,6 +80,21 @@ pub trait Hooks {
         _actuators: Option<&ActuatorState>,
     ) {
     }
+}
+
+/// The newest sample of every topic after a tick (none yet: `None`).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Samples {
+    /// `plant/truth`.
+    pub truth: Option<PlantTruth>,
+    /// `sensors/frame`, as the supervisor and controller received it.
+    pub frame: Option<SensorFrame>,
+    /// `controller/command`.
+    pub command: Option<ControlCommand>,
+    /// `supervisor/permit`.
+    pub permit: Option<Permit>,
+    /// `actuators/state`, as the others received it.
+    pub state: Option<ActuatorState>,
 }
 
 /// No hooks: the run as configured.
@@ -204,7 +222,15 @@ pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimO
     if !active {
         recorder.record(plant_node.plant(), None);
         while rt.tick() < ticks {
+            let tick = rt.tick();
             rt.step(&mut [&mut plant_node]);
+            hooks.borrow_mut().observe(
+                tick,
+                &Samples {
+                    truth: truth_rx.peek(),
+                    ..Samples::default()
+                },
+            );
             if rt.tick().is_multiple_of(every) {
                 recorder.record(plant_node.plant(), None);
             }
@@ -228,6 +254,8 @@ pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimO
     let (frame_tx, frame_rx) = local_topic::<SensorFrame>();
     let (permit_tx, permit_rx) = local_topic::<Permit>();
     let (command_tx, command_rx) = local_topic::<ControlCommand>();
+    let truth_seen = truth_rx.clone();
+    let frames_seen = frame_rx.clone();
     let mut sensors_node = SensorsNode::new(
         SimSensors::new(cfg.sensors.clone(), cfg.run.seed),
         truth_rx.clone(),
@@ -321,6 +349,16 @@ pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimO
         let mut h = hooks.borrow_mut();
         h.applied(tick, &plant_node.forces_n());
         h.after_tick(tick, permit_rx.peek().as_ref(), state_rx.peek().as_ref());
+        h.observe(
+            tick,
+            &Samples {
+                truth: truth_seen.peek(),
+                frame: frames_seen.peek(),
+                command: command_rx.peek(),
+                permit: permit_rx.peek(),
+                state: state_rx.peek(),
+            },
+        );
         drop(h);
         if rt.tick().is_multiple_of(every) {
             observe(&mut recorder, plant_node.plant());

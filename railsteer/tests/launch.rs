@@ -243,6 +243,26 @@ fn an_orderly_launch_matches_the_simulation_and_leaves_nothing_behind() {
             0.03 * ws.actuator_force_kn_max.unwrap(),
         );
     }
+    // Every topic was recorded, and the recording replays in simulation
+    // mode to exactly the recorded commands.
+    let tape = railsteer::recording::read(&d.join("recording.mcap")).unwrap();
+    assert!(tape.truncated.is_none(), "{:?}", tape.truncated);
+    assert!(tape.frames.len() > 7000 && tape.truth.len() > 7000);
+    assert!(tape.commands.len() > 7000 && tape.permits.len() > 7000);
+    assert!(tape.states.len() > 7000);
+    let o = Command::new(env!("CARGO_BIN_EXE_railsteer"))
+        .args(["replay", "--json"])
+        .arg(&d)
+        .output()
+        .unwrap();
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(o.status.success(), "{r}");
+    assert_eq!(
+        r["commands_recorded"].as_u64(),
+        Some(tape.commands.len() as u64)
+    );
+    assert_eq!(r["identical"], r["commands_recorded"], "{r}");
+    assert_eq!(r["missing_inputs"], 0, "{r}");
     assert_eq!(leftovers(&p), Vec::<String>::new());
     assert_eq!(processes(&p), Vec::<String>::new());
 }
@@ -344,6 +364,10 @@ fn a_launcher_killed_with_sigkill_leaves_no_process_and_no_shared_memory() {
     }
     assert_eq!(processes(&p), Vec::<String>::new());
     assert_eq!(leftovers(&p), Vec::<String>::new());
+    // The recording of the killed run reads up to its last complete chunk.
+    let tape = railsteer::recording::read(&run_dir(tmp.path()).join("recording.mcap")).unwrap();
+    assert!(tape.truncated.is_some());
+    assert!(!tape.frames.is_empty() && !tape.commands.is_empty());
 }
 
 #[test]

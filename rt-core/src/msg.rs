@@ -23,7 +23,9 @@ pub const fn bogie_of(wheelset: usize) -> usize {
 }
 
 /// The header every sample starts with.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[repr(C)]
 #[type_name("railsteer::Header")]
 pub struct Header {
@@ -38,7 +40,9 @@ pub struct Header {
 }
 
 /// The true state of one wheelset, as the plant computes it.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[repr(C)]
 #[type_name("railsteer::WheelsetTruth")]
 pub struct WheelsetTruth {
@@ -59,7 +63,9 @@ pub struct WheelsetTruth {
 }
 
 /// The true state of one bogie frame.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[repr(C)]
 #[type_name("railsteer::BogieTruth")]
 pub struct BogieTruth {
@@ -73,7 +79,9 @@ pub struct BogieTruth {
 
 /// `plant/truth`: everything the simulated vehicle knows about itself. Only
 /// the sensors read it; the controller and supervisor never do.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[repr(C)]
 #[type_name("railsteer::PlantTruth")]
 pub struct PlantTruth {
@@ -112,7 +120,9 @@ pub mod validity {
 }
 
 /// `sensors/frame`: what the bogie's sensors measured.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[repr(C)]
 #[type_name("railsteer::SensorFrame")]
 pub struct SensorFrame {
@@ -133,7 +143,9 @@ pub struct SensorFrame {
 }
 
 /// `controller/command`: what the controller asks the actuators for.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[repr(C)]
 #[type_name("railsteer::ControlCommand")]
 pub struct ControlCommand {
@@ -145,6 +157,12 @@ pub struct ControlCommand {
     pub reference_m: [f64; WHEELSETS],
     /// Sequence number of the sensor frame the command was computed from.
     pub frame_seq: u64,
+    /// Sequence number of the permit it saw (0: none yet).
+    pub permit_seq: u64,
+    /// Sequence number of the actuator state whose stroke it used (0: none
+    /// yet). With `frame_seq`, what a replay needs to feed the controller
+    /// exactly what it had.
+    pub state_seq: u64,
 }
 
 /// Supervisor modes, as carried in [`Permit::mode`].
@@ -185,7 +203,9 @@ impl Mode {
 }
 
 /// `supervisor/permit`: may each actuator push.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[repr(C)]
 #[type_name("railsteer::Permit")]
 pub struct Permit {
@@ -206,7 +226,9 @@ pub struct Permit {
 }
 
 /// `actuators/state`: what the actuators did.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[repr(C)]
 #[type_name("railsteer::ActuatorState")]
 pub struct ActuatorState {
@@ -254,7 +276,9 @@ stamped!(
 
 /// `launch/reset`: `railsteer reset` asks the supervisor to clear its
 /// latched faults (it re-arms only after a healthy interval).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[repr(C)]
 #[type_name("railsteer::ResetRequest")]
 pub struct ResetRequest {
@@ -290,7 +314,9 @@ impl Phase {
 }
 
 /// `launch/control`: what the launcher tells its nodes.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[repr(C)]
 #[type_name("railsteer::LaunchControl")]
 pub struct LaunchControl {
@@ -311,7 +337,9 @@ pub struct LaunchControl {
 }
 
 /// `health/<node>`: a node's own counters, a few times a second.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[repr(C)]
 #[type_name("railsteer::NodeHealth")]
 pub struct NodeHealth {
@@ -339,7 +367,7 @@ mod tests {
         assert_eq!(size_of::<WheelsetTruth>(), 56);
         assert_eq!(size_of::<PlantTruth>(), 24 + 4 * 56 + 2 * 24 + 8 + 8 + 8);
         assert_eq!(size_of::<SensorFrame>(), 24 + 32 + 32 + 16 + 8 + 4 + 4);
-        assert_eq!(size_of::<ControlCommand>(), 24 + 32 + 32 + 8);
+        assert_eq!(size_of::<ControlCommand>(), 24 + 32 + 32 + 8 + 8 + 8);
         assert_eq!(size_of::<Permit>(), 24 + 1 + 4 + 3 + 2 + 2 + 4);
         assert_eq!(size_of::<ActuatorState>(), 24 + 32 + 32 + 4 + 4 + 8);
         assert_eq!(size_of::<LaunchControl>(), 24 + 8 + 8 + 8 + 8);

@@ -43,6 +43,30 @@ pub enum FaultCode {
 }
 
 impl FaultCode {
+    /// Every code.
+    pub const ALL: [FaultCode; 15] = [
+        FaultCode::SensorFrameStale,
+        FaultCode::CommandStale,
+        FaultCode::ActuatorStateStale,
+        FaultCode::SequenceGap,
+        FaultCode::NodeDead,
+        FaultCode::NonFinite,
+        FaultCode::OffsetBeyondFlangeway,
+        FaultCode::ChannelDisagreement,
+        FaultCode::RateImplausible,
+        FaultCode::ChannelStuck,
+        FaultCode::GyroInconsistent,
+        FaultCode::ActuatorNotFollowing,
+        FaultCode::ControllerSaturated,
+        FaultCode::ActuatorEndStop,
+        FaultCode::StrokeNotFollowing,
+    ];
+
+    /// The code of a `Permit::fault_code` value.
+    pub fn from_u16(v: u16) -> Option<Self> {
+        Self::ALL.into_iter().find(|c| *c as u16 == v)
+    }
+
     /// The kebab-case name used in reports.
     pub fn name(self) -> &'static str {
         match self {

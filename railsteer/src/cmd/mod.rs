@@ -7,6 +7,7 @@ pub mod config;
 pub mod faults;
 pub mod launch;
 pub mod node;
+pub mod replay;
 pub mod reset;
 pub mod sim;
 

@@ -60,11 +60,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         cfg.run.seed,
         cfg.actuators.linkage.locked_yaw_stiffness_n_m_per_rad,
     );
-    let out = simrun::run_with(&cfg, variant, &mut injector);
+    let wall_zero = railsteer::recording::wall_clock_ns();
+    let mut tap = railsteer::recording::SimTap::new(&mut injector);
+    let out = if cfg.recording.enabled {
+        simrun::run_with(&cfg, variant, &mut tap)
+    } else {
+        simrun::run_with(&cfg, variant, tap.inner_mut())
+    };
     let wall_s = t0.elapsed().as_secs_f64();
     let dir = new_run_dir(args_out, &format!("sim-{}", variant.name()))?;
     let summary = write_sim_run(&dir, &cfg, &out, cfg.run.duration_s / wall_s.max(1e-9))
         .with_context(|| format!("writing run folder {}", dir.display()))?;
+    if cfg.recording.enabled {
+        let path = dir.join(railsteer::recording::FILE);
+        tap.write(&path, &cfg.to_toml(), wall_zero)?;
+    }
     if json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {

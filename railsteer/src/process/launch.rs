@@ -247,6 +247,12 @@ fn remove_stale_runs() {
     }
 }
 
+/// The wall-clock time (Unix ns) at the monotonic instant `mono_ns`: what
+/// a recording's `log_time` counts from, so viewers show real dates.
+fn wall_ns_at(mono_ns: u64) -> u64 {
+    crate::recording::wall_clock_ns().saturating_sub(monotonic_ns().saturating_sub(mono_ns))
+}
+
 /// A prefix of the generated form, unique to this process and moment.
 pub(crate) fn generated_prefix() -> String {
     format!(
@@ -372,6 +378,17 @@ fn run_launch(
     let mut obs = Observer::new(&ipc)?;
     let epoch = monotonic_ns();
     let now = || monotonic_ns().saturating_sub(epoch);
+    // The recorder subscribes before any node publishes.
+    let recorder = if cfg.recording.enabled {
+        Some(crate::recording::LaunchRecorder::start(
+            &dir.join(crate::recording::FILE),
+            &cfg.to_toml(),
+            prefix,
+            wall_ns_at(epoch),
+        )?)
+    } else {
+        None
+    };
     let exe = std::env::current_exe().context("finding the railsteer binary")?;
     let mut children: Vec<Child_> = Vec::new();
     let ready_timeout_ns = (cfg.launch.ready_timeout_s * 1e9) as u64;
@@ -449,6 +466,9 @@ fn run_launch(
     }
     if let Err(e) = started_ok {
         shut_down(&mut obs, &mut children, cfg, &now, 0);
+        if let Some(r) = recorder {
+            let _ = r.finish();
+        }
         drop(obs);
         drop(ipc);
         return Err(e);
@@ -553,6 +573,23 @@ fn run_launch(
         }
     }
     let clean = exits.iter().all(|e| e.clean);
+    if let Some(r) = recorder {
+        match r.finish() {
+            Ok(stats) => {
+                tracing::info!(
+                    "recorded {} messages to {} ({} missed)",
+                    stats.messages,
+                    crate::recording::FILE,
+                    stats.lost
+                );
+                let _ = std::fs::write(
+                    dir.join("nodes").join("recorder.json"),
+                    serde_json::to_string_pretty(&stats).unwrap_or_default(),
+                );
+            }
+            Err(e) => tracing::warn!("the recording is incomplete: {e:#}"),
+        }
+    }
     drop(obs);
     drop(ipc);
     Ok((clean, exits, format!("{reason}; {note}")))

@@ -1,0 +1,708 @@
+//! Recordings: every topic of a run in one MCAP file (`recording.mcap` in
+//! the run folder), which Foxglove and PlotJuggler open.
+//!
+//! Channels are named after the iceoryx2 topics (`plant/truth`,
+//! `sensors/frame`, `controller/command`, `supervisor/permit`,
+//! `actuators/state`). Messages are JSON (`message_encoding = "json"`), one
+//! object per sample with the fields of the `rt_core::msg` type named by
+//! the channel's schema (`railsteer.SensorFrame`, ...; `jsonschema`
+//! encoding, generated from the type). Floats are written so that they read
+//! back bit for bit. `log_time` is the sample's stamp on the run's clock
+//! (0 at the start of the run) plus the wall-clock time of that start, so
+//! viewers show real dates; `publish_time` is the stamp itself. The run's
+//! effective configuration is in a metadata record named `railsteer`
+//! (key `config`).
+//!
+//! Messages go into zstd-compressed chunks (a 50 s launch records about
+//! 250 000 messages), and a chunk is closed and flushed every 100 ms of
+//! recorded time, so a run that is killed leaves a file that reads up to
+//! the last chunk it completed, at most 100 ms short; the reader reports
+//! where such a file ends.
+
+use crate::process::node::topic;
+use anyhow::{bail, Context};
+use rt_core::msg::{ActuatorState, ControlCommand, Permit, PlantTruth, SensorFrame};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::Path;
+
+/// The wall-clock time now, Unix ns: what a recording's `log_time` counts
+/// from, so viewers show real dates (read once per run, at its start).
+pub fn wall_clock_ns() -> u64 {
+    #[allow(clippy::disallowed_methods)]
+    let now = std::time::SystemTime::now();
+    now.duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
+/// The file name of a run's recording.
+pub const FILE: &str = "recording.mcap";
+
+/// The recorded topics.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Channel {
+    /// `plant/truth`.
+    Truth = 0,
+    /// `sensors/frame` (what the supervisor and controller received).
+    Frame = 1,
+    /// `controller/command`.
+    Command = 2,
+    /// `supervisor/permit`.
+    Permit = 3,
+    /// `actuators/state`.
+    State = 4,
+}
+
+const CHANNELS: [(Channel, &str, &str); 5] = [
+    (Channel::Truth, topic::TRUTH, "railsteer.PlantTruth"),
+    (Channel::Frame, topic::FRAME, "railsteer.SensorFrame"),
+    (Channel::Command, topic::COMMAND, "railsteer.ControlCommand"),
+    (Channel::Permit, topic::PERMIT, "railsteer.Permit"),
+    (Channel::State, topic::STATE, "railsteer.ActuatorState"),
+];
+
+/// A JSON schema of the JSON that `value` serialises to (its field names
+/// and kinds: numbers, integers, arrays, objects).
+fn schema_of(value: &serde_json::Value) -> serde_json::Value {
+    use serde_json::{json, Value};
+    match value {
+        Value::Object(m) => {
+            let props: serde_json::Map<String, Value> =
+                m.iter().map(|(k, v)| (k.clone(), schema_of(v))).collect();
+            json!({ "type": "object", "properties": props })
+        }
+        Value::Array(a) => json!({
+            "type": "array",
+            "items": a.first().map_or(json!({}), schema_of),
+            "minItems": a.len(),
+            "maxItems": a.len(),
+        }),
+        Value::Number(n) if n.is_f64() => json!({ "type": "number" }),
+        Value::Number(_) => json!({ "type": "integer" }),
+        Value::Bool(_) => json!({ "type": "boolean" }),
+        Value::String(_) => json!({ "type": "string" }),
+        Value::Null => json!({}),
+    }
+}
+
+fn schema_for<T: Serialize + Default>(name: &str) -> Vec<u8> {
+    let mut s = schema_of(&serde_json::to_value(T::default()).unwrap_or_default());
+    if let Some(o) = s.as_object_mut() {
+        o.insert("title".into(), name.into());
+    }
+    serde_json::to_vec_pretty(&s).unwrap_or_default()
+}
+
+/// Writes a recording.
+pub struct TapeWriter {
+    writer: mcap::Writer<BufWriter<File>>,
+    ids: [u16; 5],
+    seq: [u32; 5],
+    wall_zero_ns: u64,
+    buf: Vec<u8>,
+    unflushed_ns: u64,
+    last_flush_ns: u64,
+}
+
+impl TapeWriter {
+    /// Creates `path`, with the run's `config` (TOML) as metadata;
+    /// `wall_zero_ns` is the wall-clock time (Unix ns) of the run's zero.
+    pub fn create(path: &Path, config: &str, wall_zero_ns: u64) -> anyhow::Result<Self> {
+        let file = File::create(path).with_context(|| format!("creating {}", path.display()))?;
+        let opts = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .chunk_size(None)
+            .profile("railsteer");
+        let mut writer = opts
+            .create(BufWriter::new(file))
+            .with_context(|| format!("writing {}", path.display()))?;
+        let mut ids = [0u16; 5];
+        for (ch, topic, schema) in CHANNELS {
+            let data = match ch {
+                Channel::Truth => schema_for::<PlantTruth>(schema),
+                Channel::Frame => schema_for::<SensorFrame>(schema),
+                Channel::Command => schema_for::<ControlCommand>(schema),
+                Channel::Permit => schema_for::<Permit>(schema),
+                Channel::State => schema_for::<ActuatorState>(schema),
+            };
+            let sid = writer.add_schema(schema, "jsonschema", &data)?;
+            ids[ch as usize] = writer.add_channel(sid, topic, "json", &BTreeMap::new())?;
+        }
+        writer.write_metadata(&mcap::records::Metadata {
+            name: "railsteer".into(),
+            metadata: BTreeMap::from([("config".to_string(), config.to_string())]),
+        })?;
+        Ok(Self {
+            writer,
+            ids,
+            seq: [0; 5],
+            wall_zero_ns,
+            buf: Vec::with_capacity(2048),
+            unflushed_ns: 0,
+            last_flush_ns: 0,
+        })
+    }
+
+    /// Writes one sample stamped `stamp_ns` on the run's clock.
+    pub fn write<T: Serialize>(
+        &mut self,
+        ch: Channel,
+        stamp_ns: u64,
+        msg: &T,
+    ) -> anyhow::Result<()> {
+        self.buf.clear();
+        serde_json::to_writer(&mut self.buf, msg)?;
+        let i = ch as usize;
+        self.seq[i] = self.seq[i].wrapping_add(1);
+        self.writer.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: self.ids[i],
+                sequence: self.seq[i],
+                log_time: self.wall_zero_ns.saturating_add(stamp_ns),
+                publish_time: stamp_ns,
+            },
+            &self.buf,
+        )?;
+        // Every 100 ms of recorded time the file is complete up to here.
+        self.unflushed_ns = stamp_ns;
+        if self.unflushed_ns.saturating_sub(self.last_flush_ns) >= 100_000_000 {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Pushes what is written to the file.
+    pub fn flush(&mut self) -> anyhow::Result<()> {
+        self.writer.flush()?;
+        self.last_flush_ns = self.unflushed_ns;
+        Ok(())
+    }
+
+    /// Writes the summary and closes the file.
+    pub fn finish(mut self) -> anyhow::Result<()> {
+        self.writer.finish()?;
+        Ok(())
+    }
+}
+
+/// A recording, read back.
+#[derive(Debug, Default, Clone)]
+pub struct Tape {
+    /// The run's effective config (TOML), if recorded.
+    pub config: Option<String>,
+    /// Samples per topic, in recorded order.
+    pub truth: Vec<PlantTruth>,
+    /// See `truth`.
+    pub frames: Vec<SensorFrame>,
+    /// See `truth`.
+    pub commands: Vec<ControlCommand>,
+    /// See `truth`.
+    pub permits: Vec<Permit>,
+    /// See `truth`.
+    pub states: Vec<ActuatorState>,
+    /// Where a file that does not end properly (a killed run) stops: the
+    /// reader's complaint about the first incomplete or broken record.
+    pub truncated: Option<String>,
+}
+
+impl Tape {
+    /// Messages read.
+    pub fn len(&self) -> usize {
+        self.truth.len()
+            + self.frames.len()
+            + self.commands.len()
+            + self.permits.len()
+            + self.states.len()
+    }
+
+    /// Whether no message was read.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// The largest chunk the reader decompresses (ours hold 100 ms, about
+/// 200 kB): a damaged size field cannot make it allocate more.
+const MAX_CHUNK_BYTES: u64 = 64 << 20;
+
+/// Reads the recording in `bytes` (`what` names it in errors): every
+/// message up to the end, or up to the first record that is incomplete or
+/// broken (then `truncated` says where). Never panics and never allocates
+/// more than the file and one bounded chunk; bytes that are not an MCAP
+/// file at all are an error.
+///
+/// It walks the records itself instead of using `mcap::MessageStream`,
+/// whose chunk reader (mcap 0.26) trusts the length fields inside a chunk
+/// and aborts the process on a damaged one trying to allocate exabytes.
+pub fn parse(bytes: &[u8], what: &str) -> anyhow::Result<Tape> {
+    use mcap::records::Record;
+    if bytes.len() < mcap::MAGIC.len() || &bytes[..mcap::MAGIC.len()] != mcap::MAGIC {
+        bail!("{what}: not an MCAP file (no MCAP magic at its start)");
+    }
+    let records = mcap::read::LinearReader::new_with_options(
+        bytes,
+        mcap::read::Options::IgnoreEndMagic.into(),
+    )
+    .with_context(|| format!("{what}: not a readable MCAP file"))?;
+    let mut tape = Tape::default();
+    let mut topics: BTreeMap<u16, Channel> = BTreeMap::new();
+    let mut handle = |r: Record<'_>, tape: &mut Tape| -> anyhow::Result<()> {
+        match r {
+            Record::Channel(c) => {
+                if let Some((ch, _, _)) = CHANNELS.iter().find(|(_, t, _)| *t == c.topic) {
+                    topics.insert(c.id, *ch);
+                }
+            }
+            Record::Metadata(m) if m.name == "railsteer" => {
+                tape.config = m.metadata.get("config").cloned();
+            }
+            Record::Message { header, data } => {
+                let Some(ch) = topics.get(&header.channel_id) else {
+                    return Ok(());
+                };
+                let bad = |e: serde_json::Error| {
+                    anyhow::anyhow!(
+                        "{what}: message {} on `{}` is not a valid sample: {e}",
+                        header.sequence,
+                        CHANNELS[*ch as usize].1
+                    )
+                };
+                let d = &data;
+                match ch {
+                    Channel::Truth => tape.truth.push(serde_json::from_slice(d).map_err(bad)?),
+                    Channel::Frame => tape.frames.push(serde_json::from_slice(d).map_err(bad)?),
+                    Channel::Command => tape.commands.push(serde_json::from_slice(d).map_err(bad)?),
+                    Channel::Permit => tape.permits.push(serde_json::from_slice(d).map_err(bad)?),
+                    Channel::State => tape.states.push(serde_json::from_slice(d).map_err(bad)?),
+                }
+            }
+            _ => {}
+        }
+        Ok(())
+    };
+    'records: for r in records {
+        let r = match r {
+            Ok(r) => r,
+            Err(e) => {
+                tape.truncated = Some(format!("{e}"));
+                break;
+            }
+        };
+        match r {
+            Record::Chunk { header, data } => {
+                let plain;
+                let inner: &[u8] = match header.compression.as_str() {
+                    "" => &data,
+                    "zstd" if header.uncompressed_size <= MAX_CHUNK_BYTES => {
+                        match zstd::bulk::decompress(&data, header.uncompressed_size as usize) {
+                            Ok(v) => {
+                                plain = v;
+                                &plain
+                            }
+                            Err(e) => {
+                                tape.truncated = Some(format!("a chunk does not decompress: {e}"));
+                                break;
+                            }
+                        }
+                    }
+                    other => {
+                        tape.truncated = Some(format!(
+                            "a chunk with compression `{other}` of {} bytes is not readable",
+                            header.uncompressed_size
+                        ));
+                        break;
+                    }
+                };
+                for r in mcap::read::LinearReader::sans_magic(inner) {
+                    match r {
+                        Ok(r) => handle(r, &mut tape)?,
+                        Err(e) => {
+                            tape.truncated = Some(format!("inside a chunk: {e}"));
+                            break 'records;
+                        }
+                    }
+                }
+            }
+            Record::Footer(_) => break,
+            r => handle(r, &mut tape)?,
+        }
+    }
+    Ok(tape)
+}
+
+/// Reads the recording at `path` (see [`parse`]).
+pub fn read(path: &Path) -> anyhow::Result<Tape> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    parse(&bytes, &path.display().to_string())
+}
+
+/// What a launch's recorder wrote.
+#[derive(Debug, Clone, Default, Serialize, serde::Deserialize, PartialEq)]
+pub struct RecordStats {
+    /// Messages written.
+    pub messages: u64,
+    /// Samples the recorder missed (sequence gaps on its subscriptions).
+    pub lost: u64,
+}
+
+/// A launch's recorder: a thread of the launcher, at ordinary priority,
+/// that subscribes to every topic and writes each sample to the MCAP file
+/// every few milliseconds, off the nodes' 1 kHz paths (their publishers
+/// only hand one more subscriber the sample).
+pub struct LaunchRecorder {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: std::thread::JoinHandle<anyhow::Result<RecordStats>>,
+}
+
+impl LaunchRecorder {
+    /// Subscribes (before returning, so no sample is missed) and starts
+    /// writing `path`.
+    pub fn start(
+        path: &Path,
+        config: &str,
+        prefix: &str,
+        wall_zero_ns: u64,
+    ) -> anyhow::Result<Self> {
+        use std::sync::atomic::{AtomicBool, Ordering};
+        let stop = std::sync::Arc::new(AtomicBool::new(false));
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel::<anyhow::Result<()>>();
+        let (path, config, prefix) = (path.to_path_buf(), config.to_string(), prefix.to_string());
+        let flag = std::sync::Arc::clone(&stop);
+        let thread = std::thread::Builder::new()
+            .name("recorder".into())
+            .spawn(move || -> anyhow::Result<RecordStats> {
+                let setup = (|| -> anyhow::Result<_> {
+                    let ipc = rt_core::ipc::IpcNode::new("recorder", &prefix)?;
+                    let subs = (
+                        ipc.subscriber::<PlantTruth>(topic::TRUTH)?,
+                        ipc.subscriber::<SensorFrame>(topic::FRAME)?,
+                        ipc.subscriber::<ControlCommand>(topic::COMMAND)?,
+                        ipc.subscriber::<Permit>(topic::PERMIT)?,
+                        ipc.subscriber::<ActuatorState>(topic::STATE)?,
+                    );
+                    let tape = TapeWriter::create(&path, &config, wall_zero_ns)?;
+                    Ok((ipc, subs, tape))
+                })();
+                let (ipc, mut subs, mut tape) = match setup {
+                    Ok(x) => {
+                        let _ = ready_tx.send(Ok(()));
+                        x
+                    }
+                    Err(e) => {
+                        let msg = format!("{e:#}");
+                        let _ = ready_tx.send(Err(e));
+                        bail!("{msg}");
+                    }
+                };
+                let mut stats = RecordStats::default();
+                let mut failed: Option<anyhow::Error> = None;
+                loop {
+                    let last = flag.load(Ordering::Acquire);
+                    macro_rules! drain {
+                        ($sub:expr, $ch:expr) => {{
+                            let mut put = |x: &dyn erased::Stamped| {
+                                if failed.is_none() {
+                                    match x.write_to(&mut tape, $ch) {
+                                        Ok(()) => stats.messages += 1,
+                                        Err(e) => failed = Some(e),
+                                    }
+                                }
+                            };
+                            let newest =
+                                rt_core::port::Subscriber::drain(&mut $sub, &mut |x| put(&x));
+                            if let Some(x) = newest {
+                                put(&x);
+                            }
+                        }};
+                    }
+                    drain!(subs.0, Channel::Truth);
+                    drain!(subs.1, Channel::Frame);
+                    drain!(subs.2, Channel::Command);
+                    drain!(subs.3, Channel::Permit);
+                    drain!(subs.4, Channel::State);
+                    if last || failed.is_some() {
+                        break;
+                    }
+                    // Off the 1 kHz path: this thread may sleep.
+                    #[allow(clippy::disallowed_methods)]
+                    std::thread::sleep(std::time::Duration::from_millis(5));
+                }
+                stats.lost = subs.0.lost_samples()
+                    + subs.1.lost_samples()
+                    + subs.2.lost_samples()
+                    + subs.3.lost_samples()
+                    + subs.4.lost_samples();
+                drop(subs);
+                drop(ipc);
+                if let Some(e) = failed {
+                    return Err(e.context("writing the recording"));
+                }
+                tape.finish()?;
+                Ok(stats)
+            })
+            .context("starting the recorder thread")?;
+        match ready_rx.recv() {
+            Ok(Ok(())) => Ok(Self { stop, thread }),
+            Ok(Err(e)) => {
+                let _ = thread.join();
+                Err(e.context("starting the recorder"))
+            }
+            Err(_) => bail!("the recorder thread ended while starting"),
+        }
+    }
+
+    /// Drains what is left, closes the file and returns what was written.
+    pub fn finish(self) -> anyhow::Result<RecordStats> {
+        self.stop.store(true, std::sync::atomic::Ordering::Release);
+        match self.thread.join() {
+            Ok(r) => r,
+            Err(_) => bail!("the recorder thread panicked"),
+        }
+    }
+}
+
+/// Writing any recorded message type through one closure.
+mod erased {
+    use super::{Channel, TapeWriter};
+    use rt_core::msg::Stamped as HasHeader;
+
+    /// A sample that knows its stamp and how to serialise itself.
+    pub trait Stamped {
+        fn write_to(&self, tape: &mut TapeWriter, ch: Channel) -> anyhow::Result<()>;
+    }
+
+    impl<T: HasHeader + serde::Serialize> Stamped for T {
+        fn write_to(&self, tape: &mut TapeWriter, ch: Channel) -> anyhow::Result<()> {
+            tape.write(ch, self.header().stamp_ns, self)
+        }
+    }
+}
+
+/// A simulation run's recorder: wraps the run's hooks, keeps every new
+/// sample of every topic as the run goes (by sequence number), and writes
+/// them once the run is over.
+pub struct SimTap<'a, H: crate::simrun::Hooks> {
+    inner: &'a mut H,
+    last: [u64; 5],
+    tape: Tape,
+}
+
+impl<'a, H: crate::simrun::Hooks> SimTap<'a, H> {
+    /// Records around `inner`.
+    pub fn new(inner: &'a mut H) -> Self {
+        Self {
+            inner,
+            last: [0; 5],
+            tape: Tape::default(),
+        }
+    }
+
+    /// The hooks it wraps (a run that records nothing).
+    pub fn inner_mut(&mut self) -> &mut H {
+        self.inner
+    }
+
+    /// Writes what was recorded to `path`, with the run's `config` (TOML);
+    /// simulated time counts from the Unix epoch plus `wall_zero_ns`.
+    pub fn write(&self, path: &Path, config: &str, wall_zero_ns: u64) -> anyhow::Result<usize> {
+        let mut w = TapeWriter::create(path, config, wall_zero_ns)?;
+        // In stamp order across topics, as a viewer plays them.
+        let t = &self.tape;
+        let mut all: Vec<(u64, usize, usize)> = Vec::with_capacity(t.len());
+        all.extend(
+            t.truth
+                .iter()
+                .enumerate()
+                .map(|(i, x)| (x.header.stamp_ns, 0, i)),
+        );
+        all.extend(
+            t.frames
+                .iter()
+                .enumerate()
+                .map(|(i, x)| (x.header.stamp_ns, 1, i)),
+        );
+        all.extend(
+            t.commands
+                .iter()
+                .enumerate()
+                .map(|(i, x)| (x.header.stamp_ns, 2, i)),
+        );
+        all.extend(
+            t.permits
+                .iter()
+                .enumerate()
+                .map(|(i, x)| (x.header.stamp_ns, 3, i)),
+        );
+        all.extend(
+            t.states
+                .iter()
+                .enumerate()
+                .map(|(i, x)| (x.header.stamp_ns, 4, i)),
+        );
+        all.sort_by_key(|&(stamp, ch, _)| (stamp, ch));
+        for (stamp, ch, i) in all {
+            match ch {
+                0 => w.write(Channel::Truth, stamp, &t.truth[i])?,
+                1 => w.write(Channel::Frame, stamp, &t.frames[i])?,
+                2 => w.write(Channel::Command, stamp, &t.commands[i])?,
+                3 => w.write(Channel::Permit, stamp, &t.permits[i])?,
+                _ => w.write(Channel::State, stamp, &t.states[i])?,
+            }
+        }
+        w.finish()?;
+        Ok(t.len())
+    }
+}
+
+impl<H: crate::simrun::Hooks> crate::simrun::Hooks for SimTap<'_, H> {
+    fn on_frame(&mut self, tick: u64, frame: &mut SensorFrame) {
+        self.inner.on_frame(tick, frame);
+    }
+    fn keep_frame(&mut self, tick: u64) -> bool {
+        self.inner.keep_frame(tick)
+    }
+    fn runs(&self, tick: u64, kind: rt_core::NodeKind) -> bool {
+        self.inner.runs(tick, kind)
+    }
+    fn on_actuator_state(&mut self, tick: u64, state: &mut ActuatorState) {
+        self.inner.on_actuator_state(tick, state);
+    }
+    fn before_tick(&mut self, tick: u64, plant: &mut plant::Plant) {
+        self.inner.before_tick(tick, plant);
+    }
+    fn applied(&mut self, tick: u64, forces_n: &[f64; rt_core::msg::WHEELSETS]) {
+        self.inner.applied(tick, forces_n);
+    }
+    fn observe(&mut self, tick: u64, s: &crate::simrun::Samples) {
+        self.inner.observe(tick, s);
+        fn keep<T: rt_core::msg::Stamped + Copy>(last: &mut u64, x: Option<T>, to: &mut Vec<T>) {
+            if let Some(x) = x {
+                let seq = x.header().seq;
+                if seq != *last {
+                    *last = seq;
+                    to.push(x);
+                }
+            }
+        }
+        let t = &mut self.tape;
+        keep(&mut self.last[0], s.truth, &mut t.truth);
+        keep(&mut self.last[1], s.frame, &mut t.frames);
+        keep(&mut self.last[2], s.command, &mut t.commands);
+        keep(&mut self.last[3], s.permit, &mut t.permits);
+        keep(&mut self.last[4], s.state, &mut t.states);
+    }
+    fn after_tick(
+        &mut self,
+        tick: u64,
+        permit: Option<&Permit>,
+        actuators: Option<&ActuatorState>,
+    ) {
+        self.inner.after_tick(tick, permit, actuators);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// A short recording of a real simulation run, in memory.
+    fn small_recording() -> (Vec<u8>, Tape) {
+        let mut cfg = crate::config::Config::baseline();
+        cfg.run.duration_s = 1.0;
+        cfg.run.window_s = [0.0, 1.0];
+        let mut hooks = crate::simrun::NoHooks;
+        let mut tap = SimTap::new(&mut hooks);
+        crate::simrun::run_with(&cfg, plant::Variant::Active, &mut tap);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join(FILE);
+        tap.write(&path, &cfg.to_toml(), 1_700_000_000_000_000_000)
+            .unwrap();
+        (std::fs::read(&path).unwrap(), tap.tape.clone())
+    }
+
+    #[test]
+    fn a_recording_reads_back_exactly_with_its_config() {
+        let (bytes, recorded) = small_recording();
+        let back = parse(&bytes, "test").unwrap();
+        assert!(back.truncated.is_none(), "{:?}", back.truncated);
+        assert_eq!(back.frames, recorded.frames);
+        assert_eq!(back.commands, recorded.commands);
+        assert_eq!(back.permits, recorded.permits);
+        assert_eq!(back.states, recorded.states);
+        assert_eq!(back.truth, recorded.truth);
+        assert_eq!(back.frames.len(), 1000);
+        let cfg = crate::config::Config::parse(back.config.as_deref().unwrap(), "x".as_ref());
+        assert_eq!(cfg.unwrap().run.duration_s, 1.0);
+    }
+
+    #[test]
+    fn a_truncated_recording_reads_up_to_its_last_complete_chunk() {
+        let (bytes, recorded) = small_recording();
+        // Without its last byte (the end magic) nothing is lost.
+        let t = parse(&bytes[..bytes.len() - 1], "cut").unwrap();
+        assert_eq!(t.frames, recorded.frames);
+        let mut last = usize::MAX;
+        // Cut the file shorter and shorter: each prefix reads, says it is
+        // truncated, and holds a prefix of the recorded frames.
+        for keep in [bytes.len() * 3 / 4, bytes.len() / 2, bytes.len() / 4] {
+            let t = parse(&bytes[..keep], "cut").unwrap();
+            assert!(t.truncated.is_some(), "cut at {keep}");
+            assert!(t.frames.len() <= last, "cut at {keep}");
+            assert_eq!(
+                t.frames[..],
+                recorded.frames[..t.frames.len()],
+                "cut at {keep}"
+            );
+            last = t.frames.len();
+        }
+        assert!(last > 0, "a quarter of the file still holds frames");
+    }
+
+    #[test]
+    fn bytes_that_are_not_a_recording_are_an_error_naming_the_file() {
+        let e = parse(b"hello", "x.mcap").unwrap_err().to_string();
+        assert!(
+            e.contains("x.mcap") && e.contains("not an MCAP file"),
+            "{e}"
+        );
+        let e = read(Path::new("/nonexistent/r.mcap")).unwrap_err();
+        assert!(format!("{e:#}").contains("/nonexistent/r.mcap"), "{e:#}");
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+
+        /// Arbitrary bytes behind the magic: an error or a tape, never a
+        /// panic.
+        #[test]
+        fn the_reader_never_panics_on_arbitrary_bytes(tail in proptest::collection::vec(any::<u8>(), 0..2048)) {
+            let mut bytes = mcap::MAGIC.to_vec();
+            bytes.extend_from_slice(&tail);
+            let _ = parse(&bytes, "fuzz");
+            let _ = parse(&tail, "fuzz");
+        }
+
+        /// A real recording with bytes changed anywhere: never a panic.
+        #[test]
+        fn the_reader_never_panics_on_a_damaged_recording(
+            flips in proptest::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 1..16),
+            cut in any::<prop::sample::Index>(),
+        ) {
+            let (bytes, _) = RECORDING.with(|r| r.clone());
+            let mut b = bytes.clone();
+            for (at, v) in flips {
+                let i = at.index(b.len());
+                b[i] ^= v | 1;
+            }
+            let _ = parse(&b, "fuzz");
+            let _ = parse(&b[..cut.index(b.len())], "fuzz");
+        }
+    }
+
+    thread_local! {
+        static RECORDING: (Vec<u8>, Tape) = small_recording();
+    }
+}

@@ -1,0 +1,276 @@
+//! `railsteer replay`: the controller and the supervisor rerun, tick by
+//! tick, on the sensor frames of a recording, and how their outputs differ
+//! from the recorded ones.
+//!
+//! The controller gets, for each recorded command, exactly the inputs the
+//! recorded controller had: the frame, permit and actuator state that the
+//! command names (`frame_seq`, `permit_seq`, `state_seq`). With nothing
+//! changed it reproduces every command bit for bit, whichever runtime
+//! recorded it; with a changed config (`--config`) the report shows what
+//! the change does. The supervisor is stepped every tick of recorded time
+//! on the frames, commands and actuator states stamped in that tick, and
+//! its faults are set against the recorded permits'.
+
+use crate::config::Config;
+use crate::recording::Tape;
+use actuators::Linkage;
+use controller::{ControllerNode, SteeringLaw};
+use rt_core::msg::{ActuatorState, ControlCommand, Mode, Permit, SensorFrame, WHEELSETS};
+use rt_core::node::Node;
+use rt_core::port::{local_topic, Publisher, Subscriber};
+use serde::Serialize;
+use std::collections::HashMap;
+use supervisor::{Inputs, Supervisor};
+
+/// A fault, as a replay reports it.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct ReplayFault {
+    /// The fault code's name.
+    pub code: String,
+    /// What it blames.
+    pub target: String,
+    /// When (run clock, s).
+    pub at_s: f64,
+}
+
+/// The supervisor's side of a replay.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct SupervisorReplay {
+    /// Faults in the recorded permits (each change of fault code).
+    pub recorded_faults: Vec<ReplayFault>,
+    /// Faults the replayed supervisor latched.
+    pub replayed_faults: Vec<ReplayFault>,
+    /// The recorded supervisor's last mode.
+    pub recorded_final_mode: String,
+    /// The replayed supervisor's last mode.
+    pub replayed_final_mode: String,
+}
+
+/// What a replay found.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct ReplayReport {
+    /// Commands in the recording.
+    pub commands_recorded: usize,
+    /// Commands the controller recomputed (those whose inputs are all in
+    /// the recording).
+    pub commands_replayed: usize,
+    /// Recomputed commands equal, bit for bit, to the recorded ones.
+    pub identical: usize,
+    /// Commands whose frame, permit or state is not in the recording.
+    pub missing_inputs: usize,
+    /// Largest |replayed - recorded| force demand, per wheelset.
+    pub max_force_diff_n: [f64; WHEELSETS],
+    /// Largest |replayed - recorded| reference offset, per wheelset.
+    pub max_reference_diff_m: [f64; WHEELSETS],
+    /// Run-clock time of the first command that differs.
+    pub first_difference_s: Option<f64>,
+    /// Frames replayed to the supervisor.
+    pub frames: usize,
+    /// The supervisor's side.
+    pub supervisor: SupervisorReplay,
+    /// Where a truncated recording ends, if it does.
+    pub truncated: Option<String>,
+}
+
+impl ReplayReport {
+    /// Every recomputed command equals its recording, and none is missing.
+    pub fn identical_commands(&self) -> bool {
+        self.commands_replayed == self.commands_recorded && self.identical == self.commands_replayed
+    }
+}
+
+/// Reruns the controller and supervisor of `cfg` on `tape`.
+pub fn replay(cfg: &Config, tape: &Tape) -> ReplayReport {
+    let tick_ns = cfg.run.tick_us * 1000;
+    let dt_s = tick_ns as f64 * 1e-9;
+    let frames: HashMap<u64, &SensorFrame> =
+        tape.frames.iter().map(|f| (f.header.seq, f)).collect();
+    let permits: HashMap<u64, &Permit> = tape.permits.iter().map(|p| (p.header.seq, p)).collect();
+    let states: HashMap<u64, &ActuatorState> =
+        tape.states.iter().map(|s| (s.header.seq, s)).collect();
+
+    // The controller, on exactly the inputs each recorded command names.
+    let (frame_tx, frame_rx) = local_topic::<SensorFrame>();
+    let (permit_tx, permit_rx) = local_topic::<Permit>();
+    let (state_tx, state_rx) = local_topic::<ActuatorState>();
+    let (command_tx, command_rx) = local_topic::<ControlCommand>();
+    let mut frame_tx = frame_tx;
+    let mut permit_tx = permit_tx;
+    let mut state_tx = state_tx;
+    let mut command_rx = command_rx;
+    let mut controller = ControllerNode::new(
+        SteeringLaw::new(
+            cfg.controller.clone(),
+            crate::simrun::vehicle_design(cfg),
+            dt_s,
+        ),
+        Linkage::new(cfg.actuators.linkage.clone()),
+        frame_rx,
+        permit_rx,
+        state_rx,
+        command_tx,
+    );
+    let mut report = ReplayReport {
+        commands_recorded: tape.commands.len(),
+        commands_replayed: 0,
+        identical: 0,
+        missing_inputs: 0,
+        max_force_diff_n: [0.0; WHEELSETS],
+        max_reference_diff_m: [0.0; WHEELSETS],
+        first_difference_s: None,
+        frames: tape.frames.len(),
+        supervisor: replay_supervisor(cfg, tape),
+        truncated: tape.truncated.clone(),
+    };
+    for c in &tape.commands {
+        let frame = frames.get(&c.frame_seq);
+        let permit = (c.permit_seq != 0).then(|| permits.get(&c.permit_seq));
+        let state = (c.state_seq != 0).then(|| states.get(&c.state_seq));
+        let (Some(frame), Some(permit), Some(state)) = (
+            frame,
+            permit.map_or(Some(None), |p| p.map(Some)),
+            state.map_or(Some(None), |s| s.map(Some)),
+        ) else {
+            report.missing_inputs += 1;
+            continue;
+        };
+        if let Some(p) = permit {
+            let _ = permit_tx.send(p);
+        }
+        if let Some(s) = state {
+            let _ = state_tx.send(s);
+        }
+        let _ = frame_tx.send(frame);
+        controller.step(c.header.stamp_ns);
+        let Some(out) = command_rx.latest() else {
+            report.missing_inputs += 1;
+            continue;
+        };
+        report.commands_replayed += 1;
+        let mut same = true;
+        for w in 0..WHEELSETS {
+            let df = (out.force_n[w] - c.force_n[w]).abs();
+            let dr = (out.reference_m[w] - c.reference_m[w]).abs();
+            same &= out.force_n[w].to_bits() == c.force_n[w].to_bits()
+                && out.reference_m[w].to_bits() == c.reference_m[w].to_bits();
+            report.max_force_diff_n[w] = report.max_force_diff_n[w].max(df);
+            report.max_reference_diff_m[w] = report.max_reference_diff_m[w].max(dr);
+        }
+        if same {
+            report.identical += 1;
+        } else if report.first_difference_s.is_none() {
+            report.first_difference_s = Some(c.header.stamp_ns as f64 * 1e-9);
+        }
+    }
+    report
+}
+
+fn fault(code: u16, source: u16, at_ns: u64) -> ReplayFault {
+    ReplayFault {
+        code: supervisor::FaultCode::from_u16(code)
+            .map_or(format!("code {code}"), |c| c.name().to_string()),
+        target: supervisor::fault::source::describe(source),
+        at_s: at_ns as f64 * 1e-9,
+    }
+}
+
+/// The supervisor stepped every tick of recorded time on what was stamped
+/// in that tick (all frames, so none goes unchecked; the newest command and
+/// actuator state).
+fn replay_supervisor(cfg: &Config, tape: &Tape) -> SupervisorReplay {
+    let tick_ns = cfg.run.tick_us * 1000;
+    let mut recorded_faults = Vec::new();
+    let mut last_code = 0;
+    for p in &tape.permits {
+        if p.fault_code != 0 && p.fault_code != last_code {
+            recorded_faults.push(fault(p.fault_code, p.fault_source, p.header.stamp_ns));
+        }
+        last_code = p.fault_code;
+    }
+    let recorded_final_mode = tape
+        .permits
+        .last()
+        .map_or(Mode::Passive, |p| Mode::from_u8(p.mode))
+        .name()
+        .to_string();
+    let mut sup = Supervisor::with_period(cfg.supervisor.clone(), tick_ns);
+    let (mut fi, mut ci, mut si) = (0, 0, 0);
+    let start = tape.frames.first().map_or(0, |f| f.header.stamp_ns);
+    let end = tape.frames.last().map_or(0, |f| f.header.stamp_ns);
+    let mut t = start;
+    while t <= end {
+        let mut inputs = Inputs::default();
+        while fi < tape.frames.len() && tape.frames[fi].header.stamp_ns <= t {
+            if let Some(older) = inputs.frame.replace(tape.frames[fi]) {
+                sup.observe_frame(t, &older);
+            }
+            fi += 1;
+        }
+        while ci < tape.commands.len() && tape.commands[ci].header.stamp_ns <= t {
+            inputs.command = Some(tape.commands[ci]);
+            ci += 1;
+        }
+        while si < tape.states.len() && tape.states[si].header.stamp_ns <= t {
+            inputs.actuators = Some(tape.states[si]);
+            si += 1;
+        }
+        sup.step(t, &inputs);
+        t += tick_ns;
+    }
+    SupervisorReplay {
+        recorded_faults,
+        replayed_faults: sup
+            .faults()
+            .map(|f| fault(f.code as u16, f.source, f.detected_ns))
+            .collect(),
+        recorded_final_mode,
+        replayed_final_mode: sup.mode().name().to_string(),
+    }
+}
+
+/// The report as text.
+pub fn table(r: &ReplayReport) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "controller: {} of {} recorded commands recomputed ({} with inputs missing from the recording), {} identical",
+        r.commands_replayed, r.commands_recorded, r.missing_inputs, r.identical
+    );
+    for w in 0..WHEELSETS {
+        let _ = writeln!(
+            s,
+            "  wheelset {}: largest force difference {:.3} N, reference {:.6} mm",
+            w + 1,
+            r.max_force_diff_n[w],
+            r.max_reference_diff_m[w] * 1e3
+        );
+    }
+    if let Some(t) = r.first_difference_s {
+        let _ = writeln!(s, "  first difference at {t:.3} s");
+    }
+    let sr = &r.supervisor;
+    let list = |v: &[ReplayFault]| {
+        if v.is_empty() {
+            "none".to_string()
+        } else {
+            v.iter()
+                .map(|f| format!("{} ({}) at {:.3} s", f.code, f.target, f.at_s))
+                .collect::<Vec<_>>()
+                .join(", ")
+        }
+    };
+    let _ = writeln!(
+        s,
+        "supervisor on {} frames: recorded faults {}; replayed {}; final mode recorded {}, replayed {}",
+        r.frames,
+        list(&sr.recorded_faults),
+        list(&sr.replayed_faults),
+        sr.recorded_final_mode,
+        sr.replayed_final_mode
+    );
+    if let Some(t) = &r.truncated {
+        let _ = writeln!(s, "the recording ends early: {t}");
+    }
+    s
+}
