@@ -16,3 +16,4 @@ pub mod replay;
 pub mod runfolder;
 pub mod simrun;
 pub mod summary;
+pub mod udp;
