@@ -327,7 +327,6 @@ struct Sine {
     freq_hz: f64,
     dt_s: f64,
     start_tick: u64,
-    response: Vec<(f64, f64)>,
 }
 
 impl simrun::Hooks for Sine {
@@ -339,6 +338,34 @@ impl simrun::Hooks for Sine {
             f.offset_b_m[0] += d;
         }
     }
+}
+
+/// Straight track, noiseless sensors (their channels are then constant:
+/// the stuck-channel check is off), the loop on from the start: the set-up
+/// of the frequency sweeps below.
+fn sweep_config(duration_s: f64, length_m: f64) -> railsteer::config::Config {
+    tests::config(&format!(
+        "[run]\nduration-s = {duration_s}\nwindow-s = [0.0, {duration_s}]\n\
+         [controller]\nmin-curvature-1pm = 0.0\nsoft-start-s = 0.0\n\
+         [sensors]\noffset-noise-m = 0.0\ngyro-noise-radps = 0.0\nspeed-noise-mps = 0.0\n\
+         offset-quantisation-m = 0.0\ngyro-quantisation-radps = 0.0\n\
+         [supervisor]\nstuck-ms = 0.0\n\
+         [[track.segment]]\nkind = \"straight\"\nlength-m = {length_m}\n"
+    ))
+}
+
+/// The amplitude of wheelset 1's offset at `freq` (Hz) over [t0, t1) of
+/// recorded rows, by lock-in against the sine that started at 1 s.
+fn lock_in(out: &simrun::SimOutcome, freq: f64, t0: f64, t1: f64) -> f64 {
+    let (mut s, mut c, mut n) = (0.0, 0.0, 0.0);
+    let w = 2.0 * std::f64::consts::PI * freq;
+    for r in out.rows.iter().filter(|r| r.t_s >= t0 && r.t_s < t1) {
+        let t = r.t_s - 1.0;
+        s += r.wheelsets[0].lateral_m * (w * t).sin();
+        c += r.wheelsets[0].lateral_m * (w * t).cos();
+        n += 1.0;
+    }
+    2.0 * (s * s + c * c).sqrt() / n
 }
 
 /// The linear closed-loop analysis agrees with the nonlinear loop: a sine
@@ -355,13 +382,7 @@ impl simrun::Hooks for Sine {
 fn a_frequency_sweep_of_the_nonlinear_loop_matches_the_linear_prediction() {
     use plant::model::{wheelset_dof, State};
     use railsteer::control_analysis::{closed_loop, reference_gain, reference_input, Estimator};
-    let base = "[run]\nduration-s = 8.0\nwindow-s = [0.0, 8.0]\n\
-                [controller]\nmin-curvature-1pm = 0.0\nsoft-start-s = 0.0\n\
-                [sensors]\noffset-noise-m = 0.0\ngyro-noise-radps = 0.0\nspeed-noise-mps = 0.0\n\
-                offset-quantisation-m = 0.0\ngyro-quantisation-radps = 0.0\n\
-                [supervisor]\nstuck-ms = 0.0\n\
-                [[track.segment]]\nkind = \"straight\"\nlength-m = 1000.0\n";
-    let cfg = tests::config(base);
+    let cfg = sweep_config(8.0, 1000.0);
     let v = Vehicle::new(
         &cfg.vehicle,
         &cfg.contact,
@@ -386,21 +407,10 @@ fn a_frequency_sweep_of_the_nonlinear_loop_matches_the_linear_prediction() {
             freq_hz: freq,
             dt_s: 1e-3,
             start_tick: 1000,
-            response: Vec::new(),
         };
         let out = simrun::run_with(&cfg, Variant::Active, &mut h);
-        let _ = &h.response;
         // Lock-in over whole periods after 3 s of settling.
-        let (mut s, mut c, mut n) = (0.0, 0.0, 0.0);
-        for r in out.rows.iter().filter(|r| r.t_s >= 4.0 && r.t_s < 8.0) {
-            let t = r.t_s - 1.0;
-            let w = 2.0 * std::f64::consts::PI * freq;
-            s += r.wheelsets[0].lateral_m * (w * t).sin();
-            c += r.wheelsets[0].lateral_m * (w * t).cos();
-            n += 1.0;
-        }
-        let amplitude = 2.0 * (s * s + c * c).sqrt() / n;
-        let measured = amplitude / 0.5e-3;
+        let measured = lock_in(&out, freq, 4.0, 8.0) / 0.5e-3;
         let predicted = reference_gain(&m, &b, wheelset_dof(0), freq);
         assert!(
             (measured / predicted - 1.0).abs() < 0.1,
@@ -417,13 +427,7 @@ fn a_frequency_sweep_of_the_nonlinear_loop_matches_the_linear_prediction() {
 #[test]
 fn the_reported_bandwidth_is_where_the_nonlinear_loop_is_3_db_down() {
     use railsteer::control_analysis::reference_response;
-    let base = "[run]\nduration-s = 20.0\nwindow-s = [0.0, 20.0]\n\
-                [controller]\nmin-curvature-1pm = 0.0\nsoft-start-s = 0.0\n\
-                [sensors]\noffset-noise-m = 0.0\ngyro-noise-radps = 0.0\nspeed-noise-mps = 0.0\n\
-                offset-quantisation-m = 0.0\ngyro-quantisation-radps = 0.0\n\
-                [supervisor]\nstuck-ms = 0.0\n\
-                [[track.segment]]\nkind = \"straight\"\nlength-m = 5000.0\n";
-    let cfg = tests::config(base);
+    let cfg = sweep_config(20.0, 5000.0);
     let (dc, bw, roll) = reference_response(&cfg, "straight", 20.0, 1.5e-3, &[1e-4]);
     let (bw, roll) = (bw.unwrap(), roll.unwrap());
     assert!(bw < 0.1 && roll > 3.0, "{bw} {roll}");
@@ -440,18 +444,9 @@ fn the_reported_bandwidth_is_where_the_nonlinear_loop_is_3_db_down() {
             freq_hz: freq,
             dt_s: 1e-3,
             start_tick: 1000,
-            response: Vec::new(),
         };
         let out = simrun::run_with(&run, Variant::Active, &mut h);
-        let (mut s, mut c, mut n) = (0.0, 0.0, 0.0);
-        for r in out.rows.iter().filter(|r| r.t_s >= t0 && r.t_s < t1) {
-            let t = r.t_s - 1.0;
-            let w = 2.0 * std::f64::consts::PI * freq;
-            s += r.wheelsets[0].lateral_m * (w * t).sin();
-            c += r.wheelsets[0].lateral_m * (w * t).cos();
-            n += 1.0;
-        }
-        let measured = 2.0 * (s * s + c * c).sqrt() / n / 0.5e-3;
+        let measured = lock_in(&out, freq, t0, t1) / 0.5e-3;
         let half_power = dc[0] / std::f64::consts::SQRT_2;
         assert!(
             (measured / half_power - 1.0).abs() < 0.1,

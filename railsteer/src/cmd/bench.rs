@@ -39,21 +39,6 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
     Ok(if s.verdict == "PASS" { 0 } else { 3 })
 }
 
-/// The node kinds whose real-time set-up a baseline takes.
-#[derive(Clone, Copy, clap::ValueEnum)]
-pub enum RtOf {
-    /// `[launch.plant]`.
-    Plant,
-    /// `[launch.sensors]`.
-    Sensors,
-    /// `[launch.supervisor]`.
-    Supervisor,
-    /// `[launch.actuators]`.
-    Actuators,
-    /// `[launch.controller]`.
-    Controller,
-}
-
 /// Options of `railsteer bench-node` (started by `railsteer bench`).
 #[derive(clap::Args)]
 pub struct NodeArgs {
@@ -65,7 +50,7 @@ pub struct NodeArgs {
     config: PathBuf,
     /// Whose `[launch.<node>]` real-time set-up to take.
     #[arg(long, value_enum)]
-    rt_of: RtOf,
+    rt_of: super::node::KindArg,
     /// The round's iceoryx2 prefix.
     #[arg(long)]
     prefix: String,
@@ -88,15 +73,8 @@ pub struct NodeArgs {
 
 /// Runs one baseline process.
 pub fn run_node(args: NodeArgs) -> anyhow::Result<u8> {
-    use rt_core::NodeKind;
     let cfg = super::load_config(Some(&args.config))?;
-    let rt_of = match args.rt_of {
-        RtOf::Plant => NodeKind::Plant,
-        RtOf::Sensors => NodeKind::Sensors,
-        RtOf::Supervisor => NodeKind::Supervisor,
-        RtOf::Actuators => NodeKind::Actuators,
-        RtOf::Controller => NodeKind::Controller,
-    };
+    let rt_of = args.rt_of.kind();
     let code = chain::run(&ChainArgs {
         role: args.role,
         cfg,

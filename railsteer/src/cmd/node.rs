@@ -19,6 +19,19 @@ pub enum KindArg {
     Controller,
 }
 
+impl KindArg {
+    /// The node kind.
+    pub fn kind(self) -> NodeKind {
+        match self {
+            KindArg::Plant => NodeKind::Plant,
+            KindArg::Sensors => NodeKind::Sensors,
+            KindArg::Supervisor => NodeKind::Supervisor,
+            KindArg::Actuators => NodeKind::Actuators,
+            KindArg::Controller => NodeKind::Controller,
+        }
+    }
+}
+
 /// Options of `railsteer node`.
 #[derive(clap::Args)]
 pub struct Args {
@@ -47,13 +60,7 @@ pub struct Args {
 
 /// Runs one node; returns its exit code.
 pub fn run(args: Args) -> anyhow::Result<u8> {
-    let kind = match args.kind {
-        KindArg::Plant => NodeKind::Plant,
-        KindArg::Sensors => NodeKind::Sensors,
-        KindArg::Supervisor => NodeKind::Supervisor,
-        KindArg::Actuators => NodeKind::Actuators,
-        KindArg::Controller => NodeKind::Controller,
-    };
+    let kind = args.kind.kind();
     let code = run_node(&NodeArgs {
         kind,
         config: args.config,
