@@ -915,6 +915,28 @@ mod tests {
         assert_eq!(p.permit, [1, 1, 0, 0]);
     }
 
+    /// One step with actuator `w` enabled everywhere, at `force` (which
+    /// follows its command) and `stroke`.
+    fn step_actuator(s: &mut Supervisor, t: u64, w: usize, force: f64, stroke: f64) -> Permit {
+        let mut a = ActuatorState {
+            enabled: [1; 4],
+            ..ActuatorState::default()
+        };
+        a.force_n[w] = force;
+        a.stroke_m[w] = stroke;
+        let mut c = ControlCommand::default();
+        c.force_n[w] = force;
+        s.step(
+            t * MS,
+            &Inputs {
+                frame: Some(frame(t * MS)),
+                actuators: Some(a),
+                command: Some(c),
+                ..Inputs::default()
+            },
+        )
+    }
+
     #[test]
     fn a_stroke_that_does_not_yield_to_a_changing_force_is_a_jam() {
         // Actuator 2 (bogie 1) ramps its force by 10 N per ms; its stroke
@@ -928,23 +950,7 @@ mod tests {
                 } else {
                     (t - 600) as f64 * 10.0
                 };
-                let mut a = ActuatorState {
-                    enabled: [1; 4],
-                    ..ActuatorState::default()
-                };
-                a.force_n[1] = f;
-                a.stroke_m[1] = 0.01 + f * compliance;
-                let mut c = ControlCommand::default();
-                c.force_n[1] = f;
-                let p = s.step(
-                    t * MS,
-                    &Inputs {
-                        frame: Some(frame(t * MS)),
-                        actuators: Some(a),
-                        command: Some(c),
-                        ..Inputs::default()
-                    },
-                );
+                let p = step_actuator(&mut s, t, 1, f, 0.01 + f * compliance);
                 if out.is_none() && p.fault_code != 0 {
                     out = Some((t, p));
                 }
@@ -969,23 +975,8 @@ mod tests {
         let mut s = Supervisor::new(SupervisorParams::default());
         for t in 0..700 {
             let f = if t < 600 { 0.0 } else { 2000.0 };
-            let mut a = ActuatorState {
-                enabled: [1; 4],
-                ..ActuatorState::default()
-            };
-            a.force_n[0] = f;
-            a.stroke_m[0] = if t < 615 { 0.0 } else { 2e-3 };
-            let mut c = ControlCommand::default();
-            c.force_n[0] = f;
-            let p = s.step(
-                t * MS,
-                &Inputs {
-                    frame: Some(frame(t * MS)),
-                    actuators: Some(a),
-                    command: Some(c),
-                    ..Inputs::default()
-                },
-            );
+            let stroke = if t < 615 { 0.0 } else { 2e-3 };
+            let p = step_actuator(&mut s, t, 0, f, stroke);
             assert_eq!(p.fault_code, 0, "t = {t}");
         }
     }

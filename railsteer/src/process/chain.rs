@@ -254,12 +254,7 @@ fn chain_role(
                     },
                     ..SensorFrame::default()
                 };
-                if guard.is_some() {
-                    LOANS.fetch_add(1, Ordering::Relaxed);
-                }
-                if let Ok(slot) = publisher.loan_uninit() {
-                    let _ = slot.write_payload(frame).send();
-                }
+                send(&publisher, frame, guard.is_some());
                 let _ = notifier.notify();
                 guard.get_or_insert_with(LoopGuard::enter);
                 k += late / period + 1;
@@ -345,12 +340,7 @@ fn chain_role(
                         },
                         ..ControlCommand::default()
                     };
-                    if guard.is_some() {
-                        LOANS.fetch_add(1, Ordering::Relaxed);
-                    }
-                    if let Ok(slot) = publisher.loan_uninit() {
-                        let _ = slot.write_payload(c).send();
-                    }
+                    send(publisher, c, guard.is_some());
                     let _ = notifier.notify();
                 } else {
                     probe.record(Metric::EndToEnd, monotonic_ns().saturating_sub(h.origin_ns));
@@ -363,6 +353,21 @@ fn chain_role(
         Role::Sleep => {}
     }
     Ok(())
+}
+
+/// Loans a sample, writes `value` and sends it, counting the loan when
+/// the loop's allocations are being counted (`counted`).
+fn send<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+    publisher: &iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>,
+    value: T,
+    counted: bool,
+) {
+    if counted {
+        LOANS.fetch_add(1, Ordering::Relaxed);
+    }
+    if let Ok(slot) = publisher.loan_uninit() {
+        let _ = slot.write_payload(value).send();
+    }
 }
 
 enum Either {
