@@ -312,8 +312,8 @@ fn floor_of(cfg: &Config, floors: &[(String, NodeKind)], k: NodeKind) -> Option<
         .map(|(n, _)| n.clone())
 }
 
-/// Starts the baseline processes of one round, waits for them, and returns
-/// the folder they wrote.
+/// Starts the baseline processes of one round in `dir` and waits for them
+/// to end.
 fn baseline_round(
     cfg_path: &Path,
     dir: &Path,
@@ -542,7 +542,14 @@ pub fn run(opts: BenchOptions) -> anyhow::Result<(PathBuf, BenchSummary)> {
     let delay_s = verdict_lat_us * 1e-6 + hold_s;
     let crossings = control_analysis::crossovers(&cfg, 20.0);
     let verdict = judge(&b, &crossings, verdict_lat_us, hold_s);
-    let (_, bw, roll) = control_analysis::reference_response(&cfg, "curve", 20.0, delay_s, &[]);
+    // The closed loop's response for the Bode plot, and its bandwidth.
+    let mut freqs = vec![0.01];
+    while *freqs.last().expect("non-empty") < 100.0 {
+        let f = freqs.last().expect("non-empty") * 1.05;
+        freqs.push(f);
+    }
+    let (resp, bw, roll) =
+        control_analysis::reference_response(&cfg, "curve", 20.0, delay_s, &freqs);
     let (bandwidth_check, bandwidth_reason) = match bw {
         Some(f) if f >= b.requirement_hz => (
             "PASS".to_string(),
@@ -604,7 +611,7 @@ pub fn run(opts: BenchOptions) -> anyhow::Result<(PathBuf, BenchSummary)> {
         nodes,
         baseline_loops,
     };
-    write_outputs(&dir, &cfg, &summary, &merged, &floors, delay_s)?;
+    write_outputs(&dir, &summary, &merged, &floors, (&freqs, &resp))?;
     Ok((dir, summary))
 }
 
@@ -676,11 +683,10 @@ fn format_percentile(p: f64) -> String {
 
 fn write_outputs(
     dir: &Path,
-    cfg: &Config,
     s: &BenchSummary,
     merged: &Merged,
     floors: &[(String, NodeKind)],
-    delay_s: f64,
+    (freqs, resp): (&[f64], &[num_complex::Complex64]),
 ) -> anyhow::Result<()> {
     let path = dir.join("summary.json");
     std::fs::write(&path, serde_json::to_string_pretty(s)?)
@@ -750,21 +756,15 @@ fn write_outputs(
 
     // Bode plot of the closed loop: wheelset 1's offset against its
     // reference, in the curving state, with the verdict's delay.
-    let mut freqs = vec![0.01];
-    while *freqs.last().expect("non-empty") < 100.0 {
-        let f = freqs.last().expect("non-empty") * 1.05;
-        freqs.push(f);
-    }
-    let resp = control_analysis::reference_phasors(cfg, "curve", 20.0, delay_s, &freqs);
     let mag: Vec<(f64, f64)> = freqs
         .iter()
-        .zip(&resp)
+        .zip(resp)
         .map(|(&f, z)| (f, 20.0 * z.norm().max(1e-9).log10()))
         .collect();
     let mut unwrapped = Vec::new();
     let mut prev = 0.0f64;
     let mut turns = 0.0;
-    for (&f, z) in freqs.iter().zip(&resp) {
+    for (&f, z) in freqs.iter().zip(resp) {
         let mut p = z.arg().to_degrees() + turns;
         while p - prev > 180.0 {
             p -= 360.0;

@@ -130,6 +130,12 @@ pub fn reference_phasor(
     output: usize,
     freq_hz: f64,
 ) -> num_complex::Complex64 {
+    response(m, b, output, freq_hz)
+}
+
+/// Output `output` of x' = m x + b u at u = e^(j 2π f t): one complex solve
+/// of (j 2π f - m) x = b (NaN if singular).
+fn response(m: &DMatrix<f64>, b: &[f64], output: usize, freq_hz: f64) -> num_complex::Complex64 {
     use num_complex::Complex64;
     let n = m.nrows();
     let jw = Complex64::new(0.0, 2.0 * std::f64::consts::PI * freq_hz);
@@ -305,22 +311,7 @@ impl BrokenLoop {
 
     /// L(j 2π f).
     pub fn at(&self, freq_hz: f64) -> num_complex::Complex64 {
-        use num_complex::Complex64;
-        let n = self.m.nrows();
-        let jw = Complex64::new(0.0, 2.0 * std::f64::consts::PI * freq_hz);
-        let a = DMatrix::<Complex64>::from_fn(n, n, |r, c| {
-            let v = Complex64::new(-self.m[(r, c)], 0.0);
-            if r == c {
-                v + jw
-            } else {
-                v
-            }
-        });
-        let rhs =
-            nalgebra::DVector::<Complex64>::from_fn(n, |r, _| Complex64::new(self.input[r], 0.0));
-        a.lu()
-            .solve(&rhs)
-            .map_or(Complex64::new(f64::NAN, f64::NAN), |x| -x[self.output])
+        -response(&self.m, &self.input, self.output, freq_hz)
     }
 
     /// Every gain crossover from `lo` to `hi` Hz (log sweep, bisection).
@@ -449,39 +440,23 @@ fn reference_loop(
     (m, b)
 }
 
-/// |y/r| of wheelset 1 of `cfg`'s law at `point` (see [`reference_loop`])
-/// at each of `freqs`; and the -3 dB bandwidth and roll-off (see
-/// [`LoopReport`]).
+/// y/r of wheelset 1 of `cfg`'s law at `point` (see [`reference_loop`]),
+/// as complex numbers (magnitude and phase), at each of `freqs`; and the
+/// -3 dB bandwidth and roll-off (see [`LoopReport`]).
 pub fn reference_response(
     cfg: &Config,
     point: &str,
     curve_s: f64,
     delay_s: f64,
     freqs: &[f64],
-) -> (Vec<f64>, Option<f64>, Option<f64>) {
+) -> (Vec<num_complex::Complex64>, Option<f64>, Option<f64>) {
     let (m, b) = reference_loop(cfg, point, curve_s, delay_s);
-    let gain: Vec<f64> = freqs
-        .iter()
-        .map(|&f| reference_gain(&m, &b, wheelset_dof(0), f))
-        .collect();
-    let (bw, roll) = bandwidth(&m, &b);
-    (gain, bw, roll)
-}
-
-/// y/r of wheelset 1 as complex numbers (magnitude and phase), as
-/// [`reference_response`].
-pub fn reference_phasors(
-    cfg: &Config,
-    point: &str,
-    curve_s: f64,
-    delay_s: f64,
-    freqs: &[f64],
-) -> Vec<num_complex::Complex64> {
-    let (m, b) = reference_loop(cfg, point, curve_s, delay_s);
-    freqs
+    let resp = freqs
         .iter()
         .map(|&f| reference_phasor(&m, &b, wheelset_dof(0), f))
-        .collect()
+        .collect();
+    let (bw, roll) = bandwidth(&m, &b);
+    (resp, bw, roll)
 }
 
 fn report(controller: &str, point: &str, m: &DMatrix<f64>, b: &[f64]) -> LoopReport {

@@ -400,28 +400,15 @@ impl LaunchRecorder {
                 let mut failed: Option<anyhow::Error> = None;
                 loop {
                     let last = flag.load(Ordering::Acquire);
-                    macro_rules! drain {
-                        ($sub:expr, $ch:expr) => {{
-                            let mut put = |x: &dyn erased::Stamped| {
-                                if failed.is_none() {
-                                    match x.write_to(&mut tape, $ch) {
-                                        Ok(()) => stats.messages += 1,
-                                        Err(e) => failed = Some(e),
-                                    }
-                                }
-                            };
-                            let newest =
-                                rt_core::port::Subscriber::drain(&mut $sub, &mut |x| put(&x));
-                            if let Some(x) = newest {
-                                put(&x);
-                            }
-                        }};
-                    }
-                    drain!(subs.0, Channel::Truth);
-                    drain!(subs.1, Channel::Frame);
-                    drain!(subs.2, Channel::Command);
-                    drain!(subs.3, Channel::Permit);
-                    drain!(subs.4, Channel::State);
+                    let mut put = |r: anyhow::Result<u64>| match r {
+                        Ok(n) => stats.messages += n,
+                        Err(e) => failed = Some(e),
+                    };
+                    put(drain_to(&mut subs.0, &mut tape, Channel::Truth));
+                    put(drain_to(&mut subs.1, &mut tape, Channel::Frame));
+                    put(drain_to(&mut subs.2, &mut tape, Channel::Command));
+                    put(drain_to(&mut subs.3, &mut tape, Channel::Permit));
+                    put(drain_to(&mut subs.4, &mut tape, Channel::State));
                     if last || failed.is_some() {
                         break;
                     }
@@ -463,21 +450,28 @@ impl LaunchRecorder {
     }
 }
 
-/// Writing any recorded message type through one closure.
-mod erased {
-    use super::{Channel, TapeWriter};
-    use rt_core::msg::Stamped as HasHeader;
-
-    /// A sample that knows its stamp and how to serialise itself.
-    pub trait Stamped {
-        fn write_to(&self, tape: &mut TapeWriter, ch: Channel) -> anyhow::Result<()>;
-    }
-
-    impl<T: HasHeader + serde::Serialize> Stamped for T {
-        fn write_to(&self, tape: &mut TapeWriter, ch: Channel) -> anyhow::Result<()> {
-            tape.write(ch, self.header().stamp_ns, self)
+/// Writes every sample waiting on `sub` to `tape` on channel `ch`, oldest
+/// first; returns how many.
+fn drain_to<T>(
+    sub: &mut rt_core::ipc::IpcSubscriber<T>,
+    tape: &mut TapeWriter,
+    ch: Channel,
+) -> anyhow::Result<u64>
+where
+    T: std::fmt::Debug + rt_core::ipc::ZeroCopySend + Copy + rt_core::msg::Stamped + Serialize,
+{
+    let mut n = 0;
+    let mut result = Ok(());
+    let mut put = |x: &T| {
+        if result.is_ok() {
+            result = tape.write(ch, x.header().stamp_ns, x);
+            n += 1;
         }
+    };
+    if let Some(newest) = rt_core::port::Subscriber::drain(sub, &mut |x| put(&x)) {
+        put(&newest);
     }
+    result.map(|()| n)
 }
 
 /// A simulation run's recorder: wraps the run's hooks, keeps every new

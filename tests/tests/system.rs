@@ -329,6 +329,18 @@ struct Sine {
     start_tick: u64,
 }
 
+impl Sine {
+    /// 0.5 mm at `freq_hz`, from 1 s on.
+    fn new(freq_hz: f64) -> Self {
+        Self {
+            amplitude_m: 0.5e-3,
+            freq_hz,
+            dt_s: 1e-3,
+            start_tick: 1000,
+        }
+    }
+}
+
 impl simrun::Hooks for Sine {
     fn on_frame(&mut self, tick: u64, f: &mut rt_core::msg::SensorFrame) {
         if tick >= self.start_tick {
@@ -402,12 +414,7 @@ fn a_frequency_sweep_of_the_nonlinear_loop_matches_the_linear_prediction() {
     );
     let b = reference_input(gains, delay, lag, 0);
     for freq in [0.5, 1.0, 2.0, 5.0] {
-        let mut h = Sine {
-            amplitude_m: 0.5e-3,
-            freq_hz: freq,
-            dt_s: 1e-3,
-            start_tick: 1000,
-        };
+        let mut h = Sine::new(freq);
         let out = simrun::run_with(&cfg, Variant::Active, &mut h);
         // Lock-in over whole periods after 3 s of settling.
         let measured = lock_in(&out, freq, 4.0, 8.0) / 0.5e-3;
@@ -439,15 +446,10 @@ fn the_reported_bandwidth_is_where_the_nonlinear_loop_is_3_db_down() {
         run.run.duration_s = t1 + 0.1;
         run.run.window_s = [0.0, run.run.duration_s];
         run.run.record_interval_ms = 1;
-        let mut h = Sine {
-            amplitude_m: 0.5e-3,
-            freq_hz: freq,
-            dt_s: 1e-3,
-            start_tick: 1000,
-        };
+        let mut h = Sine::new(freq);
         let out = simrun::run_with(&run, Variant::Active, &mut h);
         let measured = lock_in(&out, freq, t0, t1) / 0.5e-3;
-        let half_power = dc[0] / std::f64::consts::SQRT_2;
+        let half_power = dc[0].norm() / std::f64::consts::SQRT_2;
         assert!(
             (measured / half_power - 1.0).abs() < 0.1,
             "{freq:.3} Hz: nonlinear {measured:.3}, -3 dB of DC {half_power:.3}"

@@ -110,7 +110,6 @@ fn run_inner(args: &ChainArgs) -> anyhow::Result<i32> {
     let stop = super::stop_flag()?;
     let recorder = timing::Recorder::start().context("starting the timing thread")?;
     let probe = recorder.probe();
-    let period = args.cfg.run.tick_us * 1000;
     let l = &args.cfg.launch;
     match args.role {
         Role::Sleep => {
@@ -118,18 +117,7 @@ fn run_inner(args: &ChainArgs) -> anyhow::Result<i32> {
             let _hold = hold;
             write_attestation(args, &att)?;
             let guard = LoopGuard::enter();
-            let mut k = args.start_ns / period + 1;
-            while !stop.load(Ordering::Relaxed) {
-                let release = k * period;
-                if release >= args.end_ns {
-                    break;
-                }
-                super::clock::sleep_until(release);
-                let woke = monotonic_ns();
-                let late = woke.saturating_sub(release);
-                probe.record(Metric::Lateness, late);
-                k += late / period + 1;
-            }
+            every_period(args, 0, &probe, &stop, |_| {});
             drop(guard);
         }
         role => {
@@ -164,6 +152,33 @@ fn run_inner(args: &ChainArgs) -> anyhow::Result<i32> {
         tracing::warn!(name = args.name, dropped, "timing samples dropped");
     }
     Ok(0)
+}
+
+/// Wakes on the absolute 1 kHz period at `phase_ns` from `start_ns` to
+/// `end_ns` (or a stop signal), records each wake-up's lateness and runs
+/// `body` with the wake-up time; a late wake-up skips the releases it
+/// missed, as the nodes do.
+fn every_period(
+    args: &ChainArgs,
+    phase_ns: u64,
+    probe: &timing::Probe,
+    stop: &std::sync::atomic::AtomicBool,
+    mut body: impl FnMut(u64),
+) {
+    let period = args.cfg.run.tick_us * 1000;
+    let mut k = args.start_ns.saturating_sub(phase_ns) / period + 1;
+    while !stop.load(Ordering::Relaxed) {
+        let release = k * period + phase_ns;
+        if release >= args.end_ns {
+            break;
+        }
+        super::clock::sleep_until(release);
+        let woke = monotonic_ns();
+        let late = woke.saturating_sub(release);
+        probe.record(Metric::Lateness, late);
+        body(woke);
+        k += late / period + 1;
+    }
 }
 
 fn write_attestation(args: &ChainArgs, att: &super::rt::Attestation) -> anyhow::Result<()> {
@@ -213,7 +228,6 @@ fn chain_role(
     stop: &std::sync::atomic::AtomicBool,
 ) -> anyhow::Result<()> {
     let l = &args.cfg.launch;
-    let period = args.cfg.run.tick_us * 1000;
     // Ports first (allocation allowed), then the real-time set-up, then
     // the loop.
     match role {
@@ -234,17 +248,8 @@ fn chain_role(
             // Counted from the second step on: the first connects the
             // ports of the other processes, which iceoryx2 allocates for.
             let mut guard = None;
-            let mut k = args.start_ns.saturating_sub(phase) / period + 1;
             let mut seq = 0;
-            while !stop.load(Ordering::Relaxed) {
-                let release = k * period + phase;
-                if release >= args.end_ns {
-                    break;
-                }
-                super::clock::sleep_until(release);
-                let woke = monotonic_ns();
-                let late = woke.saturating_sub(release);
-                probe.record(Metric::Lateness, late);
+            every_period(args, phase, probe, stop, |woke| {
                 seq += 1;
                 let frame = SensorFrame {
                     header: Header {
@@ -257,8 +262,7 @@ fn chain_role(
                 send(&publisher, frame, guard.is_some());
                 let _ = notifier.notify();
                 guard.get_or_insert_with(LoopGuard::enter);
-                k += late / period + 1;
-            }
+            });
             drop(guard);
         }
         Role::Relay | Role::Sink => {
