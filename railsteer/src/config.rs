@@ -39,6 +39,146 @@ pub struct Config {
     pub bench: crate::bench::BenchConfig,
     /// Recording every topic of a run to `recording.mcap`.
     pub recording: RecordingConfig,
+    /// Process mode: where the sensors and actuators nodes get their
+    /// measurements and send their demands (simulated, a UDP I/O link, or a
+    /// recording).
+    pub io: IoConfig,
+}
+
+/// Where process mode's sensors and actuators nodes meet the vehicle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum IoBackend {
+    /// The plant node's truth, measured by the simulated sensors; the
+    /// actuator drivers simulated in the actuators node.
+    Sim,
+    /// A UDP I/O link (`docs/io-datagram.md`) to a real-time I/O box or to
+    /// `railsteer hil-peer`: measurements in, demands out, feedback in.
+    Udp,
+    /// The sensor frames of a recording, played at their original timing;
+    /// plant and actuators simulated as with `sim`.
+    Replay,
+}
+
+impl IoBackend {
+    /// The name used in the config.
+    pub fn name(self) -> &'static str {
+        match self {
+            IoBackend::Sim => "sim",
+            IoBackend::Udp => "udp",
+            IoBackend::Replay => "replay",
+        }
+    }
+}
+
+/// What is at the other end of a UDP I/O link.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum IoPeer {
+    /// `railsteer launch` starts `railsteer hil-peer` itself, outside the
+    /// iceoryx2 set, and takes the physics of the run from it.
+    HilPeer,
+    /// A real I/O box, or a `railsteer hil-peer` started by hand: the launch
+    /// has no plant rows of its own.
+    External,
+}
+
+/// `[io]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
+pub struct IoConfig {
+    /// `sim`, `udp` or `replay`.
+    pub backend: IoBackend,
+    /// With `udp`: `hil-peer` or `external`.
+    pub peer: IoPeer,
+    /// The sensors node's socket: measurements arrive here.
+    pub sensors_addr: std::net::SocketAddr,
+    /// The actuators node's socket: demands leave from here, feedback
+    /// arrives here.
+    pub actuators_addr: std::net::SocketAddr,
+    /// The box's socket that sends measurements (the only sender the
+    /// sensors node accepts).
+    pub box_sensors_addr: std::net::SocketAddr,
+    /// The box's socket that receives demands and sends feedback (the only
+    /// sender the actuators node accepts).
+    pub box_actuators_addr: std::net::SocketAddr,
+    /// Both ends read the same `CLOCK_MONOTONIC` (one machine): the
+    /// datagrams' sample times are then sensor origins, and their age is
+    /// checked. `false` for a box with its own clock.
+    pub shared_clock: bool,
+    /// A datagram sent longer ago than this is dropped (0: no age check;
+    /// only with `shared-clock`).
+    pub max_age_ms: f64,
+    /// `hil-peer` run by hand ends when no demand has come for this long
+    /// after demands had started.
+    pub peer_quiet_s: f64,
+    /// With `replay`: the recording whose sensor frames are played.
+    pub replay: PathBuf,
+}
+
+impl Default for IoConfig {
+    fn default() -> Self {
+        let local = |port| std::net::SocketAddr::from(([127, 0, 0, 1], port));
+        Self {
+            backend: IoBackend::Sim,
+            peer: IoPeer::HilPeer,
+            sensors_addr: local(47101),
+            actuators_addr: local(47102),
+            box_sensors_addr: local(47201),
+            box_actuators_addr: local(47202),
+            shared_clock: true,
+            // The supervisor's `frame-timeout-ms`: a measurement older than
+            // the supervisor accepts as fresh is as good as none.
+            max_age_ms: 15.0,
+            peer_quiet_s: 2.0,
+            replay: PathBuf::new(),
+        }
+    }
+}
+
+impl IoConfig {
+    fn validate(&self) -> Result<(), ParamError> {
+        check_range("io.max-age-ms", self.max_age_ms, 0.0, 1000.0)?;
+        check_range("io.peer-quiet-s", self.peer_quiet_s, 0.1, 3600.0)?;
+        if !self.shared_clock && self.max_age_ms > 0.0 {
+            return Err(ParamError {
+                key: "io.max-age-ms".into(),
+                value: self.max_age_ms.to_string(),
+                expected: "0 with `io.shared-clock = false`: another clock's send times                            cannot be aged"
+                    .into(),
+            });
+        }
+        let addrs = [
+            ("io.sensors-addr", self.sensors_addr),
+            ("io.actuators-addr", self.actuators_addr),
+            ("io.box-sensors-addr", self.box_sensors_addr),
+            ("io.box-actuators-addr", self.box_actuators_addr),
+        ];
+        for (i, (key, a)) in addrs.iter().enumerate() {
+            if a.port() == 0 {
+                return Err(ParamError {
+                    key: (*key).into(),
+                    value: a.to_string(),
+                    expected: "a fixed port (the other end must know it)".into(),
+                });
+            }
+            if let Some((other, _)) = addrs[..i].iter().find(|(_, b)| b == a) {
+                return Err(ParamError {
+                    key: (*key).into(),
+                    value: a.to_string(),
+                    expected: format!("another address than `{other}`"),
+                });
+            }
+        }
+        if self.backend == IoBackend::Replay && self.replay.as_os_str().is_empty() {
+            return Err(ParamError {
+                key: "io.replay".into(),
+                value: "\"\"".into(),
+                expected: "the recording to play (`io.backend = \"replay\"`)".into(),
+            });
+        }
+        Ok(())
+    }
 }
 
 /// `[recording]`.
@@ -369,6 +509,7 @@ impl Config {
         self.launch.validate().map_err(range)?;
         self.campaign.validate("campaign").map_err(range)?;
         self.bench.validate("bench").map_err(range)?;
+        self.io.validate().map_err(range)?;
         if self.supervisor.end_stop_stroke_m >= self.actuators.linkage.stroke_limit_m {
             return Err(range(ParamError {
                 key: "supervisor.end-stop-stroke-m".into(),

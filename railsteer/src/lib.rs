@@ -8,6 +8,7 @@ pub mod compare;
 pub mod config;
 pub mod control_analysis;
 pub mod faults;
+pub mod hil_peer;
 pub mod plot;
 pub mod process;
 pub mod record;

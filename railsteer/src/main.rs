@@ -50,6 +50,9 @@ enum Command {
     /// One baseline process of a bench (the bench starts these).
     #[command(hide = true)]
     BenchNode(cmd::bench::NodeArgs),
+    /// The vehicle behind a UDP I/O link (plant, sensor hardware, actuator
+    /// servos), as a HIL simulator: for a launch with `io.backend = "udp"`.
+    HilPeer(cmd::hil_peer::Args),
     /// Rerun the controller and the supervisor on a recording's sensor
     /// frames and report how the commands differ from the recorded ones.
     Replay(cmd::replay::Args),
@@ -80,6 +83,7 @@ fn main() -> ExitCode {
         Command::Reset(args) => cmd::reset::run(args),
         Command::Bench(args) => cmd::bench::run(args),
         Command::Replay(args) => cmd::replay::run(args),
+        Command::HilPeer(args) => cmd::hil_peer::run(args),
         Command::BenchNode(args) => cmd::bench::run_node(args),
     };
     match result {

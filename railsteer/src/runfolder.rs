@@ -85,15 +85,25 @@ pub fn write_launch_run(
     out: &SimOutcome,
     launch: crate::summary::LaunchSummary,
 ) -> Result<Summary, RunFolderError> {
+    // Behind a UDP link to an external box there are no plant rows: the
+    // vehicle's time series is the box's, and the summary has the nodes'.
+    let plant = !out.rows.is_empty();
     let csv = to_csv(&out.rows);
-    write(&dir.join("timeseries.csv"), &csv)?;
+    if plant {
+        write(&dir.join("timeseries.csv"), &csv)?;
+    }
     // A launch runs in real time by construction.
     let mut summary = summarise(cfg, out, &sha256_hex(csv.as_bytes()), 1.0);
     summary.mode = "launch".into();
+    if !plant {
+        summary.wheelsets.clear();
+    }
     let att = serde_json::to_string_pretty(&launch.attestation).expect("plain data serialises");
     write(&dir.join("attestation.json"), &(att + "\n"))?;
     summary.launch = Some(launch);
-    write_plots(dir, &[(out.variant.name(), &out.rows)])?;
+    if plant {
+        write_plots(dir, &[(out.variant.name(), &out.rows)])?;
+    }
     let json = serde_json::to_string_pretty(&summary).expect("a summary always serialises");
     write(&dir.join("summary.json"), &(json + "\n"))?;
     Ok(summary)

@@ -135,6 +135,82 @@ pub struct LaunchSummary {
     pub node_exits: Vec<NodeExit>,
     /// Why and how the run stopped.
     pub stop: String,
+    /// The sensors' and actuators' backend: `sim`, `udp` or `replay`.
+    pub io: String,
+    /// The UDP I/O link's counters per end (`sensors`, `actuators`, and
+    /// the demands `hil-peer` received); empty without a link.
+    #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub links: std::collections::BTreeMap<String, crate::udp::Counters>,
+    /// With `io.backend = "replay"`: the commands of this run against the
+    /// played recording's, matched by the frame they were computed from.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub replay: Option<ReplayComparison>,
+}
+
+/// A launch on played frames against the recording the frames came from.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct ReplayComparison {
+    /// The recording played.
+    pub recording: String,
+    /// Its frames, and how many of them this run's frames carry.
+    pub frames_recorded: usize,
+    /// See `frames_recorded`.
+    pub frames_played: usize,
+    /// This run's commands computed from a recorded frame that a recorded
+    /// command was computed from too.
+    pub commands_compared: usize,
+    /// Of those, equal in every force and reference.
+    pub identical: usize,
+    /// Largest |this run - recorded| reference offset, per wheelset (the
+    /// reference depends on the frames alone).
+    pub max_reference_diff_m: [f64; 4],
+    /// Largest |this run - recorded| force demand, per wheelset (the force
+    /// also depends on the live actuators' strokes and the live permits).
+    pub max_force_diff_n: [f64; 4],
+}
+
+impl ReplayComparison {
+    /// Compares `run`'s commands with `recorded`'s, frame by frame.
+    pub fn new(
+        recording: &std::path::Path,
+        recorded: &crate::recording::Tape,
+        run: &crate::recording::Tape,
+    ) -> Self {
+        let by_frame: std::collections::HashMap<u64, &rt_core::msg::ControlCommand> =
+            recorded.commands.iter().map(|c| (c.frame_seq, c)).collect();
+        let recorded_frames: std::collections::HashSet<u64> =
+            recorded.frames.iter().map(|f| f.header.seq).collect();
+        let mut out = Self {
+            recording: recording.display().to_string(),
+            frames_recorded: recorded.frames.len(),
+            frames_played: run
+                .frames
+                .iter()
+                .filter(|f| recorded_frames.contains(&f.header.seq))
+                .count(),
+            commands_compared: 0,
+            identical: 0,
+            max_reference_diff_m: [0.0; 4],
+            max_force_diff_n: [0.0; 4],
+        };
+        for c in &run.commands {
+            let Some(r) = by_frame.get(&c.frame_seq) else {
+                continue;
+            };
+            out.commands_compared += 1;
+            let mut same = true;
+            for w in 0..4 {
+                let dr = (c.reference_m[w] - r.reference_m[w]).abs();
+                let df = (c.force_n[w] - r.force_n[w]).abs();
+                same &= c.reference_m[w].to_bits() == r.reference_m[w].to_bits()
+                    && c.force_n[w].to_bits() == r.force_n[w].to_bits();
+                out.max_reference_diff_m[w] = out.max_reference_diff_m[w].max(dr);
+                out.max_force_diff_n[w] = out.max_force_diff_n[w].max(df);
+            }
+            out.identical += usize::from(same);
+        }
+        out
+    }
 }
 
 fn in_window(rows: &[Row], w: [f64; 2]) -> impl Iterator<Item = &Row> {
@@ -193,14 +269,20 @@ pub fn summarise(cfg: &Config, out: &SimOutcome, digest: &str, realtime_factor: 
                 actuator_stroke_mm_max: active_max(&out.rows, |a| {
                     a.wheelsets[i].stroke_m.abs() * 1e3
                 }),
-                tracking_error_mm_rms: out.rows.first().and_then(|r| r.active).map(|_| {
-                    mean(in_window(&out.rows, w).filter_map(|r| {
-                        let a = r.active?;
-                        let e = (r.wheelsets[i].lateral_m - a.wheelsets[i].reference_m) * 1e3;
-                        Some(e * e)
-                    }))
-                    .sqrt()
-                }),
+                tracking_error_mm_rms: out
+                    .rows
+                    .first()
+                    .and_then(|r| r.active)
+                    .map(|_| {
+                        mean(in_window(&out.rows, w).filter_map(|r| {
+                            let a = r.active?;
+                            let e = (r.wheelsets[i].lateral_m - a.wheelsets[i].reference_m) * 1e3;
+                            Some(e * e)
+                        }))
+                        .sqrt()
+                    })
+                    // Unknown references (a HIL run without its recording).
+                    .filter(|e| e.is_finite()),
             }
         })
         .collect();

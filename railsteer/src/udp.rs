@@ -10,7 +10,7 @@
 //! make no system call; [`Link::poll`] and [`Link::send`] make only their
 //! socket calls (non-blocking), so they may run on the 1 kHz path.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::net::{SocketAddr, UdpSocket};
 
 /// The first four bytes of every datagram.
@@ -250,7 +250,7 @@ pub fn decode<P: Payload>(b: &[u8]) -> Result<Datagram<P>, Reject> {
 }
 
 /// What an endpoint received, by outcome.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Counters {
     /// Datagrams read from the socket.
     pub received: u64,
@@ -282,7 +282,8 @@ pub struct Counters {
 }
 
 /// One end of the link: a non-blocking UDP socket that sends `O` to its
-/// peer and accepts `I` from it only.
+/// peer and accepts `I` from it only. An end that only sends has `I = ()`,
+/// one that only receives `O = ()`.
 pub struct Link<I, O> {
     socket: UdpSocket,
     peer: SocketAddr,
@@ -294,7 +295,7 @@ pub struct Link<I, O> {
     _kinds: std::marker::PhantomData<(I, O)>,
 }
 
-impl<I: Payload, O: Payload> Link<I, O> {
+impl<I, O> Link<I, O> {
     /// Binds `local` and talks to `peer`. A datagram older than
     /// `max_age_ns` by the sender's clock (comparable only when both ends
     /// share a clock, as on one machine) is dropped; 0 switches the age
@@ -324,6 +325,13 @@ impl<I: Payload, O: Payload> Link<I, O> {
         self.counters
     }
 
+    /// The newest sequence number accepted (none yet: `None`).
+    pub fn last_seq(&self) -> Option<u64> {
+        self.last_seq
+    }
+}
+
+impl<I, O: Payload> Link<I, O> {
     /// Sends `payload` about `sample_ns`, stamped `now_ns`.
     pub fn send(&mut self, payload: &O, sample_ns: u64, now_ns: u64) {
         self.seq += 1;
@@ -339,12 +347,21 @@ impl<I: Payload, O: Payload> Link<I, O> {
             Err(_) => self.counters.send_failed += 1,
         }
     }
+}
 
+impl<I: Payload, O> Link<I, O> {
     /// Reads every datagram waiting, checks each, and returns the newest
     /// accepted one (older accepted ones of the same poll are superseded,
     /// not lost).
     pub fn poll(&mut self, now_ns: u64) -> Option<Datagram<I>> {
         let mut newest = None;
+        self.poll_each(now_ns, |d| newest = Some(d));
+        newest
+    }
+
+    /// Reads every datagram waiting, checks each, and hands every accepted
+    /// one to `accept`, oldest first.
+    pub fn poll_each(&mut self, now_ns: u64, mut accept: impl FnMut(Datagram<I>)) {
         while let Ok((n, from)) = self.socket.recv_from(&mut self.buf) {
             self.counters.received += 1;
             if from != self.peer {
@@ -369,18 +386,19 @@ impl<I: Payload, O: Payload> Link<I, O> {
                 self.counters.out_of_order += 1;
                 continue;
             }
-            if self.max_age_ns > 0 && now_ns.saturating_sub(d.sent_ns) > self.max_age_ns {
-                self.counters.too_old += 1;
-                continue;
-            }
+            // Intact and in order: its number is used up, whether it is
+            // fresh enough or not (so `lost` counts only what never came).
             if let Some(last) = self.last_seq {
                 self.counters.lost += d.seq - last - 1;
             }
             self.last_seq = Some(d.seq);
+            if self.max_age_ns > 0 && now_ns.saturating_sub(d.sent_ns) > self.max_age_ns {
+                self.counters.too_old += 1;
+                continue;
+            }
             self.counters.accepted += 1;
-            newest = Some(d);
+            accept(d);
         }
-        newest
     }
 }
 
@@ -613,5 +631,6 @@ mod tests {
         }
         assert_eq!(got, vec![1]);
         assert_eq!(link.counters().too_old, 1);
+        assert_eq!(link.counters().lost, 0, "a datagram too old was not lost");
     }
 }

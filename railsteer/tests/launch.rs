@@ -12,13 +12,10 @@ use std::process::{Child, Command, Output, Stdio};
 use std::sync::Mutex;
 use std::time::Duration;
 
-static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+mod common;
+use common::{leftovers, pause, processes};
 
-/// Gives the run wall time to reach a state; nothing is asserted on it.
-#[allow(clippy::disallowed_methods)]
-fn pause(d: Duration) {
-    std::thread::sleep(d);
-}
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 fn serial() -> std::sync::MutexGuard<'static, ()> {
     ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
@@ -101,44 +98,6 @@ fn kill(pid: i32, sig: &str) {
         .unwrap()
         .success();
     assert!(ok, "kill {sig} {pid}");
-}
-
-/// What of `prefix` exists in shared memory and iceoryx2's folders.
-fn leftovers(prefix: &str) -> Vec<String> {
-    let mut found = Vec::new();
-    for root in ["/dev/shm", "/tmp/iceoryx2"] {
-        let mut stack = vec![PathBuf::from(root)];
-        while let Some(d) = stack.pop() {
-            let Ok(rd) = std::fs::read_dir(&d) else {
-                continue;
-            };
-            for e in rd.flatten() {
-                let p = e.path();
-                if p.is_dir() {
-                    stack.push(p.clone());
-                }
-                if e.file_name().to_string_lossy().contains(prefix) {
-                    found.push(p.display().to_string());
-                }
-            }
-        }
-    }
-    found
-}
-
-/// Processes whose command line mentions `prefix`.
-fn processes(prefix: &str) -> Vec<String> {
-    let mut found = Vec::new();
-    for e in std::fs::read_dir("/proc").unwrap().flatten() {
-        let Ok(cmd) = std::fs::read(e.path().join("cmdline")) else {
-            continue;
-        };
-        let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
-        if cmd.contains(prefix) && cmd.contains("railsteer") {
-            found.push(format!("{}: {cmd}", e.file_name().to_string_lossy()));
-        }
-    }
-    found
 }
 
 fn rows(dir: &Path) -> Vec<Vec<String>> {
@@ -263,6 +222,47 @@ fn an_orderly_launch_matches_the_simulation_and_leaves_nothing_behind() {
     );
     assert_eq!(r["identical"], r["commands_recorded"], "{r}");
     assert_eq!(r["missing_inputs"], 0, "{r}");
+
+    // In process mode the recording's frames are played, at their
+    // original timing, into a live set: the controller and supervisor
+    // get the recorded frames, in order, with their recorded sample
+    // instants shifted by one offset.
+    let o = Command::new(env!("CARGO_BIN_EXE_railsteer"))
+        .args(["launch", "--json", "--quiet", "--duration", "3", "--config"])
+        .arg(&cfg_path)
+        .arg("--replay")
+        .arg(d.join("recording.mcap"))
+        .arg("--out")
+        .arg(tmp.path().join("runs"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let played: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(played["io"], "replay");
+    let rp = &played["replay"];
+    assert_eq!(
+        rp["frames_recorded"].as_u64(),
+        Some(tape.frames.len() as u64)
+    );
+    assert!(rp["commands_compared"].as_u64().unwrap() > 2000, "{rp}");
+    let again = railsteer::recording::read(
+        &tmp.path()
+            .join("runs")
+            .join("launch-replay-001")
+            .join("recording.mcap"),
+    )
+    .unwrap();
+    assert!(again.frames.len() > 2500, "{}", again.frames.len());
+    let shift = again.frames[0].header.origin_ns as i128 - tape.frames[0].header.origin_ns as i128;
+    for (new, old) in again.frames.iter().zip(&tape.frames) {
+        assert_eq!(new.header.seq, old.header.seq);
+        assert_eq!(new.offset_a_m, old.offset_a_m);
+        assert_eq!(new.bogie_yaw_rate_radps, old.bogie_yaw_rate_radps);
+        assert_eq!(
+            new.header.origin_ns as i128 - old.header.origin_ns as i128,
+            shift
+        );
+    }
     assert_eq!(leftovers(&p), Vec::<String>::new());
     assert_eq!(processes(&p), Vec::<String>::new());
 }

@@ -37,6 +37,11 @@ impl<S: Subscriber<PlantTruth>, P: Publisher<SensorFrame>> SensorsNode<S, P> {
         self
     }
 
+    /// Where the frames go.
+    pub fn publisher(&self) -> &P {
+        &self.frame
+    }
+
     /// Frames that could not be published.
     pub fn send_failures(&self) -> u64 {
         self.send_failures

@@ -25,6 +25,11 @@ pub struct Args {
     /// `launch.forbid-fault-injection = true`).
     #[arg(long)]
     pub faults: Option<std::path::PathBuf>,
+    /// Play the sensor frames of this recording (a run folder's
+    /// recording.mcap) at their original timing instead of measuring the
+    /// plant: `io.backend = "replay"`, `io.replay = FILE`.
+    #[arg(long)]
+    pub replay: Option<std::path::PathBuf>,
 }
 
 /// Exit code of a launch in which a node ended abnormally (the run folder
@@ -33,7 +38,11 @@ pub const EXIT_NODE_FAILED: u8 = 3;
 
 /// Runs `railsteer launch`; returns the exit code.
 pub fn run(args: Args) -> anyhow::Result<u8> {
-    let cfg = super::load_config(args.config.as_deref())?;
+    let mut cfg = super::load_config(args.config.as_deref())?;
+    if let Some(r) = args.replay {
+        cfg.io.backend = railsteer::config::IoBackend::Replay;
+        cfg.io.replay = std::path::absolute(&r).unwrap_or(r);
+    }
     if let Some(d) = args.duration {
         if !(d.is_finite() && d > 0.0 && d <= 86_400.0) {
             return Err(railsteer::config::ConfigError::Range {
@@ -82,6 +91,36 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
                         .join(", ")
                 }
             );
+            for (end, c) in &l.links {
+                println!(
+                    "link {end}: {} received, {} accepted, {} lost; dropped: crc {}, length {}, \
+                     magic {}, version {}, kind {}, sender {}, order {}, age {}",
+                    c.received,
+                    c.accepted,
+                    c.lost,
+                    c.bad_crc,
+                    c.bad_length,
+                    c.bad_magic,
+                    c.bad_version,
+                    c.bad_kind,
+                    c.bad_sender,
+                    c.out_of_order,
+                    c.too_old
+                );
+            }
+            if let Some(r) = &l.replay {
+                println!(
+                    "replay of {}: {} of {} frames played; {} commands compared, {} identical; \
+                     largest difference: reference {:.4} mm, force {:.0} N",
+                    r.recording,
+                    r.frames_played,
+                    r.frames_recorded,
+                    r.commands_compared,
+                    r.identical,
+                    r.max_reference_diff_m.iter().fold(0.0f64, |a, &b| a.max(b)) * 1e3,
+                    r.max_force_diff_n.iter().fold(0.0f64, |a, &b| a.max(b))
+                );
+            }
             println!("stop: {}", l.stop);
         }
     }

@@ -5,6 +5,7 @@ pub mod bench;
 pub mod compare;
 pub mod config;
 pub mod faults;
+pub mod hil_peer;
 pub mod launch;
 pub mod node;
 pub mod replay;

@@ -43,6 +43,11 @@ impl RunClock {
         Self { epoch_ns }
     }
 
+    /// The run's zero on `CLOCK_MONOTONIC`.
+    pub fn epoch_ns(&self) -> u64 {
+        self.epoch_ns
+    }
+
     /// Now, in run time.
     pub fn now(&self) -> u64 {
         monotonic_ns().saturating_sub(self.epoch_ns)

@@ -17,7 +17,7 @@ use super::node::{
     read_json, read_report, topic, NodeReport, PlantReport, SupervisorReport, EXIT_RT_REFUSED,
 };
 use super::rt::{self, Attestation};
-use crate::config::Config;
+use crate::config::{Config, IoBackend, IoPeer};
 use crate::runfolder::{new_run_dir, write_launch_run};
 use crate::simrun::SimOutcome;
 use crate::summary::{LaunchSummary, NodeExit, Summary};
@@ -105,6 +105,9 @@ struct Observer {
     last_state: Option<ActuatorState>,
     last_health: [NodeHealth; 5],
     ready: [bool; 5],
+    /// Plant time when no plant node publishes it (behind a UDP link): the
+    /// time since the run began.
+    clock_time_ns: Option<u64>,
 }
 
 impl Observer {
@@ -128,6 +131,7 @@ impl Observer {
             last_state: None,
             last_health: [NodeHealth::default(); 5],
             ready: [false; 5],
+            clock_time_ns: None,
         })
     }
 
@@ -142,7 +146,7 @@ impl Observer {
             },
             phase: phase as u8,
             ended,
-            plant_time_ns: t.sim_time_ns,
+            plant_time_ns: self.clock_time_ns.unwrap_or(t.sim_time_ns),
             position_m: t.position_m,
             ..LaunchControl::default()
         });
@@ -328,7 +332,23 @@ pub fn launch(opts: LaunchOptions) -> anyhow::Result<LaunchOutcome> {
         )),
         None => None,
     };
-    let dir = new_run_dir(&opts.out, "launch-active")?;
+    if cfg.io.backend == IoBackend::Replay && !cfg.io.replay.is_file() {
+        return Err(crate::config::ConfigError::Range {
+            path: "<launch>".into(),
+            error: rt_core::param::ParamError {
+                key: "io.replay".into(),
+                value: cfg.io.replay.display().to_string(),
+                expected: "an existing recording (a run folder's recording.mcap)".into(),
+            },
+        }
+        .into());
+    }
+    let stem = match cfg.io.backend {
+        IoBackend::Sim => "launch-active",
+        IoBackend::Udp => "launch-udp",
+        IoBackend::Replay => "launch-replay",
+    };
+    let dir = new_run_dir(&opts.out, stem)?;
     let config_path = dir.join("config.toml");
     std::fs::write(&config_path, cfg.to_toml())
         .with_context(|| format!("writing {}", config_path.display()))?;
@@ -354,8 +374,8 @@ pub fn launch(opts: LaunchOptions) -> anyhow::Result<LaunchOutcome> {
         (&plan, plan_path.as_deref()),
     );
     lease.leave();
-    let (clean, exits, stop_note) = result?;
-    let outcome = gather(&cfg, &dir, exits, stop_note)?;
+    let (clean, exits, stop_note, run_start_ns) = result?;
+    let outcome = gather(&cfg, &dir, exits, stop_note, run_start_ns)?;
     Ok(LaunchOutcome {
         dir,
         summary: outcome,
@@ -363,7 +383,68 @@ pub fn launch(opts: LaunchOptions) -> anyhow::Result<LaunchOutcome> {
     })
 }
 
-type Ran = (bool, Vec<NodeExit>, String);
+/// Clean, the exits, how it stopped, and the run clock's time when the run
+/// phase began.
+type Ran = (bool, Vec<NodeExit>, String, u64);
+
+/// The nodes a launch starts: all five, or, behind a UDP link, all but the
+/// plant (the vehicle is at the link's other end).
+fn started_kinds(cfg: &Config) -> Vec<NodeKind> {
+    NodeKind::ALL
+        .into_iter()
+        .filter(|&k| !(k == NodeKind::Plant && cfg.io.backend == IoBackend::Udp))
+        .collect()
+}
+
+/// Starts `railsteer hil-peer` for a launch: outside the iceoryx2 set, in
+/// the run folder's `peer/`, on the run's clock.
+fn spawn_peer(exe: &Path, config_path: &Path, dir: &Path, epoch: u64) -> anyhow::Result<Child> {
+    Command::new(exe)
+        .arg("hil-peer")
+        .arg("--config")
+        .arg(config_path)
+        .arg("--dir")
+        .arg(dir.join("peer"))
+        .arg("--epoch-ns")
+        .arg(epoch.to_string())
+        .arg("--launcher-pid")
+        .arg(std::process::id().to_string())
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .process_group(0)
+        .spawn()
+        .context("cannot start `railsteer hil-peer`")
+}
+
+/// Stops the peer once the nodes are gone: SIGTERM (it writes its run
+/// folder), then SIGKILL after `launch.stop-timeout-s`.
+fn stop_peer(peer: &mut Child, cfg: &Config) -> NodeExit {
+    let pid = nix::unistd::Pid::from_raw(peer.id() as i32);
+    let _ = nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM);
+    let t0 = monotonic_ns();
+    let limit = (cfg.launch.stop_timeout_s * 1e9) as u64;
+    let status = loop {
+        match peer.try_wait() {
+            Ok(Some(s)) => break Some(s),
+            Ok(None) if monotonic_ns() - t0 < limit => nap(5),
+            _ => {
+                tracing::warn!(
+                    "hil-peer did not exit within {} s: killing it",
+                    cfg.launch.stop_timeout_s
+                );
+                let _ = peer.kill();
+                break peer.wait().ok();
+            }
+        }
+    };
+    let (how, clean) = status.map_or(("killed".into(), false), describe_status);
+    NodeExit {
+        node: "hil-peer".into(),
+        how,
+        clean,
+        at_s: None,
+    }
+}
 
 fn run_launch(
     cfg: &Config,
@@ -392,10 +473,16 @@ fn run_launch(
     let exe = std::env::current_exe().context("finding the railsteer binary")?;
     let mut children: Vec<Child_> = Vec::new();
     let ready_timeout_ns = (cfg.launch.ready_timeout_s * 1e9) as u64;
+    let hil = cfg.io.backend == IoBackend::Udp;
+    let mut peer = if hil && cfg.io.peer == IoPeer::HilPeer {
+        Some(spawn_peer(&exe, config_path, dir, epoch)?)
+    } else {
+        None
+    };
 
     // Start in dependency order, each once the one before is up.
     let mut started_ok = Ok(());
-    for kind in NodeKind::ALL {
+    for kind in started_kinds(cfg) {
         let mut cmd = Command::new(&exe);
         cmd.arg("node").arg(kind.name());
         if let Some(p) = plan_path {
@@ -443,9 +530,26 @@ fn run_launch(
                     kind.name()
                 ));
             }
-            if now() - since > ready_timeout_ns {
+            if let Some(Ok(Some(status))) = peer.as_mut().map(|p| p.try_wait()) {
+                let (what, _) = describe_status(status);
                 break Err(anyhow::anyhow!(
-                    "node `{}` did not come up within {} s (no sample on `{}`)",
+                    "`railsteer hil-peer` ended while the set came up: {what} (see its log above)"
+                ));
+            }
+            if now() - since > ready_timeout_ns {
+                let hint = match (hil, kind) {
+                    (true, NodeKind::Sensors) => format!(
+                        "; is the I/O box sending measurements from {} to {}?",
+                        cfg.io.box_sensors_addr, cfg.io.sensors_addr
+                    ),
+                    (true, NodeKind::Actuators) => format!(
+                        "; is the I/O box sending feedback from {} to {}?",
+                        cfg.io.box_actuators_addr, cfg.io.actuators_addr
+                    ),
+                    _ => String::new(),
+                };
+                break Err(anyhow::anyhow!(
+                    "node `{}` did not come up within {} s (no sample on `{}`){hint}",
                     kind.name(),
                     cfg.launch.ready_timeout_s,
                     ready_topic(kind)
@@ -466,6 +570,9 @@ fn run_launch(
     }
     if let Err(e) = started_ok {
         shut_down(&mut obs, &mut children, cfg, &now, 0);
+        if let Some(p) = &mut peer {
+            stop_peer(p, cfg);
+        }
         if let Some(r) = recorder {
             let _ = r.finish();
         }
@@ -475,7 +582,7 @@ fn run_launch(
     }
 
     // Attestation: what each node really got.
-    let attestations: Vec<Attestation> = NodeKind::ALL
+    let attestations: Vec<Attestation> = started_kinds(cfg)
         .iter()
         .filter_map(|k| {
             read_json(
@@ -506,10 +613,16 @@ fn run_launch(
     let mut next = monotonic_ns();
     let tick_ns = cfg.run.tick_us * 1000;
     let mut signals = SignalFaults::new(plan, cfg);
+    let mut peer_exit = None;
     let reason = loop {
+        if hil {
+            obs.clock_time_ns = Some(now() - run_start);
+        }
         obs.publish(Phase::Run, ended, now());
         obs.poll();
-        if let Some(t) = obs.last_truth {
+        if let Some(t) = obs.clock_time_ns {
+            signals.apply(t / tick_ns, 0.0, &mut children);
+        } else if let Some(t) = obs.last_truth {
             signals.apply(t.sim_time_ns / tick_ns, t.position_m, &mut children);
         }
         for c in children.iter_mut().filter(|c| c.exit.is_none()) {
@@ -531,9 +644,22 @@ fn run_launch(
                 exits.push(e);
             }
         }
-        let sim_ns = obs.last_truth.map_or(0, |t| t.sim_time_ns);
+        let sim_ns = obs
+            .clock_time_ns
+            .unwrap_or(obs.last_truth.map_or(0, |t| t.sim_time_ns));
         if sim_ns >= duration_ns {
             break "end of the scenario".to_string();
+        }
+        if let Some(Ok(Some(status))) = peer.as_mut().map(|p| p.try_wait()) {
+            // Ending before the launch told it to is never clean.
+            let (how, _) = describe_status(status);
+            peer_exit = Some(NodeExit {
+                node: "hil-peer".into(),
+                how: how.clone(),
+                clean: false,
+                at_s: Some(now() as f64 * 1e-9),
+            });
+            break format!("the hil-peer ended: {how}");
         }
         if stop.load(Ordering::Relaxed) {
             break "stop requested (signal)".to_string();
@@ -572,6 +698,10 @@ fn run_launch(
             }
         }
     }
+    if let Some(p) = &mut peer {
+        // After the nodes: the box's watchdog has seen the demands stop.
+        exits.push(peer_exit.unwrap_or_else(|| stop_peer(p, cfg)));
+    }
     let clean = exits.iter().all(|e| e.clean);
     if let Some(r) = recorder {
         match r.finish() {
@@ -592,7 +722,7 @@ fn run_launch(
     }
     drop(obs);
     drop(ipc);
-    Ok((clean, exits, format!("{reason}; {note}")))
+    Ok((clean, exits, format!("{reason}; {note}"), run_start))
 }
 
 /// The faults of a plan that the launcher applies by signal: a node killed
@@ -787,9 +917,28 @@ fn gather(
     dir: &Path,
     mut exits: Vec<NodeExit>,
     stop: String,
+    run_start_ns: u64,
 ) -> anyhow::Result<Summary> {
-    let plant: PlantReport = read_json(&dir.join("nodes").join("plant-rows.json"))
-        .context("the plant's recording (did the plant node end abnormally?)")?;
+    let plant: PlantReport = match (cfg.io.backend, cfg.io.peer) {
+        (IoBackend::Udp, IoPeer::External) => PlantReport {
+            // The vehicle is behind the link: its time series is the box's.
+            rows: Vec::new(),
+            outer_is_left: crate::simrun::build_plant(cfg, plant::Variant::Active)
+                .track()
+                .dominant_curvature_1pm()
+                >= 0.0,
+            ticks: 0,
+            run_start_ns,
+        },
+        (IoBackend::Udp, IoPeer::HilPeer) => {
+            let mut p: PlantReport = read_json(&dir.join("peer").join("plant-rows.json"))
+                .context("the hil-peer's recording (did the hil-peer end abnormally?)")?;
+            fill_in_from_recording(dir, &mut p);
+            p
+        }
+        _ => read_json(&dir.join("nodes").join("plant-rows.json"))
+            .context("the plant's recording (did the plant node end abnormally?)")?,
+    };
     // Every time in the summary is plant time, the rows' time axis.
     let zero_ns = plant.run_start_ns;
     for e in &mut exits {
@@ -801,6 +950,13 @@ fn gather(
         .iter()
         .filter_map(|&k| read_report(dir, k).ok())
         .collect();
+    let mut links: std::collections::BTreeMap<String, crate::udp::Counters> = reports
+        .iter()
+        .filter_map(|r| Some((r.node.clone(), r.link?)))
+        .collect();
+    if let Ok(p) = read_json::<crate::hil_peer::PeerReport>(&dir.join("peer").join("peer.json")) {
+        links.insert("hil-peer".into(), p.demands);
+    }
     let vehicle = crate::simrun::build_plant(cfg, plant::Variant::Active)
         .vehicle()
         .clone();
@@ -866,6 +1022,66 @@ fn gather(
             .collect(),
         node_exits: exits,
         stop,
+        io: cfg.io.backend.name().into(),
+        links,
+        replay: replay_comparison(cfg, dir),
     };
     Ok(write_launch_run(dir, cfg, &outcome, launch)?)
+}
+
+/// The box knows forces and permits, not the controller's references nor
+/// the supervisor's mode: a launch behind the link fills both into the
+/// peer's rows from its recording (the newest command and permit at each
+/// row's time). Without a recording the references stay unknown and the
+/// summary gives no tracking error.
+fn fill_in_from_recording(dir: &Path, p: &mut PlantReport) {
+    let Ok(tape) = crate::recording::read(&dir.join(crate::recording::FILE)) else {
+        for r in &mut p.rows {
+            if let Some(a) = &mut r.active {
+                for w in &mut a.wheelsets {
+                    w.reference_m = f64::NAN;
+                }
+            }
+        }
+        return;
+    };
+    let (mut c, mut q) = (0, 0);
+    for r in &mut p.rows {
+        let at = p.run_start_ns + (r.t_s * 1e9).round() as u64;
+        while c + 1 < tape.commands.len() && tape.commands[c + 1].header.stamp_ns <= at {
+            c += 1;
+        }
+        while q + 1 < tape.permits.len() && tape.permits[q + 1].header.stamp_ns <= at {
+            q += 1;
+        }
+        let Some(a) = &mut r.active else { continue };
+        if let Some(cmd) = tape.commands.get(c).filter(|x| x.header.stamp_ns <= at) {
+            for (w, row) in a.wheelsets.iter_mut().enumerate() {
+                row.reference_m = cmd.reference_m[w];
+            }
+        }
+        if let Some(perm) = tape.permits.get(q).filter(|x| x.header.stamp_ns <= at) {
+            a.mode = perm.mode;
+        }
+    }
+}
+
+/// With `io.backend = "replay"`: this run's commands against the played
+/// recording's (none when either recording cannot be read).
+fn replay_comparison(cfg: &Config, dir: &Path) -> Option<crate::summary::ReplayComparison> {
+    if cfg.io.backend != IoBackend::Replay {
+        return None;
+    }
+    let read = |p: &Path| {
+        crate::recording::read(p)
+            .map_err(|e| tracing::warn!("no replay comparison: {e:#}"))
+            .ok()
+    };
+    let recorded = read(&cfg.io.replay)?;
+    let run = read(&dir.join(crate::recording::FILE))?;
+    Some(crate::summary::ReplayComparison::new(
+        &cfg.io.replay,
+        &recorded,
+        &run,
+    ))
 }

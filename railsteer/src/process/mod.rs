@@ -15,6 +15,7 @@ pub mod alloc;
 pub mod chain;
 pub mod clock;
 pub mod domain;
+pub mod io;
 pub mod launch;
 pub mod node;
 pub mod rt;

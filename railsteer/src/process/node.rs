@@ -115,6 +115,10 @@ pub struct NodeReport {
     pub cpu_s: f64,
     /// Peak resident set size.
     pub rss_mib: f64,
+    /// The UDP I/O link's counters (`io.backend = "udp"`, sensors and
+    /// actuators only): what was received, accepted, dropped and why.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub link: Option<crate::udp::Counters>,
 }
 
 /// What the plant hands the run folder (`nodes/plant-rows.json`).
@@ -266,6 +270,8 @@ struct Ctx {
     plant_tick: Rc<Cell<u64>>,
     /// Where sensors and actuators read plant time (their truth).
     time_source: Option<IpcSubscriber<PlantTruth>>,
+    /// The I/O link's counters at the end (UDP backends).
+    link: Option<crate::udp::Counters>,
 }
 
 /// A node's faults, as the 1 kHz loop applies them.
@@ -324,10 +330,7 @@ impl Ctx {
 
     /// Whether this node knows plant time from the truth it reads.
     fn truth_timed(&self) -> bool {
-        matches!(
-            self.kind,
-            NodeKind::Plant | NodeKind::Sensors | NodeKind::Actuators
-        )
+        truth_timed(self.kind, &self.cfg)
     }
 
     /// Runs `step` unless the plan silences the node; sleeps after it when
@@ -446,6 +449,19 @@ impl Ctx {
     }
 }
 
+/// Whether node `kind` reads the plant's truth, and so knows plant time
+/// from it: the plant, and the simulated sensors and actuators. Behind an
+/// I/O link (or replaying) they learn it from the launcher.
+fn truth_timed(kind: NodeKind, cfg: &Config) -> bool {
+    use crate::config::IoBackend;
+    match kind {
+        NodeKind::Plant => true,
+        NodeKind::Sensors => cfg.io.backend == IoBackend::Sim,
+        NodeKind::Actuators => cfg.io.backend != IoBackend::Udp,
+        _ => false,
+    }
+}
+
 /// Counts the loop's allocations from the end of the start-up on: while
 /// the set comes up (the hold), iceoryx2 connects each publisher to the
 /// subscribers of every node that starts, which allocates.
@@ -497,11 +513,12 @@ fn run_inner(args: &NodeArgs, stop: Arc<AtomicBool>) -> anyhow::Result<i32> {
     };
     let mut ctx = Ctx {
         time_source: match (kind, &faults) {
-            (NodeKind::Sensors | NodeKind::Actuators, Some(_)) => {
+            (NodeKind::Sensors | NodeKind::Actuators, Some(_)) if truth_timed(kind, &cfg) => {
                 Some(ipc.subscriber(topic::TRUTH)?)
             }
             _ => None,
         },
+        link: None,
         faults,
         plant_tick: Rc::new(Cell::new(0)),
         kind,
@@ -553,6 +570,7 @@ fn run_inner(args: &NodeArgs, stop: Arc<AtomicBool>) -> anyhow::Result<i32> {
         loop_loans: super::alloc::loop_loans(),
         cpu_s: usage.map_or(0.0, |u| secs(u.user_time()) + secs(u.system_time())),
         rss_mib: usage.map_or(0.0, |u| u.max_rss() as f64 / 1024.0),
+        link: ctx.link,
     };
     write_json(&nodes.join(format!("{}.json", kind.name())), &report)?;
     Ok(0)
@@ -687,28 +705,76 @@ fn run_plant(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
 }
 
 fn run_sensors(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
+    use crate::config::IoBackend;
     let cfg = ctx.cfg.clone();
-    let truth = ctx.timed::<PlantTruth>(topic::TRUTH, true, false)?;
     let frames = FaultyFrames {
         inner: ctx.ipc.notifying_publisher::<SensorFrame>(topic::FRAME)?,
         faults: ctx.faults.clone(),
         plant_tick: Rc::clone(&ctx.plant_tick),
     };
-    let mut node = SensorsNode::new(
-        SimSensors::new(cfg.sensors.clone(), cfg.run.seed),
-        truth.clone(),
-        frames,
-    )
-    .with_truth_timeout((cfg.launch.sensors_truth_timeout_ms * 1e6) as u64);
-    let Some(att) = setup_rt(ctx, nodes)? else {
-        return Ok((0, None, None));
-    };
-    ctx.periodic(cfg.launch.sensors_phase_us * 1000, |_, _, now, _| {
-        node.step(now);
-        truth.lost_samples()
-    });
-    let lost = truth.lost_samples();
-    Ok((lost, Some("plant -> sensors"), Some(att)))
+    let phase_ns = cfg.launch.sensors_phase_us * 1000;
+    match cfg.io.backend {
+        IoBackend::Sim => {
+            let truth = ctx.timed::<PlantTruth>(topic::TRUTH, true, false)?;
+            let mut node = SensorsNode::new(
+                SimSensors::new(cfg.sensors.clone(), cfg.run.seed),
+                truth.clone(),
+                frames,
+            )
+            .with_truth_timeout((cfg.launch.sensors_truth_timeout_ms * 1e6) as u64);
+            let Some(att) = setup_rt(ctx, nodes)? else {
+                return Ok((0, None, None));
+            };
+            ctx.periodic(phase_ns, |_, _, now, _| {
+                node.step(now);
+                truth.lost_samples()
+            });
+            Ok((truth.lost_samples(), Some("plant -> sensors"), Some(att)))
+        }
+        IoBackend::Udp => {
+            let io = &cfg.io;
+            let link = crate::udp::Link::bind(
+                io.sensors_addr,
+                io.box_sensors_addr,
+                (io.max_age_ms * 1e6) as u64,
+            )
+            .with_context(|| format!("binding `io.sensors-addr` = {}", io.sensors_addr))?;
+            let clock = super::io::LinkClock {
+                epoch_ns: ctx.clock.epoch_ns(),
+                shared: io.shared_clock,
+            };
+            let mut node = super::io::UdpSensors::new(link, frames, clock);
+            let Some(att) = setup_rt(ctx, nodes)? else {
+                return Ok((0, None, None));
+            };
+            ctx.periodic(phase_ns, |_, _, now, _| {
+                node.step(now);
+                node.counters().lost
+            });
+            ctx.link = Some(node.counters());
+            Ok((node.counters().lost, None, Some(att)))
+        }
+        IoBackend::Replay => {
+            let tape = crate::recording::read(&cfg.io.replay)
+                .with_context(|| format!("`io.replay` = {}", cfg.io.replay.display()))?;
+            if tape.frames.is_empty() {
+                bail!(
+                    "`io.replay` = {}: the recording has no sensor frames",
+                    cfg.io.replay.display()
+                );
+            }
+            let mut node = super::io::ReplaySensors::new(tape.frames, frames);
+            let Some(att) = setup_rt(ctx, nodes)? else {
+                return Ok((0, None, None));
+            };
+            ctx.periodic(phase_ns, |_, _, now, _| {
+                node.step(now);
+                0
+            });
+            tracing::info!("replayed {} recorded frames", node.played());
+            Ok((0, None, Some(att)))
+        }
+    }
 }
 
 fn run_supervisor(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
@@ -804,30 +870,108 @@ fn run_controller(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
     Ok((lost, Some("sensors -> controller"), Some(att)))
 }
 
+/// What the actuators node's loop drives: the simulated drivers, or the
+/// demands to a box's servos over a UDP link.
+trait Drivers: Node {
+    /// The sensor origin of the command applied (0: none yet).
+    fn command_origin_ns(&self) -> u64;
+    /// Told the launcher's phase before each step.
+    fn set_phase(&mut self, _phase: Phase) {}
+    /// The link's counters (UDP).
+    fn link(&self) -> Option<crate::udp::Counters> {
+        None
+    }
+}
+
+impl<C, P, T, O> Drivers for ActuatorsNode<C, P, T, O>
+where
+    C: rt_core::port::Subscriber<ControlCommand>,
+    P: rt_core::port::Subscriber<Permit>,
+    T: rt_core::port::Subscriber<PlantTruth>,
+    O: Publisher<ActuatorState>,
+{
+    fn command_origin_ns(&self) -> u64 {
+        ActuatorsNode::command_origin_ns(self)
+    }
+}
+
+impl<C, P, O> Drivers for super::io::UdpActuators<C, P, O>
+where
+    C: rt_core::port::Subscriber<ControlCommand>,
+    P: rt_core::port::Subscriber<Permit>,
+    O: Publisher<ActuatorState>,
+{
+    fn command_origin_ns(&self) -> u64 {
+        super::io::UdpActuators::command_origin_ns(self)
+    }
+    fn set_phase(&mut self, phase: Phase) {
+        // The box holds the car until the first demand: start with the run.
+        self.set_sending(phase != Phase::Hold);
+    }
+    fn link(&self) -> Option<crate::udp::Counters> {
+        Some(self.counters())
+    }
+}
+
 fn run_actuators(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
     let cfg = ctx.cfg.clone();
     let dt_s = cfg.run.tick_us as f64 * 1e-6;
     // End to end is measured after the step, when the force derived from
-    // the sample has been applied.
+    // the sample has been applied (or, over UDP, demanded).
     let commands = ctx.timed::<ControlCommand>(topic::COMMAND, true, false)?;
     let listener = ctx.ipc.listener(topic::COMMAND)?;
-    let mut node = ActuatorsNode::new(
+    let permits = ctx.ipc.subscriber::<Permit>(topic::PERMIT)?;
+    let states = FaultyStates {
+        inner: ctx.ipc.publisher::<ActuatorState>(topic::STATE)?,
+        faults: ctx.faults.clone(),
+        plant_tick: Rc::clone(&ctx.plant_tick),
+    };
+    if cfg.io.backend == crate::config::IoBackend::Udp {
+        let io = &cfg.io;
+        let link = crate::udp::Link::bind(
+            io.actuators_addr,
+            io.box_actuators_addr,
+            (io.max_age_ms * 1e6) as u64,
+        )
+        .with_context(|| format!("binding `io.actuators-addr` = {}", io.actuators_addr))?;
+        let clock = super::io::LinkClock {
+            epoch_ns: ctx.clock.epoch_ns(),
+            shared: io.shared_clock,
+        };
+        let node = super::io::UdpActuators::new(
+            link,
+            (commands.clone(), permits, states),
+            clock,
+            cfg.actuators.permit_timeout_ms,
+            cfg.actuators.force_limit_n,
+        );
+        return drive_actuators(ctx, nodes, node, &listener, &commands);
+    }
+    let node = ActuatorsNode::new(
         cfg.actuators.clone(),
         Linkage::new(cfg.actuators.linkage.clone()),
         dt_s,
         commands.clone(),
-        ctx.ipc.subscriber::<Permit>(topic::PERMIT)?,
+        permits,
         ctx.ipc.subscriber::<PlantTruth>(topic::TRUTH)?,
-        FaultyStates {
-            inner: ctx.ipc.publisher::<ActuatorState>(topic::STATE)?,
-            faults: ctx.faults.clone(),
-            plant_tick: Rc::clone(&ctx.plant_tick),
-        },
+        states,
     );
+    drive_actuators(ctx, nodes, node, &listener, &commands)
+}
+
+/// The actuators' loop: woken by each command, and stepping at least every
+/// `launch.actuators-deadline-ms` without one.
+fn drive_actuators(
+    ctx: &mut Ctx,
+    nodes: &Path,
+    mut node: impl Drivers,
+    listener: &rt_core::ipc::IpcListener,
+    commands: &Shared<Timed<ControlCommand>>,
+) -> anyhow::Result<Ran> {
     let Some(att) = setup_rt(ctx, nodes)? else {
         return Ok((0, None, None));
     };
-    let deadline_ns = (cfg.launch.actuators_deadline_ms * 1e6) as u64;
+    let deadline_ns = (ctx.cfg.launch.actuators_deadline_ms * 1e6) as u64;
     let mut last_step = ctx.clock.now();
     let mut last_origin = 0;
     let mut started = false;
@@ -853,6 +997,7 @@ fn run_actuators(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
             ctx.misses += 1;
         }
         ctx.now.set(now);
+        node.set_phase(phase);
         ctx.faulty_step(|_| node.step(now));
         last_step = now;
         let done = ctx.clock.now();
@@ -868,6 +1013,7 @@ fn run_actuators(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
         ctx.count_step(lost);
     }
     drop(counted);
+    ctx.link = node.link();
     let lost = commands.lost_samples();
     Ok((lost, Some("controller -> actuators"), Some(att)))
 }

@@ -1,0 +1,361 @@
+//! `railsteer hil-peer`: the vehicle behind a UDP I/O link, as a HIL
+//! simulator presents it. It is not part of the iceoryx2 set: the sensors
+//! and actuators nodes (`io.backend = "udp"`) talk to it over real sockets
+//! exactly as they would to a real-time I/O box (`docs/io-datagram.md`).
+//!
+//! Inside, the same parts as simulation mode, on the real clock at 1 kHz:
+//! the plant, the simulated sensors (their noise and sampling), and the
+//! actuators' force servos with the box's own watchdog. Each tick:
+//!
+//! 1. the newest valid demand (force and permit per actuator) is read;
+//! 2. the servos step towards it; a permit not renewed by a demand within
+//!    `actuators.permit-timeout-ms` is no permit, so the forces ramp to
+//!    zero by themselves when the vehicle side falls silent;
+//! 3. the plant publishes its state and integrates one tick with those
+//!    forces (a force computed from the sample of tick k acts from tick
+//!    k + 1, as in simulation mode);
+//! 4. the sensors measure the state (stamped with its plant time's
+//!    instant): one measurement datagram;
+//! 5. the servos' stroke and force: one feedback datagram.
+//!
+//! The car is held at its start until the first demand arrives (the
+//! vehicle side sends them once its run begins). The peer ends on SIGINT or
+//! SIGTERM, or when demands have stopped for `io.peer-quiet-s`, and writes
+//! its own run folder: the time series, plots and summary of the physics,
+//! and `peer.json` with the link's counters.
+
+use crate::config::Config;
+use crate::process::clock::{monotonic_ns, RunClock};
+use crate::process::node::PlantReport;
+use crate::process::rt::{self, Attestation};
+use crate::record::{ActiveRow, ActuationRow, Recorder};
+use crate::simrun::build_plant;
+use crate::udp::{Counters, Demand, Feedback, Link, Measurement};
+use actuators::{ActuatorsNode, Linkage};
+use anyhow::Context;
+use plant::node::PlantNode;
+use rt_core::msg::{ActuatorState, ControlCommand, Header, Mode, Permit, SensorFrame};
+use rt_core::node::Node;
+use rt_core::port::{local_topic, Publisher, SendError, Subscriber};
+use sensors::{SensorsNode, SimSensors};
+use serde::{Deserialize, Serialize};
+use std::cell::Cell;
+use std::path::{Path, PathBuf};
+use std::rc::Rc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+/// How the peer runs.
+pub struct PeerOptions {
+    /// The config: the scenario, the sensors' and servos' models, `[io]`.
+    pub cfg: Config,
+    /// The run folder to write (it exists).
+    pub dir: PathBuf,
+    /// The run's zero on `CLOCK_MONOTONIC` (a launch passes its own, so the
+    /// peer's times compare with the nodes').
+    pub epoch_ns: u64,
+    /// Raised by a signal: stop.
+    pub stop: Arc<AtomicBool>,
+}
+
+/// What the peer reports (`peer.json`).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct PeerReport {
+    /// Why it ended.
+    pub ended: String,
+    /// Ticks simulated (the car moving).
+    pub ticks: u64,
+    /// Ticks held at the start, waiting for the first demand.
+    pub held_ticks: u64,
+    /// Periods that passed while the peer was late (caught up, with the
+    /// forces last received).
+    pub deadline_misses: u64,
+    /// Run time of the first simulated tick, ns.
+    pub run_start_ns: u64,
+    /// Ticks at which the box's watchdog had withdrawn the permit of an
+    /// actuator the last demand had permitted.
+    pub watchdog_ticks: u64,
+    /// The demand link (received from the actuators node; feedback sent).
+    pub demands: Counters,
+    /// The measurement link (sent to the sensors node).
+    pub measurements: Counters,
+    /// What the peer's real-time set-up got (`[launch.plant]`).
+    pub attestation: Attestation,
+}
+
+/// The sensors' output, sent as measurement datagrams.
+struct MeasurementOut {
+    link: Link<(), Measurement>,
+    epoch_ns: u64,
+    position_m: Rc<Cell<f64>>,
+}
+
+impl Publisher<SensorFrame> for MeasurementOut {
+    fn send(&mut self, f: &SensorFrame) -> Result<(), SendError> {
+        let m = Measurement {
+            offset_a_m: f.offset_a_m,
+            offset_b_m: f.offset_b_m,
+            yaw_rate_radps: f.bogie_yaw_rate_radps,
+            speed_mps: f.speed_mps,
+            position_m: self.position_m.get(),
+            valid: f.valid,
+        };
+        let now = monotonic_ns();
+        self.link.send(&m, f.header.origin_ns + self.epoch_ns, now);
+        Ok(())
+    }
+}
+
+/// Runs the peer until it is stopped; writes its run folder.
+pub fn run(opts: PeerOptions) -> anyhow::Result<PeerReport> {
+    let cfg = &opts.cfg;
+    let io = &cfg.io;
+    let clock = RunClock::new(opts.epoch_ns);
+    let tick_ns = cfg.run.tick_us * 1000;
+    let dt_s = tick_ns as f64 * 1e-9;
+    let ticks_planned = (cfg.run.duration_s * 1e9 / tick_ns as f64).round() as u64;
+    let every = cfg.run.record_interval_ms * 1_000_000 / tick_ns;
+
+    let measurement_link: Link<(), Measurement> =
+        Link::bind(io.box_sensors_addr, io.sensors_addr, 0)
+            .with_context(|| format!("binding `io.box-sensors-addr` = {}", io.box_sensors_addr))?;
+    let mut demand_link: Link<Demand, Feedback> = Link::bind(
+        io.box_actuators_addr,
+        io.actuators_addr,
+        (io.max_age_ms * 1e6) as u64,
+    )
+    .with_context(|| {
+        format!(
+            "binding `io.box-actuators-addr` = {}",
+            io.box_actuators_addr
+        )
+    })?;
+
+    let plant = build_plant(cfg, plant::Variant::Active);
+    let outer_is_left = plant.track().dominant_curvature_1pm() >= 0.0;
+    let (truth_tx, truth_rx) = local_topic();
+    let (state_tx, state_rx) = local_topic::<ActuatorState>();
+    let (mut command_tx, command_rx) = local_topic::<ControlCommand>();
+    let (mut permit_tx, permit_rx) = local_topic::<Permit>();
+    let mut feedback_rx = state_rx.clone();
+    let linkage = Linkage::new(cfg.actuators.linkage.clone());
+    let mut plant = PlantNode::new(plant, truth_tx, Some((linkage.clone(), state_rx)));
+    let mut servos = ActuatorsNode::new(
+        cfg.actuators.clone(),
+        linkage,
+        dt_s,
+        command_rx,
+        permit_rx,
+        truth_rx.clone(),
+        state_tx,
+    );
+    let position = Rc::new(Cell::new(cfg.run.start_position_m));
+    let mut sensors = SensorsNode::new(
+        SimSensors::new(cfg.sensors.clone(), cfg.run.seed),
+        truth_rx,
+        MeasurementOut {
+            link: measurement_link,
+            epoch_ns: opts.epoch_ns,
+            position_m: Rc::clone(&position),
+        },
+    );
+    let mut recorder = Recorder::new(outer_is_left, (ticks_planned / every + 2) as usize);
+
+    let (attestation, hold) = rt::apply("hil-peer", &cfg.launch.plant, cfg.launch.dma_latency);
+    if !attestation.complete() {
+        tracing::warn!(refused = ?attestation.refused, "hil-peer: real-time set-up refused");
+    }
+
+    let timeout_ns = (cfg.actuators.permit_timeout_ms * 1e6) as u64;
+    let quiet_ns = (io.peer_quiet_s * 1e9) as u64;
+    let mut demand = Demand::default();
+    let mut last_demand_ns: Option<u64> = None;
+    let mut run_start_ns = None;
+    let (mut tick, mut held, mut misses, mut watchdog_ticks) = (0u64, 0u64, 0u64, 0u64);
+    let mut feedback = ActuatorState::default();
+    let observe = |recorder: &mut Recorder, plant: &PlantNode<_, _>, a: &ActuatorState| {
+        let permitted = a.enabled.iter().any(|&e| e != 0);
+        recorder.record(
+            plant.plant(),
+            Some(ActiveRow {
+                // The box knows permits, not the supervisor's mode, nor
+                // the controller's references (a launch fills both in).
+                mode: if permitted {
+                    Mode::Active
+                } else {
+                    Mode::Passive
+                } as u8,
+                wheelsets: std::array::from_fn(|w| ActuationRow {
+                    reference_m: 0.0,
+                    stroke_m: a.stroke_m[w],
+                    force_n: a.force_n[w],
+                    enabled: a.enabled[w] != 0,
+                }),
+            }),
+        )
+    };
+    observe(&mut recorder, &plant, &feedback);
+    let mut k = clock.now() / tick_ns + 1;
+    let ended = loop {
+        let release = k * tick_ns;
+        clock.sleep_until(release);
+        let now = clock.now();
+        if opts.stop.load(Ordering::Relaxed) {
+            break "stopped by a signal".to_string();
+        }
+        let behind = now.saturating_sub(release) / tick_ns;
+        misses += behind;
+        k += behind + 1;
+        let mono = now + opts.epoch_ns;
+        // 1. The newest valid demand.
+        if let Some(d) = demand_link.poll(mono) {
+            demand = d.payload;
+            last_demand_ns = Some(now);
+            let header = Header {
+                seq: d.seq,
+                stamp_ns: now,
+                origin_ns: d.sample_ns.saturating_sub(opts.epoch_ns),
+            };
+            let _ = command_tx.send(&ControlCommand {
+                header,
+                force_n: demand.force_n,
+                ..ControlCommand::default()
+            });
+            let _ = permit_tx.send(&Permit {
+                header,
+                permit: demand.permit,
+                ..Permit::default()
+            });
+        }
+        if let Some(at) = last_demand_ns {
+            if now.saturating_sub(at) > quiet_ns {
+                break format!("no demand for {} s", io.peer_quiet_s);
+            }
+            if now.saturating_sub(at) > timeout_ns && demand.permit.iter().any(|&p| p != 0) {
+                watchdog_ticks += 1;
+            }
+        }
+        // 2. The servos (their permit watchdog inside).
+        servos.step(now);
+        // 3. The plant: held until the first demand, then on the clock; a
+        //    late wake-up catches up the periods it missed (bounded).
+        if last_demand_ns.is_none() {
+            plant.hold(now);
+            held += 1;
+        } else {
+            run_start_ns.get_or_insert(now);
+            for _ in 0..=behind.min(20) {
+                plant.step(now);
+                tick += 1;
+                if let Some(a) = feedback_rx.peek() {
+                    feedback = a;
+                }
+                if tick <= ticks_planned && tick.is_multiple_of(every) {
+                    observe(&mut recorder, &plant, &feedback);
+                }
+            }
+        }
+        position.set(plant.plant().position_m());
+        // 4. The measurement, 5. the feedback. The sensors sample the
+        //    state the plant last published, which is that of plant time
+        //    (tick - 1) ms: that is its instant, however late this
+        //    wake-up (so samples are never closer than a tick, as a real
+        //    sensor's are not).
+        let sample_at = run_start_ns.map_or(now, |s| s + tick.saturating_sub(1) * tick_ns);
+        sensors.step(sample_at);
+        if let Some(a) = feedback_rx.latest() {
+            feedback = a;
+            demand_link.send(
+                &Feedback {
+                    stroke_m: a.stroke_m,
+                    force_n: a.force_n,
+                },
+                mono,
+                monotonic_ns(),
+            );
+        }
+    };
+    drop(hold);
+    // The time series covers the scenario: a peer stopped before its end
+    // adds the state at the stop; one that ran on past it (the vehicle
+    // side stops after the scenario, then the peer) keeps the scenario's
+    // rows, not the passive drift after the withdrawal.
+    if tick < ticks_planned && !tick.is_multiple_of(every) {
+        observe(&mut recorder, &plant, &feedback);
+    }
+    let report = PeerReport {
+        ended,
+        ticks: tick,
+        held_ticks: held,
+        deadline_misses: misses,
+        run_start_ns: run_start_ns.unwrap_or(0),
+        watchdog_ticks,
+        demands: demand_link.counters(),
+        measurements: sensors_counters(&sensors),
+        attestation,
+    };
+    let rows = recorder.into_rows();
+    write_folder(
+        &opts.dir,
+        cfg,
+        &report,
+        rows,
+        outer_is_left,
+        tick.min(ticks_planned),
+    )?;
+    Ok(report)
+}
+
+fn sensors_counters<S: Subscriber<rt_core::msg::PlantTruth>>(
+    s: &SensorsNode<S, MeasurementOut>,
+) -> Counters {
+    s.publisher().link.counters()
+}
+
+/// The peer's run folder: config, `plant-rows.json` (what a launch
+/// gathers), `peer.json`, and the time series, plots and summary.
+fn write_folder(
+    dir: &Path,
+    cfg: &Config,
+    report: &PeerReport,
+    rows: Vec<crate::record::Row>,
+    outer_is_left: bool,
+    ticks: u64,
+) -> anyhow::Result<()> {
+    let write = |name: &str, text: String| {
+        let p = dir.join(name);
+        std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))
+    };
+    write("peer.json", serde_json::to_string_pretty(report)? + "\n")?;
+    let plant_report = PlantReport {
+        rows,
+        outer_is_left,
+        ticks,
+        run_start_ns: report.run_start_ns,
+    };
+    write("plant-rows.json", serde_json::to_string(&plant_report)?)?;
+    let outcome = crate::simrun::SimOutcome {
+        variant: plant::Variant::Active,
+        rows: plant_report.rows,
+        outer_is_left,
+        ticks,
+        vehicle: build_plant(cfg, plant::Variant::Active).vehicle().clone(),
+        controller: None,
+        final_mode: None,
+        faults: Vec::new(),
+        final_point: None,
+    };
+    let mut summary = crate::runfolder::write_sim_run(dir, cfg, &outcome, 1.0)?;
+    // Forces came from outside: the actuation was active, and the box does
+    // not know the references the tracking error needs.
+    summary.mode = "hil-peer".into();
+    summary.actuation = "active".into();
+    for w in &mut summary.wheelsets {
+        w.tracking_error_mm_rms = None;
+    }
+    write(
+        "summary.json",
+        serde_json::to_string_pretty(&summary)? + "\n",
+    )?;
+    Ok(())
+}

@@ -1,0 +1,502 @@
+//! The vehicle behind a UDP I/O link: `railsteer launch` with
+//! `io.backend = "udp"` against `railsteer hil-peer`, over real loopback
+//! sockets.
+//!
+//! As in the launch suite, no test asserts a wall-clock bound: every
+//! assertion is on what the run reports, recorded or counted.
+
+use std::net::{SocketAddr, UdpSocket};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+mod common;
+use common::{leftovers, processes};
+
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// `n` loopback ports free now (bound together, then released).
+fn free_ports(n: usize) -> Vec<u16> {
+    let socks: Vec<UdpSocket> = (0..n)
+        .map(|_| UdpSocket::bind("127.0.0.1:0").unwrap())
+        .collect();
+    socks
+        .iter()
+        .map(|s| s.local_addr().unwrap().port())
+        .collect()
+}
+
+fn addr(port: u16) -> SocketAddr {
+    SocketAddr::from(([127, 0, 0, 1], port))
+}
+
+/// The short scenario, `duration_s` long, with a prefix and an `[io]`
+/// table of the test's own.
+fn config(dir: &Path, name: &str, duration_s: f64, io: &str) -> PathBuf {
+    let base = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/short-curve.toml"),
+    )
+    .unwrap();
+    let prefix = format!("rsh{}{name}_", std::process::id());
+    let text = base.replace(
+        "duration-s = 12.0\nwindow-s = [6.0, 12.0]",
+        &format!(
+            "duration-s = {duration_s}\nwindow-s = [{}, {duration_s}]",
+            duration_s / 2.0
+        ),
+    ) + &format!("\n[launch]\nprefix = \"{prefix}\"\n\n[io]\n{io}");
+    let path = dir.join(format!("{prefix}.toml"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn prefix_of(cfg: &Path) -> String {
+    cfg.file_stem().unwrap().to_string_lossy().into_owned()
+}
+
+fn launch(dir: &Path, cfg: &Path) -> (std::process::Output, serde_json::Value) {
+    let o = Command::new(env!("CARGO_BIN_EXE_railsteer"))
+        .args(["launch", "--json", "--quiet", "--config"])
+        .arg(cfg)
+        .arg("--out")
+        .arg(dir.join("runs"))
+        .output()
+        .unwrap();
+    let s = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| {
+        panic!(
+            "no summary on stdout ({e}); stderr:\n{}",
+            String::from_utf8_lossy(&o.stderr)
+        )
+    });
+    (o, s)
+}
+
+fn csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap().split(',').map(String::from).collect();
+    let rows = lines
+        .map(|l| {
+            l.split(',')
+                .map(|v| v.parse().unwrap_or(f64::NAN))
+                .collect()
+        })
+        .collect();
+    (header, rows)
+}
+
+/// The whole loop, with real sockets between the vehicle side and the
+/// vehicle, runs the scenario with the physics of the simulated backends.
+///
+/// Tolerance: in the analysis window (the steady curve) every wheelset's
+/// lateral offset is within 0.05 mm of the simulation's at every recorded
+/// instant, and its actuator force within 0.5 kN; over the whole run,
+/// arming transient included, within 1 mm (on this machine: 0.007 mm,
+/// 0.08 kN and 0.25 mm). The supervisor arms a few milliseconds
+/// differently from run to run, which is all that differs.
+#[test]
+fn the_loop_through_the_hil_peer_over_udp_has_the_simulations_physics() {
+    let _turn = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let p = free_ports(4);
+    let io = format!(
+        "backend = \"udp\"\npeer = \"hil-peer\"\nsensors-addr = \"{}\"\nactuators-addr = \"{}\"\n\
+         box-sensors-addr = \"{}\"\nbox-actuators-addr = \"{}\"\n",
+        addr(p[0]),
+        addr(p[1]),
+        addr(p[2]),
+        addr(p[3])
+    );
+    let cfg_path = config(tmp.path(), "hil", 8.0, &io);
+    let (o, s) = launch(tmp.path(), &cfg_path);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "exit {:?}: {err}", o.status);
+    assert_eq!(s["io"], "udp");
+    assert_eq!(s["faults"], serde_json::json!([]), "{err}");
+    assert_eq!(s["supervisor_mode_final"], "active");
+    let exits: Vec<&str> = s["node_exits"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| {
+            assert_eq!(e["clean"], true, "{e}");
+            e["node"].as_str().unwrap()
+        })
+        .collect();
+    assert_eq!(
+        exits,
+        [
+            "sensors",
+            "supervisor",
+            "actuators",
+            "controller",
+            "hil-peer"
+        ],
+        "no plant node: the vehicle is behind the link"
+    );
+    // Every datagram each way arrived intact and in order.
+    for end in ["sensors", "actuators", "hil-peer"] {
+        let c = &s["links"][end];
+        assert!(c["accepted"].as_u64().unwrap() > 7000, "{end}: {c}");
+        for k in [
+            "bad_length",
+            "bad_magic",
+            "bad_version",
+            "bad_kind",
+            "bad_crc",
+            "bad_sender",
+            "out_of_order",
+            "lost",
+        ] {
+            assert_eq!(c[k], 0, "{end}: {k} in {c}");
+        }
+    }
+    let d = tmp.path().join("runs").join("launch-udp-001");
+    let peer: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("peer/peer.json")).unwrap()).unwrap();
+    assert_eq!(peer["ended"], "stopped by a signal");
+    assert!(peer["ticks"].as_u64().unwrap() >= 8000, "{peer}");
+    assert!(d.join("peer/summary.json").exists());
+    assert!(!d.join("nodes/plant.json").exists());
+
+    // The physics, row by row against the simulation runtime.
+    let cfg = railsteer::config::Config::load(&cfg_path).unwrap();
+    let sim = railsteer::simrun::run(&cfg, plant::Variant::Active);
+    let sim_csv = railsteer::record::to_csv(&sim.rows);
+    let sim_path = tmp.path().join("sim.csv");
+    std::fs::write(&sim_path, sim_csv).unwrap();
+    let (h, hil_rows) = csv(&d.join("timeseries.csv"));
+    let (h_sim, sim_rows) = csv(&sim_path);
+    assert_eq!(h, h_sim);
+    let col = |name: &str| h.iter().position(|c| c == name).unwrap();
+    let at = |rows: &[Vec<f64>], t: f64| {
+        rows.iter()
+            .find(|r| (r[0] - t).abs() < 1e-6)
+            .cloned()
+            .unwrap()
+    };
+    let mut compared = 0;
+    for r in hil_rows.iter().filter(|r| r[0] <= cfg.run.duration_s) {
+        let s_row = at(&sim_rows, r[0]);
+        let in_window = r[0] >= cfg.run.window_s[0];
+        for w in 1..=4 {
+            let y = col(&format!("ws{w}_lateral_mm"));
+            let tol = if in_window { 0.05 } else { 1.0 };
+            assert!(
+                (r[y] - s_row[y]).abs() <= tol,
+                "t {} s wheelset {w}: offset {} mm over UDP, {} mm simulated (tolerance {tol})",
+                r[0],
+                r[y],
+                s_row[y]
+            );
+            if in_window {
+                let f = col(&format!("ws{w}_actuator_force_kn"));
+                assert!(
+                    (r[f] - s_row[f]).abs() <= 0.5,
+                    "t {} s wheelset {w}: force {} kN over UDP, {} kN simulated",
+                    r[0],
+                    r[f],
+                    s_row[f]
+                );
+            }
+        }
+        compared += 1;
+    }
+    assert!(compared >= 800, "{compared} rows compared");
+    // The references came back from the recording into the rows.
+    let sim_summary = railsteer::summary::summarise(&cfg, &sim, "", 1.0);
+    for (w, ws) in sim_summary.wheelsets.iter().enumerate() {
+        let e = s["wheelsets"][w]["tracking_error_mm_rms"].as_f64().unwrap();
+        let e_sim = ws.tracking_error_mm_rms.unwrap();
+        assert!(
+            (e - e_sim).abs() < 0.05,
+            "wheelset {}: {e} vs {e_sim}",
+            w + 1
+        );
+    }
+    let prefix = prefix_of(&cfg_path);
+    assert_eq!(leftovers(&prefix), Vec::<String>::new());
+    assert_eq!(processes(&prefix), Vec::<String>::new());
+}
+
+/// What the test's proxy did to the measurement datagrams.
+#[derive(Debug, Default, Clone)]
+struct Mischief {
+    corrupted: u64,
+    duplicated: u64,
+    overtaken: u64,
+    dropped: Vec<u64>,
+    truncated: u64,
+    foreign_magic: u64,
+    stranger: u64,
+    /// The last datagram forwarded before the link was cut.
+    last_forwarded: u64,
+    cut: bool,
+}
+
+fn seq_of(b: &[u8]) -> u64 {
+    u64::from_le_bytes(b[8..16].try_into().unwrap())
+}
+
+/// The car's track position in a measurement datagram.
+fn position_of(b: &[u8]) -> f64 {
+    f64::from_le_bytes(b[32 + 88..32 + 96].try_into().unwrap())
+}
+
+/// Forwards measurements from the peer to the sensors node. Once the car
+/// has run 10 m it corrupts one, duplicates one, lets one overtake the
+/// one before, drops three, truncates one, and sends one copy with a
+/// foreign magic and one from a stranger's socket; after 40 m it drops
+/// everything: the link is lost.
+fn proxy(
+    from_peer: UdpSocket,
+    to_node: UdpSocket,
+    node: SocketAddr,
+    stop: Arc<AtomicBool>,
+) -> std::thread::JoinHandle<Mischief> {
+    std::thread::spawn(move || {
+        // The proxy is part of the link: it forwards at the priority of
+        // the box it stands between (a starved proxy would be a real
+        // outage to the supervisor, and the test's own).
+        use thread_priority::unix::{
+            set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy,
+            ThreadSchedulePolicy,
+        };
+        use thread_priority::{ThreadPriority, ThreadPriorityValue};
+        let _ = set_thread_priority_and_policy(
+            thread_native_id(),
+            ThreadPriority::Crossplatform(ThreadPriorityValue::try_from(70u8).unwrap()),
+            ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
+        );
+        from_peer
+            .set_read_timeout(Some(Duration::from_millis(50)))
+            .unwrap();
+        let stranger = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let mut m = Mischief::default();
+        let mut buf = [0u8; 256];
+        let mut k = 0u32; // datagrams since the mischief began
+        let mut held: Option<Vec<u8>> = None;
+        while !stop.load(Ordering::Relaxed) {
+            let Ok(n) = from_peer.recv(&mut buf) else {
+                continue;
+            };
+            let b = buf[..n].to_vec();
+            let seq = seq_of(&b);
+            let x = position_of(&b);
+            if x >= 40.0 || m.cut {
+                m.cut = true;
+                continue;
+            }
+            if x < 10.0 {
+                to_node.send_to(&b, node).unwrap();
+                m.last_forwarded = seq;
+                continue;
+            }
+            match k {
+                0 => {
+                    let mut bad = b.clone();
+                    bad[40] ^= 0x10;
+                    to_node.send_to(&bad, node).unwrap();
+                    m.corrupted = seq;
+                }
+                2 => {
+                    to_node.send_to(&b, node).unwrap();
+                    to_node.send_to(&b, node).unwrap();
+                    m.duplicated = seq;
+                }
+                3 => {
+                    held = Some(b.clone());
+                    m.overtaken = seq;
+                }
+                4 => {
+                    to_node.send_to(&b, node).unwrap();
+                    to_node.send_to(held.as_ref().unwrap(), node).unwrap();
+                }
+                5..=7 => m.dropped.push(seq),
+                8 => {
+                    to_node.send_to(&b[..50], node).unwrap();
+                    m.truncated = seq;
+                }
+                9 => {
+                    let mut foreign = b.clone();
+                    foreign[0] = b'X';
+                    to_node.send_to(&foreign, node).unwrap();
+                    to_node.send_to(&b, node).unwrap();
+                    m.foreign_magic = 1;
+                }
+                10 => {
+                    stranger.send_to(&b, node).unwrap();
+                    to_node.send_to(&b, node).unwrap();
+                    m.stranger = 1;
+                }
+                _ => {
+                    to_node.send_to(&b, node).unwrap();
+                }
+            }
+            if k != 3 {
+                m.last_forwarded = seq.max(m.last_forwarded);
+            }
+            k += 1;
+        }
+        m
+    })
+}
+
+/// A proxy between the I/O box and the sensors node damages the link:
+/// every bad datagram is counted for what it is and none reaches the
+/// controller; then it cuts the link, and the supervisor withdraws the
+/// actuation, which the box then confirms at zero force.
+#[test]
+fn a_damaged_link_is_counted_nothing_bad_is_applied_and_its_loss_ends_passive() {
+    let _turn = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let p = free_ports(6);
+    let (sensors, actuators, box_sensors, box_actuators, proxy_in, proxy_out) =
+        (p[0], p[1], p[2], p[3], p[4], p[5]);
+    // The box sends its measurements to the proxy; the sensors node
+    // accepts them only from the proxy's sending socket. The age check is
+    // off: a datagram a stall made too old would be one more drop than the
+    // proxy's.
+    let peer_cfg = config(
+        tmp.path(),
+        "peer",
+        3.0,
+        &format!(
+            "backend = \"udp\"\nsensors-addr = \"{}\"\nactuators-addr = \"{}\"\n\
+             box-sensors-addr = \"{}\"\nbox-actuators-addr = \"{}\"\nmax-age-ms = 0.0\n\
+             peer-quiet-s = 1.0\n",
+            addr(proxy_in),
+            addr(actuators),
+            addr(box_sensors),
+            addr(box_actuators)
+        ),
+    );
+    let node_cfg = config(
+        tmp.path(),
+        "node",
+        3.0,
+        &format!(
+            "backend = \"udp\"\npeer = \"external\"\nsensors-addr = \"{}\"\n\
+             actuators-addr = \"{}\"\nbox-sensors-addr = \"{}\"\nbox-actuators-addr = \"{}\"\n\
+             max-age-ms = 0.0\n",
+            addr(sensors),
+            addr(actuators),
+            addr(proxy_out),
+            addr(box_actuators)
+        ),
+    );
+    let stop = Arc::new(AtomicBool::new(false));
+    let from_peer = UdpSocket::bind(addr(proxy_in)).unwrap();
+    let to_node = UdpSocket::bind(addr(proxy_out)).unwrap();
+    let mischief = proxy(from_peer, to_node, addr(sensors), Arc::clone(&stop));
+    let peer = Command::new(env!("CARGO_BIN_EXE_railsteer"))
+        .args(["hil-peer", "--json", "--config"])
+        .arg(&peer_cfg)
+        .arg("--out")
+        .arg(tmp.path().join("peer-runs"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+
+    let (o, s) = launch(tmp.path(), &node_cfg);
+    stop.store(true, Ordering::Relaxed);
+    let m = mischief.join().unwrap();
+    // The peer ends by itself once demands have stopped for 1 s.
+    let po = peer.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "exit {:?}: {err}", o.status);
+    assert!(
+        po.status.success(),
+        "{}",
+        String::from_utf8_lossy(&po.stderr)
+    );
+    assert!(m.cut && m.dropped.len() == 3 && m.stranger == 1, "{m:?}");
+
+    // Counted, each for what it is.
+    let c = &s["links"]["sensors"];
+    let n = |k: &str| c[k].as_u64().unwrap();
+    assert_eq!(n("bad_crc"), 1, "{c}");
+    assert_eq!(n("bad_length"), 1, "{c}");
+    assert_eq!(n("bad_magic"), 1, "{c}");
+    assert_eq!(n("bad_sender"), 1, "{c}");
+    assert_eq!(n("out_of_order"), 2, "the duplicate and the overtaken: {c}");
+    // Never arrived intact and in order: the corrupted, the overtaken,
+    // the three dropped and the truncated.
+    assert_eq!(n("lost"), 6, "{c}");
+    assert_eq!(n("received"), n("accepted") + 6, "{c}");
+
+    // None applied: the frames the controller and supervisor saw.
+    let d = tmp.path().join("runs").join("launch-udp-001");
+    let tape = railsteer::recording::read(&d.join("recording.mcap")).unwrap();
+    let seqs: Vec<u64> = tape.frames.iter().map(|f| f.header.seq).collect();
+    assert!(seqs.windows(2).all(|w| w[0] < w[1]), "in order, once each");
+    for bad in [m.corrupted, m.overtaken, m.truncated]
+        .iter()
+        .chain(&m.dropped)
+    {
+        assert!(!seqs.contains(bad), "datagram {bad} reached the frames");
+    }
+    assert!(seqs.contains(&m.duplicated));
+    assert_eq!(seqs.last(), Some(&m.last_forwarded), "{m:?}");
+
+    // The lost link: the supervisor saw the frames go stale, after the
+    // last one, and withdrew every permit.
+    assert_eq!(
+        s["faults"][0]["code"], "sensor-frame-stale",
+        "{}",
+        s["faults"]
+    );
+    let sup: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(d.join("nodes/supervisor-faults.json")).unwrap(),
+    )
+    .unwrap();
+    let detected_ns = sup["faults"][0]["detected_ns"].as_u64().unwrap();
+    let last_frame_ns = tape.frames.last().unwrap().header.stamp_ns;
+    assert!(
+        detected_ns > last_frame_ns,
+        "detected {detected_ns} last frame {last_frame_ns}: {sup}"
+    );
+    assert_eq!(sup["mode_before_stop"], "latched");
+    let after: Vec<_> = tape
+        .permits
+        .iter()
+        .filter(|q| q.header.stamp_ns > detected_ns)
+        .collect();
+    assert!(!after.is_empty() && after.iter().all(|q| q.permit == [0; 4]));
+    // And the box confirms it: from some state on, every actuator is
+    // disabled and its measured force zero.
+    let states: Vec<_> = tape
+        .states
+        .iter()
+        .filter(|a| a.header.stamp_ns > detected_ns)
+        .collect();
+    let zero = |a: &&rt_core::msg::ActuatorState| {
+        a.enabled == [0; 4] && a.force_n.iter().all(|&f| f == 0.0)
+    };
+    let first_zero = states.iter().position(zero).expect("the forces reach zero");
+    assert!(states[first_zero..].iter().all(zero));
+    let ms = (states[first_zero].header.stamp_ns - detected_ns) as f64 * 1e-6;
+    eprintln!(
+        "link cut after datagram {}: stale detected {:.1} ms after the last frame, \
+         zero force confirmed {ms:.1} ms after detection",
+        m.last_forwarded,
+        (detected_ns - last_frame_ns) as f64 * 1e-6
+    );
+
+    // The box's side: the demands it received were intact.
+    let pr: serde_json::Value = serde_json::from_slice(&po.stdout).unwrap();
+    assert_eq!(pr["demands"]["bad_crc"], 0);
+    assert!(pr["demands"]["accepted"].as_u64().unwrap() > 1000, "{pr}");
+    for cfg in [&peer_cfg, &node_cfg] {
+        let prefix = prefix_of(cfg);
+        assert_eq!(leftovers(&prefix), Vec::<String>::new());
+        assert_eq!(processes(&prefix), Vec::<String>::new());
+    }
+}
