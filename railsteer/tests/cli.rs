@@ -273,6 +273,54 @@ fn launch_refuses_bad_input_before_starting_anything() {
 }
 
 #[test]
+fn io_settings_are_checked_before_anything_starts() {
+    refused("[io]\nsensors-addr = \"localhost\"\n", &["io.sensors-addr"]);
+    refused("[io]\nbackend = \"serial\"\n", &["io.backend", "udp"]);
+    refused(
+        "[io]\nsensors-addr = \"127.0.0.1:0\"\n",
+        &["io.sensors-addr", "fixed port"],
+    );
+    refused(
+        "[io]\nactuators-addr = \"127.0.0.1:47101\"\n",
+        &["io.actuators-addr", "io.sensors-addr"],
+    );
+    refused(
+        "[io]\nshared-clock = false\n",
+        &["io.max-age-ms", "shared-clock"],
+    );
+    refused("[io]\nbackend = \"replay\"\n", &["io.replay"]);
+
+    let tmp = tempfile::tempdir().unwrap();
+    let o = railsteer(&["launch", "--replay", "nowhere.mcap"], tmp.path());
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("io.replay"), "{}", stderr(&o));
+    std::fs::write(tmp.path().join("junk.mcap"), b"\x89MCAP0\r\nnot really").unwrap();
+    let o = railsteer(&["launch", "--replay", "junk.mcap"], tmp.path());
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("junk.mcap"), "{}", stderr(&o));
+    assert!(!tmp.path().join("runs").exists());
+
+    // The box's port taken: the peer names the key and the address.
+    let taken = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let port = taken.local_addr().unwrap().port();
+    std::fs::write(
+        tmp.path().join("peer.toml"),
+        format!("[io]\nbox-sensors-addr = \"127.0.0.1:{port}\"\n"),
+    )
+    .unwrap();
+    let o = railsteer(
+        &["hil-peer", "--config", "peer.toml", "--out", "runs"],
+        tmp.path(),
+    );
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let msg = stderr(&o);
+    assert!(
+        msg.contains("io.box-sensors-addr") && msg.contains(&port.to_string()),
+        "{msg}"
+    );
+}
+
+#[test]
 fn sim_applies_a_fault_plan_and_refuses_a_bad_one() {
     let tmp = tempfile::tempdir().unwrap();
     std::fs::write(

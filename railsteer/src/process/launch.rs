@@ -332,16 +332,27 @@ pub fn launch(opts: LaunchOptions) -> anyhow::Result<LaunchOutcome> {
         )),
         None => None,
     };
-    if cfg.io.backend == IoBackend::Replay && !cfg.io.replay.is_file() {
-        return Err(crate::config::ConfigError::Range {
-            path: "<launch>".into(),
-            error: rt_core::param::ParamError {
-                key: "io.replay".into(),
-                value: cfg.io.replay.display().to_string(),
-                expected: "an existing recording (a run folder's recording.mcap)".into(),
-            },
+    if cfg.io.backend == IoBackend::Replay {
+        // Read it here, so a wrong file is refused before anything starts
+        // (the sensors node reads it again).
+        let problem = match crate::recording::read(&cfg.io.replay) {
+            Err(e) => Some(format!("{e:#}")),
+            Ok(t) if t.frames.is_empty() => Some("it has no sensor frames".into()),
+            Ok(_) => None,
+        };
+        if let Some(problem) = problem {
+            return Err(crate::config::ConfigError::Range {
+                path: "<launch>".into(),
+                error: rt_core::param::ParamError {
+                    key: "io.replay".into(),
+                    value: cfg.io.replay.display().to_string(),
+                    expected: format!(
+                        "a recording with sensor frames (a run folder's recording.mcap): {problem}"
+                    ),
+                },
+            }
+            .into());
         }
-        .into());
     }
     let stem = match cfg.io.backend {
         IoBackend::Sim => "launch-active",
