@@ -194,8 +194,20 @@ fn replay_supervisor(cfg: &Config, tape: &Tape) -> SupervisorReplay {
         .name()
         .to_string();
     let mut sup = Supervisor::with_period(cfg.supervisor.clone(), tick_ns);
-    let (mut fi, mut ci, mut si) = (0, 0, 0);
-    let start = tape.frames.first().map_or(0, |f| f.header.stamp_ns);
+    // From when the recorded supervisor ran (its first permit): before
+    // it, the frames of a launch's start-up went unwatched, as they did
+    // live (a launch starts the sensors before the supervisor).
+    let first_frame = tape.frames.first().map_or(0, |f| f.header.stamp_ns);
+    let start = tape
+        .permits
+        .first()
+        .map_or(first_frame, |p| p.header.stamp_ns.max(first_frame));
+    let skip = tape
+        .frames
+        .iter()
+        .take_while(|f| f.header.stamp_ns + tick_ns < start)
+        .count();
+    let (mut fi, mut ci, mut si) = (skip, 0, 0);
     let end = tape.frames.last().map_or(0, |f| f.header.stamp_ns);
     let mut t = start;
     while t <= end {

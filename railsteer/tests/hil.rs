@@ -140,6 +140,18 @@ fn the_loop_through_the_hil_peer_over_udp_has_the_simulations_physics() {
         ],
         "no plant node: the vehicle is behind the link"
     );
+    // The UDP calls are the only system calls the loops add: nothing
+    // allocated in them, and the end-to-end time counts from the box's
+    // sample instant to the demand sent.
+    for node in ["sensors", "supervisor", "actuators", "controller"] {
+        assert_eq!(s["loop_allocations_own"][node], 0, "{node}");
+    }
+    assert!(
+        s["timing"]["actuators"]["end-to-end"]["count"]
+            .as_u64()
+            .unwrap()
+            > 7000
+    );
     // Every datagram each way arrived intact and in order.
     for end in ["sensors", "actuators", "hil-peer"] {
         let c = &s["links"][end];
@@ -220,6 +232,18 @@ fn the_loop_through_the_hil_peer_over_udp_has_the_simulations_physics() {
             w + 1
         );
     }
+    // The recording replays: every command bit for bit, and the
+    // supervisor, from when the recorded one ran, finds what it found.
+    let o = Command::new(env!("CARGO_BIN_EXE_railsteer"))
+        .args(["replay", "--json"])
+        .arg(&d)
+        .output()
+        .unwrap();
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(o.status.success(), "{r}");
+    assert_eq!(r["identical"], r["commands_recorded"], "{r}");
+    assert_eq!(r["supervisor"]["replayed_faults"], serde_json::json!([]), "{r}");
+    assert_eq!(r["supervisor"]["recorded_faults"], serde_json::json!([]), "{r}");
     let prefix = prefix_of(&cfg_path);
     assert_eq!(leftovers(&prefix), Vec::<String>::new());
     assert_eq!(processes(&prefix), Vec::<String>::new());
