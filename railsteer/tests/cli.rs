@@ -300,6 +300,21 @@ fn io_settings_are_checked_before_anything_starts() {
     assert!(stderr(&o).contains("junk.mcap"), "{}", stderr(&o));
     assert!(!tmp.path().join("runs").exists());
 
+    // Behind a UDP link the mechanism cannot be jammed from here.
+    std::fs::write(tmp.path().join("hil.toml"), "[io]\nbackend = \"udp\"\n").unwrap();
+    std::fs::write(
+        tmp.path().join("jam.toml"),
+        "[[fault]]\nkind = \"actuator-jammed\"\ntarget = \"actuator1\"\nat-s = 2.0\n",
+    )
+    .unwrap();
+    let o = railsteer(
+        &["launch", "--config", "hil.toml", "--faults", "jam.toml"],
+        tmp.path(),
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("fault[0].kind"), "{}", stderr(&o));
+    assert!(!tmp.path().join("runs").exists());
+
     // The box's port taken: the peer names the key and the address.
     let taken = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
     let port = taken.local_addr().unwrap().port();

@@ -186,7 +186,9 @@ impl Observer {
     /// The one-line status: elapsed time, position, mode, offsets against
     /// their references, missed deadlines and lost samples of all nodes.
     fn status_line(&self, elapsed_s: f64) -> String {
-        let t = self.last_truth.unwrap_or_default();
+        let Some(t) = self.last_truth else {
+            return self.status_line_behind_the_link(elapsed_s);
+        };
         let mode = self
             .last_permit
             .map_or("-", |p| Mode::from_u8(p.mode).name());
@@ -202,6 +204,27 @@ impl Observer {
             "t {elapsed_s:6.1} s  sim {:6.2} s  x {:7.1} m  {mode:<7}  y/yref mm{offsets}  missed {misses}  lost {lost}",
             t.sim_time_ns as f64 * 1e-9,
             t.position_m,
+        )
+    }
+
+    /// The status line without a plant (behind a UDP link, before the
+    /// first truth): the measured offsets (mean of the two channels).
+    fn status_line_behind_the_link(&self, elapsed_s: f64) -> String {
+        let mode = self
+            .last_permit
+            .map_or("-", |p| Mode::from_u8(p.mode).name());
+        let f = self.last_frame.unwrap_or_default();
+        let mut offsets = String::new();
+        for w in 0..WHEELSETS {
+            let y = 0.5 * (f.offset_a_m[w] + f.offset_b_m[w]) * 1e3;
+            let r = self.last_command.map_or(0.0, |c| c.reference_m[w] * 1e3);
+            offsets.push_str(&format!(" {y:+5.2}/{r:+5.2}"));
+        }
+        let misses: u64 = self.last_health.iter().map(|h| h.deadline_misses).sum();
+        let lost: u64 = self.last_health.iter().map(|h| h.lost_samples).sum();
+        format!(
+            "t {elapsed_s:6.1} s  run {:6.2} s  {mode:<7}  measured/ref mm{offsets}  missed {misses}  lost {lost}",
+            self.clock_time_ns.unwrap_or(0) as f64 * 1e-9,
         )
     }
 }
@@ -326,10 +349,11 @@ pub fn launch(opts: LaunchOptions) -> anyhow::Result<LaunchOutcome> {
             }
             .into());
         }
-        Some(p) => Some((
-            crate::faults::FaultPlan::load(p)?,
-            std::fs::read_to_string(p)?,
-        )),
+        Some(p) => {
+            let plan = crate::faults::FaultPlan::load(p)?;
+            behind_the_link(&cfg, &plan, p)?;
+            Some((plan, std::fs::read_to_string(p)?))
+        }
         None => None,
     };
     if cfg.io.backend == IoBackend::Replay {
@@ -392,6 +416,40 @@ pub fn launch(opts: LaunchOptions) -> anyhow::Result<LaunchOutcome> {
         summary: outcome,
         clean,
     })
+}
+
+/// Refuses, behind a UDP link, the faults that act where the launch cannot
+/// reach: in the vehicle's mechanism (a jam) or on the plant node (there
+/// is none; the box is another process, or another machine).
+fn behind_the_link(
+    cfg: &Config,
+    plan: &[crate::faults::Fault],
+    path: &Path,
+) -> Result<(), crate::config::ConfigError> {
+    use crate::faults::{FaultKind, Target};
+    if cfg.io.backend != IoBackend::Udp {
+        return Ok(());
+    }
+    for (i, f) in plan.iter().enumerate() {
+        let (key, value) = if f.kind == FaultKind::ActuatorJammed {
+            ("kind", f.kind.name().to_string())
+        } else if f.target == Target::Node(NodeKind::Plant) {
+            ("target", f.target.name())
+        } else {
+            continue;
+        };
+        return Err(crate::config::ConfigError::Range {
+            path: path.to_path_buf(),
+            error: rt_core::param::ParamError {
+                key: format!("fault[{i}].{key}"),
+                value,
+                expected: "a fault of the vehicle side: with `io.backend = \"udp\"` the \
+                           mechanism and the plant are behind the I/O link"
+                    .into(),
+            },
+        });
+    }
+    Ok(())
 }
 
 /// Clean, the exits, how it stopped, and the run clock's time when the run
