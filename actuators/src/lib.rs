@@ -12,4 +12,4 @@ pub mod node;
 
 pub use driver::{ActuatorParams, ForceServo};
 pub use linkage::{Linkage, LinkageParams};
-pub use node::ActuatorsNode;
+pub use node::{ActuatorsNode, DriverInputs};

@@ -147,15 +147,10 @@ pub fn replay(cfg: &Config, tape: &Tape) -> ReplayReport {
             continue;
         };
         report.commands_replayed += 1;
-        let mut same = true;
-        for w in 0..WHEELSETS {
-            let df = (out.force_n[w] - c.force_n[w]).abs();
-            let dr = (out.reference_m[w] - c.reference_m[w]).abs();
-            same &= out.force_n[w].to_bits() == c.force_n[w].to_bits()
-                && out.reference_m[w].to_bits() == c.reference_m[w].to_bits();
-            report.max_force_diff_n[w] = report.max_force_diff_n[w].max(df);
-            report.max_reference_diff_m[w] = report.max_reference_diff_m[w].max(dr);
-        }
+        let same = CommandDifference::of(&out, c).widen(
+            &mut report.max_reference_diff_m,
+            &mut report.max_force_diff_n,
+        );
         if same {
             report.identical += 1;
         } else if report.first_difference_s.is_none() {
@@ -163,6 +158,48 @@ pub fn replay(cfg: &Config, tape: &Tape) -> ReplayReport {
         }
     }
     report
+}
+
+/// How two commands differ, per wheelset.
+pub struct CommandDifference {
+    /// |a - b| of the reference offsets, m.
+    pub reference_m: [f64; WHEELSETS],
+    /// |a - b| of the force demands, N.
+    pub force_n: [f64; WHEELSETS],
+    /// Equal bit for bit in every force and reference.
+    pub identical: bool,
+}
+
+impl CommandDifference {
+    /// How `a` differs from `b`.
+    pub fn of(a: &ControlCommand, b: &ControlCommand) -> Self {
+        let mut d = Self {
+            reference_m: [0.0; WHEELSETS],
+            force_n: [0.0; WHEELSETS],
+            identical: true,
+        };
+        for w in 0..WHEELSETS {
+            d.reference_m[w] = (a.reference_m[w] - b.reference_m[w]).abs();
+            d.force_n[w] = (a.force_n[w] - b.force_n[w]).abs();
+            d.identical &= a.force_n[w].to_bits() == b.force_n[w].to_bits()
+                && a.reference_m[w].to_bits() == b.reference_m[w].to_bits();
+        }
+        d
+    }
+
+    /// Raises the running maxima to this difference; returns whether the
+    /// commands were identical.
+    pub fn widen(
+        &self,
+        max_reference_m: &mut [f64; WHEELSETS],
+        max_force_n: &mut [f64; WHEELSETS],
+    ) -> bool {
+        for w in 0..WHEELSETS {
+            max_reference_m[w] = max_reference_m[w].max(self.reference_m[w]);
+            max_force_n[w] = max_force_n[w].max(self.force_n[w]);
+        }
+        self.identical
+    }
 }
 
 fn fault(code: u16, source: u16, at_ns: u64) -> ReplayFault {

@@ -198,15 +198,8 @@ impl ReplayComparison {
                 continue;
             };
             out.commands_compared += 1;
-            let mut same = true;
-            for w in 0..4 {
-                let dr = (c.reference_m[w] - r.reference_m[w]).abs();
-                let df = (c.force_n[w] - r.force_n[w]).abs();
-                same &= c.reference_m[w].to_bits() == r.reference_m[w].to_bits()
-                    && c.force_n[w].to_bits() == r.force_n[w].to_bits();
-                out.max_reference_diff_m[w] = out.max_reference_diff_m[w].max(dr);
-                out.max_force_diff_n[w] = out.max_force_diff_n[w].max(df);
-            }
+            let same = crate::replay::CommandDifference::of(c, r)
+                .widen(&mut out.max_reference_diff_m, &mut out.max_force_diff_n);
             out.identical += usize::from(same);
         }
         out

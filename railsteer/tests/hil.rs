@@ -13,7 +13,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 mod common;
-use common::{leftovers, processes};
+use common::{leftovers, processes, replay, short_curve};
 
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
@@ -39,21 +39,8 @@ fn addr(port: u16) -> SocketAddr {
 /// The short scenario, `duration_s` long, with a prefix and an `[io]`
 /// table of the test's own.
 fn config(dir: &Path, name: &str, duration_s: f64, io: &str) -> PathBuf {
-    let base = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/short-curve.toml"),
-    )
-    .unwrap();
     let prefix = format!("rsh{}{name}_", std::process::id());
-    let text = base.replace(
-        "duration-s = 12.0\nwindow-s = [6.0, 12.0]",
-        &format!(
-            "duration-s = {duration_s}\nwindow-s = [{}, {duration_s}]",
-            duration_s / 2.0
-        ),
-    ) + &format!("\n[launch]\nprefix = \"{prefix}\"\n\n[io]\n{io}");
-    let path = dir.join(format!("{prefix}.toml"));
-    std::fs::write(&path, text).unwrap();
-    path
+    short_curve(dir, &prefix, duration_s, &format!("\n[io]\n{io}"))
 }
 
 fn prefix_of(cfg: &Path) -> String {
@@ -254,13 +241,7 @@ fn the_loop_through_the_hil_peer_over_udp_has_the_simulations_physics() {
     }
     // The recording replays: every command bit for bit, and the
     // supervisor, from when the recorded one ran, finds what it found.
-    let o = Command::new(env!("CARGO_BIN_EXE_railsteer"))
-        .args(["replay", "--json"])
-        .arg(&d)
-        .output()
-        .unwrap();
-    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert!(o.status.success(), "{r}");
+    let r = replay(&d);
     assert_eq!(r["identical"], r["commands_recorded"], "{r}");
     assert_eq!(
         r["supervisor"]["replayed_faults"],

@@ -13,7 +13,7 @@ use std::sync::Mutex;
 use std::time::Duration;
 
 mod common;
-use common::{leftovers, pause, processes};
+use common::{leftovers, pause, processes, replay, short_curve};
 
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
@@ -23,20 +23,7 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
 
 /// The short scenario with a prefix of the test's own.
 fn config(dir: &Path, prefix: &str, duration_s: f64) -> PathBuf {
-    let base = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/short-curve.toml"),
-    )
-    .unwrap();
-    let text = base.replace(
-        "duration-s = 12.0\nwindow-s = [6.0, 12.0]",
-        &format!(
-            "duration-s = {duration_s}\nwindow-s = [{}, {duration_s}]",
-            duration_s / 2.0
-        ),
-    ) + &format!("\n[launch]\nprefix = \"{prefix}\"\n");
-    let path = dir.join(format!("{prefix}.toml"));
-    std::fs::write(&path, text).unwrap();
-    path
+    short_curve(dir, prefix, duration_s, "")
 }
 
 fn prefix(name: &str) -> String {
@@ -209,13 +196,7 @@ fn an_orderly_launch_matches_the_simulation_and_leaves_nothing_behind() {
     assert!(tape.frames.len() > 7000 && tape.truth.len() > 7000);
     assert!(tape.commands.len() > 7000 && tape.permits.len() > 7000);
     assert!(tape.states.len() > 7000);
-    let o = Command::new(env!("CARGO_BIN_EXE_railsteer"))
-        .args(["replay", "--json"])
-        .arg(&d)
-        .output()
-        .unwrap();
-    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert!(o.status.success(), "{r}");
+    let r = replay(&d);
     assert_eq!(
         r["commands_recorded"].as_u64(),
         Some(tape.commands.len() as u64)

@@ -112,14 +112,10 @@ impl<P: Publisher<SensorFrame>> Node for UdpSensors<P> {
 /// actuator state go stale.
 pub struct UdpActuators<C, P, O> {
     link: Link<Feedback, Demand>,
-    commands: C,
-    permits: P,
+    inputs: actuators::DriverInputs<C, P>,
     state: O,
     clock: LinkClock,
-    timeout_ns: u64,
     force_limit_n: f64,
-    command: ControlCommand,
-    permit: Option<(Permit, u64)>,
     sending: bool,
     sent: Demand,
     seq: u64,
@@ -144,14 +140,10 @@ where
     ) -> Self {
         Self {
             link,
-            commands,
-            permits,
+            inputs: actuators::DriverInputs::new(commands, permits, permit_timeout_ms),
             state,
             clock,
-            timeout_ns: (permit_timeout_ms * 1e6) as u64,
             force_limit_n,
-            command: ControlCommand::default(),
-            permit: None,
             sending: false,
             sent: Demand::default(),
             seq: 0,
@@ -167,7 +159,7 @@ where
 
     /// The sensor origin of the command last demanded (0: none yet).
     pub fn command_origin_ns(&self) -> u64 {
-        self.command.header.origin_ns
+        self.inputs.command().header.origin_ns
     }
 
     /// What the link has received and sent.
@@ -192,27 +184,19 @@ where
     }
 
     fn step(&mut self, now_ns: u64) {
-        if let Some(c) = self.commands.latest() {
-            self.command = c;
-        }
-        if let Some(p) = self.permits.latest() {
-            self.permit = Some((p, now_ns));
-        }
-        let fresh = self
-            .permit
-            .filter(|(_, at)| now_ns.saturating_sub(*at) <= self.timeout_ns)
-            .map(|(p, _)| p);
+        let fresh = self.inputs.update(now_ns);
+        let command = *self.inputs.command();
         let mono = now_ns + self.clock.epoch_ns;
         if self.sending {
             let mut d = Demand::default();
             for w in 0..WHEELSETS {
-                let f = self.command.force_n[w];
+                let f = command.force_n[w];
                 if fresh.is_some_and(|p| p.permit[w] != 0) && f.is_finite() {
                     d.permit[w] = 1;
                     d.force_n[w] = f.clamp(-self.force_limit_n, self.force_limit_n);
                 }
             }
-            let origin = self.command.header.origin_ns;
+            let origin = command.header.origin_ns;
             let sample = if origin == 0 {
                 mono
             } else {
@@ -227,13 +211,13 @@ where
                 header: Header {
                     seq: self.seq,
                     stamp_ns: now_ns,
-                    origin_ns: self.command.header.origin_ns,
+                    origin_ns: command.header.origin_ns,
                 },
                 stroke_m: fb.payload.stroke_m,
                 force_n: fb.payload.force_n,
                 enabled: self.sent.permit,
                 reserved: 0,
-                command_seq: self.command.header.seq,
+                command_seq: command.header.seq,
             };
             if self.state.send(&out).is_err() {
                 self.send_failures += 1;

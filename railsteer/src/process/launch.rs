@@ -186,45 +186,42 @@ impl Observer {
     /// The one-line status: elapsed time, position, mode, offsets against
     /// their references, missed deadlines and lost samples of all nodes.
     fn status_line(&self, elapsed_s: f64) -> String {
-        let Some(t) = self.last_truth else {
-            return self.status_line_behind_the_link(elapsed_s);
-        };
         let mode = self
             .last_permit
             .map_or("-", |p| Mode::from_u8(p.mode).name());
-        let mut offsets = String::new();
-        for w in 0..WHEELSETS {
-            let y = t.wheelsets[w].lateral_m * 1e3;
-            let r = self.last_command.map_or(0.0, |c| c.reference_m[w] * 1e3);
-            offsets.push_str(&format!(" {y:+5.2}/{r:+5.2}"));
-        }
-        let misses: u64 = self.last_health.iter().map(|h| h.deadline_misses).sum();
-        let lost: u64 = self.last_health.iter().map(|h| h.lost_samples).sum();
-        format!(
-            "t {elapsed_s:6.1} s  sim {:6.2} s  x {:7.1} m  {mode:<7}  y/yref mm{offsets}  missed {misses}  lost {lost}",
-            t.sim_time_ns as f64 * 1e-9,
-            t.position_m,
-        )
-    }
-
-    /// The status line without a plant (behind a UDP link, before the
-    /// first truth): the measured offsets (mean of the two channels).
-    fn status_line_behind_the_link(&self, elapsed_s: f64) -> String {
-        let mode = self
-            .last_permit
-            .map_or("-", |p| Mode::from_u8(p.mode).name());
+        // The true offsets; behind a UDP link (no plant) the measured ones,
+        // the mean of the two channels.
         let f = self.last_frame.unwrap_or_default();
+        let y_mm = |w: usize| match self.last_truth {
+            Some(t) => t.wheelsets[w].lateral_m * 1e3,
+            None => 0.5 * (f.offset_a_m[w] + f.offset_b_m[w]) * 1e3,
+        };
         let mut offsets = String::new();
         for w in 0..WHEELSETS {
-            let y = 0.5 * (f.offset_a_m[w] + f.offset_b_m[w]) * 1e3;
             let r = self.last_command.map_or(0.0, |c| c.reference_m[w] * 1e3);
-            offsets.push_str(&format!(" {y:+5.2}/{r:+5.2}"));
+            offsets.push_str(&format!(" {:+5.2}/{r:+5.2}", y_mm(w)));
         }
         let misses: u64 = self.last_health.iter().map(|h| h.deadline_misses).sum();
         let lost: u64 = self.last_health.iter().map(|h| h.lost_samples).sum();
+        let (place, what) = match self.last_truth {
+            Some(t) => (
+                format!(
+                    "sim {:6.2} s  x {:7.1} m",
+                    t.sim_time_ns as f64 * 1e-9,
+                    t.position_m
+                ),
+                "y/yref",
+            ),
+            None => (
+                format!(
+                    "run {:6.2} s",
+                    self.clock_time_ns.unwrap_or(0) as f64 * 1e-9
+                ),
+                "measured/ref",
+            ),
+        };
         format!(
-            "t {elapsed_s:6.1} s  run {:6.2} s  {mode:<7}  measured/ref mm{offsets}  missed {misses}  lost {lost}",
-            self.clock_time_ns.unwrap_or(0) as f64 * 1e-9,
+            "t {elapsed_s:6.1} s  {place}  {mode:<7}  {what} mm{offsets}  missed {misses}  lost {lost}"
         )
     }
 }

@@ -3,7 +3,7 @@
 
 #![allow(dead_code)]
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 /// Gives the run wall time to reach a state; nothing is asserted on it.
@@ -48,4 +48,37 @@ pub fn processes(prefix: &str) -> Vec<String> {
         }
     }
     found
+}
+
+/// The short scenario (`config/short-curve.toml`), `duration_s` long with
+/// the second half as its analysis window, under the iceoryx2 prefix
+/// `prefix`, with `extra` TOML appended; written to `dir/<prefix>.toml`.
+pub fn short_curve(dir: &Path, prefix: &str, duration_s: f64, extra: &str) -> PathBuf {
+    let base = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/short-curve.toml"),
+    )
+    .unwrap();
+    let text = base.replace(
+        "duration-s = 12.0\nwindow-s = [6.0, 12.0]",
+        &format!(
+            "duration-s = {duration_s}\nwindow-s = [{}, {duration_s}]",
+            duration_s / 2.0
+        ),
+    ) + &format!("\n[launch]\nprefix = \"{prefix}\"\n{extra}");
+    let path = dir.join(format!("{prefix}.toml"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// `railsteer replay --json RUN`, which must succeed: its report.
+pub fn replay(run: &Path) -> serde_json::Value {
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_railsteer"))
+        .args(["replay", "--json"])
+        .arg(run)
+        .output()
+        .unwrap();
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout)
+        .unwrap_or_else(|e| panic!("no report ({e}): {}", String::from_utf8_lossy(&o.stderr)));
+    assert!(o.status.success(), "{r}");
+    r
 }
