@@ -414,6 +414,19 @@ pub fn run(opts: BenchOptions) -> anyhow::Result<(PathBuf, BenchSummary)> {
     let mut merged = Merged::default();
     let mut uses: BTreeMap<String, (f64, f64, NodeUse)> = BTreeMap::new();
     let mut conditions = Vec::new();
+    if cfg.io.backend == crate::config::IoBackend::Udp {
+        conditions.push(format!(
+            "io: UDP link to {} ({}): end to end counts from the box's sample instant and \
+             includes both UDP hops and the sensors' polling phase ({} µs after the box's tick); \
+             the bare chain has neither, so its ratio is not the stack's overhead",
+            cfg.io.box_sensors_addr,
+            match cfg.io.peer {
+                crate::config::IoPeer::HilPeer => "railsteer hil-peer",
+                crate::config::IoPeer::External => "an external box",
+            },
+            cfg.launch.sensors_phase_us
+        ));
+    }
     let mut baseline_loops = BTreeMap::new();
     for r in 0..rounds {
         tracing::info!("round {} of {rounds}: the stack for {each:.1} s", r + 1);
@@ -437,6 +450,10 @@ pub fn run(opts: BenchOptions) -> anyhow::Result<(PathBuf, BenchSummary)> {
         }
         merged.add_dir(&ran.dir.join("timing"), "stack/")?;
         for k in NodeKind::ALL {
+            if k == NodeKind::Plant && cfg.io.backend == crate::config::IoBackend::Udp {
+                // The vehicle is behind the link (`hil-peer`): no node.
+                continue;
+            }
             let path = ran.dir.join("nodes").join(format!("{}.json", k.name()));
             let text = std::fs::read_to_string(&path)
                 .with_context(|| format!("reading {}", path.display()))?;
