@@ -544,6 +544,20 @@ pub fn table(r: &CampaignReport) -> String {
 pub fn run_launch(cfg: &Config, out: &std::path::Path) -> anyhow::Result<CampaignReport> {
     use crate::process::launch::{launch, LaunchOptions};
     use crate::process::node::{read_json, PlantReport};
+    if cfg.io.backend != crate::config::IoBackend::Sim {
+        return Err(crate::config::ConfigError::Range {
+            path: "--mode launch".into(),
+            error: rt_core::param::ParamError {
+                key: "io.backend".into(),
+                value: cfg.io.backend.name().into(),
+                expected: "`sim` for the process-mode campaign (it jams the mechanism and reads \
+                           the plant's rows); behind a UDP link run single plans with \
+                           `launch --faults`"
+                    .into(),
+            },
+        }
+        .into());
+    }
     let c = &cfg.campaign;
     let onset_s = c.onsets_s[1];
     let reference = passive_reference(cfg, c, onset_s);
