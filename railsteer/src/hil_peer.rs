@@ -65,6 +65,9 @@ pub struct PeerReport {
     pub ended: String,
     /// Ticks simulated (the car moving).
     pub ticks: u64,
+    /// Allocations the 1 kHz loop made once the car moved (the rule:
+    /// none).
+    pub loop_allocations: u64,
     /// Ticks held at the start, waiting for the first demand.
     pub held_ticks: u64,
     /// Periods that passed while the peer was late (caught up, with the
@@ -196,12 +199,14 @@ pub fn run(opts: PeerOptions) -> anyhow::Result<PeerReport> {
     };
     observe(&mut recorder, &plant, &feedback);
     let mut k = clock.now() / tick_ns + 1;
+    // Counted from the first demand on (the hold is start-up).
+    let mut counting = None;
     let ended = loop {
         let release = k * tick_ns;
         clock.sleep_until(release);
         let now = clock.now();
         if opts.stop.load(Ordering::Relaxed) {
-            break "stopped by a signal".to_string();
+            break None;
         }
         let behind = now.saturating_sub(release) / tick_ns;
         misses += behind;
@@ -229,7 +234,7 @@ pub fn run(opts: PeerOptions) -> anyhow::Result<PeerReport> {
         }
         if let Some(at) = last_demand_ns {
             if now.saturating_sub(at) > quiet_ns {
-                break format!("no demand for {} s", io.peer_quiet_s);
+                break Some(io.peer_quiet_s);
             }
             if now.saturating_sub(at) > timeout_ns && demand.permit.iter().any(|&p| p != 0) {
                 watchdog_ticks += 1;
@@ -243,6 +248,9 @@ pub fn run(opts: PeerOptions) -> anyhow::Result<PeerReport> {
             plant.hold(now);
             held += 1;
         } else {
+            if counting.is_none() {
+                counting = Some(crate::process::alloc::LoopGuard::enter());
+            }
             run_start_ns.get_or_insert(now);
             for _ in 0..=behind.min(20) {
                 plant.step(now);
@@ -275,6 +283,11 @@ pub fn run(opts: PeerOptions) -> anyhow::Result<PeerReport> {
             );
         }
     };
+    drop(counting);
+    let ended = match ended {
+        None => "stopped by a signal".to_string(),
+        Some(s) => format!("no demand for {s} s"),
+    };
     drop(hold);
     // The time series covers the scenario: a peer stopped before its end
     // adds the state at the stop; one that ran on past it (the vehicle
@@ -286,6 +299,7 @@ pub fn run(opts: PeerOptions) -> anyhow::Result<PeerReport> {
     let report = PeerReport {
         ended,
         ticks: tick,
+        loop_allocations: crate::process::alloc::loop_allocations(),
         held_ticks: held,
         deadline_misses: misses,
         run_start_ns: run_start_ns.unwrap_or(0),

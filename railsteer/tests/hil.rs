@@ -167,6 +167,7 @@ fn the_loop_through_the_hil_peer_over_udp_has_the_simulations_physics() {
         serde_json::from_str(&std::fs::read_to_string(d.join("peer/peer.json")).unwrap()).unwrap();
     assert_eq!(peer["ended"], "stopped by a signal");
     assert!(peer["ticks"].as_u64().unwrap() >= 8000, "{peer}");
+    assert_eq!(peer["loop_allocations"], 0, "{peer}");
     assert!(d.join("peer/summary.json").exists());
     assert!(!d.join("nodes/plant.json").exists());
 

@@ -63,12 +63,14 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
     } else {
         let d = &report.demands;
         println!(
-            "hil-peer ended ({}): {} ticks simulated ({:.1} s) after {} held, {} periods missed",
+            "hil-peer ended ({}): {} ticks simulated ({:.1} s) after {} held, {} periods missed, \
+             {} loop allocations",
             report.ended,
             report.ticks,
             report.ticks as f64 * 1e-3,
             report.held_ticks,
-            report.deadline_misses
+            report.deadline_misses,
+            report.loop_allocations
         );
         println!(
             "demands: {} received, {} accepted, {} lost; dropped: length {}, magic {}, \
