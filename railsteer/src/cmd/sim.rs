@@ -93,6 +93,12 @@ pub fn print_table(s: &Summary, dir: &std::path::Path) {
         s.reference_offset_mm, s.window_s[0], s.window_s[1], s.outer_wheel
     );
     println!();
+    if s.wheelsets.is_empty() {
+        println!("no time series: the vehicle is behind the I/O link (the box keeps its own)");
+        println!();
+        println!("run folder: {}", dir.display());
+        return;
+    }
     println!("wheelset  offset mean/max (mm)  AoA mean (mrad)  flange  wear outer  wear inner");
     for w in &s.wheelsets {
         println!(
