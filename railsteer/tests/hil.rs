@@ -13,7 +13,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 mod common;
-use common::{leftovers, processes, replay, short_curve};
+use common::{leftovers, processes, replay, same_physics, short_curve};
 
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
@@ -64,35 +64,10 @@ fn launch(dir: &Path, cfg: &Path) -> (std::process::Output, serde_json::Value) {
     (o, s)
 }
 
-fn csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines();
-    let header = lines.next().unwrap().split(',').map(String::from).collect();
-    let rows = lines
-        .map(|l| {
-            l.split(',')
-                .map(|v| v.parse().unwrap_or(f64::NAN))
-                .collect()
-        })
-        .collect();
-    (header, rows)
-}
-
 /// The whole loop, with real sockets between the vehicle side and the
 /// vehicle, runs the scenario with the physics of the simulated backends.
 ///
-/// Tolerance: over the whole run, arming transient included, every
-/// wheelset's lateral offset is within 1 mm of the simulation's at every
-/// recorded instant; in the analysis window (the steady curve) at least
-/// 95 % of the instants have every offset within 0.05 mm and every
-/// actuator force within 0.5 kN. On this machine: 0.25 mm over the run
-/// (the supervisor arms a few milliseconds differently from run to run),
-/// and 0.007 mm and 0.08 kN in the window for every instant, except where
-/// the VM stalled for more than 15 ms. Such a stall is a real outage over
-/// the link, as it would be with a box: measurements that waited too long
-/// are dropped, and the box's watchdog ramps the forces down when demands
-/// stop (in the 50 s paper scenario one moved the offsets by 0.5 mm and
-/// the forces by 7 kN for about 100 ms, 2 % of the window).
+/// The tolerance is [`same_physics`]'s.
 #[test]
 fn the_loop_through_the_hil_peer_over_udp_has_the_simulations_physics() {
     let _turn = serial();
@@ -174,61 +149,7 @@ fn the_loop_through_the_hil_peer_over_udp_has_the_simulations_physics() {
     // The physics, row by row against the simulation runtime.
     let cfg = railsteer::config::Config::load(&cfg_path).unwrap();
     let sim = railsteer::simrun::run(&cfg, plant::Variant::Active);
-    let sim_csv = railsteer::record::to_csv(&sim.rows);
-    let sim_path = tmp.path().join("sim.csv");
-    std::fs::write(&sim_path, sim_csv).unwrap();
-    let (h, hil_rows) = csv(&d.join("timeseries.csv"));
-    let (h_sim, sim_rows) = csv(&sim_path);
-    assert_eq!(h, h_sim);
-    let col = |name: &str| h.iter().position(|c| c == name).unwrap();
-    let at = |rows: &[Vec<f64>], t: f64| {
-        rows.iter()
-            .find(|r| (r[0] - t).abs() < 1e-6)
-            .cloned()
-            .unwrap()
-    };
-    let (mut compared, mut in_window, mut close) = (0, 0, 0);
-    let mut worst = (0.0f64, 0.0f64);
-    for r in hil_rows.iter().filter(|r| r[0] <= cfg.run.duration_s) {
-        let s_row = at(&sim_rows, r[0]);
-        let mut all_close = true;
-        for w in 1..=4 {
-            let y = col(&format!("ws{w}_lateral_mm"));
-            let f = col(&format!("ws{w}_actuator_force_kn"));
-            let (dy, df) = ((r[y] - s_row[y]).abs(), (r[f] - s_row[f]).abs());
-            assert!(
-                dy <= 1.0,
-                "t {} s wheelset {w}: offset {} mm over UDP, {} mm simulated",
-                r[0],
-                r[y],
-                s_row[y]
-            );
-            all_close &= dy <= 0.05 && df <= 0.5;
-            if r[0] >= cfg.run.window_s[0] {
-                worst = (worst.0.max(dy), worst.1.max(df));
-            }
-        }
-        if r[0] >= cfg.run.window_s[0] {
-            in_window += 1;
-            close += usize::from(all_close);
-        }
-        compared += 1;
-    }
-    assert!(
-        compared >= 800 && in_window >= 390,
-        "{compared} rows compared"
-    );
-    assert!(
-        close as f64 >= 0.95 * in_window as f64,
-        "{close} of {in_window} instants in the window within 0.05 mm and 0.5 kN \
-         (worst {:.3} mm, {:.3} kN)",
-        worst.0,
-        worst.1
-    );
-    eprintln!(
-        "{close} of {in_window} instants in the window within tolerance; worst {:.4} mm, {:.3} kN",
-        worst.0, worst.1
-    );
+    same_physics(&cfg, &sim, &d.join("timeseries.csv"), "over UDP");
     // The references came back from the recording into the rows.
     let sim_summary = railsteer::summary::summarise(&cfg, &sim, "", 1.0);
     for (w, ws) in sim_summary.wheelsets.iter().enumerate() {

@@ -13,7 +13,7 @@ use std::sync::Mutex;
 use std::time::Duration;
 
 mod common;
-use common::{leftovers, pause, processes, replay, short_curve};
+use common::{leftovers, pause, processes, replay, same_physics, short_curve};
 
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
@@ -164,8 +164,8 @@ fn an_orderly_launch_matches_the_simulation_and_leaves_nothing_behind() {
     // code, only the timing differs (a late wake-up of the plant catches up
     // with the forces it last had).
     let cfg = railsteer::config::Config::load(&cfg_path).unwrap();
-    let sim = railsteer::simrun::run(&cfg, plant::Variant::Active);
-    let sim = railsteer::summary::summarise(&cfg, &sim, "", 1.0);
+    let sim_run = railsteer::simrun::run(&cfg, plant::Variant::Active);
+    let sim = railsteer::summary::summarise(&cfg, &sim_run, "", 1.0);
     for (w, ws) in sim.wheelsets.iter().enumerate() {
         let l = &s["wheelsets"][w];
         let close = |key: &str, sim_v: f64, tol: f64| {
@@ -183,12 +183,9 @@ fn an_orderly_launch_matches_the_simulation_and_leaves_nothing_behind() {
             0.02,
         );
         close("wear_index_outer_mean", ws.wear_index_outer_mean, 0.002);
-        close(
-            "actuator_force_kn_max",
-            ws.actuator_force_kn_max.unwrap(),
-            0.03 * ws.actuator_force_kn_max.unwrap(),
-        );
     }
+    // And instant by instant, forces included.
+    same_physics(&cfg, &sim_run, &d.join("timeseries.csv"), "in process mode");
     // Every topic was recorded, and the recording replays in simulation
     // mode to exactly the recorded commands.
     let tape = railsteer::recording::read(&d.join("recording.mcap")).unwrap();

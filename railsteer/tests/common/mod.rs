@@ -82,3 +82,99 @@ pub fn replay(run: &Path) -> serde_json::Value {
     assert!(o.status.success(), "{r}");
     r
 }
+
+fn csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap().split(',').map(String::from).collect();
+    let rows = lines
+        .map(|l| {
+            l.split(',')
+                .map(|v| v.parse().unwrap_or(f64::NAN))
+                .collect()
+        })
+        .collect();
+    (header, rows)
+}
+
+/// A process-mode run's rows (`run_csv`) have the simulation's physics
+/// (`sim`, the same config in the simulation runtime), instant by instant.
+///
+/// Tolerance: over the whole run, arming transient included, every
+/// wheelset's lateral offset within 1 mm of the simulation's at every
+/// recorded instant; in the analysis window (the steady curve) at least
+/// 95 % of the instants with every offset within 0.05 mm and every
+/// actuator force within 0.5 kN. On this machine: about 0.25 mm over the
+/// run (the supervisor arms a few milliseconds differently from run to
+/// run) and 0.007 mm and 0.08 kN in the window, except around a stall of
+/// the VM: the plant catches up with the forces it last had, and behind a
+/// UDP link a stall of more than 15 ms is a real outage (measurements too
+/// old are dropped, the box's watchdog ramps the forces down). In the
+/// 50 s paper scenario over UDP one such stall moved the offsets by 0.5 mm
+/// and the forces by 7 kN for about 100 ms, 2 % of the window.
+pub fn same_physics(
+    cfg: &railsteer::config::Config,
+    sim: &railsteer::simrun::SimOutcome,
+    run_csv: &Path,
+    how: &str,
+) {
+    let sim_path = run_csv.with_file_name("simulated.csv");
+    std::fs::write(&sim_path, railsteer::record::to_csv(&sim.rows)).unwrap();
+    let (h, rows) = csv(run_csv);
+    let (h_sim, sim_rows) = csv(&sim_path);
+    assert_eq!(h, h_sim);
+    let col = |name: &str| h.iter().position(|c| c == name).unwrap();
+    let at = |t: f64| {
+        sim_rows
+            .iter()
+            .find(|r| (r[0] - t).abs() < 1e-6)
+            .unwrap_or_else(|| panic!("no simulated row at {t} s"))
+    };
+    let (mut compared, mut in_window, mut close) = (0, 0, 0);
+    let mut worst = (0.0f64, 0.0f64);
+    for r in rows.iter().filter(|r| r[0] <= cfg.run.duration_s) {
+        let s_row = at(r[0]);
+        let window = r[0] >= cfg.run.window_s[0];
+        let mut all_close = true;
+        for w in 1..=4 {
+            let y = col(&format!("ws{w}_lateral_mm"));
+            let f = col(&format!("ws{w}_actuator_force_kn"));
+            let (dy, df) = ((r[y] - s_row[y]).abs(), (r[f] - s_row[f]).abs());
+            assert!(
+                dy <= 1.0,
+                "t {} s wheelset {w}: offset {} mm {how}, {} mm simulated",
+                r[0],
+                r[y],
+                s_row[y]
+            );
+            all_close &= dy <= 0.05 && df <= 0.5;
+            if window {
+                worst = (worst.0.max(dy), worst.1.max(df));
+            }
+        }
+        if window {
+            in_window += 1;
+            close += usize::from(all_close);
+        }
+        compared += 1;
+    }
+    let window_rows =
+        (cfg.run.duration_s - cfg.run.window_s[0]) * 1e3 / cfg.run.record_interval_ms as f64;
+    assert!(
+        in_window as f64 >= window_rows
+            && compared as f64 >= cfg.run.duration_s * 1e3 / cfg.run.record_interval_ms as f64,
+        "{compared} rows compared, {in_window} in the window"
+    );
+    assert!(
+        close as f64 >= 0.95 * in_window as f64,
+        "{close} of {in_window} instants in the window within 0.05 mm and 0.5 kN {how} \
+         (worst {:.3} mm, {:.3} kN)",
+        worst.0,
+        worst.1
+    );
+    eprintln!(
+        "{how}: {close} of {in_window} instants in the window within tolerance; \
+         worst {:.4} mm, {:.3} kN",
+        worst.0, worst.1
+    );
+}
