@@ -14,8 +14,9 @@
 //! 3. the plant publishes its state and integrates one tick with those
 //!    forces (a force computed from the sample of tick k acts from tick
 //!    k + 1, as in simulation mode);
-//! 4. the sensors measure the state (stamped with its plant time's
-//!    instant): one measurement datagram;
+//! 4. the sensors measure the state the plant published, stamped with
+//!    its plant time's instant: one measurement datagram per tick of
+//!    plant time (after a late wake-up, one for each tick caught up);
 //! 5. the servos' stroke and force: one feedback datagram.
 //!
 //! The car is held at its start until the first demand arrives (the
@@ -244,16 +245,25 @@ pub fn run(opts: PeerOptions) -> anyhow::Result<PeerReport> {
         servos.step(now);
         // 3. The plant: held until the first demand, then on the clock; a
         //    late wake-up catches up the periods it missed (bounded).
+        // 4. The measurements: one per tick of plant time, of the state
+        //    the plant published at that tick, stamped with that tick's
+        //    instant however late this wake-up. So samples are never
+        //    closer than a tick, and none is skipped (a box samples every
+        //    period; the sensors' noise runs as in simulation mode).
         if last_demand_ns.is_none() {
             plant.hold(now);
             held += 1;
+            position.set(plant.plant().position_m());
+            sensors.step(now);
         } else {
             if counting.is_none() {
                 counting = Some(crate::process::alloc::LoopGuard::enter());
             }
-            run_start_ns.get_or_insert(now);
+            let start = *run_start_ns.get_or_insert(now);
             for _ in 0..=behind.min(20) {
                 plant.step(now);
+                position.set(plant.plant().position_m());
+                sensors.step(start + tick * tick_ns);
                 tick += 1;
                 if let Some(a) = feedback_rx.peek() {
                     feedback = a;
@@ -263,14 +273,7 @@ pub fn run(opts: PeerOptions) -> anyhow::Result<PeerReport> {
                 }
             }
         }
-        position.set(plant.plant().position_m());
-        // 4. The measurement, 5. the feedback. The sensors sample the
-        //    state the plant last published, which is that of plant time
-        //    (tick - 1) ms: that is its instant, however late this
-        //    wake-up (so samples are never closer than a tick, as a real
-        //    sensor's are not).
-        let sample_at = run_start_ns.map_or(now, |s| s + tick.saturating_sub(1) * tick_ns);
-        sensors.step(sample_at);
+        // 5. The feedback.
         if let Some(a) = feedback_rx.latest() {
             feedback = a;
             demand_link.send(

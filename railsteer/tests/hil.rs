@@ -73,9 +73,14 @@ fn the_loop_through_the_hil_peer_over_udp_has_the_simulations_physics() {
     let _turn = serial();
     let tmp = tempfile::tempdir().unwrap();
     let p = free_ports(4);
+    // Over a link a stall of the VM longer than the timeouts is a real
+    // outage (the next test shows the default reaction to one); here they
+    // are 100 ms, so that a stall does not end the comparison passive.
     let io = format!(
         "backend = \"udp\"\npeer = \"hil-peer\"\nsensors-addr = \"{}\"\nactuators-addr = \"{}\"\n\
-         box-sensors-addr = \"{}\"\nbox-actuators-addr = \"{}\"\n",
+         box-sensors-addr = \"{}\"\nbox-actuators-addr = \"{}\"\nmax-age-ms = 100.0\n\
+         [supervisor]\nframe-timeout-ms = 100.0\nactuator-timeout-ms = 100.0\n\
+         [actuators]\npermit-timeout-ms = 100.0\n",
         addr(p[0]),
         addr(p[1]),
         addr(p[2]),
