@@ -7,9 +7,10 @@
 //! command names (`frame_seq`, `permit_seq`, `state_seq`). With nothing
 //! changed it reproduces every command bit for bit, whichever runtime
 //! recorded it; with a changed config (`--config`) the report shows what
-//! the change does. The supervisor is stepped every tick of recorded time
-//! on the frames, commands and actuator states stamped in that tick, and
-//! its faults are set against the recorded permits'.
+//! the change does. The supervisor is stepped at the recorded
+//! supervisor's step times (its permits' stamps), from when every node was
+//! up, on the frames, commands and actuator states stamped since its last
+//! step, and its faults are set against the recorded permits'.
 
 use crate::config::Config;
 use crate::recording::Tape;
@@ -211,9 +212,9 @@ fn fault(code: u16, source: u16, at_ns: u64) -> ReplayFault {
     }
 }
 
-/// The supervisor stepped every tick of recorded time on what was stamped
-/// in that tick (all frames, so none goes unchecked; the newest command and
-/// actuator state).
+/// The supervisor stepped at the recorded supervisor's step times on what
+/// was stamped since its last step (all frames, so none goes unchecked;
+/// the newest command and actuator state), from when every node was up.
 fn replay_supervisor(cfg: &Config, tape: &Tape) -> SupervisorReplay {
     let tick_ns = cfg.run.tick_us * 1000;
     let mut recorded_faults = Vec::new();
@@ -231,14 +232,20 @@ fn replay_supervisor(cfg: &Config, tape: &Tape) -> SupervisorReplay {
         .name()
         .to_string();
     let mut sup = Supervisor::with_period(cfg.supervisor.clone(), tick_ns);
-    // From when the recorded supervisor ran (its first permit): before
-    // it, the frames of a launch's start-up went unwatched, as they did
-    // live (a launch starts the sensors before the supervisor).
-    let first_frame = tape.frames.first().map_or(0, |f| f.header.stamp_ns);
-    let start = tape
-        .permits
-        .first()
-        .map_or(first_frame, |p| p.header.stamp_ns.max(first_frame));
+    // From when every node was up (the first sample of each topic): a
+    // launch starts its nodes one by one and its supervisor idles until
+    // the run begins, once all are up, so what came before went unwatched
+    // live too. A simulation run has them all from its first ticks.
+    let start = [
+        tape.frames.first().map(|f| f.header.stamp_ns),
+        tape.permits.first().map(|p| p.header.stamp_ns),
+        tape.commands.first().map(|c| c.header.stamp_ns),
+        tape.states.first().map(|a| a.header.stamp_ns),
+    ]
+    .into_iter()
+    .flatten()
+    .max()
+    .unwrap_or(0);
     let skip = tape
         .frames
         .iter()
@@ -246,8 +253,19 @@ fn replay_supervisor(cfg: &Config, tape: &Tape) -> SupervisorReplay {
         .count();
     let (mut fi, mut ci, mut si) = (skip, 0, 0);
     let end = tape.frames.last().map_or(0, |f| f.header.stamp_ns);
-    let mut t = start;
-    while t <= end {
+    // At the recorded supervisor's own steps (one permit each), so a stall
+    // that stopped it live stops it here too (its timeouts count its own
+    // steps); without permits, every tick.
+    let steps: Vec<u64> = if tape.permits.is_empty() {
+        (start..=end).step_by(tick_ns as usize).collect()
+    } else {
+        tape.permits
+            .iter()
+            .map(|p| p.header.stamp_ns)
+            .filter(|&t| t >= start && t <= end)
+            .collect()
+    };
+    for t in steps {
         let mut inputs = Inputs::default();
         while fi < tape.frames.len() && tape.frames[fi].header.stamp_ns <= t {
             if let Some(older) = inputs.frame.replace(tape.frames[fi]) {
@@ -264,7 +282,6 @@ fn replay_supervisor(cfg: &Config, tape: &Tape) -> SupervisorReplay {
             si += 1;
         }
         sup.step(t, &inputs);
-        t += tick_ns;
     }
     SupervisorReplay {
         recorded_faults,
