@@ -252,7 +252,15 @@ fn replay_supervisor(cfg: &Config, tape: &Tape) -> SupervisorReplay {
         .take_while(|f| f.header.stamp_ns + tick_ns < start)
         .count();
     let (mut fi, mut ci, mut si) = (skip, 0, 0);
-    let end = tape.frames.last().map_or(0, |f| f.header.stamp_ns);
+    // Until the last frame, and on after it as long as the recorded
+    // supervisor stepped, up to twice its frame timeout: long enough to see
+    // frames that stopped (a lost link), short of the end of a launch, when
+    // the nodes exit one by one.
+    let last_frame = tape.frames.last().map_or(0, |f| f.header.stamp_ns);
+    let after_ns = (2.0 * cfg.supervisor.frame_timeout_ms * 1e6) as u64;
+    let end = tape.permits.last().map_or(last_frame, |p| {
+        p.header.stamp_ns.min(last_frame + after_ns).max(last_frame)
+    });
     // At the recorded supervisor's own steps (one permit each), so a stall
     // that stopped it live stops it here too (its timeouts count its own
     // steps); without permits, every tick.

@@ -450,6 +450,22 @@ fn a_damaged_link_is_counted_nothing_bad_is_applied_and_its_loss_ends_passive() 
         (detected_ns - last_frame_ns) as f64 * 1e-6
     );
 
+    // The recording replays to the same: the supervisor, rerun at its
+    // recorded steps, latches the same fault at the same step.
+    let r = replay(&d);
+    let (rec, rep) = (
+        &r["supervisor"]["recorded_faults"],
+        &r["supervisor"]["replayed_faults"],
+    );
+    assert_eq!(rec.as_array().map(Vec::len), Some(1), "{r}");
+    assert_eq!(rep.as_array().map(Vec::len), Some(1), "{r}");
+    assert_eq!(
+        (&rec[0]["code"], &rec[0]["target"]),
+        (&rep[0]["code"], &rep[0]["target"])
+    );
+    let dt = rec[0]["at_s"].as_f64().unwrap() - rep[0]["at_s"].as_f64().unwrap();
+    assert!(dt.abs() < 1e-9, "{r}");
+
     // The box's side: the demands it received were intact.
     let pr: serde_json::Value = serde_json::from_slice(&po.stdout).unwrap();
     assert_eq!(pr["demands"]["bad_crc"], 0);
