@@ -137,6 +137,11 @@ impl Default for IoConfig {
 }
 
 impl IoConfig {
+    /// The age limit, ns (0: none).
+    pub fn max_age_ns(&self) -> u64 {
+        (self.max_age_ms * 1e6) as u64
+    }
+
     fn validate(&self) -> Result<(), ParamError> {
         check_range("io.max-age-ms", self.max_age_ms, 0.0, 1000.0)?;
         check_range("io.peer-quiet-s", self.peer_quiet_s, 0.1, 3600.0)?;

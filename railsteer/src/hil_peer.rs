@@ -120,20 +120,18 @@ pub fn run(opts: PeerOptions) -> anyhow::Result<PeerReport> {
     let ticks_planned = (cfg.run.duration_s * 1e9 / tick_ns as f64).round() as u64;
     let every = cfg.run.record_interval_ms * 1_000_000 / tick_ns;
 
-    let measurement_link: Link<(), Measurement> =
-        Link::bind(io.box_sensors_addr, io.sensors_addr, 0)
-            .with_context(|| format!("binding `io.box-sensors-addr` = {}", io.box_sensors_addr))?;
-    let mut demand_link: Link<Demand, Feedback> = Link::bind(
+    let measurement_link: Link<(), Measurement> = crate::process::io::bind(
+        "io.box-sensors-addr",
+        io.box_sensors_addr,
+        io.sensors_addr,
+        0,
+    )?;
+    let mut demand_link: Link<Demand, Feedback> = crate::process::io::bind(
+        "io.box-actuators-addr",
         io.box_actuators_addr,
         io.actuators_addr,
-        (io.max_age_ms * 1e6) as u64,
-    )
-    .with_context(|| {
-        format!(
-            "binding `io.box-actuators-addr` = {}",
-            io.box_actuators_addr
-        )
-    })?;
+        io.max_age_ns(),
+    )?;
 
     let plant = build_plant(cfg, plant::Variant::Active);
     let outer_is_left = plant.track().dominant_curvature_1pm() >= 0.0;

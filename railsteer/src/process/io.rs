@@ -24,6 +24,14 @@ pub struct LinkClock {
 }
 
 impl LinkClock {
+    /// The clock `[io]` describes, for a run whose zero is `epoch_ns`.
+    pub fn of(io: &crate::config::IoConfig, epoch_ns: u64) -> Self {
+        Self {
+            epoch_ns,
+            shared: io.shared_clock,
+        }
+    }
+
     /// The run time of the box's instant `box_ns`, or `fallback_ns` when
     /// the box has its own clock.
     fn run_time(&self, box_ns: u64, fallback_ns: u64) -> u64 {
@@ -33,6 +41,19 @@ impl LinkClock {
             fallback_ns
         }
     }
+}
+
+/// Binds one end of the I/O link at `local` (the config key `key`),
+/// accepting datagrams only from `peer`; an error names the key and the
+/// address.
+pub fn bind<I, O>(
+    key: &str,
+    local: std::net::SocketAddr,
+    peer: std::net::SocketAddr,
+    max_age_ns: u64,
+) -> anyhow::Result<Link<I, O>> {
+    use anyhow::Context;
+    Link::bind(local, peer, max_age_ns).with_context(|| format!("binding `{key}` = {local}"))
 }
 
 /// The frame a measurement datagram stands for. Its sequence number is the

@@ -733,16 +733,13 @@ fn run_sensors(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
         }
         IoBackend::Udp => {
             let io = &cfg.io;
-            let link = crate::udp::Link::bind(
+            let link = super::io::bind(
+                "io.sensors-addr",
                 io.sensors_addr,
                 io.box_sensors_addr,
-                (io.max_age_ms * 1e6) as u64,
-            )
-            .with_context(|| format!("binding `io.sensors-addr` = {}", io.sensors_addr))?;
-            let clock = super::io::LinkClock {
-                epoch_ns: ctx.clock.epoch_ns(),
-                shared: io.shared_clock,
-            };
+                io.max_age_ns(),
+            )?;
+            let clock = super::io::LinkClock::of(io, ctx.clock.epoch_ns());
             let mut node = super::io::UdpSensors::new(link, frames, clock);
             let Some(att) = setup_rt(ctx, nodes)? else {
                 return Ok((0, None, None));
@@ -928,16 +925,13 @@ fn run_actuators(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
     };
     if cfg.io.backend == crate::config::IoBackend::Udp {
         let io = &cfg.io;
-        let link = crate::udp::Link::bind(
+        let link = super::io::bind(
+            "io.actuators-addr",
             io.actuators_addr,
             io.box_actuators_addr,
-            (io.max_age_ms * 1e6) as u64,
-        )
-        .with_context(|| format!("binding `io.actuators-addr` = {}", io.actuators_addr))?;
-        let clock = super::io::LinkClock {
-            epoch_ns: ctx.clock.epoch_ns(),
-            shared: io.shared_clock,
-        };
+            io.max_age_ns(),
+        )?;
+        let clock = super::io::LinkClock::of(io, ctx.clock.epoch_ns());
         let node = super::io::UdpActuators::new(
             link,
             (commands.clone(), permits, states),
