@@ -169,6 +169,11 @@ impl SteeringLaw {
         self.p.kind
     }
 
+    /// The sample period each [`SteeringLaw::update`] advances the law by.
+    pub fn dt_s(&self) -> f64 {
+        self.dt_s
+    }
+
     /// One tick.
     pub fn update(&mut self, i: &LawInputs) -> LawOutputs {
         let mut out = LawOutputs::default();

@@ -1,6 +1,6 @@
 //! The controller as a node: frame and permit in, command out.
 
-use crate::law::{LawInputs, SteeringLaw};
+use crate::law::{LawInputs, LawOutputs, SteeringLaw};
 use actuators::Linkage;
 use rt_core::msg::{
     validity, ActuatorState, ControlCommand, Header, Permit, SensorFrame, WHEELSETS,
@@ -21,7 +21,18 @@ pub struct ControllerNode<F, P, A, O> {
     state_seq: u64,
     seq: u64,
     send_failures: u64,
+    /// The newest fresh sample the law has advanced to: its origin and the
+    /// inputs it gave.
+    last_sample: Option<(u64, LawInputs)>,
+    /// Periods the law has advanced on republished (held) copies of that
+    /// sample.
+    held_steps: u64,
+    tick_ns: u64,
 }
+
+/// The most periods the law catches up in one step (a gap longer than this
+/// is far beyond every freshness budget: the supervisor has withdrawn).
+pub const MAX_CATCH_UP_STEPS: u64 = 50;
 
 impl<F, P, A, O> ControllerNode<F, P, A, O>
 where
@@ -41,7 +52,6 @@ where
         command: O,
     ) -> Self {
         Self {
-            law,
             linkage,
             frames,
             permits,
@@ -52,7 +62,62 @@ where
             state_seq: 0,
             seq: 0,
             send_failures: 0,
+            last_sample: None,
+            held_steps: 0,
+            tick_ns: (law.dt_s() * 1e9).round() as u64,
+            law,
         }
+    }
+
+    /// The law inside (its state, for tests).
+    pub fn law(&self) -> &SteeringLaw {
+        &self.law
+    }
+
+    /// Advances the law to the sample `inputs` taken at `origin_ns`, by the
+    /// time that really passed since the last fresh sample: one period per
+    /// period of sample time, the measurements interpolated linearly in
+    /// between. After a stall (of the sensors, whose next sample is then
+    /// many periods on, or of this node, which then finds a burst and takes
+    /// its newest) the integrator, the filters and the curvature estimate
+    /// advance by the whole gap, not by one period. A republished (held)
+    /// sample advances the law by one period, as the sample-and-hold it is.
+    fn advance(&mut self, origin_ns: u64, inputs: LawInputs) -> LawOutputs {
+        let Some((last_origin, prev)) = self.last_sample else {
+            self.last_sample = Some((origin_ns, inputs));
+            return self.law.update(&inputs);
+        };
+        if origin_ns <= last_origin {
+            self.held_steps += 1;
+            return self.law.update(&inputs);
+        }
+        let periods = (origin_ns - last_origin + self.tick_ns / 2) / self.tick_ns;
+        let steps = periods
+            .saturating_sub(self.held_steps)
+            .clamp(1, MAX_CATCH_UP_STEPS);
+        self.last_sample = Some((origin_ns, inputs));
+        self.held_steps = 0;
+        let lerp = |a: f64, b: f64, x: f64| a + (b - a) * x;
+        let mut out = LawOutputs::default();
+        for k in 1..=steps {
+            let x = k as f64 / steps as f64;
+            let at = if k == steps {
+                inputs
+            } else {
+                LawInputs {
+                    offset_m: std::array::from_fn(|w| {
+                        lerp(prev.offset_m[w], inputs.offset_m[w], x)
+                    }),
+                    yaw_rate_radps: std::array::from_fn(|b| {
+                        lerp(prev.yaw_rate_radps[b], inputs.yaw_rate_radps[b], x)
+                    }),
+                    speed_mps: lerp(prev.speed_mps, inputs.speed_mps, x),
+                    permitted: inputs.permitted,
+                }
+            };
+            out = self.law.update(&at);
+        }
+        out
     }
 
     /// Commands that could not be published.
@@ -105,7 +170,7 @@ where
             speed_mps: frame.speed_mps,
             permitted: std::array::from_fn(|w| self.permit.permit[w] != 0),
         };
-        let out = self.law.update(&inputs);
+        let out = self.advance(frame.header.origin_ns, inputs);
         self.seq += 1;
         let mut cmd = ControlCommand {
             header: Header {
@@ -126,6 +191,154 @@ where
         }
         if self.command.send(&cmd).is_err() {
             self.send_failures += 1;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::law::{ControllerParams, VehicleDesign};
+    use actuators::LinkageParams;
+    use rt_core::port::{local_topic, LocalPublisher, LocalSubscriber};
+
+    type Under = ControllerNode<
+        LocalSubscriber<SensorFrame>,
+        LocalSubscriber<Permit>,
+        LocalSubscriber<ActuatorState>,
+        LocalPublisher<ControlCommand>,
+    >;
+
+    struct Rig {
+        node: Under,
+        frames: LocalPublisher<SensorFrame>,
+        commands: LocalSubscriber<ControlCommand>,
+    }
+
+    fn rig(kind: crate::law::ControllerKind) -> Rig {
+        let design = VehicleDesign {
+            half_gauge_m: 0.7175,
+            wheel_radius_m: 0.43,
+            conicity: 0.2,
+            primary_yaw_n_m_per_rad: 13.2e6,
+            semi_wheelbase_m: 1.05,
+        };
+        let p = ControllerParams {
+            kind,
+            ..ControllerParams::default()
+        };
+        let law = SteeringLaw::new(p, design, 1e-3);
+        let (frames, frames_rx) = local_topic::<SensorFrame>();
+        let (mut permit_tx, permit_rx) = local_topic::<Permit>();
+        let (_state_tx, state_rx) = local_topic::<ActuatorState>();
+        let (command_tx, commands) = local_topic::<ControlCommand>();
+        let mut permit = Permit::default();
+        permit.header.seq = 1;
+        permit.permit = [1; WHEELSETS];
+        permit_tx.send(&permit).unwrap();
+        let node = ControllerNode::new(
+            law,
+            Linkage::new(LinkageParams::default()),
+            frames_rx,
+            permit_rx,
+            state_rx,
+            command_tx,
+        );
+        Rig {
+            node,
+            frames,
+            commands,
+        }
+    }
+
+    /// A sample of a ramp: the wheelsets drifting out at 2 mm/s in a
+    /// 300 m curve at 75 km/h, taken at tick `k`.
+    fn sample(k: u64) -> SensorFrame {
+        let t = k as f64 * 1e-3;
+        let v = 75.0 / 3.6;
+        SensorFrame {
+            header: Header {
+                seq: k + 1,
+                stamp_ns: k * 1_000_000,
+                origin_ns: k * 1_000_000,
+            },
+            offset_a_m: [1e-3 + 2e-3 * t; WHEELSETS],
+            offset_b_m: [1e-3 + 2e-3 * t; WHEELSETS],
+            bogie_yaw_rate_radps: [-v / 300.0 * (t / 2.0).min(1.0); 2],
+            speed_mps: v,
+            valid: validity::ALL,
+            reserved: 0,
+        }
+    }
+
+    fn step(r: &mut Rig, frame: &SensorFrame, now_ns: u64) -> ControlCommand {
+        r.frames.send(frame).unwrap();
+        r.node.step(now_ns);
+        r.commands.latest().expect("a command for every frame")
+    }
+
+    /// A stall of 20 ms followed by a burst (the controller finds 20 frames
+    /// and takes the newest) advances the law by the 20 ms that passed, not
+    /// by one period: on a ramp, whose samples the interpolation gives back
+    /// exactly, the next commands are those of the run without the stall.
+    /// Stepped once, the paper law's derivative would see 20 periods of
+    /// ramp in one and its integral would lag 19 ms behind.
+    #[test]
+    fn after_a_stall_the_law_advances_by_the_time_that_passed() {
+        // The paper's law: its derivative is what a wrong time step would
+        // throw furthest off.
+        let paper = crate::law::ControllerKind::Paper;
+        let (mut steady, mut stalled) = (rig(paper), rig(paper));
+        for k in 0..3000 {
+            let a = step(&mut steady, &sample(k), k * 1_000_000);
+            let stalled_out = (1000..1019).contains(&k);
+            if stalled_out {
+                // The frames pile up unread; only the newest will count.
+                stalled.frames.send(&sample(k)).unwrap();
+                continue;
+            }
+            let b = step(&mut stalled, &sample(k), k * 1_000_000);
+            for w in 0..WHEELSETS {
+                let tol = 1e-6 * a.force_n[w].abs().max(1.0);
+                assert!(
+                    (a.force_n[w] - b.force_n[w]).abs() < tol,
+                    "tick {k} ws{}: {} N against {} N",
+                    w + 1,
+                    b.force_n[w],
+                    a.force_n[w]
+                );
+                assert_eq!(a.reference_m[w].to_bits(), b.reference_m[w].to_bits());
+            }
+        }
+    }
+
+    /// A sample republished unchanged (sample-and-hold slower than the
+    /// loop) advances the law one period per frame, and the next fresh
+    /// sample only by the periods not yet stepped: the feed-forward law's
+    /// integral then grows at the rate of the run that samples every
+    /// period (counted twice, it would grow half as fast again).
+    #[test]
+    fn held_samples_advance_one_period_each_and_are_not_counted_twice() {
+        let ff = crate::law::ControllerKind::Feedforward;
+        let (mut every, mut held) = (rig(ff), rig(ff));
+        for k in 0..2000 {
+            let a = step(&mut every, &sample(k), k * 1_000_000);
+            // The held rig samples every 2 ms and republishes in between,
+            // with the sample's own origin; on an even tick both agree.
+            let mut f = sample(k - k % 2);
+            f.header.seq = k + 1;
+            f.header.stamp_ns = k * 1_000_000;
+            let b = step(&mut held, &f, k * 1_000_000);
+            // (50 N: the held rig sees the curve one period later, so its
+            // loop fades in one period later.)
+            if k % 2 == 0 {
+                assert!(
+                    (a.force_n[0] - b.force_n[0]).abs() < 0.01 * a.force_n[0].abs() + 50.0,
+                    "tick {k}: {} against {}",
+                    b.force_n[0],
+                    a.force_n[0]
+                );
+            }
         }
     }
 }

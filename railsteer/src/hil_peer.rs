@@ -259,9 +259,12 @@ pub fn run(opts: PeerOptions) -> anyhow::Result<PeerReport> {
             }
             let start = *run_start_ns.get_or_insert(now);
             for _ in 0..=behind.min(20) {
-                plant.step(now);
+                // The truth of each tick carries that tick's instant, and
+                // the sensors sample it there.
+                let at = start + tick * tick_ns;
+                plant.step(at);
                 position.set(plant.plant().position_m());
-                sensors.step(start + tick * tick_ns);
+                sensors.step(at);
                 tick += 1;
                 if let Some(a) = feedback_rx.peek() {
                     feedback = a;

@@ -119,18 +119,28 @@ impl SimSensors {
         }
     }
 
-    /// The frame at `now_ns` given the plant's `truth`: a new sample when a
-    /// sampling instant has come, else the held one (republished with a new
-    /// sequence number and its original sampling time as origin).
+    /// The frame published at `now_ns` given the plant's `truth`: a new
+    /// sample when a sampling instant has come, else the held one
+    /// (republished with a new sequence number and its original sampling
+    /// time as origin).
+    ///
+    /// A sample is taken at the instant the truth describes
+    /// (`truth.header.stamp_ns`), not at `now_ns`: a real sensor stamps its
+    /// acquisition instant, and the simulated world was in that state at
+    /// that instant. So two samples are never closer than the truths they
+    /// read, whatever the node's own wake-up did (after a stall the plant
+    /// catches up its ticks, each stamped with its own instant). In
+    /// simulation mode the two instants are the same.
     pub fn measure(&mut self, truth: &PlantTruth, now_ns: u64) -> SensorFrame {
         self.seq += 1;
-        if now_ns >= self.next_sample_ns {
+        let sampled_ns = truth.header.stamp_ns;
+        if sampled_ns >= self.next_sample_ns {
             let p = self.p.clone();
             let mut f = SensorFrame {
                 header: Header {
                     seq: self.seq,
                     stamp_ns: now_ns,
-                    origin_ns: now_ns,
+                    origin_ns: sampled_ns,
                 },
                 valid: validity::ALL,
                 ..SensorFrame::default()
@@ -153,7 +163,7 @@ impl SimSensors {
             // Absolute sampling instants (deadline += period), skipping
             // any that were missed rather than bunching samples up.
             let period = p.sample_period_us * 1000;
-            while self.next_sample_ns <= now_ns {
+            while self.next_sample_ns <= sampled_ns {
                 self.next_sample_ns += period;
             }
         }
@@ -169,7 +179,12 @@ mod tests {
     use super::*;
 
     fn truth(y: f64) -> PlantTruth {
+        truth_at(y, 0)
+    }
+
+    fn truth_at(y: f64, stamp_ns: u64) -> PlantTruth {
         let mut t = PlantTruth::default();
+        t.header.stamp_ns = stamp_ns;
         for w in t.wheelsets.iter_mut() {
             w.lateral_m = y;
         }
@@ -215,7 +230,9 @@ mod tests {
         let n = 20_000;
         let (mut sum, mut sq) = (0.0, 0.0);
         for k in 0..n {
-            let e = s.measure(&truth(0.0), k * 1_000_000).offset_a_m[0];
+            let e = s
+                .measure(&truth_at(0.0, k * 1_000_000), k * 1_000_000)
+                .offset_a_m[0];
             sum += e;
             sq += e * e;
         }
@@ -229,6 +246,25 @@ mod tests {
         assert_ne!(fa.offset_a_m, c.measure(&truth(0.0), 0).offset_a_m);
     }
 
+    /// Regression: after a stall, a node that wakes late must not stamp
+    /// two samples closer than the truths they read. The plant caught up
+    /// ticks 17..=19 while the sensors slept; the sensors read tick 19's
+    /// truth 1.06 ms after they read tick 16's (the wake-ups' spacing), but
+    /// the samples' origins are the truths' instants, 3 ms apart.
+    #[test]
+    fn a_sample_is_stamped_with_the_instant_of_the_truth_it_read() {
+        let mut s = SimSensors::new(SensorParams::default(), 5);
+        let a = s.measure(&truth_at(0.001, 16_000_000), 16_700_000);
+        let b = s.measure(&truth_at(0.002, 19_000_000), 16_760_000);
+        assert_eq!(a.header.origin_ns, 16_000_000);
+        assert_eq!(b.header.origin_ns, 19_000_000);
+        assert_eq!(b.header.stamp_ns, 16_760_000);
+        // The same truth read twice is the held sample, not a new one.
+        let c = s.measure(&truth_at(0.003, 19_000_000), 17_700_000);
+        assert_eq!(c.offset_a_m, b.offset_a_m);
+        assert_eq!(c.header.origin_ns, 19_000_000);
+    }
+
     #[test]
     fn values_are_held_between_samples() {
         let p = SensorParams {
@@ -236,9 +272,9 @@ mod tests {
             ..SensorParams::default()
         };
         let mut s = SimSensors::new(p, 3);
-        let f0 = s.measure(&truth(0.001), 0);
-        let f1 = s.measure(&truth(0.002), 1_000_000);
-        let f2 = s.measure(&truth(0.002), 2_000_000);
+        let f0 = s.measure(&truth_at(0.001, 0), 0);
+        let f1 = s.measure(&truth_at(0.002, 1_000_000), 1_000_000);
+        let f2 = s.measure(&truth_at(0.002, 2_000_000), 2_000_000);
         assert_eq!(f1.offset_a_m, f0.offset_a_m);
         assert_eq!(f1.header.origin_ns, 0);
         assert!(f1.header.seq > f0.header.seq);

@@ -456,3 +456,90 @@ fn the_reported_bandwidth_is_where_the_nonlinear_loop_is_3_db_down() {
         );
     }
 }
+
+/// Freezes the nodes that share a CPU in process mode (sensors,
+/// supervisor, controller, actuators) for `ticks` ticks from `from`, while
+/// the plant runs on: a host stall of that CPU. Records every command.
+struct CpuStall {
+    from: u64,
+    ticks: u64,
+    commands: Vec<(u64, rt_core::msg::ControlCommand)>,
+}
+
+impl simrun::Hooks for CpuStall {
+    fn runs(&self, tick: u64, kind: rt_core::NodeKind) -> bool {
+        kind == rt_core::NodeKind::Plant || !(self.from..self.from + self.ticks).contains(&tick)
+    }
+    fn observe(&mut self, tick: u64, s: &simrun::Samples) {
+        if let Some(c) = s.command {
+            if self
+                .commands
+                .last()
+                .is_none_or(|(_, l)| l.header.seq != c.header.seq)
+            {
+                self.commands.push((tick, c));
+            }
+        }
+    }
+}
+
+/// A 20 ms stall of the nodes' CPU in the entry transition, after which
+/// the sensors sample the plant 20 ms on and the controller advances its
+/// law by those 20 ms (its integrators, filters and curvature estimate):
+/// every command from 50 ms after the stall on is within 1 % of the force
+/// limit (200 N) of the run without the stall, and no check fires. The
+/// first command after the stall carries the reference of a curvature
+/// estimate that has advanced by the 20 ms. The actuators' permit watchdog
+/// (15 ms, and the plant's loss of force after as long) would rightly end
+/// a 20 ms stall passive; it is widened to 25 ms here, since this test is
+/// about the law, not about the watchdog. (The controller's own unit test
+/// checks the same for the paper's PID, whose derivative a one-period step
+/// throws off by 14 kN.)
+#[test]
+fn a_stall_and_its_burst_leave_the_law_where_the_run_without_it_is() {
+    let cfg = tests::config(
+        "[run]\nduration-s = 7.0\nwindow-s = [0.0, 7.0]\n[actuators]\npermit-timeout-ms = 25.0\n",
+    );
+    let run = |ticks: u64| {
+        let mut h = CpuStall {
+            from: 5000,
+            ticks,
+            commands: Vec::new(),
+        };
+        let out = simrun::run_with(&cfg, Variant::Active, &mut h);
+        (out, h.commands)
+    };
+    let (steady, a) = run(0);
+    let (stalled, b) = run(20);
+    assert!(steady.faults.is_empty(), "{:?}", steady.faults);
+    assert!(
+        stalled.faults.is_empty(),
+        "a check fired: {:?}",
+        stalled.faults
+    );
+    assert_eq!(stalled.final_mode, Some(rt_core::msg::Mode::Active));
+    // The stalled run has no commands for ticks 5000..5020.
+    assert!(b.iter().all(|(t, _)| !(5001..5020).contains(t)));
+    let after: std::collections::HashMap<u64, _> = b.iter().copied().collect();
+    // The first command after the stall: its reference comes from the
+    // curvature estimate, which must have advanced by the 20 ms.
+    let (t0, first) = b.iter().find(|(t, _)| *t >= 5020).copied().unwrap();
+    let (_, same_tick) = a.iter().find(|(t, _)| *t == t0).copied().unwrap();
+    let dref = (0..4)
+        .map(|w| (first.reference_m[w] - same_tick.reference_m[w]).abs())
+        .fold(0.0, f64::max);
+    // Measured: 1.1 µm (the gyro's noise over the gap); stepped once, the
+    // estimate lags 19 ms of filter time behind: 29 µm.
+    assert!(dref < 5e-6, "references differ by {:.2} µm", dref * 1e6);
+    let mut compared = 0;
+    let mut worst = 0.0f64;
+    for (t, ca) in a.iter().filter(|(t, _)| *t >= 5070) {
+        let cb = after[t];
+        for w in 0..4 {
+            worst = worst.max((ca.force_n[w] - cb.force_n[w]).abs());
+        }
+        compared += 1;
+    }
+    assert_eq!(compared, 7000 - 5070);
+    assert!(worst < 200.0, "commands differ by up to {worst:.0} N");
+}

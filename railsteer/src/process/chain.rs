@@ -245,6 +245,7 @@ fn chain_role(
             let (att, _hold) = super::rt::apply(&args.name, l.rt(args.rt_of), l.dma_latency);
             write_attestation(args, &att)?;
             let phase = l.sensors_phase_us * 1000;
+            let tick_ns = args.cfg.run.tick_us * 1000;
             // Counted from the second step on: the first connects the
             // ports of the other processes, which iceoryx2 allocates for.
             let mut guard = None;
@@ -255,7 +256,12 @@ fn chain_role(
                     header: Header {
                         seq,
                         stamp_ns: woke,
-                        origin_ns: woke,
+                        // As the stack's sensors do: the origin is the
+                        // instant of the plant tick the sample belongs to
+                        // (its release on the period grid, the sensors'
+                        // phase before this wake-up), so both end-to-end
+                        // histograms start from the same instant.
+                        origin_ns: woke.saturating_sub(phase) / tick_ns * tick_ns,
                     },
                     ..SensorFrame::default()
                 };

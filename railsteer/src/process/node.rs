@@ -657,7 +657,7 @@ fn run_plant(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
             actuation = a;
         }
         if phase == Phase::Hold {
-            node.hold(now);
+            node.hold(now - now % tick_ns);
         } else {
             run_start_ns.get_or_insert(now);
             if let Some(inj) = &ctx.faults {
@@ -668,8 +668,13 @@ fn run_plant(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
             // The world does not wait: a late wake-up catches up the
             // periods it missed (bounded, so a long stall cannot make the
             // next period late as well), all with the forces last received.
-            for _ in 0..=behind.min(20) {
-                node.step(now);
+            // Each caught-up tick's truth carries that tick's own instant
+            // (its release on the period grid), so the sensors stamp each
+            // sample with the instant the state it read belongs to.
+            let steps = behind.min(20) + 1;
+            let last_release = now - now % tick_ns;
+            for k in 0..steps {
+                node.step(last_release - (steps - 1 - k) * tick_ns);
                 tick += 1;
                 ctx.plant_tick.set(tick);
                 if tick <= ticks && tick.is_multiple_of(every) {
