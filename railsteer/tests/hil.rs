@@ -371,7 +371,8 @@ fn a_damaged_link_is_counted_nothing_bad_is_applied_and_its_loss_ends_passive() 
     // The peer ends by itself once demands have stopped for 1 s.
     let po = peer.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success(), "exit {:?}: {err}", o.status);
+    // The cut link latched a fault: every node ran to the end, exit 5.
+    assert_eq!(o.status.code(), Some(5), "exit {:?}: {err}", o.status);
     assert!(
         po.status.success(),
         "{}",

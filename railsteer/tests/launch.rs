@@ -520,7 +520,8 @@ fn injected_faults_in_process_mode_end_passive_with_the_right_code() {
         if node == "sensors" {
             assert_eq!(o.status.code(), Some(3), "{name}: a node was killed");
         } else {
-            assert!(o.status.success(), "{name}: {err}");
+            // Every node ran to the end, but a fault latched: exit 5.
+            assert_eq!(o.status.code(), Some(5), "{name}: {err}");
         }
         if name == "fn" {
             assert_eq!(f["target"], "wheelset 2 channel A");
@@ -568,7 +569,13 @@ fn after_a_latched_fault_railsteer_reset_rearms_once_the_data_is_healthy() {
     let said = String::from_utf8_lossy(&o.stdout);
     assert!(said.contains("supervisor mode after the reset:"), "{said}");
     let (o, s) = finish(child);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // A fault latched during the run (reset or not): exit 5.
+    assert_eq!(
+        o.status.code(),
+        Some(5),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     // One fault, the injected one, and active control again at the end.
     let faults = s["faults"].as_array().unwrap();
     assert_eq!(faults.len(), 1, "{faults:?}");

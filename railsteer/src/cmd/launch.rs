@@ -36,6 +36,11 @@ pub struct Args {
 /// is still written).
 pub const EXIT_NODE_FAILED: u8 = 3;
 
+/// Exit code of a launch whose nodes all ran to the end but whose
+/// supervisor latched a fault (the car ran passive from then on, or until a
+/// reset): a script or a service manager can tell it from a clean run.
+pub const EXIT_FAULT_LATCHED: u8 = 5;
+
 /// Runs `railsteer launch`; returns the exit code.
 pub fn run(args: Args) -> anyhow::Result<u8> {
     let mut cfg = super::load_config(args.config.as_deref())?;
@@ -124,5 +129,28 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
             println!("stop: {}", l.stop);
         }
     }
-    Ok(if out.clean { 0 } else { EXIT_NODE_FAILED })
+    Ok(exit_code(out.clean, s.faults.len()))
+}
+
+/// The launch's exit code: a node that ended abnormally outranks a latched
+/// fault (it latches one itself, `node-dead`).
+fn exit_code(clean: bool, faults_latched: usize) -> u8 {
+    match (clean, faults_latched) {
+        (false, _) => EXIT_NODE_FAILED,
+        (true, 0) => 0,
+        (true, _) => EXIT_FAULT_LATCHED,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_latched_fault_is_an_exit_code_of_its_own_below_a_failed_node() {
+        assert_eq!(exit_code(true, 0), 0);
+        assert_eq!(exit_code(true, 1), EXIT_FAULT_LATCHED);
+        assert_eq!(exit_code(false, 0), EXIT_NODE_FAILED);
+        assert_eq!(exit_code(false, 2), EXIT_NODE_FAILED);
+    }
 }
