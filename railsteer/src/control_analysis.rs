@@ -187,7 +187,8 @@ fn bandwidth(m: &DMatrix<f64>, b: &[f64]) -> (Option<f64>, Option<f64>) {
 
 /// The closed-loop system matrix about (`x`, `g`, `torque`), with the
 /// curvature estimator's loop when `estimator` is given (without it, the
-/// estimator's states are left decoupled and the reference fixed).
+/// estimator's states are left decoupled and the reference fixed). A
+/// `delay_s` or `lag_s` of 0 leaves that element out of the loop.
 pub fn closed_loop(
     vehicle: &Vehicle,
     point: (&State, &Geometry, &[f64; WHEELSETS]),
@@ -237,24 +238,38 @@ pub fn closed_loop(
                 m[(f, k)] += r / tf;
             }
         }
-        for (c, uc) in u.iter().enumerate() {
-            if delay_s > 0.0 {
-                // Padé: u_delayed = -u + 2 w, w' = (2 / T)(u - w).
-                m[(w, c)] += 2.0 / delay_s * uc;
-                m[(t, c)] += -uc / lag;
-            } else {
-                m[(t, c)] += uc / lag;
-            }
-        }
+        // The demand after the delay, u_d, as coefficients of the state.
+        let mut ud = vec![0.0; n];
         if delay_s > 0.0 {
+            // Padé: u_d = -u + 2 w, w' = (2 / T)(u - w).
+            for (c, uc) in u.iter().enumerate() {
+                m[(w, c)] += 2.0 / delay_s * uc;
+                ud[c] = -uc;
+            }
             m[(w, w)] -= 2.0 / delay_s;
-            m[(t, w)] += 2.0 / lag;
+            ud[w] += 2.0;
         } else {
+            ud.copy_from_slice(&u);
             m[(w, w)] = -1.0;
         }
-        m[(t, t)] -= 1.0 / lag;
-        for r in 0..NX {
-            m[(r, t)] += b[(r, i)];
+        if lag_s > 0.0 {
+            // The applied torque t follows u_d with the actuator's lag.
+            for (c, udc) in ud.iter().enumerate() {
+                m[(t, c)] += udc / lag;
+            }
+            m[(t, t)] -= 1.0 / lag;
+            for r in 0..NX {
+                m[(r, t)] += b[(r, i)];
+            }
+        } else {
+            // No lag: the plant gets u_d itself (a lag state of a few µs
+            // would only make the matrix stiff); t is left decoupled.
+            m[(t, t)] = -1.0;
+            for r in 0..NX {
+                for (c, udc) in ud.iter().enumerate() {
+                    m[(r, c)] += b[(r, i)] * udc;
+                }
+            }
         }
     }
     m
@@ -538,6 +553,103 @@ pub fn analyse(cfg: &Config, curve_s: f64) -> Vec<LoopReport> {
     out
 }
 
+/// How much loop delay and actuator lag a law's gains tolerate, under the
+/// paper's own assumptions: the reference (and any feed-forward) from the
+/// track map, so no estimator loop; each margin with the other effect
+/// absent. Both operating points must stay stable; the margin is the
+/// smaller of the two.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct TimingMargins {
+    /// `paper` or `feedforward`.
+    pub controller: String,
+    /// Stable with neither delay nor lag, at both points.
+    pub stable_ideal: bool,
+    /// The delay margin: the pure loop delay (first-order Padé in every
+    /// wheelset's loop, no actuator lag) at which the loop, stable without
+    /// any, first loses stability; every shorter delay is stable. `None`
+    /// when it is unstable without any (or stable up to the search's
+    /// 50 ms). (A lightly damped loop can be stable again in a window
+    /// further on; the margin is the first loss, as usual.)
+    pub delay_margin_ms: Option<f64>,
+    /// The same for a first-order actuator lag, with no delay.
+    pub lag_margin_ms: Option<f64>,
+    /// The point (`straight` or `curve`) that sets the delay margin.
+    pub delay_margin_point: Option<String>,
+    /// The point that sets the lag margin.
+    pub lag_margin_point: Option<String>,
+}
+
+/// The first `x` in (0, `hi`] at which `stable(x)` fails, given that it
+/// holds at 0 (`None` otherwise, or if it holds throughout): a scan in steps
+/// of `hi` / 500, then bisection to 1e-3 of a step. Below the result every
+/// scanned point is stable.
+fn largest_stable(stable: impl Fn(f64) -> bool, hi: f64) -> Option<f64> {
+    if !stable(0.0) {
+        return None;
+    }
+    let step = hi / 500.0;
+    let mut lo = 0.0;
+    while lo + step <= hi {
+        if !stable(lo + step) {
+            let (mut a, mut b) = (lo, lo + step);
+            while b - a > 1e-3 * step {
+                let mid = 0.5 * (a + b);
+                if stable(mid) {
+                    a = mid;
+                } else {
+                    b = mid;
+                }
+            }
+            return Some(a);
+        }
+        lo += step;
+    }
+    None
+}
+
+/// The timing margins (see [`TimingMargins`]) of law `kind`'s gains in
+/// `cfg`, about straight track and the curving state the default law holds
+/// `curve_s` into the run (the wheelsets at their reference: the point a
+/// stable law of either kind holds).
+pub fn timing_margins(cfg: &Config, kind: ControllerKind, curve_s: f64) -> TimingMargins {
+    let mut run_cfg = cfg.clone();
+    run_cfg.controller.kind = ControllerKind::Feedforward;
+    let (vehicle, points) = operating_points(&run_cfg, curve_s);
+    let gains = match kind {
+        ControllerKind::Paper => &cfg.controller.paper,
+        ControllerKind::Feedforward => &cfg.controller.feedforward,
+    };
+    let stable_at = |p: &OperatingPoint, delay_s: f64, lag_s: f64| {
+        let m = closed_loop(&vehicle, (&p.1, &p.2, &p.3), gains, delay_s, lag_s, None);
+        eigenvalues(&m).iter().all(|l| l.re < 0.0)
+    };
+    let stable_ideal = points.iter().all(|p| stable_at(p, 0.0, 0.0));
+    let worst = |margin: &dyn Fn(&OperatingPoint) -> Option<f64>| {
+        let per: Vec<(Option<f64>, &str)> = points.iter().map(|p| (margin(p), p.0)).collect();
+        if per.iter().any(|(m, _)| m.is_none()) && !stable_ideal {
+            return (None, None);
+        }
+        per.iter()
+            .filter_map(|(m, name)| m.map(|m| (m, *name)))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .map_or((None, None), |(m, name)| {
+                (Some(m * 1e3), Some(name.to_string()))
+            })
+    };
+    let (delay_margin_ms, delay_margin_point) =
+        worst(&|p| largest_stable(|d| stable_at(p, d, 0.0), 0.05));
+    let (lag_margin_ms, lag_margin_point) =
+        worst(&|p| largest_stable(|l| stable_at(p, 0.0, l), 0.05));
+    TimingMargins {
+        controller: kind.name().into(),
+        stable_ideal,
+        delay_margin_ms,
+        lag_margin_ms,
+        delay_margin_point,
+        lag_margin_point,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -702,5 +814,35 @@ mod tests {
         };
         assert!(find("straight").stable, "{:?}", find("straight"));
         assert!(!find("curve").stable, "{:?}", find("curve"));
+    }
+
+    /// The paper's PID under its own assumptions (reference from the track
+    /// map, no delay, no lag) is stable, and its margins are real: just
+    /// inside each margin the loop is stable, just outside it is not.
+    #[test]
+    fn the_paper_gains_have_a_delay_and_a_lag_margin_that_mean_what_they_say() {
+        let cfg = Config::baseline();
+        let m = timing_margins(&cfg, ControllerKind::Paper, 20.0);
+        assert!(m.stable_ideal, "{m:?}");
+        let (d, l) = (m.delay_margin_ms.unwrap(), m.lag_margin_ms.unwrap());
+        assert!(d > 0.0 && d < 50.0 && l > 0.0 && l < 50.0, "{m:?}");
+        let mut run_cfg = cfg.clone();
+        run_cfg.controller.kind = ControllerKind::Feedforward;
+        let (vehicle, points) = operating_points(&run_cfg, 20.0);
+        let stable = |delay: f64, lag: f64| {
+            points.iter().all(|p| {
+                let mm = closed_loop(
+                    &vehicle,
+                    (&p.1, &p.2, &p.3),
+                    &cfg.controller.paper,
+                    delay,
+                    lag,
+                    None,
+                );
+                eigenvalues(&mm).iter().all(|x| x.re < 0.0)
+            })
+        };
+        assert!(stable(0.95 * d * 1e-3, 0.0) && !stable(1.05 * d * 1e-3, 0.0));
+        assert!(stable(0.0, 0.95 * l * 1e-3) && !stable(0.0, 1.05 * l * 1e-3));
     }
 }

@@ -34,10 +34,32 @@ pub enum Analysis {
         /// Time into the run at which the curving state is taken.
         #[arg(long, default_value_t = 20.0)]
         at_s: f64,
+        /// Only this law (`paper` or `feedforward`), with its timing
+        /// margins: the largest loop delay and actuator lag its gains stand
+        /// with the reference from the track map (`delay_margin_ms`,
+        /// `lag_margin_ms`).
+        #[arg(long, value_parser = parse_kind)]
+        controller: Option<controller::ControllerKind>,
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
     },
+}
+
+fn parse_kind(s: &str) -> Result<controller::ControllerKind, String> {
+    match s {
+        "paper" => Ok(controller::ControllerKind::Paper),
+        "feedforward" => Ok(controller::ControllerKind::Feedforward),
+        _ => Err(format!("`{s}`: expected `paper` or `feedforward`")),
+    }
+}
+
+#[derive(Serialize)]
+struct ControlOut {
+    controller: String,
+    loops: Vec<railsteer::control_analysis::LoopReport>,
+    #[serde(flatten)]
+    margins: railsteer::control_analysis::TimingMargins,
 }
 
 #[derive(Serialize)]
@@ -81,7 +103,12 @@ pub fn run(a: Analysis) -> anyhow::Result<()> {
             max_speed_kmh,
             json,
         } => (config, speed_kmh, max_speed_kmh, json),
-        Analysis::Control { config, at_s, json } => return control(config, at_s, json),
+        Analysis::Control {
+            config,
+            at_s,
+            controller,
+            json,
+        } => return control(config, at_s, controller, json),
     };
     let cfg = super::load_config(config.as_deref())?;
     let speed_kmh = speed_kmh.unwrap_or(cfg.run.speed_kmh);
@@ -168,12 +195,31 @@ pub fn run(a: Analysis) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn control(config: Option<PathBuf>, at_s: f64, json: bool) -> anyhow::Result<()> {
+fn control(
+    config: Option<PathBuf>,
+    at_s: f64,
+    kind: Option<controller::ControllerKind>,
+    json: bool,
+) -> anyhow::Result<()> {
     let cfg = super::load_config(config.as_deref())?;
     rt_core::param::check_range("--at-s", at_s, 1.0, cfg.run.duration_s)?;
-    let reports = railsteer::control_analysis::analyse(&cfg, at_s);
+    let mut reports = railsteer::control_analysis::analyse(&cfg, at_s);
+    let margins = kind.map(|k| {
+        reports.retain(|r| r.controller == k.name());
+        railsteer::control_analysis::timing_margins(&cfg, k, at_s)
+    });
     if json {
-        println!("{}", serde_json::to_string_pretty(&reports)?);
+        match margins {
+            Some(margins) => println!(
+                "{}",
+                serde_json::to_string_pretty(&ControlOut {
+                    controller: margins.controller.clone(),
+                    loops: reports,
+                    margins,
+                })?
+            ),
+            None => println!("{}", serde_json::to_string_pretty(&reports)?),
+        }
         return Ok(());
     }
     println!(
@@ -204,6 +250,27 @@ fn control(config: Option<PathBuf>, at_s: f64, json: bool) -> anyhow::Result<()>
             hz(r.bandwidth_hz),
             hz(r.rolloff_hz),
             modes.join(", ")
+        );
+    }
+    if let Some(m) = margins {
+        let ms = |x: Option<f64>, at: &Option<String>| match (x, at) {
+            (Some(x), Some(at)) => format!("{x:.3} ms ({at})"),
+            _ if !m.stable_ideal => "none: unstable without it".into(),
+            _ => "above 50 ms".into(),
+        };
+        println!();
+        println!(
+            "{} gains, reference from the track map (no estimator loop): {} with neither delay nor lag",
+            m.controller,
+            if m.stable_ideal { "stable" } else { "UNSTABLE" }
+        );
+        println!(
+            "  delay margin (no actuator lag): {}",
+            ms(m.delay_margin_ms, &m.delay_margin_point)
+        );
+        println!(
+            "  lag margin (no loop delay):     {}",
+            ms(m.lag_margin_ms, &m.lag_margin_point)
         );
     }
     Ok(())
