@@ -59,7 +59,8 @@ pub enum SegmentSpec {
 }
 
 impl SegmentSpec {
-    fn length_m(&self) -> f64 {
+    /// Length along the centre line.
+    pub fn length_m(&self) -> f64 {
         match self {
             SegmentSpec::Straight { length_m }
             | SegmentSpec::Transition { length_m }

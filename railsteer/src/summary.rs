@@ -31,6 +31,57 @@ pub struct WheelsetSummary {
     /// RMS of offset minus the controller's reference over the window
     /// (active vehicle).
     pub tracking_error_mm_rms: Option<f64>,
+    /// From the wheelset's entry into the first circular curve until its
+    /// offset stays within 0.2 mm of its reference for the rest of that
+    /// curve (active vehicle; `None` when it never does, or there is no
+    /// circular curve or no reference).
+    pub settling_s: Option<f64>,
+}
+
+/// The band the offset must stay in around its reference for
+/// [`WheelsetSummary::settling_s`].
+pub const SETTLING_BAND_M: f64 = 0.2e-3;
+
+/// Where the body of the first circular curve lies along the track,
+/// [start, end] in m, if there is one.
+fn curve_body_m(cfg: &Config) -> Option<(f64, f64)> {
+    let mut s = 0.0;
+    for seg in &cfg.track.segment {
+        let len = seg.length_m();
+        if matches!(seg, plant::track::SegmentSpec::Curve { .. }) {
+            return Some((s, s + len));
+        }
+        s += len;
+    }
+    None
+}
+
+/// Wheelset `i`'s settling time (see [`WheelsetSummary::settling_s`]).
+fn settling_s(cfg: &Config, rows: &[Row], i: usize) -> Option<f64> {
+    let (start, end) = curve_body_m(cfg)?;
+    let v = &cfg.vehicle;
+    let ahead = [
+        v.bogie_half_distance_m + v.semi_wheelbase_m,
+        v.bogie_half_distance_m - v.semi_wheelbase_m,
+        -v.bogie_half_distance_m + v.semi_wheelbase_m,
+        -v.bogie_half_distance_m - v.semi_wheelbase_m,
+    ][i];
+    let body: Vec<&Row> = rows
+        .iter()
+        .filter(|r| (start..end).contains(&(r.position_m + ahead)))
+        .collect();
+    let entered = body.first()?.t_s;
+    let mut settled_at = Some(entered);
+    for r in &body {
+        let a = r.active?;
+        let e = (r.wheelsets[i].lateral_m - a.wheelsets[i].reference_m).abs();
+        if !(e <= SETTLING_BAND_M) {
+            settled_at = None;
+        } else if settled_at.is_none() {
+            settled_at = Some(r.t_s);
+        }
+    }
+    settled_at.map(|t| t - entered)
 }
 
 /// A fault the supervisor latched.
@@ -262,6 +313,11 @@ pub fn summarise(cfg: &Config, out: &SimOutcome, digest: &str, realtime_factor: 
                 actuator_stroke_mm_max: active_max(&out.rows, |a| {
                     a.wheelsets[i].stroke_m.abs() * 1e3
                 }),
+                settling_s: out
+                    .rows
+                    .first()
+                    .and_then(|r| r.active)
+                    .and_then(|_| settling_s(cfg, &out.rows, i)),
                 tracking_error_mm_rms: out
                     .rows
                     .first()

@@ -543,3 +543,40 @@ fn a_stall_and_its_burst_leave_the_law_where_the_run_without_it_is() {
     assert_eq!(compared, 7000 - 5070);
     assert!(worst < 200.0, "commands differ by up to {worst:.0} N");
 }
+
+/// `settling_s` means what it says: from the settling instant on, every
+/// recorded offset of the wheelset in the circular curve is within 0.2 mm
+/// of its reference, and the row just before it is not (unless it settled
+/// on entry). The conventional vehicle has no reference, hence none.
+#[test]
+fn settling_time_is_where_the_offset_stays_within_its_band() {
+    let cfg = Config::baseline();
+    let out = simrun::run(&cfg, Variant::Active);
+    let s = summarise(&cfg, &out, "", 0.0);
+    let v = &cfg.vehicle;
+    let (start, end) = (145.0, 895.0); // the baseline's circular curve
+    for (i, w) in s.wheelsets.iter().enumerate() {
+        let settled = w.settling_s.expect("every wheelset settles in this curve");
+        let ahead = [1.0, 1.0, -1.0, -1.0][i] * v.bogie_half_distance_m
+            + [1.0, -1.0, 1.0, -1.0][i] * v.semi_wheelbase_m;
+        let body: Vec<_> = out
+            .rows
+            .iter()
+            .filter(|r| (start..end).contains(&(r.position_m + ahead)))
+            .collect();
+        let entered = body[0].t_s;
+        let err = |r: &railsteer::record::Row| {
+            (r.wheelsets[i].lateral_m - r.active.unwrap().wheelsets[i].reference_m).abs()
+        };
+        let k = body
+            .iter()
+            .position(|r| r.t_s >= entered + settled - 1e-9)
+            .unwrap();
+        assert!(body[k..].iter().all(|r| err(r) <= 0.2e-3), "ws{}", i + 1);
+        if k > 0 {
+            assert!(err(body[k - 1]) > 0.2e-3, "ws{}", i + 1);
+        }
+    }
+    let conv = summarise(&cfg, &simrun::run(&cfg, Variant::Conventional), "", 0.0);
+    assert!(conv.wheelsets.iter().all(|w| w.settling_s.is_none()));
+}
