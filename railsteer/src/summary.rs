@@ -75,7 +75,9 @@ fn settling_s(cfg: &Config, rows: &[Row], i: usize) -> Option<f64> {
     for r in &body {
         let a = r.active?;
         let e = (r.wheelsets[i].lateral_m - a.wheelsets[i].reference_m).abs();
-        if !(e <= SETTLING_BAND_M) {
+        // A NaN error (no reference known) is outside the band.
+        let inside = e <= SETTLING_BAND_M;
+        if !inside {
             settled_at = None;
         } else if settled_at.is_none() {
             settled_at = Some(r.t_s);
