@@ -123,6 +123,22 @@ pub struct LawInputs {
     pub permitted: [bool; WHEELSETS],
 }
 
+impl LawInputs {
+    /// The measurements a fraction `x` (0..1) of the way from `self` to
+    /// `next`, linearly, with `next`'s permits.
+    pub fn towards(&self, next: &LawInputs, x: f64) -> LawInputs {
+        let lerp = |a: f64, b: f64| a + (b - a) * x;
+        LawInputs {
+            offset_m: std::array::from_fn(|w| lerp(self.offset_m[w], next.offset_m[w])),
+            yaw_rate_radps: std::array::from_fn(|b| {
+                lerp(self.yaw_rate_radps[b], next.yaw_rate_radps[b])
+            }),
+            speed_mps: lerp(self.speed_mps, next.speed_mps),
+            permitted: next.permitted,
+        }
+    }
+}
+
 /// One tick's outputs.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct LawOutputs {

@@ -69,11 +69,6 @@ where
         }
     }
 
-    /// The law inside (its state, for tests).
-    pub fn law(&self) -> &SteeringLaw {
-        &self.law
-    }
-
     /// Advances the law to the sample `inputs` taken at `origin_ns`, by the
     /// time that really passed since the last fresh sample: one period per
     /// period of sample time, the measurements interpolated linearly in
@@ -97,27 +92,11 @@ where
             .clamp(1, MAX_CATCH_UP_STEPS);
         self.last_sample = Some((origin_ns, inputs));
         self.held_steps = 0;
-        let lerp = |a: f64, b: f64, x: f64| a + (b - a) * x;
-        let mut out = LawOutputs::default();
-        for k in 1..=steps {
-            let x = k as f64 / steps as f64;
-            let at = if k == steps {
-                inputs
-            } else {
-                LawInputs {
-                    offset_m: std::array::from_fn(|w| {
-                        lerp(prev.offset_m[w], inputs.offset_m[w], x)
-                    }),
-                    yaw_rate_radps: std::array::from_fn(|b| {
-                        lerp(prev.yaw_rate_radps[b], inputs.yaw_rate_radps[b], x)
-                    }),
-                    speed_mps: lerp(prev.speed_mps, inputs.speed_mps, x),
-                    permitted: inputs.permitted,
-                }
-            };
-            out = self.law.update(&at);
+        for k in 1..steps {
+            self.law
+                .update(&prev.towards(&inputs, k as f64 / steps as f64));
         }
-        out
+        self.law.update(&inputs)
     }
 
     /// Commands that could not be published.

@@ -362,12 +362,17 @@ impl BrokenLoop {
     }
 }
 
-/// The gains of `cfg`'s configured law.
-fn law_gains(cfg: &Config) -> &PidGains {
-    match cfg.controller.kind {
+/// The gains of law `kind` in `cfg`.
+fn gains_of(cfg: &Config, kind: ControllerKind) -> &PidGains {
+    match kind {
         ControllerKind::Paper => &cfg.controller.paper,
         ControllerKind::Feedforward => &cfg.controller.feedforward,
     }
+}
+
+/// The gains of `cfg`'s configured law.
+fn law_gains(cfg: &Config) -> &PidGains {
+    gains_of(cfg, cfg.controller.kind)
 }
 
 /// A named operating point: state, track geometry and yaw torques.
@@ -583,7 +588,7 @@ pub struct TimingMargins {
 /// holds at 0 (`None` otherwise, or if it holds throughout): a scan in steps
 /// of `hi` / 500, then bisection to 1e-3 of a step. Below the result every
 /// scanned point is stable.
-fn largest_stable(stable: impl Fn(f64) -> bool, hi: f64) -> Option<f64> {
+fn first_loss_of_stability(stable: impl Fn(f64) -> bool, hi: f64) -> Option<f64> {
     if !stable(0.0) {
         return None;
     }
@@ -607,6 +612,20 @@ fn largest_stable(stable: impl Fn(f64) -> bool, hi: f64) -> Option<f64> {
     None
 }
 
+/// Whether the loop of `gains` about point `p` is stable with a fixed
+/// reference (from the track map: no estimator loop), a loop delay of
+/// `delay_s` and an actuator lag of `lag_s`.
+fn stable_with_map_reference(
+    vehicle: &Vehicle,
+    p: &OperatingPoint,
+    gains: &PidGains,
+    delay_s: f64,
+    lag_s: f64,
+) -> bool {
+    let m = closed_loop(vehicle, (&p.1, &p.2, &p.3), gains, delay_s, lag_s, None);
+    eigenvalues(&m).iter().all(|l| l.re < 0.0)
+}
+
 /// The timing margins (see [`TimingMargins`]) of law `kind`'s gains in
 /// `cfg`, about straight track and the curving state the default law holds
 /// `curve_s` into the run (the wheelsets at their reference: the point a
@@ -615,31 +634,27 @@ pub fn timing_margins(cfg: &Config, kind: ControllerKind, curve_s: f64) -> Timin
     let mut run_cfg = cfg.clone();
     run_cfg.controller.kind = ControllerKind::Feedforward;
     let (vehicle, points) = operating_points(&run_cfg, curve_s);
-    let gains = match kind {
-        ControllerKind::Paper => &cfg.controller.paper,
-        ControllerKind::Feedforward => &cfg.controller.feedforward,
-    };
+    let gains = gains_of(cfg, kind);
     let stable_at = |p: &OperatingPoint, delay_s: f64, lag_s: f64| {
-        let m = closed_loop(&vehicle, (&p.1, &p.2, &p.3), gains, delay_s, lag_s, None);
-        eigenvalues(&m).iter().all(|l| l.re < 0.0)
+        stable_with_map_reference(&vehicle, p, gains, delay_s, lag_s)
     };
     let stable_ideal = points.iter().all(|p| stable_at(p, 0.0, 0.0));
+    // The smaller margin of the two points, and which point it is; none
+    // when the loop is unstable without delay and lag.
     let worst = |margin: &dyn Fn(&OperatingPoint) -> Option<f64>| {
-        let per: Vec<(Option<f64>, &str)> = points.iter().map(|p| (margin(p), p.0)).collect();
-        if per.iter().any(|(m, _)| m.is_none()) && !stable_ideal {
-            return (None, None);
-        }
-        per.iter()
-            .filter_map(|(m, name)| m.map(|m| (m, *name)))
+        points
+            .iter()
+            .filter(|_| stable_ideal)
+            .filter_map(|p| margin(p).map(|m| (m, p.0)))
             .min_by(|a, b| a.0.total_cmp(&b.0))
             .map_or((None, None), |(m, name)| {
                 (Some(m * 1e3), Some(name.to_string()))
             })
     };
     let (delay_margin_ms, delay_margin_point) =
-        worst(&|p| largest_stable(|d| stable_at(p, d, 0.0), 0.05));
+        worst(&|p| first_loss_of_stability(|d| stable_at(p, d, 0.0), 0.05));
     let (lag_margin_ms, lag_margin_point) =
-        worst(&|p| largest_stable(|l| stable_at(p, 0.0, l), 0.05));
+        worst(&|p| first_loss_of_stability(|l| stable_at(p, 0.0, l), 0.05));
     TimingMargins {
         controller: kind.name().into(),
         stable_ideal,
@@ -830,17 +845,9 @@ mod tests {
         run_cfg.controller.kind = ControllerKind::Feedforward;
         let (vehicle, points) = operating_points(&run_cfg, 20.0);
         let stable = |delay: f64, lag: f64| {
-            points.iter().all(|p| {
-                let mm = closed_loop(
-                    &vehicle,
-                    (&p.1, &p.2, &p.3),
-                    &cfg.controller.paper,
-                    delay,
-                    lag,
-                    None,
-                );
-                eigenvalues(&mm).iter().all(|x| x.re < 0.0)
-            })
+            points
+                .iter()
+                .all(|p| stable_with_map_reference(&vehicle, p, &cfg.controller.paper, delay, lag))
         };
         assert!(stable(0.95 * d * 1e-3, 0.0) && !stable(1.05 * d * 1e-3, 0.0));
         assert!(stable(0.0, 0.95 * l * 1e-3) && !stable(0.0, 1.05 * l * 1e-3));

@@ -35,9 +35,9 @@ pub enum Analysis {
         #[arg(long, default_value_t = 20.0)]
         at_s: f64,
         /// Only this law (`paper` or `feedforward`), with its timing
-        /// margins: the largest loop delay and actuator lag its gains stand
-        /// with the reference from the track map (`delay_margin_ms`,
-        /// `lag_margin_ms`).
+        /// margins: the loop delay and the actuator lag at which its gains
+        /// first lose stability, with the reference from the track map
+        /// (`delay_margin_ms`, `lag_margin_ms`).
         #[arg(long, value_parser = parse_kind)]
         controller: Option<controller::ControllerKind>,
         /// Print JSON instead of a table.
