@@ -40,9 +40,7 @@ use rt_core::node::Node;
 use rt_core::port::{local_topic, Publisher, SendError, Subscriber};
 use sensors::{SensorsNode, SimSensors};
 use serde::{Deserialize, Serialize};
-use std::cell::Cell;
 use std::path::{Path, PathBuf};
-use std::rc::Rc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
@@ -91,7 +89,6 @@ pub struct PeerReport {
 struct MeasurementOut {
     link: Link<(), Measurement>,
     epoch_ns: u64,
-    position_m: Rc<Cell<f64>>,
 }
 
 impl Publisher<SensorFrame> for MeasurementOut {
@@ -101,7 +98,7 @@ impl Publisher<SensorFrame> for MeasurementOut {
             offset_b_m: f.offset_b_m,
             yaw_rate_radps: f.bogie_yaw_rate_radps,
             speed_mps: f.speed_mps,
-            position_m: self.position_m.get(),
+            position_m: f.odometer_m,
             valid: f.valid,
         };
         let now = monotonic_ns();
@@ -151,14 +148,12 @@ pub fn run(opts: PeerOptions) -> anyhow::Result<PeerReport> {
         truth_rx.clone(),
         state_tx,
     );
-    let position = Rc::new(Cell::new(cfg.run.start_position_m));
     let mut sensors = SensorsNode::new(
         SimSensors::new(cfg.sensors.clone(), cfg.run.seed),
         truth_rx,
         MeasurementOut {
             link: measurement_link,
             epoch_ns: opts.epoch_ns,
-            position_m: Rc::clone(&position),
         },
     );
     let mut recorder = Recorder::new(outer_is_left, (ticks_planned / every + 2) as usize);
@@ -251,7 +246,6 @@ pub fn run(opts: PeerOptions) -> anyhow::Result<PeerReport> {
         if last_demand_ns.is_none() {
             plant.hold(now);
             held += 1;
-            position.set(plant.plant().position_m());
             sensors.step(now);
         } else {
             if counting.is_none() {
@@ -263,7 +257,6 @@ pub fn run(opts: PeerOptions) -> anyhow::Result<PeerReport> {
                 // the sensors sample it there.
                 let at = start + tick * tick_ns;
                 plant.step(at);
-                position.set(plant.plant().position_m());
                 sensors.step(at);
                 tick += 1;
                 if let Some(a) = feedback_rx.peek() {

@@ -115,8 +115,10 @@ pub mod validity {
     }
     /// The speed measurement.
     pub const SPEED: u32 = 1 << 10;
+    /// The odometer's track position.
+    pub const ODOMETER: u32 = 1 << 11;
     /// Every bit set: all measurements valid.
-    pub const ALL: u32 = (1 << 11) - 1;
+    pub const ALL: u32 = (1 << 12) - 1;
 }
 
 /// `sensors/frame`: what the bogie's sensors measured.
@@ -140,6 +142,12 @@ pub struct SensorFrame {
     pub valid: u32,
     /// Explicit padding so the layout has no hidden bytes.
     pub reserved: u32,
+    /// Track position of the car body centre by the odometer (what a train
+    /// with a track database knows of where it is: the truth plus the
+    /// odometer's bias, scale error and noise). Recordings made before the
+    /// field existed read as 0, without [`validity::ODOMETER`].
+    #[serde(default)]
+    pub odometer_m: f64,
 }
 
 /// `controller/command`: what the controller asks the actuators for.
@@ -366,7 +374,7 @@ mod tests {
         assert_eq!(size_of::<Header>(), 24);
         assert_eq!(size_of::<WheelsetTruth>(), 56);
         assert_eq!(size_of::<PlantTruth>(), 24 + 4 * 56 + 2 * 24 + 8 + 8 + 8);
-        assert_eq!(size_of::<SensorFrame>(), 24 + 32 + 32 + 16 + 8 + 4 + 4);
+        assert_eq!(size_of::<SensorFrame>(), 24 + 32 + 32 + 16 + 8 + 4 + 4 + 8);
         assert_eq!(size_of::<ControlCommand>(), 24 + 32 + 32 + 8 + 8 + 8);
         assert_eq!(size_of::<Permit>(), 24 + 1 + 4 + 3 + 2 + 2 + 4);
         assert_eq!(size_of::<ActuatorState>(), 24 + 32 + 32 + 4 + 4 + 8);
@@ -397,6 +405,8 @@ mod tests {
             all |= validity::gyro(b);
         }
         all |= validity::SPEED;
+        assert_eq!(all & validity::ODOMETER, 0);
+        all |= validity::ODOMETER;
         assert_eq!(all, validity::ALL);
     }
 }

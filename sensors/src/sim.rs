@@ -30,6 +30,14 @@ pub struct SensorParams {
     pub speed_noise_mps: f64,
     /// Sampling period; between samples the last values are held.
     pub sample_period_us: u64,
+    /// The odometer's constant position error (a train that last met a
+    /// balise some way back).
+    pub odometer_bias_m: f64,
+    /// The odometer's scale error (wheel diameter wrong by this fraction):
+    /// the position it reports grows by 1 + this per metre run.
+    pub odometer_scale_error: f64,
+    /// Standard deviation of the odometer's white noise.
+    pub odometer_noise_m: f64,
 }
 
 impl Default for SensorParams {
@@ -44,6 +52,9 @@ impl Default for SensorParams {
             gyro_quantisation_radps: 1e-5,
             speed_noise_mps: 0.02,
             sample_period_us: 1000,
+            odometer_bias_m: 0.0,
+            odometer_scale_error: 0.0,
+            odometer_noise_m: 0.02,
         }
     }
 }
@@ -70,6 +81,14 @@ impl SensorParams {
             0.01,
         )?;
         check_range(&k("speed-noise-mps"), self.speed_noise_mps, 0.0, 5.0)?;
+        check_range(&k("odometer-bias-m"), self.odometer_bias_m, -1000.0, 1000.0)?;
+        check_range(
+            &k("odometer-scale-error"),
+            self.odometer_scale_error,
+            -0.1,
+            0.1,
+        )?;
+        check_range(&k("odometer-noise-m"), self.odometer_noise_m, 0.0, 10.0)?;
         check_range(
             &k("sample-period-us"),
             self.sample_period_us as f64,
@@ -93,6 +112,9 @@ fn quantise(v: f64, q: f64) -> f64 {
 pub struct SimSensors {
     p: SensorParams,
     rng: ChaCha8Rng,
+    /// The odometer's own noise stream, so adding it left every other
+    /// channel's noise as it was.
+    odometer_rng: ChaCha8Rng,
     held: SensorFrame,
     next_sample_ns: u64,
     seq: u64,
@@ -104,6 +126,7 @@ impl SimSensors {
         Self {
             p,
             rng: ChaCha8Rng::seed_from_u64(seed),
+            odometer_rng: ChaCha8Rng::seed_from_u64(seed ^ 0x6f64_6f6d_6574_6572),
             held: SensorFrame::default(),
             next_sample_ns: 0,
             seq: 0,
@@ -159,6 +182,15 @@ impl SimSensors {
                 f.bogie_yaw_rate_radps[b] = quantise(r, p.gyro_quantisation_radps);
             }
             f.speed_mps = truth.speed_mps + self.noise(p.speed_noise_mps);
+            let odometer_noise = if p.odometer_noise_m > 0.0 {
+                let n: f64 = self.odometer_rng.sample(StandardNormal);
+                p.odometer_noise_m * n
+            } else {
+                0.0
+            };
+            f.odometer_m = truth.position_m * (1.0 + p.odometer_scale_error)
+                + p.odometer_bias_m
+                + odometer_noise;
             self.held = f;
             // Absolute sampling instants (deadline += period), skipping
             // any that were missed rather than bunching samples up.

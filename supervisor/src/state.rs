@@ -777,6 +777,7 @@ mod tests {
             speed_mps: 20.8,
             valid: validity::ALL,
             reserved: 0,
+            odometer_m: 20.8 * t_ns as f64 * 1e-9,
         }
     }
 

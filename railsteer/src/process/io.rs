@@ -73,6 +73,7 @@ pub fn frame_of(d: &Datagram<Measurement>, stamp_ns: u64, origin_ns: u64) -> Sen
         speed_mps: m.speed_mps,
         valid: m.valid,
         reserved: 0,
+        odometer_m: m.position_m,
     }
 }
 
