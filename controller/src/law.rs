@@ -30,6 +30,32 @@ impl ControllerKind {
     }
 }
 
+/// Where the controller's curvature (and so its reference and its
+/// feed-forward) comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CurvatureSource {
+    /// The bogie's yaw rate over speed, low-passed: needs nothing but the
+    /// sensors, lags the track by the filter and sees the bogie, not each
+    /// wheelset.
+    Gyro,
+    /// The line's track map looked up at each wheelset's position by the
+    /// odometer (plus `preview-m`): exact where the map and the odometer
+    /// are right. Without a valid odometer reading the gyro estimate is
+    /// used.
+    TrackMap,
+}
+
+impl CurvatureSource {
+    /// The kebab-case name used in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            CurvatureSource::Gyro => "gyro",
+            CurvatureSource::TrackMap => "track-map",
+        }
+    }
+}
+
 /// The controller's configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
@@ -38,7 +64,10 @@ pub struct ControllerParams {
     pub kind: ControllerKind,
     /// Gains of the paper's PID.
     pub paper: PidGains,
-    /// Gains of the feed-forward controller's PI part.
+    /// Gains of the feed-forward controller's PI part. A partial table
+    /// keeps this law's own defaults for the keys it leaves out (its
+    /// derivative gain is 0, not the paper's).
+    #[serde(deserialize_with = "feedforward_gains")]
     pub feedforward: PidGains,
     /// Scale of the feed-forward torque (1: the full radial-steering torque).
     pub feedforward_gain: f64,
@@ -52,6 +81,12 @@ pub struct ControllerParams {
     pub min_curvature_1pm: f64,
     /// When the loop is switched on, its output is faded in over this time.
     pub soft_start_s: f64,
+    /// Where the curvature comes from.
+    pub curvature_source: CurvatureSource,
+    /// With the track map: how far ahead of each wheelset the curvature is
+    /// looked up, so the steering leads the curvature by the wheelset's own
+    /// response time.
+    pub preview_m: f64,
 }
 
 impl Default for ControllerParams {
@@ -59,17 +94,52 @@ impl Default for ControllerParams {
         Self {
             kind: ControllerKind::Feedforward,
             paper: PidGains::default(),
-            feedforward: PidGains {
-                d: 0.0,
-                ..PidGains::default()
-            },
+            feedforward: feedforward_default_gains(),
             feedforward_gain: 1.0,
             curvature_filter_s: 0.2,
             min_speed_mps: 2.0,
             min_curvature_1pm: 1.0 / 3000.0,
             soft_start_s: 0.2,
+            curvature_source: CurvatureSource::Gyro,
+            preview_m: 0.0,
         }
     }
+}
+
+/// The feed-forward law's default gains: the paper's P and I, no D.
+pub fn feedforward_default_gains() -> PidGains {
+    PidGains {
+        d: 0.0,
+        ..PidGains::default()
+    }
+}
+
+/// `[controller.feedforward]`: the keys given, over the feed-forward law's
+/// own defaults (serde's container default would fill them from
+/// `PidGains::default`, the paper's, with its D of 4.3e6).
+fn feedforward_gains<'de, D: serde::Deserializer<'de>>(d: D) -> Result<PidGains, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(rename_all = "kebab-case", deny_unknown_fields)]
+    struct Given {
+        p: Option<f64>,
+        i: Option<f64>,
+        d: Option<f64>,
+        derivative_filter_s: Option<f64>,
+        output_limit: Option<f64>,
+        derivative_on_measurement: Option<bool>,
+    }
+    let g = Given::deserialize(d)?;
+    let base = feedforward_default_gains();
+    Ok(PidGains {
+        p: g.p.unwrap_or(base.p),
+        i: g.i.unwrap_or(base.i),
+        d: g.d.unwrap_or(base.d),
+        derivative_filter_s: g.derivative_filter_s.unwrap_or(base.derivative_filter_s),
+        output_limit: g.output_limit.unwrap_or(base.output_limit),
+        derivative_on_measurement: g
+            .derivative_on_measurement
+            .unwrap_or(base.derivative_on_measurement),
+    })
 }
 
 impl ControllerParams {
@@ -89,6 +159,7 @@ impl ControllerParams {
         check_range(&k("min-speed-mps"), self.min_speed_mps, 0.1, 50.0)?;
         check_range(&k("min-curvature-1pm"), self.min_curvature_1pm, 0.0, 0.05)?;
         check_range(&k("soft-start-s"), self.soft_start_s, 0.0, 10.0)?;
+        check_range(&k("preview-m"), self.preview_m, -50.0, 50.0)?;
         Ok(())
     }
 }
@@ -107,6 +178,17 @@ pub struct VehicleDesign {
     pub primary_yaw_n_m_per_rad: f64,
     /// Semi-wheelbase l.
     pub semi_wheelbase_m: f64,
+    /// Half the distance between the bogie centres.
+    pub bogie_half_distance_m: f64,
+}
+
+impl VehicleDesign {
+    /// How far wheelset `w` is ahead of the car body centre.
+    pub fn wheelset_ahead_m(&self, w: usize) -> f64 {
+        let bogie = if w < 2 { 1.0 } else { -1.0 };
+        let axle = if w.is_multiple_of(2) { 1.0 } else { -1.0 };
+        bogie * self.bogie_half_distance_m + axle * self.semi_wheelbase_m
+    }
 }
 
 /// One tick's inputs: the measured offsets (already fused from A and B),
@@ -119,6 +201,8 @@ pub struct LawInputs {
     pub yaw_rate_radps: [f64; BOGIES],
     /// Vehicle speed.
     pub speed_mps: f64,
+    /// The car body centre's track position by the odometer (NaN: none).
+    pub odometer_m: f64,
     /// Which wheelsets hold a permit.
     pub permitted: [bool; WHEELSETS],
 }
@@ -134,6 +218,7 @@ impl LawInputs {
                 lerp(self.yaw_rate_radps[b], next.yaw_rate_radps[b])
             }),
             speed_mps: lerp(self.speed_mps, next.speed_mps),
+            odometer_m: lerp(self.odometer_m, next.odometer_m),
             permitted: next.permitted,
         }
     }
@@ -146,7 +231,7 @@ pub struct LawOutputs {
     pub torque_n_m: [f64; WHEELSETS],
     /// Reference offset per wheelset.
     pub reference_m: [f64; WHEELSETS],
-    /// Estimated curvature per bogie.
+    /// The curvature per bogie (at its centre) the law worked with.
     pub curvature_1pm: [f64; BOGIES],
 }
 
@@ -159,6 +244,7 @@ pub struct SteeringLaw {
     pids: [Pid; WHEELSETS],
     curvature: [CurvatureEstimator; BOGIES],
     on_for_s: [f64; WHEELSETS],
+    map: crate::map::TrackMap,
 }
 
 impl SteeringLaw {
@@ -174,10 +260,26 @@ impl SteeringLaw {
                 CurvatureEstimator::new(p.curvature_filter_s, dt_s, p.min_speed_mps)
             }),
             on_for_s: [0.0; WHEELSETS],
+            map: crate::map::TrackMap::default(),
             p,
             design,
             dt_s,
         }
+    }
+
+    /// The law with the line's track map (used when the curvature source
+    /// is `track-map`).
+    pub fn with_map(mut self, map: crate::map::TrackMap) -> Self {
+        self.map = map;
+        self
+    }
+
+    /// The curvature source in use this tick: the map needs a map and a
+    /// valid odometer reading, else the gyro estimate stands in.
+    fn map_in_use(&self, i: &LawInputs) -> bool {
+        self.p.curvature_source == CurvatureSource::TrackMap
+            && !self.map.is_empty()
+            && i.odometer_m.is_finite()
     }
 
     /// Which law runs.
@@ -193,12 +295,25 @@ impl SteeringLaw {
     /// One tick.
     pub fn update(&mut self, i: &LawInputs) -> LawOutputs {
         let mut out = LawOutputs::default();
+        // The gyro estimates run always: they stand in when the map cannot.
         for b in 0..BOGIES {
             out.curvature_1pm[b] = self.curvature[b].update(i.yaw_rate_radps[b], i.speed_mps);
         }
         let d = self.design;
+        let map = self.map_in_use(i);
+        if map {
+            for b in 0..BOGIES {
+                let ahead = if b == 0 { 1.0 } else { -1.0 } * d.bogie_half_distance_m;
+                out.curvature_1pm[b] = self.map.curvature_at(i.odometer_m + ahead);
+            }
+        }
         for w in 0..WHEELSETS {
-            let kappa = out.curvature_1pm[bogie_of(w)];
+            let kappa = if map {
+                self.map
+                    .curvature_at(i.odometer_m + d.wheelset_ahead_m(w) + self.p.preview_m)
+            } else {
+                out.curvature_1pm[bogie_of(w)]
+            };
             let reference =
                 pure_rolling_offset_m(d.half_gauge_m, d.wheel_radius_m, d.conicity, kappa);
             out.reference_m[w] = reference;
@@ -251,6 +366,7 @@ mod tests {
             conicity: 0.2,
             primary_yaw_n_m_per_rad: 13.2e6,
             semi_wheelbase_m: 1.05,
+            bogie_half_distance_m: 6.9,
         }
     }
 
@@ -260,6 +376,7 @@ mod tests {
             offset_m: [0.0; 4],
             yaw_rate_radps: [-v / 300.0; 2],
             speed_mps: v,
+            odometer_m: f64::NAN,
             permitted: [permitted; 4],
         }
     }
@@ -338,5 +455,50 @@ mod tests {
             "{:?}",
             o.torque_n_m
         );
+    }
+
+    /// With the track map, each wheelset's reference is Eq. 7 of the map's
+    /// curvature at that wheelset's position by the odometer (plus the
+    /// preview); without a valid odometer reading the gyro estimate stands
+    /// in.
+    #[test]
+    fn the_track_map_gives_each_wheelset_the_curvature_under_it() {
+        use crate::map::{MapPiece, TrackMap};
+        let k = 1.0 / 300.0;
+        // A transition from 100 m to 200 m, then the curve.
+        let map = TrackMap::new(vec![
+            MapPiece {
+                start_m: 0.0,
+                length_m: 100.0,
+                curvature_start_1pm: 0.0,
+                curvature_end_1pm: 0.0,
+            },
+            MapPiece {
+                start_m: 100.0,
+                length_m: 100.0,
+                curvature_start_1pm: 0.0,
+                curvature_end_1pm: k,
+            },
+        ]);
+        let p = ControllerParams {
+            curvature_source: CurvatureSource::TrackMap,
+            preview_m: 2.0,
+            ..ControllerParams::default()
+        };
+        let mut law = SteeringLaw::new(p, design(), 1e-3).with_map(map);
+        let mut i = curving(true);
+        i.yaw_rate_radps = [0.0; 2];
+        i.odometer_m = 150.0;
+        let o = law.update(&i);
+        for w in 0..4 {
+            let s = 150.0 + design().wheelset_ahead_m(w) + 2.0;
+            let want = pure_rolling_offset_m(0.7175, 0.43, 0.2, k * (s - 100.0) / 100.0);
+            assert!((o.reference_m[w] - want).abs() < 1e-12, "ws{}", w + 1);
+        }
+        assert!(o.reference_m[0] > o.reference_m[3]);
+        // No odometer: the (zero) gyro estimate, so no reference.
+        i.odometer_m = f64::NAN;
+        let o = law.update(&i);
+        assert!(o.reference_m.iter().all(|r| r.abs() < 1e-6), "{o:?}");
     }
 }

@@ -8,11 +8,13 @@
 //! [`node`] is where it meets its ports.
 
 pub mod law;
+pub mod map;
 pub mod node;
 pub mod pid;
 pub mod reference;
 
-pub use law::{ControllerKind, ControllerParams, SteeringLaw, VehicleDesign};
+pub use law::{ControllerKind, ControllerParams, CurvatureSource, SteeringLaw, VehicleDesign};
+pub use map::{MapPiece, TrackMap};
 pub use node::ControllerNode;
 pub use pid::{Pid, PidGains};
 pub use reference::{pure_rolling_offset_m, CurvatureEstimator};

@@ -147,6 +147,11 @@ where
             offset_m: std::array::from_fn(|w| fused_offset(&frame, w)),
             yaw_rate_radps: frame.bogie_yaw_rate_radps,
             speed_mps: frame.speed_mps,
+            odometer_m: if frame.valid & validity::ODOMETER != 0 {
+                frame.odometer_m
+            } else {
+                f64::NAN
+            },
             permitted: std::array::from_fn(|w| self.permit.permit[w] != 0),
         };
         let out = self.advance(frame.header.origin_ns, inputs);
@@ -201,6 +206,7 @@ mod tests {
             conicity: 0.2,
             primary_yaw_n_m_per_rad: 13.2e6,
             semi_wheelbase_m: 1.05,
+            bogie_half_distance_m: 6.9,
         };
         let p = ControllerParams {
             kind,
@@ -247,6 +253,7 @@ mod tests {
             speed_mps: v,
             valid: validity::ALL,
             reserved: 0,
+            odometer_m: 100.0 + v * t,
         }
     }
 

@@ -240,6 +240,14 @@ impl Track {
         Ok(Self { segments, end })
     }
 
+    /// The curvature of each segment as (start, length, curvature at its
+    /// start, at its end): linear in between, what a track map holds.
+    pub fn curvature_pieces(&self) -> impl Iterator<Item = (f64, f64, f64, f64)> + '_ {
+        self.segments
+            .iter()
+            .map(|s| (s.s0, s.length, s.kappa0, s.kappa1))
+    }
+
     /// Total length of the segments.
     pub fn length_m(&self) -> f64 {
         self.end.s_m

@@ -37,6 +37,9 @@ pub struct Config {
     pub campaign: crate::campaign::CampaignConfig,
     /// Latency benchmark (`railsteer bench`): its verdict.
     pub bench: crate::bench::BenchConfig,
+    /// The operating envelope `railsteer analyze envelope` judges the loop
+    /// over.
+    pub envelope: crate::envelope::EnvelopeConfig,
     /// Recording every topic of a run to `recording.mcap`.
     pub recording: RecordingConfig,
     /// Process mode: where the sensors and actuators nodes get their
@@ -514,6 +517,7 @@ impl Config {
         self.launch.validate().map_err(range)?;
         self.campaign.validate("campaign").map_err(range)?;
         self.bench.validate("bench").map_err(range)?;
+        self.envelope.validate("envelope").map_err(range)?;
         self.io.validate().map_err(range)?;
         if self.supervisor.end_stop_stroke_m >= self.actuators.linkage.stroke_limit_m {
             return Err(range(ParamError {
@@ -656,6 +660,34 @@ mod tests {
         let cfg = parse("").unwrap();
         assert_eq!(cfg, Config::baseline());
         assert_eq!(parse(&cfg.to_toml()).unwrap(), cfg);
+    }
+
+    /// Regression: a partial `[controller.feedforward]` table used to take
+    /// the keys it left out from the paper's gains, so setting only `i`
+    /// silently gave the feed-forward law the paper's D of 4.3e6 (and an
+    /// unstable loop).
+    #[test]
+    fn a_partial_feedforward_table_keeps_that_laws_own_defaults() {
+        let cfg = parse(
+            "[controller.feedforward]
+i = 1e7
+",
+        )
+        .unwrap();
+        let g = &cfg.controller.feedforward;
+        assert_eq!((g.p, g.i, g.d), (1e7, 1e7, 0.0));
+        assert_eq!(cfg.controller.paper, controller::PidGains::default());
+        let e = parse(
+            "[controller.feedforward]
+q = 1
+",
+        )
+        .unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.contains("controller.feedforward") && msg.contains("q"),
+            "{msg}"
+        );
     }
 
     #[test]

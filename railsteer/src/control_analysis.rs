@@ -90,6 +90,16 @@ impl Estimator {
     }
 }
 
+/// The estimator loop of `cfg`'s controller for law `kind`: with the
+/// curvature from the track map the reference does not follow the bogie's
+/// own yaw, so there is none.
+pub fn estimator_for(cfg: &Config, kind: ControllerKind) -> Option<Estimator> {
+    match cfg.controller.curvature_source {
+        controller::CurvatureSource::Gyro => Some(Estimator::of(cfg, kind)),
+        controller::CurvatureSource::TrackMap => None,
+    }
+}
+
 /// The closed loop's own states of wheelset `i`, after the plant's: the
 /// PID's integral, its derivative filter, the delay's Padé state and the
 /// applied torque (the actuator's lag).
@@ -156,7 +166,7 @@ fn response(m: &DMatrix<f64>, b: &[f64], output: usize, freq_hz: f64) -> num_com
 /// The -3 dB bandwidth and the roll-off of wheelset 1's reference-to-offset
 /// response (see [`LoopReport`]), by a log sweep from 1 mHz to 100 Hz and
 /// bisection at the crossings.
-fn bandwidth(m: &DMatrix<f64>, b: &[f64]) -> (Option<f64>, Option<f64>) {
+pub fn bandwidth_of(m: &DMatrix<f64>, b: &[f64]) -> (Option<f64>, Option<f64>) {
     let out = wheelset_dof(0);
     let gain = |f: f64| reference_gain(m, b, out, f);
     let target = gain(1e-4) / std::f64::consts::SQRT_2;
@@ -183,6 +193,52 @@ fn bandwidth(m: &DMatrix<f64>, b: &[f64]) -> (Option<f64>, Option<f64>) {
         first.map(|k| refine(freqs[k - 1], freqs[k], true)),
         last.map(|k| refine(freqs[k - 1], freqs[k], true)),
     )
+}
+
+/// The resonance peak of wheelset 1's reference-to-offset response: the
+/// largest |y/r| relative to DC from 1 mHz to 100 Hz, in dB.
+pub fn peak_db(m: &DMatrix<f64>, b: &[f64]) -> f64 {
+    let out = wheelset_dof(0);
+    let dc = reference_gain(m, b, out, 1e-4);
+    let mut f = 1e-3;
+    let mut peak = 0.0f64;
+    while f < 100.0 {
+        peak = peak.max(reference_gain(m, b, out, f) / dc);
+        f *= 1.02;
+    }
+    20.0 * peak.log10()
+}
+
+/// Gain, phase and delay margins of a broken loop with a pure loop delay
+/// of `delay_s` on top (exactly, e^(-j 2π f τ)): the smallest gain margin
+/// at any phase crossover, and the smallest phase margin and the extra
+/// delay it leaves at any gain crossover (from 10 mHz to 500 Hz); `None`
+/// where there is no such crossover.
+pub fn margins(l: &BrokenLoop, delay_s: f64) -> (Option<f64>, Option<f64>, Option<f64>) {
+    let ld = |f: f64| {
+        l.at(f) * num_complex::Complex64::from_polar(1.0, -2.0 * std::f64::consts::PI * f * delay_s)
+    };
+    let (mut gm, mut pm, mut dm) = (None::<f64>, None::<f64>, None::<f64>);
+    let mut f = 0.01;
+    let mut prev = ld(f);
+    while f < 500.0 {
+        let next = f * 1.005;
+        let now = ld(next);
+        if (now.norm() >= 1.0) != (prev.norm() >= 1.0) {
+            let p = 180.0 + now.arg().to_degrees();
+            let p = if p > 180.0 { p - 360.0 } else { p };
+            pm = Some(pm.map_or(p, |x| x.min(p)));
+            let d = p / (360.0 * next) * 1e3;
+            dm = Some(dm.map_or(d, |x| x.min(d)));
+        }
+        if now.im.signum() != prev.im.signum() && now.re < 0.0 {
+            let g = -20.0 * now.norm().log10();
+            gm = Some(gm.map_or(g, |x| x.min(g)));
+        }
+        prev = now;
+        f = next;
+    }
+    (gm, pm, dm)
 }
 
 /// The closed-loop system matrix about (`x`, `g`, `torque`), with the
@@ -363,7 +419,7 @@ impl BrokenLoop {
 }
 
 /// The gains of law `kind` in `cfg`.
-fn gains_of(cfg: &Config, kind: ControllerKind) -> &PidGains {
+pub fn gains_of(cfg: &Config, kind: ControllerKind) -> &PidGains {
     match kind {
         ControllerKind::Paper => &cfg.controller.paper,
         ControllerKind::Feedforward => &cfg.controller.feedforward,
@@ -406,7 +462,7 @@ fn operating_points(cfg: &Config, curve_s: f64) -> (Vehicle, Vec<OperatingPoint>
 pub fn crossovers(cfg: &Config, curve_s: f64) -> Vec<Crossover> {
     let (vehicle, points) = operating_points(cfg, curve_s);
     let gains = law_gains(cfg);
-    let est = Estimator::of(cfg, cfg.controller.kind);
+    let est = estimator_for(cfg, cfg.controller.kind);
     let mut out = Vec::new();
     for (name, x, g, t) in &points {
         let m = closed_loop(
@@ -415,7 +471,7 @@ pub fn crossovers(cfg: &Config, curve_s: f64) -> Vec<Crossover> {
             gains,
             0.0,
             cfg.actuators.lag_s,
-            Some(&est),
+            est.as_ref(),
         );
         let (_, b) = linearise_at(&vehicle, x, g, t);
         for i in 0..WHEELSETS {
@@ -447,14 +503,14 @@ fn reference_loop(
         .find(|p| p.0 == point)
         .unwrap_or(&points[points.len() - 1]);
     let gains = law_gains(cfg);
-    let est = Estimator::of(cfg, cfg.controller.kind);
+    let est = estimator_for(cfg, cfg.controller.kind);
     let m = closed_loop(
         &vehicle,
         (x, g, t),
         gains,
         delay_s,
         cfg.actuators.lag_s,
-        Some(&est),
+        est.as_ref(),
     );
     let b = reference_input(gains, delay_s, cfg.actuators.lag_s, 0);
     (m, b)
@@ -475,7 +531,7 @@ pub fn reference_response(
         .iter()
         .map(|&f| reference_phasor(&m, &b, wheelset_dof(0), f))
         .collect();
-    let (bw, roll) = bandwidth(&m, &b);
+    let (bw, roll) = bandwidth_of(&m, &b);
     (resp, bw, roll)
 }
 
@@ -504,7 +560,7 @@ fn report(controller: &str, point: &str, m: &DMatrix<f64>, b: &[f64]) -> LoopRep
     modes.sort_by(|a, b| a.damping_ratio.total_cmp(&b.damping_ratio));
     modes.truncate(4);
     let bw = if stable {
-        bandwidth(m, b)
+        bandwidth_of(m, b)
     } else {
         (None, None)
     };
@@ -542,17 +598,17 @@ pub fn analyse(cfg: &Config, curve_s: f64) -> Vec<LoopReport> {
         } else {
             ControllerKind::Feedforward
         };
-        let est = Estimator::of(cfg, kind);
+        let est = estimator_for(cfg, kind);
         let m = closed_loop(
             &vehicle,
             (zero, straight_g, &[0.0; 4]),
             gains,
             delay_s,
             lag_s,
-            Some(&est),
+            est.as_ref(),
         );
         out.push(report(name, "straight", &m, &b));
-        let m = closed_loop(&vehicle, (xc, gc, tc), gains, delay_s, lag_s, Some(&est));
+        let m = closed_loop(&vehicle, (xc, gc, tc), gains, delay_s, lag_s, est.as_ref());
         out.push(report(name, "curve", &m, &b));
     }
     out

@@ -75,7 +75,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Sim(args) => cmd::sim::run(args).map(|()| 0),
         Command::Compare(args) => cmd::compare::run(args).map(|()| 0),
-        Command::Analyze(a) => cmd::analyze::run(a).map(|()| 0),
+        Command::Analyze(a) => cmd::analyze::run(a),
         Command::Config(c) => cmd::config::run(c).map(|()| 0),
         Command::Launch(args) => cmd::launch::run(args),
         Command::Node(args) => cmd::node::run(args),

@@ -15,7 +15,7 @@
 use crate::config::Config;
 use crate::recording::Tape;
 use actuators::Linkage;
-use controller::{ControllerNode, SteeringLaw};
+use controller::ControllerNode;
 use rt_core::msg::{ActuatorState, ControlCommand, Mode, Permit, SensorFrame, WHEELSETS};
 use rt_core::node::Node;
 use rt_core::port::{local_topic, Publisher, Subscriber};
@@ -100,11 +100,7 @@ pub fn replay(cfg: &Config, tape: &Tape) -> ReplayReport {
     let mut state_tx = state_tx;
     let mut command_rx = command_rx;
     let mut controller = ControllerNode::new(
-        SteeringLaw::new(
-            cfg.controller.clone(),
-            crate::simrun::vehicle_design(cfg),
-            dt_s,
-        ),
+        crate::simrun::steering_law(cfg, dt_s),
         Linkage::new(cfg.actuators.linkage.clone()),
         frame_rx,
         permit_rx,

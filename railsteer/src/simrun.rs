@@ -138,7 +138,30 @@ pub fn vehicle_design(cfg: &Config) -> VehicleDesign {
         conicity: cfg.vehicle.conicity_active,
         primary_yaw_n_m_per_rad: 2.0 * cfg.vehicle.primary.longitudinal_stiffness_n_per_m * b1 * b1,
         semi_wheelbase_m: cfg.vehicle.semi_wheelbase_m,
+        bogie_half_distance_m: cfg.vehicle.bogie_half_distance_m,
     }
+}
+
+/// The line's track map, as the controller is given it: the curvature of
+/// the configured track's segments.
+pub fn track_map(cfg: &Config) -> controller::TrackMap {
+    controller::TrackMap::new(
+        cfg.build_track()
+            .curvature_pieces()
+            .map(|(start_m, length_m, k0, k1)| controller::MapPiece {
+                start_m,
+                length_m,
+                curvature_start_1pm: k0,
+                curvature_end_1pm: k1,
+            })
+            .collect(),
+    )
+}
+
+/// The steering law of `cfg` sampled every `dt_s`, with its design data and
+/// the line's track map: the one way every runtime builds it.
+pub fn steering_law(cfg: &Config, dt_s: f64) -> SteeringLaw {
+    SteeringLaw::new(cfg.controller.clone(), vehicle_design(cfg), dt_s).with_map(track_map(cfg))
 }
 
 /// Passes sensor frames on, through the hooks.
@@ -274,7 +297,7 @@ pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimO
         command_rx.clone(),
         permit_tx,
     );
-    let law = SteeringLaw::new(cfg.controller.clone(), vehicle_design(cfg), dt_s);
+    let law = steering_law(cfg, dt_s);
     let kind = law.kind();
     let mut controller_node = ControllerNode::new(
         law,

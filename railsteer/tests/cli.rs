@@ -392,3 +392,64 @@ fn the_campaign_fails_with_exit_code_3_when_a_budget_is_missed() {
     let dir = only_run_dir(&tmp.path().join("c"));
     assert!(dir.join("campaign.json").exists() && dir.join("campaign.txt").exists());
 }
+
+/// `analyze envelope` on a small grid: straight track and one curve at one
+/// speed, friction and conicity. Every point carries the keys the issue
+/// names; today's default law (a P gain that holds half the offset, an
+/// integral of seconds) fails the 3 Hz bandwidth there, so the exit code is
+/// 3; the folder holds the table, the JSON and the figure. The paper law,
+/// with the gyro reference, is unstable at every point.
+#[test]
+fn analyze_envelope_judges_every_point_and_exits_3_when_one_fails() {
+    let tmp = tempfile::tempdir().unwrap();
+    std::fs::write(
+        tmp.path().join("grid.toml"),
+        "[envelope]\nspeeds-kmh = [75.0]\nradii-m = [300.0]\nfriction = [0.3]\nconicities = [0.2]\n",
+    )
+    .unwrap();
+    let run = |extra: &[&str]| {
+        let mut args = vec!["analyze", "envelope", "--config", "grid.toml", "--json"];
+        args.extend_from_slice(extra);
+        railsteer(&args, tmp.path())
+    };
+    let o = run(&["--out", "a"]);
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["pass"], false);
+    let points = r["points"].as_array().unwrap();
+    assert_eq!(points.len(), 2);
+    assert!(points[0]["radius_m"].is_null());
+    assert_eq!(points[1]["radius_m"], 300.0);
+    for p in points {
+        for key in [
+            "speed_kmh",
+            "mu",
+            "conicity",
+            "authority",
+            "stable",
+            "gain_margin_db",
+            "phase_margin_deg",
+            "delay_margin_ms",
+            "bandwidth_hz",
+            "peak_db",
+        ] {
+            assert!(p.get(key).is_some(), "point lacks {key}: {p}");
+        }
+        assert_eq!(p["stable"], true, "{p}");
+        assert_eq!(p["authority"], true, "{p}");
+        assert!(p["bandwidth_hz"].as_f64().unwrap() < 0.1, "{p}");
+        assert_eq!(p["pass"], false);
+    }
+    let dir = only_run_dir(&tmp.path().join("a"));
+    for f in ["envelope.txt", "envelope.json", "envelope.png"] {
+        assert!(dir.join(f).is_file(), "{f}");
+    }
+    let o = run(&["--out", "b", "--controller", "paper"]);
+    assert_eq!(o.status.code(), Some(3));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(r["points"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|p| p["stable"] == false));
+}

@@ -44,6 +44,24 @@ pub enum Analysis {
         #[arg(long)]
         json: bool,
     },
+    /// The steering loop of the configured law over the operating envelope
+    /// (`[envelope]`: speeds, straight track and curves, friction,
+    /// conicity): stability, gain, phase and delay margins, reference
+    /// bandwidth and peak at every point. Exit code 3 when a point fails.
+    Envelope {
+        /// A config file; every key left out keeps its default.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Analyse this law instead of the configured one.
+        #[arg(long, value_parser = parse_kind)]
+        controller: Option<controller::ControllerKind>,
+        /// Parent folder of the new run folder.
+        #[arg(long, default_value = "runs")]
+        out: PathBuf,
+        /// Print JSON instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 fn parse_kind(s: &str) -> Result<controller::ControllerKind, String> {
@@ -94,8 +112,37 @@ fn mode_out(m: &plant::stability::Mode) -> ModeOut {
     }
 }
 
-/// Runs an analysis.
-pub fn run(a: Analysis) -> anyhow::Result<()> {
+/// Runs `analyze envelope`; returns the exit code (3 when a point fails).
+fn envelope(
+    config: Option<PathBuf>,
+    kind: Option<controller::ControllerKind>,
+    out: PathBuf,
+    json: bool,
+) -> anyhow::Result<u8> {
+    let mut cfg = super::load_config(config.as_deref())?;
+    if let Some(k) = kind {
+        cfg.controller.kind = k;
+    }
+    let report = railsteer::envelope::run(&cfg);
+    let dir = railsteer::runfolder::new_run_dir(&out, "envelope")?;
+    let table = railsteer::envelope::table(&report);
+    std::fs::write(dir.join("envelope.txt"), &table)?;
+    std::fs::write(
+        dir.join("envelope.json"),
+        serde_json::to_string_pretty(&report)?,
+    )?;
+    railsteer::envelope::plot(&report, &dir.join("envelope.png")).map_err(anyhow::Error::msg)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{table}");
+        println!("report: {}", dir.display());
+    }
+    Ok(if report.pass { 0 } else { 3 })
+}
+
+/// Runs an analysis; returns the exit code.
+pub fn run(a: Analysis) -> anyhow::Result<u8> {
     let (config, speed_kmh, max_speed_kmh, json) = match a {
         Analysis::Stability {
             config,
@@ -108,7 +155,13 @@ pub fn run(a: Analysis) -> anyhow::Result<()> {
             at_s,
             controller,
             json,
-        } => return control(config, at_s, controller, json),
+        } => return control(config, at_s, controller, json).map(|()| 0),
+        Analysis::Envelope {
+            config,
+            controller,
+            out,
+            json,
+        } => return envelope(config, controller, out, json),
     };
     let cfg = super::load_config(config.as_deref())?;
     let speed_kmh = speed_kmh.unwrap_or(cfg.run.speed_kmh);
@@ -146,7 +199,7 @@ pub fn run(a: Analysis) -> anyhow::Result<()> {
     }
     if json {
         println!("{}", serde_json::to_string_pretty(&out)?);
-        return Ok(());
+        return Ok(0);
     }
     for v in &out {
         println!(
@@ -192,7 +245,7 @@ pub fn run(a: Analysis) -> anyhow::Result<()> {
         }
         println!();
     }
-    Ok(())
+    Ok(0)
 }
 
 fn control(

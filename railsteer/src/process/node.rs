@@ -17,11 +17,11 @@ use super::timing::{self, Metric, Percentiles, Probe};
 use crate::config::Config;
 use crate::faults::{FaultKind, SimInjector};
 use crate::record::{ActiveRow, ActuationRow, Recorder, Row};
+use crate::simrun::build_plant;
 use crate::simrun::Hooks;
-use crate::simrun::{build_plant, vehicle_design};
 use actuators::{ActuatorsNode, Linkage};
 use anyhow::{bail, Context};
-use controller::{ControllerNode, SteeringLaw};
+use controller::ControllerNode;
 use plant::node::PlantNode;
 use rt_core::ipc::{IpcNode, IpcPublisher, IpcSubscriber};
 use rt_core::msg::{
@@ -843,7 +843,7 @@ fn run_controller(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
     let dt_s = cfg.run.tick_us as f64 * 1e-6;
     let frames = ctx.timed::<SensorFrame>(topic::FRAME, true, true)?;
     let listener = ctx.ipc.listener(topic::FRAME)?;
-    let law = SteeringLaw::new(cfg.controller.clone(), vehicle_design(&cfg), dt_s);
+    let law = crate::simrun::steering_law(&cfg, dt_s);
     let mut node = ControllerNode::new(
         law,
         Linkage::new(cfg.actuators.linkage.clone()),

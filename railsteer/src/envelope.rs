@@ -1,0 +1,536 @@
+//! `railsteer analyze envelope`: the steering loop of the configured law
+//! over an operating envelope, not only at the design point.
+//!
+//! The grid: speeds, straight track and the bodies of curves of several
+//! radii with one cant (leaving out what runs at more uncompensated lateral
+//! acceleration than allowed), friction coefficients and conicities. At each
+//! point the vehicle is the configured one with that speed, friction and
+//! conicity (the controller configured for it: its Eq. 7 reference uses the
+//! conicity); in a curve the operating point is the state the nonlinear
+//! simulation of the law holds in that curve's body. About it the loop is
+//! linearised (see [`crate::control_analysis`]) with the nominal loop delay
+//! (one sample plus half a sample of hold) and the actuator's lag, and
+//! judged: stable, gain and phase margin at every crossover of every
+//! wheelset's loop, the delay margin left, the reference-to-offset
+//! bandwidth and its peak.
+
+use crate::config::Config;
+use crate::control_analysis::{
+    bandwidth_of, closed_loop, estimator_for, margins, peak_db, reference_input, BrokenLoop,
+};
+use plant::model::State;
+use plant::stability::{eigenvalues, linearise_at};
+use plant::track::{Direction, SegmentSpec};
+use plant::{Variant, Vehicle};
+use rt_core::msg::WHEELSETS;
+use serde::{Deserialize, Serialize};
+
+/// The grid and what each point must meet (`[envelope]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
+pub struct EnvelopeConfig {
+    /// Running speeds.
+    pub speeds_kmh: Vec<f64>,
+    /// Curve radii (straight track is always a point too).
+    pub radii_m: Vec<f64>,
+    /// Cant of every curve.
+    pub cant_mm: f64,
+    /// Points above this uncompensated lateral acceleration are left out.
+    pub max_uncompensated_mps2: f64,
+    /// Friction coefficients.
+    pub friction: Vec<f64>,
+    /// Conicities of the active bogie's wheels.
+    pub conicities: Vec<f64>,
+    /// Least gain margin at any phase crossover.
+    pub min_gain_margin_db: f64,
+    /// Least phase margin at any gain crossover.
+    pub min_phase_margin_deg: f64,
+    /// Least extra loop delay every crossover must stand.
+    pub min_delay_margin_ms: f64,
+    /// Least reference bandwidth (-3 dB of DC, strict).
+    pub min_bandwidth_hz: f64,
+    /// Highest resonance peak of the reference response.
+    pub max_peak_db: f64,
+    /// A wheel whose creep force uses more of its friction limit than this
+    /// at the operating point leaves its actuator no authority.
+    pub authority_utilisation: f64,
+}
+
+impl Default for EnvelopeConfig {
+    fn default() -> Self {
+        Self {
+            speeds_kmh: vec![20.0, 40.0, 60.0, 75.0, 90.0],
+            radii_m: vec![150.0, 300.0, 600.0],
+            cant_mm: 150.0,
+            max_uncompensated_mps2: 1.0,
+            friction: vec![0.15, 0.3, 0.45],
+            conicities: vec![0.1, 0.2, 0.3],
+            min_gain_margin_db: 6.0,
+            min_phase_margin_deg: 45.0,
+            min_delay_margin_ms: 5.0,
+            min_bandwidth_hz: 3.0,
+            max_peak_db: 3.0,
+            authority_utilisation: 0.95,
+        }
+    }
+}
+
+impl EnvelopeConfig {
+    /// Checks every field.
+    pub fn validate(&self, prefix: &str) -> Result<(), rt_core::param::ParamError> {
+        use rt_core::param::check_range;
+        let k = |n: &str| format!("{prefix}.{n}");
+        for (name, list, lo, hi) in [
+            ("speeds-kmh", &self.speeds_kmh, 5.0, 200.0),
+            ("radii-m", &self.radii_m, 50.0, 1e5),
+            ("friction", &self.friction, 0.02, 1.0),
+            ("conicities", &self.conicities, 0.01, 0.6),
+        ] {
+            for (i, v) in list.iter().enumerate() {
+                check_range(&format!("{prefix}.{name}[{i}]"), *v, lo, hi)?;
+            }
+        }
+        check_range(&k("cant-mm"), self.cant_mm, 0.0, 200.0)?;
+        check_range(
+            &k("max-uncompensated-mps2"),
+            self.max_uncompensated_mps2,
+            0.0,
+            5.0,
+        )?;
+        check_range(&k("min-gain-margin-db"), self.min_gain_margin_db, 0.0, 40.0)?;
+        check_range(
+            &k("min-phase-margin-deg"),
+            self.min_phase_margin_deg,
+            0.0,
+            90.0,
+        )?;
+        check_range(
+            &k("min-delay-margin-ms"),
+            self.min_delay_margin_ms,
+            0.0,
+            1000.0,
+        )?;
+        check_range(&k("min-bandwidth-hz"), self.min_bandwidth_hz, 0.0, 100.0)?;
+        check_range(&k("max-peak-db"), self.max_peak_db, 0.0, 40.0)?;
+        check_range(
+            &k("authority-utilisation"),
+            self.authority_utilisation,
+            0.1,
+            1.0,
+        )?;
+        Ok(())
+    }
+}
+
+/// One point of the envelope and how the loop does there.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct EnvelopePoint {
+    /// Running speed.
+    pub speed_kmh: f64,
+    /// Curve radius; `None` on straight track.
+    pub radius_m: Option<f64>,
+    /// Friction coefficient.
+    pub mu: f64,
+    /// Conicity.
+    pub conicity: f64,
+    /// Uncompensated lateral acceleration (0 on straight track).
+    pub uncompensated_mps2: f64,
+    /// The most any wheel's creep force uses of its friction limit at the
+    /// operating point.
+    pub creep_utilisation_max: f64,
+    /// Whether the actuators have authority there (no wheel's creep at its
+    /// friction limit).
+    pub authority: bool,
+    /// Every closed-loop eigenvalue in the left half-plane.
+    pub stable: bool,
+    /// The smallest gain margin of any wheelset's loop (`None`: no phase
+    /// crossover, unbounded).
+    pub gain_margin_db: Option<f64>,
+    /// The smallest phase margin at any gain crossover, with the loop delay.
+    pub phase_margin_deg: Option<f64>,
+    /// The extra delay the worst crossover stands.
+    pub delay_margin_ms: Option<f64>,
+    /// -3 dB bandwidth of wheelset 1's offset against its reference.
+    pub bandwidth_hz: Option<f64>,
+    /// The reference response's peak over DC.
+    pub peak_db: Option<f64>,
+    /// Whether the nonlinear run to the operating point latched a fault.
+    pub fault_on_the_way: Option<String>,
+    /// The point meets every criterion (or, without authority, is stable
+    /// and the law made it no worse than passive: see the report).
+    pub pass: bool,
+    /// What failed, if anything.
+    pub failed: Vec<String>,
+}
+
+/// The whole envelope.
+#[derive(Debug, Clone, Serialize)]
+pub struct EnvelopeReport {
+    /// The law analysed.
+    pub controller: String,
+    /// Its curvature source.
+    pub curvature_source: String,
+    /// The criteria.
+    pub criteria: EnvelopeConfig,
+    /// Every point.
+    pub points: Vec<EnvelopePoint>,
+    /// Every point passes.
+    pub pass: bool,
+}
+
+/// The config of one grid point: speed, friction, conicity, and a track of
+/// straight, transition and the curve's body (long enough to settle).
+fn point_config(
+    cfg: &Config,
+    speed_kmh: f64,
+    radius_m: Option<f64>,
+    mu: f64,
+    lambda: f64,
+) -> Config {
+    let mut c = cfg.clone();
+    c.run.speed_kmh = speed_kmh;
+    c.contact.friction_coefficient = mu;
+    c.vehicle.conicity_active = lambda;
+    let v = speed_kmh / 3.6;
+    if let Some(r) = radius_m {
+        let settle_s = 10.0;
+        c.track.segment = vec![
+            SegmentSpec::Straight { length_m: 30.0 },
+            SegmentSpec::Transition { length_m: 60.0 },
+            SegmentSpec::Curve {
+                length_m: v * (settle_s + 5.0) + 50.0,
+                radius_m: r,
+                cant_mm: cfg.envelope.cant_mm,
+                direction: Direction::Right,
+            },
+        ];
+        c.run.start_position_m = 0.0;
+        c.run.duration_s = (30.0 + 60.0 + 2.0 * cfg.vehicle.bogie_half_distance_m) / v + settle_s;
+    } else {
+        c.run.duration_s = 1.0;
+    }
+    c.run.window_s = [0.0, c.run.duration_s];
+    c.run.record_interval_ms = 100;
+    c.recording.enabled = false;
+    // Lower speeds need more integration steps per tick.
+    while c.validate(std::path::Path::new("envelope")).is_err() && c.run.substeps < 64 {
+        c.run.substeps *= 2;
+    }
+    c
+}
+
+/// Analyses one point.
+fn analyse_point(
+    cfg: &Config,
+    speed_kmh: f64,
+    radius_m: Option<f64>,
+    mu: f64,
+    lambda: f64,
+) -> EnvelopePoint {
+    let e = &cfg.envelope;
+    let c = point_config(cfg, speed_kmh, radius_m, mu, lambda);
+    let v = speed_kmh / 3.6;
+    let gauge_contact_m = 2.0 * cfg.vehicle.contact_half_spacing_m;
+    let uncompensated_mps2 = radius_m.map_or(0.0, |r| {
+        v * v / r - c.contact.gravity_mps2 * e.cant_mm * 1e-3 / gauge_contact_m
+    });
+    let (vehicle, x, g, t, fault) = match radius_m {
+        None => {
+            let vehicle = Vehicle::new(&c.vehicle, &c.contact, Variant::Active, v);
+            let g = vehicle.straight_geometry();
+            (vehicle, State::zeros(), g, [0.0; WHEELSETS], None)
+        }
+        Some(_) => {
+            let out = crate::simrun::run(&c, Variant::Active);
+            let (x, g, t) = out.final_point.expect("the run records its final point");
+            let fault = out.faults.first().map(|f| f.code.name().to_string());
+            (out.vehicle, x, g, t, fault)
+        }
+    };
+    // How much of each wheel's friction limit its creep force uses.
+    let q_n = c.vehicle.static_wheel_load_n(c.contact.gravity_mps2);
+    let utilisation = (0..WHEELSETS)
+        .flat_map(|i| {
+            let k = plant::model::wheelset_body(i);
+            let w = vehicle.wheelset_contact(i, &x, &g.points[k], g.cant_sin_cos[k]);
+            [w.left, w.right]
+        })
+        .map(|w| w.fx_n.hypot(w.fy_n) / (mu * q_n))
+        .fold(0.0, f64::max);
+    let gains = crate::control_analysis::gains_of(&c, c.controller.kind);
+    let est = estimator_for(&c, c.controller.kind);
+    let tick_s = c.run.tick_us as f64 * 1e-6;
+    let delay_s = 1.5 * tick_s;
+    let lag_s = c.actuators.lag_s;
+    let m = closed_loop(&vehicle, (&x, &g, &t), gains, delay_s, lag_s, est.as_ref());
+    let stable = eigenvalues(&m).iter().all(|l| l.re < 0.0);
+    let m0 = closed_loop(&vehicle, (&x, &g, &t), gains, 0.0, lag_s, est.as_ref());
+    let (_, b) = linearise_at(&vehicle, &x, &g, &t);
+    let (mut gm, mut pm, mut dm) = (None::<f64>, None::<f64>, None::<f64>);
+    let min = |a: Option<f64>, b: Option<f64>| match (a, b) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
+    };
+    for i in 0..WHEELSETS {
+        let (g_i, p_i, d_i) = margins(&BrokenLoop::new(&m0, &b, i), delay_s);
+        gm = min(gm, g_i);
+        pm = min(pm, p_i);
+        dm = min(dm, d_i);
+    }
+    let (bandwidth_hz, peak) = if stable {
+        let bref = reference_input(gains, delay_s, lag_s, 0);
+        let (bw, _) = bandwidth_of(&m, &bref);
+        (bw, Some(peak_db(&m, &bref)))
+    } else {
+        (None, None)
+    };
+    let authority = utilisation < e.authority_utilisation;
+    let mut failed = Vec::new();
+    if !stable {
+        failed.push("unstable".to_string());
+    }
+    if authority {
+        if gm.is_some_and(|x| x < e.min_gain_margin_db) {
+            failed.push(format!("gain margin {:.1} dB", gm.unwrap_or(0.0)));
+        }
+        if pm.is_some_and(|x| x < e.min_phase_margin_deg) {
+            failed.push(format!("phase margin {:.1}°", pm.unwrap_or(0.0)));
+        }
+        if dm.is_some_and(|x| x < e.min_delay_margin_ms) {
+            failed.push(format!("delay margin {:.2} ms", dm.unwrap_or(0.0)));
+        }
+        if bandwidth_hz.is_none_or(|x| x < e.min_bandwidth_hz) && stable {
+            failed.push(format!("bandwidth {:.2} Hz", bandwidth_hz.unwrap_or(0.0)));
+        }
+        if peak.is_some_and(|x| x > e.max_peak_db) {
+            failed.push(format!("peak {:.1} dB", peak.unwrap_or(0.0)));
+        }
+    }
+    EnvelopePoint {
+        speed_kmh,
+        radius_m,
+        mu,
+        conicity: lambda,
+        uncompensated_mps2,
+        creep_utilisation_max: utilisation,
+        authority,
+        stable,
+        gain_margin_db: gm,
+        phase_margin_deg: pm,
+        delay_margin_ms: dm,
+        bandwidth_hz,
+        peak_db: peak,
+        fault_on_the_way: fault,
+        pass: failed.is_empty(),
+        failed,
+    }
+}
+
+/// Every point of `cfg`'s envelope (`[envelope]`), in grid order: speed,
+/// then straight track and each radius, then friction, then conicity.
+pub fn run(cfg: &Config) -> EnvelopeReport {
+    let e = &cfg.envelope;
+    let mut points = Vec::new();
+    for &speed in &e.speeds_kmh {
+        let v = speed / 3.6;
+        let tracks = std::iter::once(None).chain(e.radii_m.iter().copied().map(Some));
+        for radius in tracks {
+            if let Some(r) = radius {
+                let a = v * v / r
+                    - cfg.contact.gravity_mps2 * e.cant_mm * 1e-3
+                        / (2.0 * cfg.vehicle.contact_half_spacing_m);
+                if a.abs() > e.max_uncompensated_mps2 {
+                    continue;
+                }
+            }
+            for &mu in &e.friction {
+                for &lambda in &e.conicities {
+                    points.push(analyse_point(cfg, speed, radius, mu, lambda));
+                }
+            }
+        }
+    }
+    let pass = points.iter().all(|p| p.pass);
+    EnvelopeReport {
+        controller: cfg.controller.kind.name().into(),
+        curvature_source: cfg.controller.curvature_source.name().into(),
+        criteria: e.clone(),
+        points,
+        pass,
+    }
+}
+
+/// The report as a table: one row a point, then the worst of each figure.
+pub fn table(r: &EnvelopeReport) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let opt = |x: Option<f64>, d: usize| x.map_or("-".to_string(), |v| format!("{v:.d$}"));
+    let _ = writeln!(
+        s,
+        "operating envelope of the `{}` law (curvature from {}): {} points, {}",
+        r.controller,
+        r.curvature_source,
+        r.points.len(),
+        if r.pass { "PASS" } else { "FAIL" }
+    );
+    let c = &r.criteria;
+    let _ = writeln!(
+        s,
+        "criteria: GM >= {} dB, PM >= {}°, delay margin >= {} ms, bandwidth >= {} Hz, peak <= {} dB \
+         (no authority: creep using >= {:.0} % of friction, then stable only)",
+        c.min_gain_margin_db,
+        c.min_phase_margin_deg,
+        c.min_delay_margin_ms,
+        c.min_bandwidth_hz,
+        c.max_peak_db,
+        c.authority_utilisation * 100.0
+    );
+    let _ = writeln!(
+        s,
+        "{:>6} {:>7} {:>5} {:>5} {:>6} {:>5} {:>4} {:>6} {:>7} {:>7} {:>7} {:>6} {:>4}  failed",
+        "km/h",
+        "R m",
+        "mu",
+        "lam",
+        "a m/s2",
+        "creep",
+        "auth",
+        "GM dB",
+        "PM deg",
+        "DM ms",
+        "bw Hz",
+        "pk dB",
+        "pass"
+    );
+    for p in &r.points {
+        let _ = writeln!(
+            s,
+            "{:>6.0} {:>7} {:>5.2} {:>5.2} {:>6.2} {:>5.2} {:>4} {:>6} {:>7} {:>7} {:>7} {:>6} {:>4}  {}",
+            p.speed_kmh,
+            p.radius_m.map_or("-".into(), |x| format!("{x:.0}")),
+            p.mu,
+            p.conicity,
+            p.uncompensated_mps2,
+            p.creep_utilisation_max,
+            if p.authority { "yes" } else { "no" },
+            opt(p.gain_margin_db, 1),
+            opt(p.phase_margin_deg, 1),
+            opt(p.delay_margin_ms, 2),
+            opt(p.bandwidth_hz, 2),
+            opt(p.peak_db, 2),
+            if p.pass { "ok" } else { "FAIL" },
+            p.failed.join(", ")
+        );
+    }
+    let with = || r.points.iter().filter(|p| p.authority);
+    let worst = |f: &dyn Fn(&EnvelopePoint) -> Option<f64>, low: bool| {
+        with()
+            .filter_map(|p| f(p).map(|v| (v, p)))
+            .min_by(|a, b| {
+                if low {
+                    a.0.total_cmp(&b.0)
+                } else {
+                    b.0.total_cmp(&a.0)
+                }
+            })
+            .map_or("-".to_string(), |(v, p)| {
+                format!(
+                    "{v:.2} at {} km/h, {}, mu {}, conicity {}",
+                    p.speed_kmh,
+                    p.radius_m
+                        .map_or("straight".into(), |x| format!("R {x:.0} m")),
+                    p.mu,
+                    p.conicity
+                )
+            })
+    };
+    let _ = writeln!(
+        s,
+        "worst gain margin (dB):   {}",
+        worst(&|p| p.gain_margin_db, true)
+    );
+    let _ = writeln!(
+        s,
+        "worst phase margin (deg): {}",
+        worst(&|p| p.phase_margin_deg, true)
+    );
+    let _ = writeln!(
+        s,
+        "worst delay margin (ms):  {}",
+        worst(&|p| p.delay_margin_ms, true)
+    );
+    let _ = writeln!(
+        s,
+        "lowest bandwidth (Hz):    {}",
+        worst(&|p| p.bandwidth_hz, true)
+    );
+    let _ = writeln!(
+        s,
+        "highest peak (dB):        {}",
+        worst(&|p| p.peak_db, false)
+    );
+    s
+}
+
+/// A figure of the envelope: bandwidth and phase margin of every point
+/// with authority against speed, one curve for straight track and one for
+/// each radius (the friction and conicity points at a speed are joined
+/// vertically: the spread), the criterion dashed.
+pub fn plot(r: &EnvelopeReport, path: &std::path::Path) -> Result<(), String> {
+    use crate::plot::{line_chart, Panel, Series};
+    let mut radii: Vec<Option<f64>> = Vec::new();
+    for p in &r.points {
+        if !radii.contains(&p.radius_m) {
+            radii.push(p.radius_m);
+        }
+    }
+    let (lo, hi) = r.points.iter().fold((f64::MAX, f64::MIN), |(a, b), p| {
+        (a.min(p.speed_kmh), b.max(p.speed_kmh))
+    });
+    let panel = |title: &str, unit: &str, f: &dyn Fn(&EnvelopePoint) -> Option<f64>, limit: f64| {
+        let mut series: Vec<Series> = radii
+            .iter()
+            .enumerate()
+            .map(|(k, rad)| Series {
+                label: rad.map_or("straight".to_string(), |x| format!("R {x:.0} m")),
+                points: r
+                    .points
+                    .iter()
+                    .filter(|p| p.radius_m == *rad && p.authority)
+                    .filter_map(|p| f(p).map(|v| (p.speed_kmh, v)))
+                    .collect(),
+                dashed: false,
+                colour: k,
+            })
+            .collect();
+        series.push(Series {
+            label: format!("criterion {limit} {unit}"),
+            points: vec![(lo, limit), (hi, limit)],
+            dashed: true,
+            colour: 6,
+        });
+        Panel {
+            title: title.into(),
+            y_label: unit.into(),
+            series,
+        }
+    };
+    line_chart(
+        path,
+        "speed (km/h)",
+        &[
+            panel(
+                "reference bandwidth (-3 dB of DC)",
+                "Hz",
+                &|p| p.bandwidth_hz,
+                r.criteria.min_bandwidth_hz,
+            ),
+            panel(
+                "phase margin with the loop delay",
+                "deg",
+                &|p| p.phase_margin_deg,
+                r.criteria.min_phase_margin_deg,
+            ),
+        ],
+    )
+}
