@@ -356,10 +356,11 @@ impl SteeringLaw {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn design() -> VehicleDesign {
+    /// The baseline vehicle's design data (shared by the node's tests).
+    pub(crate) fn design() -> VehicleDesign {
         VehicleDesign {
             half_gauge_m: 0.7175,
             wheel_radius_m: 0.43,

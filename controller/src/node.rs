@@ -182,7 +182,7 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::law::{ControllerParams, VehicleDesign};
+    use crate::law::ControllerParams;
     use actuators::LinkageParams;
     use rt_core::port::{local_topic, LocalPublisher, LocalSubscriber};
 
@@ -200,14 +200,7 @@ mod tests {
     }
 
     fn rig(kind: crate::law::ControllerKind) -> Rig {
-        let design = VehicleDesign {
-            half_gauge_m: 0.7175,
-            wheel_radius_m: 0.43,
-            conicity: 0.2,
-            primary_yaw_n_m_per_rad: 13.2e6,
-            semi_wheelbase_m: 1.05,
-            bogie_half_distance_m: 6.9,
-        };
+        let design = crate::law::tests::design();
         let p = ControllerParams {
             kind,
             ..ControllerParams::default()
