@@ -294,6 +294,10 @@ struct StrokeAnchor {
     off_since_ns: Option<u64>,
 }
 
+/// The most sample time, in supervisor periods, one comparison of two
+/// samples counts towards a channel's unchanged time.
+const STUCK_EVIDENCE_PERIODS: f64 = 2.0;
+
 /// The supervisor.
 #[derive(Debug, Clone)]
 pub struct Supervisor {
@@ -468,9 +472,16 @@ impl Supervisor {
                 v
             };
             let (now, was) = (values(f), values(&p));
+            // One comparison is evidence of one sample interval at most: a
+            // host stall that stopped the sensors for 85 ms leaves a pair
+            // of samples 85 ms apart, and a channel whose two noisy values
+            // happen to be equal (one in ten, at 5 µm quantisation) is no
+            // more stuck for that.
+            let evidence_ms =
+                (dt_s * 1e3).min(STUCK_EVIDENCE_PERIODS * self.period_ns as f64 * 1e-6);
             for i in 0..10 {
                 if (now[i] - was[i]).abs() <= self.p.stuck_floor {
-                    self.unchanged_ms[i] += dt_s * 1e3;
+                    self.unchanged_ms[i] += evidence_ms;
                 } else {
                     self.unchanged_ms[i] = 0.0;
                 }
@@ -1179,6 +1190,55 @@ mod tests {
             (FaultCode::ChannelStuck, source::channel_b(3))
         );
         assert_eq!(f.detected_ns, 650 * MS, "50 ms without change");
+    }
+
+    /// Regression (a launch campaign on a loaded VM): the sensors and the
+    /// supervisor stalled together for 85 ms; the first sample after the
+    /// stall happened to repeat one channel's quantised value, and the
+    /// stuck check counted the whole 85 ms as unchanged and latched
+    /// `channel-stuck`. One comparison is now one sample interval of
+    /// evidence at most; a channel that really stops still latches after
+    /// its 50 ms.
+    #[test]
+    fn a_stall_is_not_evidence_that_a_channel_is_stuck() {
+        let mut s = Supervisor::new(SupervisorParams::default());
+        let step = |s: &mut Supervisor, t: u64, f: SensorFrame| {
+            s.step(
+                t * MS,
+                &Inputs {
+                    frame: Some(f),
+                    ..Inputs::default()
+                },
+            );
+        };
+        for t in 0..=600 {
+            step(&mut s, t, live(t));
+        }
+        // Nothing runs from 601 to 684 ms (the sensors neither: their
+        // sequence goes on from 601); then a sample whose channel B of
+        // wheelset 4 equals the last one before the stall.
+        let after = |t: u64| {
+            let mut f = live(t);
+            f.header.seq = t - 84;
+            f
+        };
+        let mut f = after(685);
+        f.offset_b_m[3] = live(600).offset_b_m[3];
+        step(&mut s, 685, f);
+        for t in 686..1200 {
+            step(&mut s, t, after(t));
+        }
+        assert_eq!(s.faults().next(), None);
+        assert_eq!(s.mode(), Mode::Active);
+        // The same supervisor still sees a channel that really stops.
+        let f = first_fault(&mut s, 1200, 1400, |t| {
+            let mut f = after(t);
+            f.offset_b_m[3] = live(1200).offset_b_m[3];
+            f
+        })
+        .unwrap();
+        assert_eq!(f.code, FaultCode::ChannelStuck);
+        assert_eq!(f.detected_ns, 1250 * MS);
     }
 
     #[test]
