@@ -23,6 +23,10 @@ pub struct PlantNode<P, A> {
     send_failures: u64,
     actuator_timeout_ns: u64,
     last_actuation_ns: u64,
+    /// With same-tick actuation, the instant the truth of this tick was
+    /// published at, until [`PlantNode::finish_tick`] integrates.
+    same_tick: Option<u64>,
+    same_tick_actuation: bool,
 }
 
 impl<P: Publisher<PlantTruth>, A: Subscriber<ActuatorState>> PlantNode<P, A> {
@@ -39,7 +43,50 @@ impl<P: Publisher<PlantTruth>, A: Subscriber<ActuatorState>> PlantNode<P, A> {
             send_failures: 0,
             actuator_timeout_ns: u64::MAX,
             last_actuation_ns: 0,
+            same_tick: None,
+            same_tick_actuation: false,
         }
+    }
+
+    /// The idealised loop of the paper's simulation: the step only
+    /// publishes the truth, and [`PlantNode::finish_tick`], called once the
+    /// other nodes have run in the same tick, integrates with the forces
+    /// they computed from it. No sample of delay: for reproducing the
+    /// paper, not for a vehicle (simulation mode only).
+    pub fn with_same_tick_actuation(mut self) -> Self {
+        self.same_tick_actuation = true;
+        self
+    }
+
+    /// With same-tick actuation: reads the forces the actuators applied
+    /// this tick and integrates to the next one. Does nothing otherwise.
+    pub fn finish_tick(&mut self) {
+        if let Some(now_ns) = self.same_tick.take() {
+            self.actuate_and_integrate(now_ns);
+        }
+    }
+
+    /// Reads the newest actuator forces (or drops them after the timeout),
+    /// turns them into yaw torques at the present steering angles, and
+    /// integrates one tick.
+    fn actuate_and_integrate(&mut self, now_ns: u64) {
+        if let Some((linkage, actuators)) = &mut self.actuation {
+            if let Some(a) = actuators.latest() {
+                self.forces_n = a.force_n;
+                self.last_actuation_ns = now_ns;
+            } else if now_ns.saturating_sub(self.last_actuation_ns) > self.actuator_timeout_ns {
+                self.forces_n = [0.0; WHEELSETS];
+            }
+            for w in 0..WHEELSETS {
+                let psi = self.plant.vehicle().yaw_rel_bogie(
+                    w,
+                    self.plant.state(),
+                    self.plant.geometry(),
+                );
+                self.torque_n_m[w] = linkage.yaw_torque(self.forces_n[w], psi);
+            }
+        }
+        self.plant.step(&self.torque_n_m);
     }
 
     /// Actuator forces that have not been heard of for `timeout_ns` fall to
@@ -107,18 +154,10 @@ impl<P: Publisher<PlantTruth>, A: Subscriber<ActuatorState>> Node for PlantNode<
         if self.truth.send(&truth).is_err() {
             self.send_failures += 1;
         }
-        if let Some((linkage, actuators)) = &mut self.actuation {
-            if let Some(a) = actuators.latest() {
-                self.forces_n = a.force_n;
-                self.last_actuation_ns = now_ns;
-            } else if now_ns.saturating_sub(self.last_actuation_ns) > self.actuator_timeout_ns {
-                self.forces_n = [0.0; WHEELSETS];
-            }
-            for w in 0..WHEELSETS {
-                let psi = truth.wheelsets[w].yaw_rel_bogie_rad;
-                self.torque_n_m[w] = linkage.yaw_torque(self.forces_n[w], psi);
-            }
+        if self.same_tick_actuation {
+            self.same_tick = Some(now_ns);
+        } else {
+            self.actuate_and_integrate(now_ns);
         }
-        self.plant.step(&self.torque_n_m);
     }
 }

@@ -376,6 +376,10 @@ pub struct RunConfig {
     /// Initial lateral offset of each wheelset, front to rear (a disturbance
     /// for stability runs).
     pub initial_lateral_offset_mm: [f64; 4],
+    /// The paper's idealised loop (simulation mode only): the actuators'
+    /// forces act in the tick whose sample they were computed from, so the
+    /// loop has no sample of delay (only the zero-order hold of the tick).
+    pub same_tick_actuation: bool,
 }
 
 impl Default for RunConfig {
@@ -391,6 +395,7 @@ impl Default for RunConfig {
             record_interval_ms: 10,
             seed: 1,
             initial_lateral_offset_mm: [0.0; 4],
+            same_tick_actuation: false,
         }
     }
 }

@@ -353,7 +353,8 @@ impl Crossover {
 }
 
 /// The loop of wheelset `i` broken at its plant input, from a closed loop
-/// `m` built without delay ([`closed_loop`] with `delay_s` = 0) and the
+/// `m` built without delay ([`closed_loop`] with `delay_s` = 0, and with a
+/// lag, whose state is where the loop is broken) and the
 /// plant's input matrix `b`: returns L(j 2π f) = -(applied torque / injected
 /// torque), the return ratio of the negative-feedback loop, the other three
 /// loops closed.
@@ -638,6 +639,19 @@ pub struct TimingMargins {
     pub delay_margin_point: Option<String>,
     /// The point that sets the lag margin.
     pub lag_margin_point: Option<String>,
+    /// Each operating point's own margins.
+    pub points: Vec<PointMargins>,
+}
+
+/// The timing margins at one operating point.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct PointMargins {
+    /// `straight` or `curve`.
+    pub point: String,
+    /// See [`TimingMargins::delay_margin_ms`].
+    pub delay_margin_ms: Option<f64>,
+    /// See [`TimingMargins::lag_margin_ms`].
+    pub lag_margin_ms: Option<f64>,
 }
 
 /// The first `x` in (0, `hi`] at which `stable(x)` fails, given that it
@@ -707,10 +721,18 @@ pub fn timing_margins(cfg: &Config, kind: ControllerKind, curve_s: f64) -> Timin
                 (Some(m * 1e3), Some(name.to_string()))
             })
     };
-    let (delay_margin_ms, delay_margin_point) =
-        worst(&|p| first_loss_of_stability(|d| stable_at(p, d, 0.0), 0.05));
-    let (lag_margin_ms, lag_margin_point) =
-        worst(&|p| first_loss_of_stability(|l| stable_at(p, 0.0, l), 0.05));
+    let delay = |p: &OperatingPoint| first_loss_of_stability(|d| stable_at(p, d, 0.0), 0.05);
+    let lag = |p: &OperatingPoint| first_loss_of_stability(|l| stable_at(p, 0.0, l), 0.05);
+    let (delay_margin_ms, delay_margin_point) = worst(&delay);
+    let (lag_margin_ms, lag_margin_point) = worst(&lag);
+    let points = points
+        .iter()
+        .map(|p| PointMargins {
+            point: p.0.into(),
+            delay_margin_ms: delay(p).filter(|_| stable_ideal).map(|x| x * 1e3),
+            lag_margin_ms: lag(p).filter(|_| stable_ideal).map(|x| x * 1e3),
+        })
+        .collect();
     TimingMargins {
         controller: kind.name().into(),
         stable_ideal,
@@ -718,6 +740,7 @@ pub fn timing_margins(cfg: &Config, kind: ControllerKind, curve_s: f64) -> Timin
         lag_margin_ms,
         delay_margin_point,
         lag_margin_point,
+        points,
     }
 }
 

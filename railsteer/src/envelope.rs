@@ -264,7 +264,16 @@ fn analyse_point(
     let lag_s = c.actuators.lag_s;
     let m = closed_loop(&vehicle, (&x, &g, &t), gains, delay_s, lag_s, est.as_ref());
     let stable = eigenvalues(&m).iter().all(|l| l.re < 0.0);
-    let m0 = closed_loop(&vehicle, (&x, &g, &t), gains, 0.0, lag_s, est.as_ref());
+    // The loop is broken at the lag's state (the applied torque), so the
+    // broken loop needs one: a 10 µs lag stands for none.
+    let m0 = closed_loop(
+        &vehicle,
+        (&x, &g, &t),
+        gains,
+        0.0,
+        lag_s.max(1e-5),
+        est.as_ref(),
+    );
     let (_, b) = linearise_at(&vehicle, &x, &g, &t);
     let (mut gm, mut pm, mut dm) = (None::<f64>, None::<f64>, None::<f64>);
     let min = |a: Option<f64>, b: Option<f64>| match (a, b) {

@@ -233,12 +233,17 @@ pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimO
     let active = variant == Variant::Active;
     // A driver that falls silent de-energises: its force is gone after the
     // same timeout after which it would drop its own permit.
-    let mut plant_node = PlantNode::new(
+    let plant_node = PlantNode::new(
         plant,
         truth_tx,
         active.then(|| (linkage.clone(), state_rx.clone())),
     )
     .with_actuator_timeout((cfg.actuators.permit_timeout_ms * 1e6) as u64);
+    let mut plant_node = if cfg.run.same_tick_actuation {
+        plant_node.with_same_tick_actuation()
+    } else {
+        plant_node
+    };
     let mut recorder = Recorder::new(outer_is_left, (ticks / every + 2) as usize);
     let mut rt = SimRuntime::new(tick_ns);
 
@@ -247,6 +252,7 @@ pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimO
         while rt.tick() < ticks {
             let tick = rt.tick();
             rt.step(&mut [&mut plant_node]);
+            plant_node.finish_tick();
             hooks.borrow_mut().observe(
                 tick,
                 &Samples {
@@ -369,6 +375,7 @@ pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimO
             ],
             |i| runs[i],
         );
+        plant_node.finish_tick();
         let mut h = hooks.borrow_mut();
         h.applied(tick, &plant_node.forces_n());
         h.after_tick(tick, permit_rx.peek().as_ref(), state_rx.peek().as_ref());

@@ -266,6 +266,18 @@ fn launch_refuses_bad_input_before_starting_anything() {
     let o = railsteer(&["launch", "--config", "c.toml"], tmp.path());
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("run.vehicle"), "{}", stderr(&o));
+    std::fs::write(
+        tmp.path().join("s.toml"),
+        "[run]\nsame-tick-actuation = true\n",
+    )
+    .unwrap();
+    let o = railsteer(&["launch", "--config", "s.toml"], tmp.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("run.same-tick-actuation"),
+        "{}",
+        stderr(&o)
+    );
     assert!(
         !tmp.path().join("runs").exists(),
         "no run folder for a refused launch"

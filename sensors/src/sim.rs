@@ -38,7 +38,15 @@ pub struct SensorParams {
     pub odometer_scale_error: f64,
     /// Standard deviation of the odometer's white noise.
     pub odometer_noise_m: f64,
+    /// How long after a sample is taken it reaches the frame (a
+    /// measurement chain's transport and filtering): a pure delay of the
+    /// loop, in whole sample periods, at most `MAX_LATENCY_SAMPLES` of
+    /// them. The sample keeps its own instant as origin.
+    pub latency_us: u64,
 }
+
+/// The most sample periods [`SensorParams::latency_us`] may span.
+pub const MAX_LATENCY_SAMPLES: usize = 63;
 
 impl Default for SensorParams {
     fn default() -> Self {
@@ -55,6 +63,7 @@ impl Default for SensorParams {
             odometer_bias_m: 0.0,
             odometer_scale_error: 0.0,
             odometer_noise_m: 0.02,
+            latency_us: 0,
         }
     }
 }
@@ -90,6 +99,22 @@ impl SensorParams {
         )?;
         check_range(&k("odometer-noise-m"), self.odometer_noise_m, 0.0, 10.0)?;
         check_range(
+            &k("latency-us"),
+            self.latency_us as f64,
+            0.0,
+            (MAX_LATENCY_SAMPLES as u64 * self.sample_period_us) as f64,
+        )?;
+        if !self.latency_us.is_multiple_of(self.sample_period_us) {
+            return Err(ParamError {
+                key: k("latency-us"),
+                value: self.latency_us.to_string(),
+                expected: format!(
+                    "a whole number of sample periods ({} µs)",
+                    self.sample_period_us
+                ),
+            });
+        }
+        check_range(
             &k("sample-period-us"),
             self.sample_period_us as f64,
             100.0,
@@ -118,6 +143,10 @@ pub struct SimSensors {
     held: SensorFrame,
     next_sample_ns: u64,
     seq: u64,
+    /// The newest samples taken, for the latency: a ring, `taken` of them
+    /// so far.
+    ring: [SensorFrame; MAX_LATENCY_SAMPLES + 1],
+    taken: usize,
 }
 
 impl SimSensors {
@@ -130,6 +159,8 @@ impl SimSensors {
             held: SensorFrame::default(),
             next_sample_ns: 0,
             seq: 0,
+            ring: [SensorFrame::default(); MAX_LATENCY_SAMPLES + 1],
+            taken: 0,
         }
     }
 
@@ -140,6 +171,20 @@ impl SimSensors {
         } else {
             0.0
         }
+    }
+
+    /// The sample taken `latency-us` before `f` (or the oldest there is,
+    /// at the start): what the frame carries.
+    fn delayed(&mut self, f: SensorFrame) -> SensorFrame {
+        let n = (self.p.latency_us / self.p.sample_period_us) as usize;
+        if n == 0 {
+            return f;
+        }
+        let len = self.ring.len();
+        self.ring[self.taken % len] = f;
+        self.taken += 1;
+        let back = n.min(self.taken - 1);
+        self.ring[(self.taken - 1 - back) % len]
     }
 
     /// The frame published at `now_ns` given the plant's `truth`: a new
@@ -191,7 +236,7 @@ impl SimSensors {
             f.odometer_m = truth.position_m * (1.0 + p.odometer_scale_error)
                 + p.odometer_bias_m
                 + odometer_noise;
-            self.held = f;
+            self.held = self.delayed(f);
             // Absolute sampling instants (deadline += period), skipping
             // any that were missed rather than bunching samples up.
             let period = p.sample_period_us * 1000;
@@ -295,6 +340,37 @@ mod tests {
         let c = s.measure(&truth_at(0.003, 19_000_000), 17_700_000);
         assert_eq!(c.offset_a_m, b.offset_a_m);
         assert_eq!(c.header.origin_ns, 19_000_000);
+    }
+
+    /// A latency of three sample periods: each frame carries the sample
+    /// taken three periods before, with that sample's own instant.
+    #[test]
+    fn a_latency_delays_the_samples_by_whole_periods() {
+        let p = SensorParams {
+            offset_noise_m: 0.0,
+            offset_quantisation_m: 0.0,
+            latency_us: 3000,
+            ..SensorParams::default()
+        };
+        assert!(p.validate("sensors").is_ok());
+        let mut s = SimSensors::new(p.clone(), 1);
+        for k in 0..10u64 {
+            let t = k * 1_000_000;
+            let f = s.measure(&truth_at(k as f64 * 1e-3, t), t);
+            let from = k.saturating_sub(3);
+            assert_eq!(f.header.origin_ns, from * 1_000_000, "tick {k}");
+            assert_eq!(f.offset_a_m[0], from as f64 * 1e-3);
+            assert_eq!(f.header.stamp_ns, t);
+        }
+        let bad = SensorParams {
+            latency_us: 1500,
+            ..p
+        };
+        assert!(bad
+            .validate("sensors")
+            .unwrap_err()
+            .to_string()
+            .contains("latency-us"));
     }
 
     #[test]

@@ -580,3 +580,47 @@ fn settling_time_is_where_the_offset_stays_within_its_band() {
     let conv = summarise(&cfg, &simrun::run(&cfg, Variant::Conventional), "", 0.0);
     assert!(conv.wheelsets.iter().all(|w| w.settling_s.is_none()));
 }
+
+/// Records the forces the plant applied each tick and the actuators' state
+/// published in it.
+#[derive(Default)]
+struct Applied {
+    applied: Vec<[f64; 4]>,
+    state: Vec<[f64; 4]>,
+}
+
+impl simrun::Hooks for Applied {
+    fn applied(&mut self, _tick: u64, forces_n: &[f64; 4]) {
+        self.applied.push(*forces_n);
+    }
+    fn after_tick(
+        &mut self,
+        _tick: u64,
+        _permit: Option<&rt_core::msg::Permit>,
+        a: Option<&rt_core::msg::ActuatorState>,
+    ) {
+        self.state.push(a.map_or([0.0; 4], |a| a.force_n));
+    }
+}
+
+/// The loop's one sample of delay, and the paper's idealised loop without
+/// it: normally the force the actuators apply in tick k (computed from the
+/// sample of tick k) acts on the plant from tick k + 1; with
+/// `run.same-tick-actuation` it acts in tick k itself.
+#[test]
+fn same_tick_actuation_removes_the_sample_of_delay() {
+    for (same, lag) in [(false, 1), (true, 0)] {
+        let cfg = tests::config(&format!(
+            "[run]\nduration-s = 6.0\nwindow-s = [0.0, 6.0]\nsame-tick-actuation = {same}\n"
+        ));
+        let mut h = Applied::default();
+        simrun::run_with(&cfg, Variant::Active, &mut h);
+        let pushing = (lag..h.applied.len())
+            .filter(|&k| h.state[k - lag][0].abs() > 100.0)
+            .count();
+        assert!(pushing > 1000, "the loop pushed in the curve");
+        for k in lag..h.applied.len() {
+            assert_eq!(h.applied[k], h.state[k - lag], "same-tick {same}, tick {k}");
+        }
+    }
+}

@@ -302,6 +302,19 @@ pub fn launch(opts: LaunchOptions) -> anyhow::Result<LaunchOutcome> {
         }
         .into());
     }
+    if cfg.run.same_tick_actuation {
+        return Err(crate::config::ConfigError::Range {
+            path: "<launch>".into(),
+            error: rt_core::param::ParamError {
+                key: "run.same-tick-actuation".into(),
+                value: "true".into(),
+                expected: "false in process mode (a real loop has its sample of delay; \
+                           the idealised one is for `sim` and `compare`)"
+                    .into(),
+            },
+        }
+        .into());
+    }
     if let Some(d) = opts.duration_s {
         cfg.run.duration_s = d;
         // A shorter run keeps as much of the analysis window as fits.
