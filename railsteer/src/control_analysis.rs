@@ -4,7 +4,7 @@
 //!
 //! The plant is linearised numerically (`plant::stability::linearise_at`);
 //! per wheelset the loop adds the PID's integral and derivative-filter
-//! states, a first-order Padé approximation of the loop delay (one sample
+//! states, a second-order Padé approximation of the loop delay (one sample
 //! of computation plus half a sample of zero-order hold) and the actuator's
 //! first-order lag. The linkage is taken as its local gain (force and torque
 //! in proportion), the reference as fixed: this is the loop's own stability,
@@ -55,7 +55,7 @@ pub struct LoopReport {
     pub rolloff_hz: Option<f64>,
 }
 
-const EXTRA: usize = 4; // integral, derivative filter, delay, actuator lag
+const EXTRA: usize = 5; // integral, derivative filter, delay (two), actuator lag
 
 /// The curvature estimate's loop: the reference (Eq. 7) and the feed-forward
 /// follow the bogies' own yaw rates (κ̂ = -ω/V, low-passed), so the steering
@@ -101,11 +101,11 @@ pub fn estimator_for(cfg: &Config, kind: ControllerKind) -> Option<Estimator> {
 }
 
 /// The closed loop's own states of wheelset `i`, after the plant's: the
-/// PID's integral, its derivative filter, the delay's Padé state and the
-/// applied torque (the actuator's lag).
-fn loop_states(i: usize) -> (usize, usize, usize, usize) {
+/// PID's integral, its derivative filter, the delay's two Padé states and
+/// the applied torque (the actuator's lag).
+fn loop_states(i: usize) -> (usize, usize, [usize; 2], usize) {
     let base = NX + EXTRA * i;
-    (base, base + 1, base + 2, base + 3)
+    (base, base + 1, [base + 2, base + 3], base + 4)
 }
 
 /// The input column of wheelset `i`'s reference in [`closed_loop`]'s state
@@ -114,17 +114,17 @@ pub fn reference_input(gains: &PidGains, delay_s: f64, lag_s: f64, i: usize) -> 
     let n = NX + EXTRA * WHEELSETS + BOGIES;
     let tf = gains.derivative_filter_s.max(1e-4);
     let lag = lag_s.max(1e-5);
-    let (z, f, w, t) = loop_states(i);
+    let (z, f, [_, w2], t) = loop_states(i);
     let mut b = vec![0.0; n];
     let u_r = gains.p + gains.d / tf;
     b[z] = 1.0;
     b[f] = 1.0 / tf;
+    // The second-order Padé passes its input through directly (see
+    // [`closed_loop`]) and feeds its second state.
     if delay_s > 0.0 {
-        b[w] = 2.0 / delay_s * u_r;
-        b[t] = -u_r / lag;
-    } else {
-        b[t] = u_r / lag;
+        b[w2] = u_r;
     }
+    b[t] = u_r / lag;
     b
 }
 
@@ -272,7 +272,7 @@ pub fn closed_loop(
     }
     for i in 0..WHEELSETS {
         let y = wheelset_dof(i);
-        let (z, f, w, t) = loop_states(i);
+        let (z, f, [w1, w2], t) = loop_states(i);
         // u = P e + I z + D (e - f) / Tf + ff, with e = r - y about the
         // operating point; r and ff follow the bogie's curvature estimate.
         let mut u = vec![0.0; n];
@@ -294,19 +294,25 @@ pub fn closed_loop(
                 m[(f, k)] += r / tf;
             }
         }
-        // The demand after the delay, u_d, as coefficients of the state.
-        let mut ud = vec![0.0; n];
+        // The demand after the delay, u_d, as coefficients of the state:
+        // a second-order Padé, (1 - sT/2 + s²T²/12) / (1 + sT/2 + s²T²/12)
+        // = 1 - (12/T) s / (s² + (6/T) s + 12/T²), realised as
+        // w1' = w2, w2' = u - (12/T²) w1 - (6/T) w2, u_d = u - (12/T) w2.
+        // (A first-order one understates the phase a delay of a few ms
+        // costs the 30-160 Hz modes a derivative term reaches.)
+        let mut ud = u.clone();
         if delay_s > 0.0 {
-            // Padé: u_d = -u + 2 w, w' = (2 / T)(u - w).
+            let tt = delay_s;
             for (c, uc) in u.iter().enumerate() {
-                m[(w, c)] += 2.0 / delay_s * uc;
-                ud[c] = -uc;
+                m[(w2, c)] += uc;
             }
-            m[(w, w)] -= 2.0 / delay_s;
-            ud[w] += 2.0;
+            m[(w1, w2)] += 1.0;
+            m[(w2, w1)] -= 12.0 / (tt * tt);
+            m[(w2, w2)] -= 6.0 / tt;
+            ud[w2] -= 12.0 / tt;
         } else {
-            ud.copy_from_slice(&u);
-            m[(w, w)] = -1.0;
+            m[(w1, w1)] = -1.0;
+            m[(w2, w2)] = -1.0;
         }
         if lag_s > 0.0 {
             // The applied torque t follows u_d with the actuator's lag.

@@ -268,22 +268,36 @@ fn a_killed_controller_ends_passive_and_latched_with_the_cause() {
     let c = exits.iter().find(|e| e["node"] == "controller").unwrap();
     assert_eq!(c["how"], "killed by SIGKILL");
     assert_eq!(c["clean"], false);
-    // Passive from the detection to the end: no force, no permit.
+    // Passive from the detection to the end: every actuator state the
+    // actuators published from 50 ms after it on has no force and no
+    // permit, and they did publish (so it is not a silent node that looks
+    // passive). Read from the recording, which has every state with its
+    // stamp; the time series keeps only the newest state the plant saw at
+    // each row, which after a host stall of the actuators' CPU is an old
+    // one (a fresh clone's test run once found a row 50 ms after the
+    // detection showing the actuators' last state from before it).
     let detected = f["detected_s"].as_f64().unwrap();
-    let r = rows(tmp.path());
-    let (t, e1, f1) = (
-        column(&r[0], "t_s"),
-        column(&r[0], "ws1_enabled"),
-        column(&r[0], "ws1_actuator_force_kn"),
-    );
-    let after: Vec<_> = r[1..]
+    let tape = railsteer::recording::read(&run_dir(tmp.path()).join("recording.mcap")).unwrap();
+    let from = tape
+        .truth
         .iter()
-        .filter(|row| row[t].parse::<f64>().unwrap() > detected + 0.05)
+        .find(|t| t.sim_time_ns as f64 * 1e-9 >= detected + 0.05)
+        .expect("the plant ran past the detection")
+        .header
+        .stamp_ns;
+    let after: Vec<_> = tape
+        .states
+        .iter()
+        .filter(|a| a.header.stamp_ns >= from)
         .collect();
-    assert!(!after.is_empty());
-    for row in after {
-        assert_eq!(row[e1], "0", "{row:?}");
-        assert_eq!(row[f1].parse::<f64>().unwrap(), 0.0, "{row:?}");
+    assert!(
+        after.len() > 100,
+        "{} states after the detection",
+        after.len()
+    );
+    for a in after {
+        assert_eq!(a.enabled, [0; 4], "{a:?}");
+        assert_eq!(a.force_n, [0.0; 4], "{a:?}");
     }
     assert_eq!(leftovers(&p), Vec::<String>::new());
 }
