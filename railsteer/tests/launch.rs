@@ -116,6 +116,41 @@ fn assert_passive(header: &[String], row: &[String]) {
     }
 }
 
+/// Passive from 50 ms after `detected_s` (plant time) to the end, on
+/// `wheelsets`: every actuator state the actuators published from then on
+/// has no force and no permit there, and they did publish (so it is not a
+/// silent node that only looks passive). Read from the recording, which
+/// has every state with its stamp; the time series keeps only the newest
+/// state the plant saw at each row, which after a host stall of the
+/// actuators' CPU is an old one (a test run once found a row 50 ms after
+/// the detection showing the actuators' last state from before it).
+fn assert_passive_from(dir: &Path, detected_s: f64, wheelsets: std::ops::Range<usize>) {
+    let tape = railsteer::recording::read(&run_dir(dir).join("recording.mcap")).unwrap();
+    let from = tape
+        .truth
+        .iter()
+        .find(|t| t.sim_time_ns as f64 * 1e-9 >= detected_s + 0.05)
+        .expect("the plant ran past the detection")
+        .header
+        .stamp_ns;
+    let after: Vec<_> = tape
+        .states
+        .iter()
+        .filter(|a| a.header.stamp_ns >= from)
+        .collect();
+    assert!(
+        after.len() > 100,
+        "{} states after the detection",
+        after.len()
+    );
+    for a in after {
+        for w in wheelsets.clone() {
+            assert_eq!(a.enabled[w], 0, "ws{}: {a:?}", w + 1);
+            assert_eq!(a.force_n[w], 0.0, "ws{}: {a:?}", w + 1);
+        }
+    }
+}
+
 #[test]
 fn an_orderly_launch_matches_the_simulation_and_leaves_nothing_behind() {
     let _turn = serial();
@@ -268,37 +303,8 @@ fn a_killed_controller_ends_passive_and_latched_with_the_cause() {
     let c = exits.iter().find(|e| e["node"] == "controller").unwrap();
     assert_eq!(c["how"], "killed by SIGKILL");
     assert_eq!(c["clean"], false);
-    // Passive from the detection to the end: every actuator state the
-    // actuators published from 50 ms after it on has no force and no
-    // permit, and they did publish (so it is not a silent node that looks
-    // passive). Read from the recording, which has every state with its
-    // stamp; the time series keeps only the newest state the plant saw at
-    // each row, which after a host stall of the actuators' CPU is an old
-    // one (a fresh clone's test run once found a row 50 ms after the
-    // detection showing the actuators' last state from before it).
-    let detected = f["detected_s"].as_f64().unwrap();
-    let tape = railsteer::recording::read(&run_dir(tmp.path()).join("recording.mcap")).unwrap();
-    let from = tape
-        .truth
-        .iter()
-        .find(|t| t.sim_time_ns as f64 * 1e-9 >= detected + 0.05)
-        .expect("the plant ran past the detection")
-        .header
-        .stamp_ns;
-    let after: Vec<_> = tape
-        .states
-        .iter()
-        .filter(|a| a.header.stamp_ns >= from)
-        .collect();
-    assert!(
-        after.len() > 100,
-        "{} states after the detection",
-        after.len()
-    );
-    for a in after {
-        assert_eq!(a.enabled, [0; 4], "{a:?}");
-        assert_eq!(a.force_n, [0.0; 4], "{a:?}");
-    }
+    // Passive from the detection to the end.
+    assert_passive_from(tmp.path(), f["detected_s"].as_f64().unwrap(), 0..4);
     assert_eq!(leftovers(&p), Vec::<String>::new());
 }
 
@@ -541,21 +547,26 @@ fn injected_faults_in_process_mode_end_passive_with_the_right_code() {
             assert_eq!(f["target"], "wheelset 2 channel A");
         }
         // Passive from shortly after the detection to the end, on the
-        // bogie(s) the fault concerns.
-        let r = rows(tmp.path());
-        let t = column(&r[0], "t_s");
-        let bogie1_only = name == "fn";
-        for row in r[1..]
-            .iter()
-            .filter(|row| row[t].parse::<f64>().unwrap() > detected + 0.05)
-        {
-            for w in if bogie1_only { 1..=2 } else { 1..=4 } {
-                assert_eq!(
-                    row[column(&r[0], &format!("ws{w}_enabled"))],
-                    "0",
-                    "{name} {row:?}"
-                );
+        // bogie(s) the fault concerns. The recording of the NaN run cannot
+        // be read back yet (serde_json writes NaN as null: issue 15, part
+        // 3), so that case checks the time series, as before.
+        if name == "fn" {
+            let r = rows(tmp.path());
+            let t = column(&r[0], "t_s");
+            for row in r[1..]
+                .iter()
+                .filter(|row| row[t].parse::<f64>().unwrap() > detected + 0.05)
+            {
+                for w in 1..=2 {
+                    assert_eq!(
+                        row[column(&r[0], &format!("ws{w}_enabled"))],
+                        "0",
+                        "{name} {row:?}"
+                    );
+                }
             }
+        } else {
+            assert_passive_from(tmp.path(), detected, 0..4);
         }
         assert_eq!(leftovers(&prefix(name)), Vec::<String>::new());
     }
