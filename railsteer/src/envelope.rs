@@ -136,7 +136,8 @@ pub struct EnvelopePoint {
     /// Uncompensated lateral acceleration (0 on straight track).
     pub uncompensated_mps2: f64,
     /// The most any wheel's creep force uses of its friction limit at the
-    /// operating point.
+    /// operating point, against μ times the static wheel load (with the
+    /// quasi-static load transfer a loaded outer wheel can exceed 1).
     pub creep_utilisation_max: f64,
     /// Whether the actuators have authority there (no wheel's creep at its
     /// friction limit).
@@ -481,37 +482,56 @@ pub fn table(r: &EnvelopeReport) -> String {
     s
 }
 
-/// A figure of the envelope: bandwidth and phase margin of every point
-/// with authority against speed, one curve for straight track and one for
-/// each radius (the friction and conicity points at a speed are joined
-/// vertically: the spread), the criterion dashed.
+/// A figure of the envelope: bandwidth and phase margin against speed, for
+/// straight track and each radius the worst (solid) and the best (dashed)
+/// over friction and conicity at each speed, points with authority only;
+/// the criterion as a black dashed line.
 pub fn plot(r: &EnvelopeReport, path: &std::path::Path) -> Result<(), String> {
     use crate::plot::{line_chart, Panel, Series};
     let mut radii: Vec<Option<f64>> = Vec::new();
+    let mut speeds: Vec<f64> = Vec::new();
     for p in &r.points {
         if !radii.contains(&p.radius_m) {
             radii.push(p.radius_m);
         }
+        if !speeds.contains(&p.speed_kmh) {
+            speeds.push(p.speed_kmh);
+        }
     }
-    let (lo, hi) = r.points.iter().fold((f64::MAX, f64::MIN), |(a, b), p| {
-        (a.min(p.speed_kmh), b.max(p.speed_kmh))
-    });
+    let (lo, hi) = speeds
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), &v| (a.min(v), b.max(v)));
     let panel = |title: &str, unit: &str, f: &dyn Fn(&EnvelopePoint) -> Option<f64>, limit: f64| {
-        let mut series: Vec<Series> = radii
-            .iter()
-            .enumerate()
-            .map(|(k, rad)| Series {
-                label: rad.map_or("straight".to_string(), |x| format!("R {x:.0} m")),
-                points: r
-                    .points
-                    .iter()
-                    .filter(|p| p.radius_m == *rad && p.authority)
-                    .filter_map(|p| f(p).map(|v| (p.speed_kmh, v)))
-                    .collect(),
+        let mut series = Vec::new();
+        for (k, rad) in radii.iter().enumerate() {
+            let name = rad.map_or("straight".to_string(), |x| format!("R {x:.0} m"));
+            let spread: Vec<(f64, f64, f64)> = speeds
+                .iter()
+                .filter_map(|&v| {
+                    let vals: Vec<f64> = r
+                        .points
+                        .iter()
+                        .filter(|p| p.radius_m == *rad && p.speed_kmh == v && p.authority)
+                        .filter_map(f)
+                        .collect();
+                    let min = vals.iter().copied().fold(f64::INFINITY, f64::min);
+                    let max = vals.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                    (!vals.is_empty()).then_some((v, min, max))
+                })
+                .collect();
+            series.push(Series {
+                label: format!("{name}, worst"),
+                points: spread.iter().map(|&(v, min, _)| (v, min)).collect(),
                 dashed: false,
                 colour: k,
-            })
-            .collect();
+            });
+            series.push(Series {
+                label: format!("{name}, best"),
+                points: spread.iter().map(|&(v, _, max)| (v, max)).collect(),
+                dashed: true,
+                colour: k,
+            });
+        }
         series.push(Series {
             label: format!("criterion {limit} {unit}"),
             points: vec![(lo, limit), (hi, limit)],
