@@ -1,7 +1,9 @@
 //! The steering control law of one car: four independent wheelset loops.
 
+use crate::model::SteeringModel;
 use crate::pid::{Pid, PidGains};
 use crate::reference::{pure_rolling_offset_m, CurvatureEstimator};
+use crate::two_dof::{TwoDofLoop, TwoDofParams};
 use rt_core::msg::{bogie_of, BOGIES, WHEELSETS};
 use rt_core::param::{check_range, ParamError};
 use serde::{Deserialize, Serialize};
@@ -18,6 +20,10 @@ pub enum ControllerKind {
     /// stiffness, k_ψ l κ, from the estimated curvature), so the integral
     /// has only the remainder to build up.
     Feedforward,
+    /// The designed default: a reference model, a feed-forward through the
+    /// inverse of the speed-scheduled plant model and a rolled-off PID on
+    /// the error to the model's response (see [`crate::two_dof`]).
+    TwoDof,
 }
 
 impl ControllerKind {
@@ -26,6 +32,7 @@ impl ControllerKind {
         match self {
             ControllerKind::Paper => "paper",
             ControllerKind::Feedforward => "feedforward",
+            ControllerKind::TwoDof => "two-dof",
         }
     }
 }
@@ -69,7 +76,11 @@ pub struct ControllerParams {
     /// derivative gain is 0, not the paper's).
     #[serde(deserialize_with = "feedforward_gains")]
     pub feedforward: PidGains,
-    /// Scale of the feed-forward torque (1: the full radial-steering torque).
+    /// The two-degree-of-freedom law's reference model, feed-forward and
+    /// feedback.
+    pub two_dof: TwoDofParams,
+    /// Scale of the radial-steering torque k_ψ l κ that the feed-forward
+    /// and two-dof laws add (1: all of it).
     pub feedforward_gain: f64,
     /// Time constant of the curvature estimate's low-pass filter.
     pub curvature_filter_s: f64,
@@ -83,25 +94,71 @@ pub struct ControllerParams {
     pub soft_start_s: f64,
     /// Where the curvature comes from.
     pub curvature_source: CurvatureSource,
-    /// With the track map: how far ahead of each wheelset the curvature is
-    /// looked up, so the steering leads the curvature by the wheelset's own
-    /// response time.
+    /// With the track map: how far ahead of each wheelset the law looks up
+    /// the curvature it steers to, so the steering leads the curvature by
+    /// the wheelset's own response time. (The two-dof law also looks ahead
+    /// by its reference model's lag, speed × 2ζ/ω, on top.) The reference
+    /// the law publishes is the one at the wheelset itself.
     pub preview_m: f64,
+    /// A sine added to one wheelset's reference, to sweep the loop.
+    pub excitation: Excitation,
+}
+
+/// `[controller.excitation]`: a sine on one wheelset's reference offset, from
+/// a time on (the law's own time, its samples counted), for sweeping the
+/// closed loop through the whole stack: in simulation, on a HIL rig, or on
+/// the vehicle at standstill on rollers. Both the reference the law steers
+/// to and the one it publishes carry it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
+pub struct Excitation {
+    /// Which wheelset (1-4); 0: none.
+    pub wheelset: usize,
+    /// Amplitude, m.
+    pub amplitude_m: f64,
+    /// Frequency, Hz.
+    pub frequency_hz: f64,
+    /// Law time at which the sine starts (at phase 0).
+    pub start_s: f64,
+}
+
+impl Default for Excitation {
+    fn default() -> Self {
+        Self {
+            wheelset: 0,
+            amplitude_m: 0.5e-3,
+            frequency_hz: 1.0,
+            start_s: 1.0,
+        }
+    }
+}
+
+impl Excitation {
+    /// The offset added to wheelset `w`'s (0-based) reference at law time
+    /// `t_s`.
+    pub fn at(&self, w: usize, t_s: f64) -> f64 {
+        if self.wheelset != w + 1 || t_s < self.start_s {
+            return 0.0;
+        }
+        self.amplitude_m * (std::f64::consts::TAU * self.frequency_hz * (t_s - self.start_s)).sin()
+    }
 }
 
 impl Default for ControllerParams {
     fn default() -> Self {
         Self {
-            kind: ControllerKind::Feedforward,
+            kind: ControllerKind::TwoDof,
             paper: PidGains::default(),
             feedforward: feedforward_default_gains(),
+            two_dof: TwoDofParams::default(),
             feedforward_gain: 1.0,
             curvature_filter_s: 0.2,
             min_speed_mps: 2.0,
             min_curvature_1pm: 1.0 / 3000.0,
             soft_start_s: 0.2,
-            curvature_source: CurvatureSource::Gyro,
+            curvature_source: CurvatureSource::TrackMap,
             preview_m: 0.0,
+            excitation: Excitation::default(),
         }
     }
 }
@@ -154,12 +211,23 @@ impl ControllerParams {
             check_range(&kk("derivative-filter-s"), g.derivative_filter_s, 0.0, 1.0)?;
             check_range(&kk("output-limit"), g.output_limit, 0.0, 1e7)?;
         }
+        self.two_dof.validate(&k("two-dof"))?;
         check_range(&k("feedforward-gain"), self.feedforward_gain, 0.0, 2.0)?;
         check_range(&k("curvature-filter-s"), self.curvature_filter_s, 0.0, 10.0)?;
         check_range(&k("min-speed-mps"), self.min_speed_mps, 0.1, 50.0)?;
         check_range(&k("min-curvature-1pm"), self.min_curvature_1pm, 0.0, 0.05)?;
         check_range(&k("soft-start-s"), self.soft_start_s, 0.0, 10.0)?;
         check_range(&k("preview-m"), self.preview_m, -50.0, 50.0)?;
+        let e = |n: &str| format!("{prefix}.excitation.{n}");
+        check_range(
+            &e("wheelset"),
+            self.excitation.wheelset as f64,
+            0.0,
+            WHEELSETS as f64,
+        )?;
+        check_range(&e("amplitude-m"), self.excitation.amplitude_m, 0.0, 0.01)?;
+        check_range(&e("frequency-hz"), self.excitation.frequency_hz, 0.0, 200.0)?;
+        check_range(&e("start-s"), self.excitation.start_s, 0.0, 1e6)?;
         Ok(())
     }
 }
@@ -180,6 +248,9 @@ pub struct VehicleDesign {
     pub semi_wheelbase_m: f64,
     /// Half the distance between the bogie centres.
     pub bogie_half_distance_m: f64,
+    /// Each wheelset's offset response to its torque, scheduled on speed
+    /// (the two-dof law's plant model).
+    pub steering: SteeringModel,
 }
 
 impl VehicleDesign {
@@ -242,9 +313,12 @@ pub struct SteeringLaw {
     design: VehicleDesign,
     dt_s: f64,
     pids: [Pid; WHEELSETS],
+    loops: [TwoDofLoop; WHEELSETS],
     curvature: [CurvatureEstimator; BOGIES],
     on_for_s: [f64; WHEELSETS],
     map: crate::map::TrackMap,
+    /// Samples taken since the law was built (its own time).
+    samples: u64,
 }
 
 impl SteeringLaw {
@@ -252,15 +326,17 @@ impl SteeringLaw {
     pub fn new(p: ControllerParams, design: VehicleDesign, dt_s: f64) -> Self {
         let gains = match p.kind {
             ControllerKind::Paper => p.paper.clone(),
-            ControllerKind::Feedforward => p.feedforward.clone(),
+            ControllerKind::Feedforward | ControllerKind::TwoDof => p.feedforward.clone(),
         };
         Self {
             pids: std::array::from_fn(|_| Pid::new(gains.clone(), dt_s)),
+            loops: Default::default(),
             curvature: std::array::from_fn(|_| {
                 CurvatureEstimator::new(p.curvature_filter_s, dt_s, p.min_speed_mps)
             }),
             on_for_s: [0.0; WHEELSETS],
             map: crate::map::TrackMap::default(),
+            samples: 0,
             p,
             design,
             dt_s,
@@ -295,6 +371,8 @@ impl SteeringLaw {
     /// One tick.
     pub fn update(&mut self, i: &LawInputs) -> LawOutputs {
         let mut out = LawOutputs::default();
+        let t_s = self.samples as f64 * self.dt_s;
+        self.samples += 1;
         // The gyro estimates run always: they stand in when the map cannot.
         for b in 0..BOGIES {
             out.curvature_1pm[b] = self.curvature[b].update(i.yaw_rate_radps[b], i.speed_mps);
@@ -307,49 +385,97 @@ impl SteeringLaw {
                 out.curvature_1pm[b] = self.map.curvature_at(i.odometer_m + ahead);
             }
         }
+        let lead_m = match self.p.kind {
+            ControllerKind::TwoDof => i.speed_mps.max(0.0) * self.p.two_dof.reference_lag_s(),
+            _ => 0.0,
+        };
+        let mut feedback_n_m = [0.0; WHEELSETS];
+        let mut fades = [0.0; WHEELSETS];
         for w in 0..WHEELSETS {
-            let kappa = if map {
-                self.map
-                    .curvature_at(i.odometer_m + d.wheelset_ahead_m(w) + self.p.preview_m)
+            // The curvature under the wheelset (its published reference) and
+            // the one ahead it steers to.
+            let (kappa, kappa_ahead) = if map {
+                let at = i.odometer_m + d.wheelset_ahead_m(w);
+                (
+                    self.map.curvature_at(at),
+                    self.map.curvature_at(at + self.p.preview_m + lead_m),
+                )
             } else {
-                out.curvature_1pm[bogie_of(w)]
+                let k = out.curvature_1pm[bogie_of(w)];
+                (k, k)
             };
-            let reference =
-                pure_rolling_offset_m(d.half_gauge_m, d.wheel_radius_m, d.conicity, kappa);
-            out.reference_m[w] = reference;
-            let in_curve = kappa.abs() >= self.p.min_curvature_1pm;
-            if !(i.permitted[w] && in_curve && i.offset_m[w].is_finite()) {
+            let eq7 =
+                |k: f64| pure_rolling_offset_m(d.half_gauge_m, d.wheel_radius_m, d.conicity, k);
+            let excitation = self.p.excitation.at(w, t_s);
+            out.reference_m[w] = eq7(kappa) + excitation;
+            let curving_reference = eq7(kappa_ahead);
+            let reference = curving_reference + excitation;
+            let in_curve = kappa_ahead.abs() >= self.p.min_curvature_1pm;
+            let model = d.steering.at(w, i.speed_mps);
+            let usable = self.p.kind != ControllerKind::TwoDof || model.is_valid();
+            if !(i.permitted[w] && in_curve && i.offset_m[w].is_finite() && usable) {
                 // Off: forget the past so the next start is bumpless.
                 self.pids[w].reset(0.0);
+                self.loops[w].reset();
                 self.on_for_s[w] = 0.0;
                 continue;
             }
             // Front wheelsets (0, 2) are held radial by a clockwise torque in
             // a right-hand curve, rear ones by a counter-clockwise one.
-            let ff = match self.p.kind {
-                ControllerKind::Paper => 0.0,
-                ControllerKind::Feedforward => {
-                    let sign = if w % 2 == 0 { -1.0 } else { 1.0 };
-                    sign * self.p.feedforward_gain
-                        * d.primary_yaw_n_m_per_rad
-                        * d.semi_wheelbase_m
-                        * kappa
+            let sign = if w % 2 == 0 { -1.0 } else { 1.0 };
+            let radial =
+                sign * self.p.feedforward_gain * d.primary_yaw_n_m_per_rad * d.semi_wheelbase_m;
+            let u = match self.p.kind {
+                ControllerKind::TwoDof => {
+                    let t = &self.p.two_dof;
+                    // The virtual torque, without the model's static torque
+                    // for the curving reference: that part is the radial-
+                    // steering torque, added physically after the mixing.
+                    let cancel = -t.model_gain * curving_reference / model.dc_gain_m_per_n_m;
+                    let o = self.loops[w].update(
+                        t,
+                        &model,
+                        self.dt_s,
+                        reference,
+                        i.offset_m[w],
+                        cancel,
+                    );
+                    feedback_n_m[w] = o.feedback_n_m;
+                    o.feedforward_n_m + cancel + radial * kappa_ahead
+                }
+                kind => {
+                    let ff = match kind {
+                        ControllerKind::Feedforward => radial * kappa_ahead,
+                        _ => 0.0,
+                    };
+                    let error = reference - i.offset_m[w];
+                    let d_input = if self.pids[w].gains().derivative_on_measurement {
+                        -i.offset_m[w]
+                    } else {
+                        error
+                    };
+                    self.pids[w].update_with(error, d_input, ff)
                 }
             };
-            let error = reference - i.offset_m[w];
-            let d_input = if self.pids[w].gains().derivative_on_measurement {
-                -i.offset_m[w]
-            } else {
-                error
-            };
-            let u = self.pids[w].update_with(error, d_input, ff);
             let fade = if self.p.soft_start_s > 0.0 {
                 (self.on_for_s[w] / self.p.soft_start_s).min(1.0)
             } else {
                 1.0
             };
             self.on_for_s[w] += self.dt_s;
-            out.torque_n_m[w] = u * fade;
+            out.torque_n_m[w] = u;
+            fades[w] = fade;
+        }
+        // The two-dof law's feedback torques through the bogies' decoupler
+        // (a wheelset off contributes nothing to its neighbour), then the
+        // fade-in and the limit.
+        let limit = self.p.two_dof.output_limit;
+        for (w, (torque, fade)) in out.torque_n_m.iter_mut().zip(fades).enumerate() {
+            if self.p.kind == ControllerKind::TwoDof && fade > 0.0 {
+                let mixed = d.steering.mix(w, &feedback_n_m);
+                *torque = (*torque + mixed).clamp(-limit, limit);
+            }
+            *torque *= fade;
         }
         out
     }
@@ -368,6 +494,17 @@ pub(crate) mod tests {
             primary_yaw_n_m_per_rad: 13.2e6,
             semi_wheelbase_m: 1.05,
             bogie_half_distance_m: 6.9,
+            steering: crate::model::SteeringModel::uniform(model_point(), model_point()),
+        }
+    }
+
+    /// A plausible plant model: the baseline's figures at 75 km/h.
+    pub(crate) fn model_point() -> crate::model::ModelPoint {
+        crate::model::ModelPoint {
+            dc_gain_m_per_n_m: 9.4e-8,
+            natural_rad_s: 13.6,
+            damping: 0.3,
+            zero_rad_s: 100.0,
         }
     }
 
@@ -409,9 +546,22 @@ pub(crate) mod tests {
         assert!(o.reference_m[0].abs() < 1e-6);
     }
 
+    /// Both laws with a curving feed-forward: on the reference in a steady
+    /// curve they ask for the radial-steering torque, faded in.
     #[test]
     fn feedforward_is_the_radial_steering_torque_and_fades_in() {
-        let mut law = SteeringLaw::new(ControllerParams::default(), design(), 1e-3);
+        for kind in [ControllerKind::Feedforward, ControllerKind::TwoDof] {
+            radial_steering_torque_of(kind);
+        }
+    }
+
+    fn radial_steering_torque_of(kind: ControllerKind) {
+        let p = ControllerParams {
+            kind,
+            curvature_source: CurvatureSource::Gyro,
+            ..ControllerParams::default()
+        };
+        let mut law = SteeringLaw::new(p, design(), 1e-3);
         // Let the curvature estimate settle, loop off.
         for _ in 0..3000 {
             law.update(&curving(false));
@@ -430,10 +580,10 @@ pub(crate) mod tests {
         let ff = 13.2e6 * 1.05 / 300.0;
         assert!(
             (o.torque_n_m[0] + ff).abs() < 0.01 * ff,
-            "{:?}",
+            "{kind:?}: {:?}",
             o.torque_n_m
         );
-        assert!((o.torque_n_m[1] - ff).abs() < 0.01 * ff);
+        assert!((o.torque_n_m[1] - ff).abs() < 0.01 * ff, "{kind:?}");
         assert!((o.reference_m[0] - r).abs() < 1e-9);
     }
 
@@ -459,9 +609,9 @@ pub(crate) mod tests {
     }
 
     /// With the track map, each wheelset's reference is Eq. 7 of the map's
-    /// curvature at that wheelset's position by the odometer (plus the
-    /// preview); without a valid odometer reading the gyro estimate stands
-    /// in.
+    /// curvature at that wheelset's position by the odometer, and the law
+    /// steers to the curvature `preview-m` ahead; without a valid odometer
+    /// reading the gyro estimate stands in.
     #[test]
     fn the_track_map_gives_each_wheelset_the_curvature_under_it() {
         use crate::map::{MapPiece, TrackMap};
@@ -481,18 +631,35 @@ pub(crate) mod tests {
                 curvature_end_1pm: k,
             },
         ]);
-        let p = ControllerParams {
+        let p = |preview_m: f64| ControllerParams {
+            kind: ControllerKind::Feedforward,
             curvature_source: CurvatureSource::TrackMap,
-            preview_m: 2.0,
+            preview_m,
+            soft_start_s: 0.0,
             ..ControllerParams::default()
         };
-        let mut law = SteeringLaw::new(p, design(), 1e-3).with_map(map);
+        let mut law = SteeringLaw::new(p(2.0), design(), 1e-3).with_map(map.clone());
         let mut i = curving(true);
         i.yaw_rate_radps = [0.0; 2];
         i.odometer_m = 150.0;
+        let mut no_preview = SteeringLaw::new(p(0.0), design(), 1e-3).with_map(map);
+        let o0 = no_preview.update(&i);
         let o = law.update(&i);
+        // Steering to the curvature 2 m ahead (the offset at 0, the first
+        // sample: P e + I e dt plus the radial torque), with the same
+        // published reference.
+        for (law_o, ahead) in [(&o, 2.0), (&o0, 0.0)] {
+            let kw = k * (150.0 + design().wheelset_ahead_m(0) + ahead - 100.0) / 100.0;
+            let e = pure_rolling_offset_m(0.7175, 0.43, 0.2, kw);
+            let want = 1e7 * e + 2e6 * e * 1e-3 - 13.2e6 * 1.05 * kw;
+            assert!(
+                (law_o.torque_n_m[0] - want).abs() < 1e-6 * want.abs(),
+                "{law_o:?} {want}"
+            );
+        }
+        assert_eq!(o.reference_m, o0.reference_m);
         for w in 0..4 {
-            let s = 150.0 + design().wheelset_ahead_m(w) + 2.0;
+            let s = 150.0 + design().wheelset_ahead_m(w);
             let want = pure_rolling_offset_m(0.7175, 0.43, 0.2, k * (s - 100.0) / 100.0);
             assert!((o.reference_m[w] - want).abs() < 1e-12, "ws{}", w + 1);
         }

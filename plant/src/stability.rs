@@ -96,8 +96,15 @@ pub fn eigenvalues(a: &DMatrix<f64>) -> Vec<Complex64> {
 /// a closed loop whose gains are 1e10 next to plant terms of 1 loses every
 /// digit of its slow modes without it.
 pub fn balance(a: &DMatrix<f64>) -> DMatrix<f64> {
+    balance_with_scaling(a).0
+}
+
+/// [`balance`], with the diagonal of D: the balanced matrix is D⁻¹ A D, so
+/// a state x of A is D x̃ of the balanced one.
+pub fn balance_with_scaling(a: &DMatrix<f64>) -> (DMatrix<f64>, Vec<f64>) {
     let n = a.nrows();
     let mut m = a.clone();
+    let mut d = vec![1.0; n];
     let radix = 2.0_f64;
     for _ in 0..100 {
         let mut converged = true;
@@ -126,6 +133,7 @@ pub fn balance(a: &DMatrix<f64>) -> DMatrix<f64> {
             }
             if (cc + rr) < 0.95 * s {
                 converged = false;
+                d[i] *= f;
                 for j in 0..n {
                     m[(i, j)] /= f;
                 }
@@ -138,7 +146,7 @@ pub fn balance(a: &DMatrix<f64>) -> DMatrix<f64> {
             break;
         }
     }
-    m
+    (m, d)
 }
 
 /// Every mode of the linearised vehicle: oscillatory ones once (Im λ > 0),

@@ -12,7 +12,7 @@
 
 use crate::config::Config;
 use crate::simrun;
-use controller::{ControllerKind, PidGains};
+use controller::{ControllerKind, ModelPoint, PidGains, TwoDofParams};
 use nalgebra::DMatrix;
 
 use plant::model::{bogie_dof, wheelset_dof, Geometry, State, NQ, NX};
@@ -55,77 +55,266 @@ pub struct LoopReport {
     pub rolloff_hz: Option<f64>,
 }
 
-const EXTRA: usize = 5; // integral, derivative filter, delay (two), actuator lag
+/// The most states any law needs per wheelset (the two-dof law's seven;
+/// a PID uses two and leaves the rest decoupled).
+pub const LAW_STATES: usize = 7;
 
-/// The curvature estimate's loop: the reference (Eq. 7) and the feed-forward
-/// follow the bogies' own yaw rates (κ̂ = -ω/V, low-passed), so the steering
-/// moves its own reference. One state per bogie, after the wheelsets'.
+/// Per wheelset: the law's states, the delay's two Padé states and the
+/// applied torque (the actuator's lag).
+const EXTRA: usize = LAW_STATES + 3;
+
+/// One wheelset's control law as a linear system about its operating
+/// point, with the wheelset's reference r, its measured offset y and the
+/// curvature κ as inputs:
+///
+/// x' = a x + b_r r + b_y y,   u = c·x + d_r r + d_y y + u_per_curvature κ.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WheelsetLaw {
+    /// LAW_STATES × LAW_STATES.
+    pub a: DMatrix<f64>,
+    /// The reference's input column.
+    pub b_r: Vec<f64>,
+    /// The measurement's input column.
+    pub b_y: Vec<f64>,
+    /// The output row of the part applied through the law's mix (the
+    /// feedback).
+    pub c: Vec<f64>,
+    /// The output row of the part applied to the wheelset's own actuator
+    /// only (the two-dof law's feed-forward).
+    pub c_own: Vec<f64>,
+    /// The reference's feed-through.
+    pub d_r: f64,
+    /// The measurement's feed-through.
+    pub d_y: f64,
+    /// Torque per unit curvature outside the reference (the curving
+    /// feed-forward), N m².
+    pub u_per_curvature: f64,
+}
+
+impl WheelsetLaw {
+    fn zeros() -> Self {
+        let mut a = DMatrix::zeros(LAW_STATES, LAW_STATES);
+        // Unused states: decoupled and stable (distinct rates: a block of
+        // one eigenvalue repeated many times stalls the Schur iteration).
+        for k in 0..LAW_STATES {
+            a[(k, k)] = -2.0 - k as f64;
+        }
+        Self {
+            a,
+            b_r: vec![0.0; LAW_STATES],
+            b_y: vec![0.0; LAW_STATES],
+            c: vec![0.0; LAW_STATES],
+            c_own: vec![0.0; LAW_STATES],
+            d_r: 0.0,
+            d_y: 0.0,
+            u_per_curvature: 0.0,
+        }
+    }
+
+    /// The PID of `g` (states: integral, derivative filter) plus a curving
+    /// torque of `u_per_curvature` N m².
+    pub fn pid(g: &PidGains, u_per_curvature: f64) -> Self {
+        let mut l = Self::zeros();
+        let tf = g.derivative_filter_s.max(1e-4);
+        // z' = r - y; f' = (e_d - f)/tf with e_d = r - y (on the error) or
+        // -y (on the measurement); u = P e + I z + D (e_d - f)/tf.
+        l.a[(0, 0)] = 0.0;
+        l.b_r[0] = 1.0;
+        l.b_y[0] = -1.0;
+        l.a[(1, 1)] = -1.0 / tf;
+        l.b_y[1] = -1.0 / tf;
+        if !g.derivative_on_measurement {
+            l.b_r[1] = 1.0 / tf;
+        }
+        l.c[0] = g.i;
+        l.c[1] = -g.d / tf;
+        l.d_y = -(g.p + g.d / tf);
+        l.d_r = g.p
+            + if g.derivative_on_measurement {
+                0.0
+            } else {
+                g.d / tf
+            };
+        l.u_per_curvature = u_per_curvature;
+        l
+    }
+
+    /// The two-dof law of `p` at model point `m` (see
+    /// [`controller::two_dof`]), plus a curving torque of
+    /// `u_per_curvature` N m². States: r_f, ṙ_f, the feed-forward after
+    /// the model zero's low-pass, the integral, the derivative's filter
+    /// and the roll-off's two.
+    pub fn two_dof(p: &TwoDofParams, m: &ModelPoint, u_per_curvature: f64) -> Self {
+        let mut l = Self::zeros();
+        let tau = std::f64::consts::TAU;
+        let (g0, wn, zeta, z) = (
+            m.dc_gain_m_per_n_m,
+            m.natural_rad_s,
+            m.damping,
+            m.zero_rad_s,
+        );
+        let wq = tau * p.reference_hz;
+        let zq = p.reference_damping;
+        // r_f'' = wq² (r - r_f) - 2 zq wq r_f'.
+        l.a[(0, 0)] = 0.0;
+        l.a[(0, 1)] = 1.0;
+        l.a[(1, 0)] = -wq * wq;
+        l.a[(1, 1)] = -2.0 * zq * wq;
+        l.b_r[1] = wq * wq;
+        // inverse = k (r_f + 2ζ/ωn r_f' + r_f''/ωn²) / G0, through 1/(1 + s/z).
+        let k = p.model_gain / g0;
+        let c_rf = k * (1.0 - wq * wq / (wn * wn));
+        let c_rfd = k * (2.0 * zeta / wn - 2.0 * zq * wq / (wn * wn));
+        let c_r = k * wq * wq / (wn * wn);
+        l.a[(2, 0)] = z * c_rf;
+        l.a[(2, 1)] = z * c_rfd;
+        l.a[(2, 2)] = -z;
+        l.b_r[2] = z * c_r;
+        // z' = r_f - y.
+        l.a[(3, 3)] = 0.0;
+        l.a[(3, 0)] = 1.0;
+        l.b_y[3] = -1.0;
+        // Filtered offset: f' = (y - f)/td, its rate (y - f)/td.
+        let td = p.derivative_filter_s;
+        l.a[(4, 4)] = -1.0 / td;
+        l.b_y[4] = 1.0 / td;
+        // v = kp (r_f - y) + ki z + kd (r_f' - (y - f)/td).
+        let (kp, ki, kd) = p.gains_at(m);
+        let mut v_x = [0.0; LAW_STATES];
+        v_x[0] = kp;
+        v_x[1] = kd;
+        v_x[3] = ki;
+        v_x[4] = kd / td;
+        let v_y = -kp - kd / td;
+        // Roll-off: s1'' = wr² (v - s1) - 2 zr wr s1'.
+        let wr = tau * p.rolloff_hz;
+        l.a[(5, 5)] = 0.0;
+        l.a[(5, 6)] = 1.0;
+        for (c, vc) in v_x.iter().enumerate() {
+            l.a[(6, c)] += wr * wr * vc;
+        }
+        l.b_y[6] += wr * wr * v_y;
+        l.a[(6, 5)] -= wr * wr;
+        l.a[(6, 6)] = -2.0 * p.rolloff_damping * wr;
+        l.c_own[2] = 1.0;
+        l.c[5] = 1.0;
+        l.u_per_curvature = u_per_curvature;
+        l
+    }
+}
+
+/// A law's four wheelset loops, linearised: each computes a torque of its
+/// own and a (virtual) one; wheelset j's actuator is asked for its own,
+/// plus Σ_i mix[j][i] of the virtual ones (the two-dof law's bogie
+/// decoupler on its feedback; the identity for the PIDs), plus its own
+/// `u_per_curvature` κ.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinearLaw {
+    /// Per wheelset.
+    pub wheelsets: [WheelsetLaw; WHEELSETS],
+    /// The actuator demands per virtual torque.
+    pub mix: [[f64; WHEELSETS]; WHEELSETS],
+}
+
+/// The identity mix.
+fn identity_mix() -> [[f64; WHEELSETS]; WHEELSETS] {
+    std::array::from_fn(|j| std::array::from_fn(|i| if i == j { 1.0 } else { 0.0 }))
+}
+
+impl LinearLaw {
+    /// The same PID on every wheelset, no curving torque.
+    pub fn pid(g: &PidGains) -> Self {
+        Self {
+            wheelsets: std::array::from_fn(|_| WheelsetLaw::pid(g, 0.0)),
+            mix: identity_mix(),
+        }
+    }
+
+    /// Law `kind` of `cfg` at `speed_mps` (the two-dof law's gains and
+    /// model are scheduled on speed).
+    pub fn of(cfg: &Config, kind: ControllerKind, speed_mps: f64) -> Self {
+        let d = simrun::vehicle_design(cfg);
+        let c = &cfg.controller;
+        // The radial-steering torque per curvature on wheelset w: negative
+        // on the leading wheelsets (see `SteeringLaw::update`).
+        let radial = |w: usize| {
+            let sign = if w.is_multiple_of(2) { -1.0 } else { 1.0 };
+            sign * c.feedforward_gain * d.primary_yaw_n_m_per_rad * d.semi_wheelbase_m
+        };
+        let rho = d.half_gauge_m * d.wheel_radius_m / d.conicity;
+        let mix = match kind {
+            ControllerKind::TwoDof => std::array::from_fn(|j| {
+                std::array::from_fn(|i| {
+                    if i / 2 == j / 2 {
+                        d.steering.decoupler[j % 2][i % 2]
+                    } else {
+                        0.0
+                    }
+                })
+            }),
+            _ => identity_mix(),
+        };
+        Self {
+            wheelsets: std::array::from_fn(|w| match kind {
+                ControllerKind::Paper => WheelsetLaw::pid(&c.paper, 0.0),
+                ControllerKind::Feedforward => WheelsetLaw::pid(&c.feedforward, radial(w)),
+                ControllerKind::TwoDof => {
+                    let m = d.steering.at(w, speed_mps);
+                    // The feed-forward's static torque for the curving
+                    // reference (ρ per unit curvature) is replaced by the
+                    // radial one.
+                    let cancel = c.two_dof.model_gain * rho / m.dc_gain_m_per_n_m;
+                    WheelsetLaw::two_dof(&c.two_dof, &m, radial(w) - cancel)
+                }
+            }),
+            mix,
+        }
+    }
+}
+
+/// The curvature estimate's loop: the reference (Eq. 7) and the curving
+/// torque follow the bogies' own yaw rates (κ̂ = -ω/V, low-passed), so the
+/// steering moves its own reference. One state per bogie, after the
+/// wheelsets'.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Estimator {
     /// Reference offset per unit curvature, a r0 / λ.
     pub reference_per_curvature_m2: f64,
-    /// Feed-forward torque per unit curvature on a front wheelset (the rear
-    /// one takes its negative); 0 for the paper's law.
-    pub feedforward_per_curvature_n_m2: f64,
     /// The estimate's filter time constant.
     pub tau_s: f64,
 }
 
 impl Estimator {
-    /// The estimator of `cfg`'s controller for law `kind`.
-    pub fn of(cfg: &Config, kind: ControllerKind) -> Self {
-        let d = simrun::vehicle_design(cfg);
+    /// The estimator of `cfg`'s controller.
+    pub fn of(cfg: &Config) -> Self {
+        let v = &cfg.vehicle;
         Self {
-            reference_per_curvature_m2: d.half_gauge_m * d.wheel_radius_m / d.conicity,
-            feedforward_per_curvature_n_m2: match kind {
-                ControllerKind::Paper => 0.0,
-                ControllerKind::Feedforward => {
-                    -cfg.controller.feedforward_gain
-                        * d.primary_yaw_n_m_per_rad
-                        * d.semi_wheelbase_m
-                }
-            },
+            reference_per_curvature_m2: v.half_gauge_m * v.wheel_radius_m / v.conicity_active,
             tau_s: cfg.controller.curvature_filter_s.max(1e-4),
         }
     }
 }
 
-/// The estimator loop of `cfg`'s controller for law `kind`: with the
-/// curvature from the track map the reference does not follow the bogie's
-/// own yaw, so there is none.
-pub fn estimator_for(cfg: &Config, kind: ControllerKind) -> Option<Estimator> {
+/// The estimator loop of `cfg`'s controller: with the curvature from the
+/// track map the reference does not follow the bogie's own yaw, so there
+/// is none.
+pub fn estimator_for(cfg: &Config) -> Option<Estimator> {
     match cfg.controller.curvature_source {
-        controller::CurvatureSource::Gyro => Some(Estimator::of(cfg, kind)),
+        controller::CurvatureSource::Gyro => Some(Estimator::of(cfg)),
         controller::CurvatureSource::TrackMap => None,
     }
 }
 
 /// The closed loop's own states of wheelset `i`, after the plant's: the
-/// PID's integral, its derivative filter, the delay's two Padé states and
-/// the applied torque (the actuator's lag).
-fn loop_states(i: usize) -> (usize, usize, [usize; 2], usize) {
+/// law's first state, the delay's two Padé states and the applied torque
+/// (the actuator's lag).
+fn loop_states(i: usize) -> (usize, [usize; 2], usize) {
     let base = NX + EXTRA * i;
-    (base, base + 1, [base + 2, base + 3], base + 4)
-}
-
-/// The input column of wheelset `i`'s reference in [`closed_loop`]'s state
-/// equation: the reference enters the error e = r - y like -y does.
-pub fn reference_input(gains: &PidGains, delay_s: f64, lag_s: f64, i: usize) -> Vec<f64> {
-    let n = NX + EXTRA * WHEELSETS + BOGIES;
-    let tf = gains.derivative_filter_s.max(1e-4);
-    let lag = lag_s.max(1e-5);
-    let (z, f, [_, w2], t) = loop_states(i);
-    let mut b = vec![0.0; n];
-    let u_r = gains.p + gains.d / tf;
-    b[z] = 1.0;
-    b[f] = 1.0 / tf;
-    // The second-order Padé passes its input through directly (see
-    // [`closed_loop`]) and feeds its second state.
-    if delay_s > 0.0 {
-        b[w2] = u_r;
-    }
-    b[t] = u_r / lag;
-    b
+    (
+        base,
+        [base + LAW_STATES, base + LAW_STATES + 1],
+        base + LAW_STATES + 2,
+    )
 }
 
 /// |y_i / r_i| of the closed loop `m` at `freq_hz`, by one complex solve.
@@ -163,12 +352,91 @@ fn response(m: &DMatrix<f64>, b: &[f64], output: usize, freq_hz: f64) -> num_com
         .map_or(Complex64::new(f64::NAN, f64::NAN), |x| x[output])
 }
 
+/// The frequency response of one output of x' = m x + b u, at many
+/// frequencies: one balancing and Hessenberg reduction (O(n³)), then O(n²)
+/// per frequency instead of a full LU each.
+pub struct Resolvent {
+    h: DMatrix<f64>,
+    rhs: nalgebra::DVector<f64>,
+    row: nalgebra::DVector<f64>,
+}
+
+impl Resolvent {
+    /// Output `output` of x' = m x + b u.
+    pub fn new(m: &DMatrix<f64>, b: &[f64], output: usize) -> Self {
+        // m = D m̃ D⁻¹ and m̃ = Q H Qᵀ: x = D Q (jω - H)⁻¹ Qᵀ D⁻¹ b.
+        let (mb, d) = plant::stability::balance_with_scaling(m);
+        let (q, h) = mb.hessenberg().unpack();
+        let n = m.nrows();
+        let db = nalgebra::DVector::from_fn(n, |r, _| b[r] / d[r]);
+        Self {
+            rhs: q.transpose() * db,
+            row: q.row(output).transpose() * d[output],
+            h,
+        }
+    }
+
+    /// The response at `freq_hz` (NaN if jω is an eigenvalue).
+    pub fn at(&self, freq_hz: f64) -> num_complex::Complex64 {
+        use num_complex::Complex64;
+        let n = self.h.nrows();
+        let jw = Complex64::new(0.0, std::f64::consts::TAU * freq_hz);
+        // (jω - H) x = rhs, H upper Hessenberg: Gaussian elimination with
+        // pivoting between neighbouring rows keeps the form.
+        let mut a: Vec<Complex64> = (0..n * n)
+            .map(|k| {
+                let (r, c) = (k / n, k % n);
+                let v = Complex64::new(-self.h[(r, c)], 0.0);
+                if r == c {
+                    v + jw
+                } else {
+                    v
+                }
+            })
+            .collect();
+        let mut x: Vec<Complex64> = self.rhs.iter().map(|&v| Complex64::new(v, 0.0)).collect();
+        for k in 0..n.saturating_sub(1) {
+            if a[(k + 1) * n + k].norm() > a[k * n + k].norm() {
+                for j in k..n {
+                    a.swap(k * n + j, (k + 1) * n + j);
+                }
+                x.swap(k, k + 1);
+            }
+            let pivot = a[k * n + k];
+            if pivot.norm() == 0.0 {
+                return Complex64::new(f64::NAN, f64::NAN);
+            }
+            let l = a[(k + 1) * n + k] / pivot;
+            if l.norm() != 0.0 {
+                for j in k..n {
+                    let v = a[k * n + j];
+                    a[(k + 1) * n + j] -= l * v;
+                }
+                let v = x[k];
+                x[k + 1] -= l * v;
+            }
+        }
+        for i in (0..n).rev() {
+            let mut s = x[i];
+            for j in i + 1..n {
+                s -= a[i * n + j] * x[j];
+            }
+            let pivot = a[i * n + i];
+            if pivot.norm() == 0.0 {
+                return Complex64::new(f64::NAN, f64::NAN);
+            }
+            x[i] = s / pivot;
+        }
+        self.row.iter().zip(&x).map(|(&r, &xi)| xi * r).sum()
+    }
+}
+
 /// The -3 dB bandwidth and the roll-off of wheelset 1's reference-to-offset
 /// response (see [`LoopReport`]), by a log sweep from 1 mHz to 100 Hz and
 /// bisection at the crossings.
 pub fn bandwidth_of(m: &DMatrix<f64>, b: &[f64]) -> (Option<f64>, Option<f64>) {
-    let out = wheelset_dof(0);
-    let gain = |f: f64| reference_gain(m, b, out, f);
+    let r = Resolvent::new(m, b, wheelset_dof(0));
+    let gain = |f: f64| r.at(f).norm();
     let target = gain(1e-4) / std::f64::consts::SQRT_2;
     let refine = |mut lo: f64, mut hi: f64, above_at_lo: bool| {
         for _ in 0..40 {
@@ -198,12 +466,12 @@ pub fn bandwidth_of(m: &DMatrix<f64>, b: &[f64]) -> (Option<f64>, Option<f64>) {
 /// The resonance peak of wheelset 1's reference-to-offset response: the
 /// largest |y/r| relative to DC from 1 mHz to 100 Hz, in dB.
 pub fn peak_db(m: &DMatrix<f64>, b: &[f64]) -> f64 {
-    let out = wheelset_dof(0);
-    let dc = reference_gain(m, b, out, 1e-4);
+    let r = Resolvent::new(m, b, wheelset_dof(0));
+    let dc = r.at(1e-4).norm();
     let mut f = 1e-3;
     let mut peak = 0.0f64;
     while f < 100.0 {
-        peak = peak.max(reference_gain(m, b, out, f) / dc);
+        peak = peak.max(r.at(f).norm() / dc);
         f *= 1.02;
     }
     20.0 * peak.log10()
@@ -241,23 +509,24 @@ pub fn margins(l: &BrokenLoop, delay_s: f64) -> (Option<f64>, Option<f64>, Optio
     (gm, pm, dm)
 }
 
-/// The closed-loop system matrix about (`x`, `g`, `torque`), with the
-/// curvature estimator's loop when `estimator` is given (without it, the
+/// The closed loop about (`x`, `g`, `torque`) with `law`, and wheelset 1's
+/// reference input column (its reference enters the law as `r`). With
+/// `estimator` the curvature estimate's loop is closed (without it, the
 /// estimator's states are left decoupled and the reference fixed). A
 /// `delay_s` or `lag_s` of 0 leaves that element out of the loop.
 pub fn closed_loop(
     vehicle: &Vehicle,
     point: (&State, &Geometry, &[f64; WHEELSETS]),
-    gains: &PidGains,
+    law: &LinearLaw,
     delay_s: f64,
     lag_s: f64,
     estimator: Option<&Estimator>,
-) -> DMatrix<f64> {
+) -> (DMatrix<f64>, Vec<f64>) {
     let (a, b) = linearise_at(vehicle, point.0, point.1, point.2);
     let n = NX + EXTRA * WHEELSETS + BOGIES;
     let mut m = DMatrix::zeros(n, n);
+    let mut bref = vec![0.0; n];
     m.view_mut((0, 0), (NX, NX)).copy_from(&a);
-    let tf = gains.derivative_filter_s.max(1e-4);
     let lag = lag_s.max(1e-5);
     let kappa = |j: usize| NX + EXTRA * WHEELSETS + j;
     for j in 0..BOGIES {
@@ -270,29 +539,58 @@ pub fn closed_loop(
             None => m[(kappa(j), kappa(j))] = -1.0,
         }
     }
+    // Each law's states, and its (virtual) torque as coefficients of the
+    // state and of wheelset 1's reference.
+    let rho = estimator.map_or(0.0, |e| e.reference_per_curvature_m2);
+    let mut virt = vec![vec![0.0; n]; WHEELSETS];
+    let mut own = vec![vec![0.0; n]; WHEELSETS];
+    let mut virt_r = [0.0; WHEELSETS];
     for i in 0..WHEELSETS {
+        let l = &law.wheelsets[i];
         let y = wheelset_dof(i);
-        let (z, f, [w1, w2], t) = loop_states(i);
-        // u = P e + I z + D (e - f) / Tf + ff, with e = r - y about the
-        // operating point; r and ff follow the bogie's curvature estimate.
-        let mut u = vec![0.0; n];
-        u[y] = -(gains.p + gains.d / tf);
-        u[z] = gains.i;
-        u[f] = -gains.d / tf;
-        m[(z, y)] = -1.0;
-        m[(f, y)] = -1.0 / tf;
-        m[(f, f)] = -1.0 / tf;
-        if let Some(e) = estimator {
-            let k = kappa(bogie_of(i));
-            let r = e.reference_per_curvature_m2;
-            let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
-            let d_on_error = !gains.derivative_on_measurement;
-            u[k] = gains.p * r + sign * e.feedforward_per_curvature_n_m2;
-            m[(z, k)] += r;
-            if d_on_error {
-                u[k] += gains.d / tf * r;
-                m[(f, k)] += r / tf;
+        let (base, _, _) = loop_states(i);
+        // The law's inputs as coefficients of the state: r = ρ κ̂ (with the
+        // estimator), y the offset.
+        let k = kappa(bogie_of(i));
+        for r in 0..LAW_STATES {
+            for c in 0..LAW_STATES {
+                m[(base + r, base + c)] = l.a[(r, c)];
             }
+            m[(base + r, y)] += l.b_y[r];
+            if estimator.is_some() {
+                m[(base + r, k)] += l.b_r[r] * rho;
+            }
+            if i == 0 {
+                bref[base + r] += l.b_r[r];
+            }
+        }
+        for c in 0..LAW_STATES {
+            virt[i][base + c] = l.c[c];
+            own[i][base + c] = l.c_own[c];
+        }
+        virt[i][y] += l.d_y;
+        if estimator.is_some() {
+            virt[i][k] += l.d_r * rho;
+        }
+        virt_r[i] = if i == 0 { l.d_r } else { 0.0 };
+    }
+    for i in 0..WHEELSETS {
+        let (_, [w1, w2], t) = loop_states(i);
+        // The actuator's demand: the mixed virtual torques and the curving
+        // torque.
+        let mut u = own[i].clone();
+        let mut u_r = 0.0;
+        for (j, v) in virt.iter().enumerate() {
+            let f = law.mix[i][j];
+            if f != 0.0 {
+                for (uc, vc) in u.iter_mut().zip(v) {
+                    *uc += f * vc;
+                }
+                u_r += f * virt_r[j];
+            }
+        }
+        if estimator.is_some() {
+            u[kappa(bogie_of(i))] += law.wheelsets[i].u_per_curvature;
         }
         // The demand after the delay, u_d, as coefficients of the state:
         // a second-order Padé, (1 - sT/2 + s²T²/12) / (1 + sT/2 + s²T²/12)
@@ -306,6 +604,7 @@ pub fn closed_loop(
             for (c, uc) in u.iter().enumerate() {
                 m[(w2, c)] += uc;
             }
+            bref[w2] += u_r;
             m[(w1, w2)] += 1.0;
             m[(w2, w1)] -= 12.0 / (tt * tt);
             m[(w2, w2)] -= 6.0 / tt;
@@ -319,6 +618,7 @@ pub fn closed_loop(
             for (c, udc) in ud.iter().enumerate() {
                 m[(t, c)] += udc / lag;
             }
+            bref[t] += u_r / lag;
             m[(t, t)] -= 1.0 / lag;
             for r in 0..NX {
                 m[(r, t)] += b[(r, i)];
@@ -331,10 +631,11 @@ pub fn closed_loop(
                 for (c, udc) in ud.iter().enumerate() {
                     m[(r, c)] += b[(r, i)] * udc;
                 }
+                bref[r] += b[(r, i)] * u_r;
             }
         }
     }
-    m
+    (m, bref)
 }
 
 /// A frequency where one wheelset's loop gain crosses 1, and the phase
@@ -365,15 +666,13 @@ impl Crossover {
 /// torque), the return ratio of the negative-feedback loop, the other three
 /// loops closed.
 pub struct BrokenLoop {
-    m: DMatrix<f64>,
-    input: Vec<f64>,
-    output: usize,
+    resolvent: Resolvent,
 }
 
 impl BrokenLoop {
     /// Breaks wheelset `i`'s loop of `m`; `b` is the plant's input matrix.
     pub fn new(m: &DMatrix<f64>, b: &DMatrix<f64>, i: usize) -> Self {
-        let (_, _, _, t) = loop_states(i);
+        let (_, _, t) = loop_states(i);
         let mut m = m.clone();
         let mut input = vec![0.0; m.nrows()];
         for r in 0..NX {
@@ -381,15 +680,13 @@ impl BrokenLoop {
             input[r] = b[(r, i)];
         }
         Self {
-            m,
-            input,
-            output: t,
+            resolvent: Resolvent::new(&m, &input, t),
         }
     }
 
     /// L(j 2π f).
     pub fn at(&self, freq_hz: f64) -> num_complex::Complex64 {
-        -response(&self.m, &self.input, self.output, freq_hz)
+        -self.resolvent.at(freq_hz)
     }
 
     /// Every gain crossover from `lo` to `hi` Hz (log sweep, bisection).
@@ -425,17 +722,9 @@ impl BrokenLoop {
     }
 }
 
-/// The gains of law `kind` in `cfg`.
-pub fn gains_of(cfg: &Config, kind: ControllerKind) -> &PidGains {
-    match kind {
-        ControllerKind::Paper => &cfg.controller.paper,
-        ControllerKind::Feedforward => &cfg.controller.feedforward,
-    }
-}
-
-/// The gains of `cfg`'s configured law.
-fn law_gains(cfg: &Config) -> &PidGains {
-    gains_of(cfg, cfg.controller.kind)
+/// `cfg`'s configured law, linearised at `speed_mps`.
+fn configured_law(cfg: &Config, speed_mps: f64) -> LinearLaw {
+    LinearLaw::of(cfg, cfg.controller.kind, speed_mps)
 }
 
 /// A named operating point: state, track geometry and yaw torques.
@@ -468,14 +757,14 @@ fn operating_points(cfg: &Config, curve_s: f64) -> (Vehicle, Vec<OperatingPoint>
 /// lag and the curvature estimate included).
 pub fn crossovers(cfg: &Config, curve_s: f64) -> Vec<Crossover> {
     let (vehicle, points) = operating_points(cfg, curve_s);
-    let gains = law_gains(cfg);
-    let est = estimator_for(cfg, cfg.controller.kind);
+    let law = configured_law(cfg, vehicle.speed_mps);
+    let est = estimator_for(cfg);
     let mut out = Vec::new();
     for (name, x, g, t) in &points {
-        let m = closed_loop(
+        let (m, _) = closed_loop(
             &vehicle,
             (x, g, t),
-            gains,
+            &law,
             0.0,
             cfg.actuators.lag_s,
             est.as_ref(),
@@ -509,18 +798,15 @@ fn reference_loop(
         .iter()
         .find(|p| p.0 == point)
         .unwrap_or(&points[points.len() - 1]);
-    let gains = law_gains(cfg);
-    let est = estimator_for(cfg, cfg.controller.kind);
-    let m = closed_loop(
+    let law = configured_law(cfg, vehicle.speed_mps);
+    closed_loop(
         &vehicle,
         (x, g, t),
-        gains,
+        &law,
         delay_s,
         cfg.actuators.lag_s,
-        est.as_ref(),
-    );
-    let b = reference_input(gains, delay_s, cfg.actuators.lag_s, 0);
-    (m, b)
+        estimator_for(cfg).as_ref(),
+    )
 }
 
 /// y/r of wheelset 1 of `cfg`'s law at `point` (see [`reference_loop`]),
@@ -582,11 +868,11 @@ fn report(controller: &str, point: &str, m: &DMatrix<f64>, b: &[f64]) -> LoopRep
     }
 }
 
-/// Both control laws of `cfg`, on straight track and in the curving state
-/// the default controller holds `curve_s` seconds into the run.
+/// Every control law of `cfg`, on straight track and in the curving state
+/// the default (two-dof) controller holds `curve_s` seconds into the run.
 pub fn analyse(cfg: &Config, curve_s: f64) -> Vec<LoopReport> {
     let mut run_cfg = cfg.clone();
-    run_cfg.controller.kind = ControllerKind::Feedforward;
+    run_cfg.controller.kind = ControllerKind::TwoDof;
     let (vehicle, points) = operating_points(&run_cfg, curve_s);
     let (_, zero, straight_g, _) = &points[0];
     let (_, xc, gc, tc) = &points[1];
@@ -594,29 +880,25 @@ pub fn analyse(cfg: &Config, curve_s: f64) -> Vec<LoopReport> {
     // One sample of computation, half a sample of zero-order hold.
     let delay_s = 1.5 * tick_s;
     let lag_s = cfg.actuators.lag_s;
+    let est = estimator_for(cfg);
     let mut out = Vec::new();
-    for (name, gains) in [
-        ("paper", &cfg.controller.paper),
-        ("feedforward", &cfg.controller.feedforward),
+    for kind in [
+        ControllerKind::Paper,
+        ControllerKind::Feedforward,
+        ControllerKind::TwoDof,
     ] {
-        let b = reference_input(gains, delay_s, lag_s, 0);
-        let kind = if name == "paper" {
-            ControllerKind::Paper
-        } else {
-            ControllerKind::Feedforward
-        };
-        let est = estimator_for(cfg, kind);
-        let m = closed_loop(
+        let law = LinearLaw::of(cfg, kind, vehicle.speed_mps);
+        let (m, b) = closed_loop(
             &vehicle,
             (zero, straight_g, &[0.0; 4]),
-            gains,
+            &law,
             delay_s,
             lag_s,
             est.as_ref(),
         );
-        out.push(report(name, "straight", &m, &b));
-        let m = closed_loop(&vehicle, (xc, gc, tc), gains, delay_s, lag_s, est.as_ref());
-        out.push(report(name, "curve", &m, &b));
+        out.push(report(kind.name(), "straight", &m, &b));
+        let (m, b) = closed_loop(&vehicle, (xc, gc, tc), &law, delay_s, lag_s, est.as_ref());
+        out.push(report(kind.name(), "curve", &m, &b));
     }
     out
 }
@@ -628,7 +910,7 @@ pub fn analyse(cfg: &Config, curve_s: f64) -> Vec<LoopReport> {
 /// smaller of the two.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct TimingMargins {
-    /// `paper` or `feedforward`.
+    /// `paper`, `feedforward` or `two-dof`.
     pub controller: String,
     /// Stable with neither delay nor lag, at both points.
     pub stable_ideal: bool,
@@ -688,31 +970,31 @@ fn first_loss_of_stability(stable: impl Fn(f64) -> bool, hi: f64) -> Option<f64>
     None
 }
 
-/// Whether the loop of `gains` about point `p` is stable with a fixed
+/// Whether the loop of `law` about point `p` is stable with a fixed
 /// reference (from the track map: no estimator loop), a loop delay of
 /// `delay_s` and an actuator lag of `lag_s`.
 fn stable_with_map_reference(
     vehicle: &Vehicle,
     p: &OperatingPoint,
-    gains: &PidGains,
+    law: &LinearLaw,
     delay_s: f64,
     lag_s: f64,
 ) -> bool {
-    let m = closed_loop(vehicle, (&p.1, &p.2, &p.3), gains, delay_s, lag_s, None);
+    let (m, _) = closed_loop(vehicle, (&p.1, &p.2, &p.3), law, delay_s, lag_s, None);
     eigenvalues(&m).iter().all(|l| l.re < 0.0)
 }
 
-/// The timing margins (see [`TimingMargins`]) of law `kind`'s gains in
-/// `cfg`, about straight track and the curving state the default law holds
+/// The timing margins (see [`TimingMargins`]) of law `kind` in `cfg`,
+/// about straight track and the curving state the default law holds
 /// `curve_s` into the run (the wheelsets at their reference: the point a
-/// stable law of either kind holds).
+/// stable law of any kind holds).
 pub fn timing_margins(cfg: &Config, kind: ControllerKind, curve_s: f64) -> TimingMargins {
     let mut run_cfg = cfg.clone();
-    run_cfg.controller.kind = ControllerKind::Feedforward;
+    run_cfg.controller.kind = ControllerKind::TwoDof;
     let (vehicle, points) = operating_points(&run_cfg, curve_s);
-    let gains = gains_of(cfg, kind);
+    let law = LinearLaw::of(cfg, kind, vehicle.speed_mps);
     let stable_at = |p: &OperatingPoint, delay_s: f64, lag_s: f64| {
-        stable_with_map_reference(&vehicle, p, gains, delay_s, lag_s)
+        stable_with_map_reference(&vehicle, p, &law, delay_s, lag_s)
     };
     let stable_ideal = points.iter().all(|p| stable_at(p, 0.0, 0.0));
     // The smaller margin of the two points, and which point it is; none
@@ -754,13 +1036,48 @@ pub fn timing_margins(cfg: &Config, kind: ControllerKind, curve_s: f64) -> Timin
 mod tests {
     use super::*;
 
+    /// The O(n²) frequency response agrees with a full LU solve, on a
+    /// badly scaled closed loop (the paper's gains, 1e7 next to 1) and on
+    /// the default law's, from 1 mHz to 200 Hz.
+    #[test]
+    fn the_resolvent_agrees_with_a_direct_solve() {
+        let cfg = Config::baseline();
+        let v = Vehicle::new(&cfg.vehicle, &cfg.contact, Variant::Active, 75.0 / 3.6);
+        let g = v.straight_geometry();
+        for law in [
+            LinearLaw::pid(&cfg.controller.paper),
+            LinearLaw::of(&cfg, ControllerKind::TwoDof, v.speed_mps),
+        ] {
+            let (m, b) = closed_loop(
+                &v,
+                (&State::zeros(), &g, &[0.0; 4]),
+                &law,
+                1.5e-3,
+                2e-3,
+                None,
+            );
+            let r = Resolvent::new(&m, &b, wheelset_dof(0));
+            let mut f = 1e-3;
+            while f < 200.0 {
+                let (fast, lu) = (r.at(f), response(&m, &b, wheelset_dof(0), f));
+                assert!(
+                    (fast - lu).norm() <= 1e-7 * lu.norm() + 1e-12,
+                    "{f} Hz: {fast} vs {lu}"
+                );
+                f *= 1.7;
+            }
+        }
+    }
+
     /// The margins mean what they say: a loop delay that uses up the
     /// worst crossover's phase margin (τ = PM / (360 f)) is where the
     /// closed loop, with that delay (Padé) in every wheelset's loop, turns
     /// unstable: stable at 0.7 τ, unstable at 1.4 τ.
     #[test]
     fn the_delay_that_uses_up_the_phase_margin_destabilises_the_loop() {
-        let cfg = Config::baseline();
+        let mut cfg = Config::baseline();
+        cfg.controller.kind = ControllerKind::Feedforward;
+        cfg.controller.curvature_source = controller::CurvatureSource::Gyro;
         let c = crossovers(&cfg, 20.0);
         let worst = c
             .iter()
@@ -778,12 +1095,13 @@ mod tests {
             Variant::Active,
             cfg.run.speed_kmh / 3.6,
         );
-        let est = Estimator::of(&cfg, cfg.controller.kind);
+        let est = Estimator::of(&cfg);
+        let law = LinearLaw::of(&cfg, ControllerKind::Feedforward, v.speed_mps);
         let stable = |delay: f64| {
-            let m = closed_loop(
+            let (m, _) = closed_loop(
                 &v,
                 (&State::zeros(), &v.straight_geometry(), &[0.0; 4]),
-                &cfg.controller.feedforward,
+                &law,
                 delay,
                 cfg.actuators.lag_s,
                 Some(&est),
@@ -808,10 +1126,10 @@ mod tests {
             d: 0.0,
             ..PidGains::default()
         };
-        let m = closed_loop(
+        let (m, _) = closed_loop(
             &v,
             (&State::zeros(), &g, &[0.0; 4]),
-            &zero_gains,
+            &LinearLaw::pid(&zero_gains),
             0.0015,
             0.002,
             None,
@@ -835,7 +1153,7 @@ mod tests {
     }
 
     #[test]
-    fn the_default_law_is_stable_on_straight_track_and_in_the_curve() {
+    fn the_feedforward_law_is_stable_on_straight_track_and_in_the_curve() {
         let r = analyse(&Config::baseline(), 20.0);
         for x in r.iter().filter(|x| x.controller == "feedforward") {
             assert!(x.stable, "{x:?}");
@@ -845,26 +1163,67 @@ mod tests {
         }
     }
 
+    /// The default law at the design point (75 km/h, straight and in the
+    /// R 300 m curve): stable, and the offset follows its reference to
+    /// -3 dB beyond the paper's 3 Hz.
+    #[test]
+    fn the_default_law_has_the_3_hz_servo_bandwidth() {
+        let r = analyse(&Config::baseline(), 20.0);
+        for x in r.iter().filter(|x| x.controller == "two-dof") {
+            assert!(x.stable, "{x:?}");
+            assert!(x.bandwidth_hz.unwrap() >= 3.0, "{x:?}");
+        }
+    }
+
+    /// With one bogie withdrawn (its actuators passive), the other's loops
+    /// stay stable and keep the 3 Hz bandwidth, at the design point on
+    /// straight track and at 20 and 90 km/h.
+    #[test]
+    fn with_one_bogie_passive_the_other_stays_stable_and_steering() {
+        let cfg = Config::baseline();
+        for kmh in [20.0, 75.0, 90.0] {
+            let v = Vehicle::new(&cfg.vehicle, &cfg.contact, Variant::Active, kmh / 3.6);
+            let mut law = LinearLaw::of(&cfg, ControllerKind::TwoDof, v.speed_mps);
+            for w in 2..4 {
+                law.wheelsets[w] = WheelsetLaw::zeros();
+                law.mix[w] = [0.0; WHEELSETS];
+            }
+            let (m, b) = closed_loop(
+                &v,
+                (&State::zeros(), &v.straight_geometry(), &[0.0; 4]),
+                &law,
+                1.5e-3,
+                2e-3,
+                None,
+            );
+            assert!(eigenvalues(&m).iter().all(|l| l.re < 0.0), "{kmh} km/h");
+            let bw = bandwidth_of(&m, &b).0.unwrap();
+            assert!(bw >= 3.0, "{kmh} km/h: {bw}");
+        }
+    }
+
     #[test]
     fn reference_gain_is_one_at_low_frequency_with_integral_action() {
         // The integral drives the offset to the reference: |y/r| -> 1.
         let cfg = Config::baseline();
         let v = Vehicle::new(&cfg.vehicle, &cfg.contact, Variant::Active, 75.0 / 3.6);
         let g = v.straight_geometry();
-        let gains = &cfg.controller.feedforward;
-        let m = closed_loop(
-            &v,
-            (&State::zeros(), &g, &[0.0; 4]),
-            gains,
-            0.0015,
-            0.002,
-            None,
-        );
-        let b = reference_input(gains, 0.0015, 0.002, 0);
-        let k = reference_gain(&m, &b, wheelset_dof(0), 0.001);
-        assert!((k - 1.0).abs() < 0.01, "{k}");
-        // And it rolls off well above the bandwidth.
-        assert!(reference_gain(&m, &b, wheelset_dof(0), 50.0) < 0.3);
+        for kind in [ControllerKind::Feedforward, ControllerKind::TwoDof] {
+            let law = LinearLaw::of(&cfg, kind, v.speed_mps);
+            let (m, b) = closed_loop(
+                &v,
+                (&State::zeros(), &g, &[0.0; 4]),
+                &law,
+                0.0015,
+                0.002,
+                None,
+            );
+            let k = reference_gain(&m, &b, wheelset_dof(0), 0.001);
+            assert!((k - 1.0).abs() < 0.01, "{kind:?}: {k}");
+            // And it rolls off well above the bandwidth.
+            let hf = reference_gain(&m, &b, wheelset_dof(0), 50.0);
+            assert!(hf < 0.3, "{kind:?}: {hf}");
+        }
     }
 
     /// What the paper's gains do in this loop (the reason they are not
@@ -877,7 +1236,8 @@ mod tests {
     /// curving state.
     #[test]
     fn the_paper_gains_in_this_loop() {
-        let cfg = Config::baseline();
+        let mut cfg = Config::baseline();
+        cfg.controller.curvature_source = controller::CurvatureSource::Gyro;
         for r in analyse(&cfg, 20.0)
             .iter()
             .filter(|x| x.controller == "paper")
@@ -927,12 +1287,13 @@ mod tests {
         let (d, l) = (m.delay_margin_ms.unwrap(), m.lag_margin_ms.unwrap());
         assert!(d > 0.0 && d < 50.0 && l > 0.0 && l < 50.0, "{m:?}");
         let mut run_cfg = cfg.clone();
-        run_cfg.controller.kind = ControllerKind::Feedforward;
+        run_cfg.controller.kind = ControllerKind::TwoDof;
         let (vehicle, points) = operating_points(&run_cfg, 20.0);
+        let law = LinearLaw::pid(&cfg.controller.paper);
         let stable = |delay: f64, lag: f64| {
             points
                 .iter()
-                .all(|p| stable_with_map_reference(&vehicle, p, &cfg.controller.paper, delay, lag))
+                .all(|p| stable_with_map_reference(&vehicle, p, &law, delay, lag))
         };
         assert!(stable(0.95 * d * 1e-3, 0.0) && !stable(1.05 * d * 1e-3, 0.0));
         assert!(stable(0.0, 0.95 * l * 1e-3) && !stable(0.0, 1.05 * l * 1e-3));

@@ -16,7 +16,7 @@
 
 use crate::config::Config;
 use crate::control_analysis::{
-    bandwidth_of, closed_loop, estimator_for, margins, peak_db, reference_input, BrokenLoop,
+    bandwidth_of, closed_loop, estimator_for, margins, peak_db, BrokenLoop, LinearLaw,
 };
 use plant::model::State;
 use plant::stability::{eigenvalues, linearise_at};
@@ -258,19 +258,19 @@ fn analyse_point(
         })
         .map(|w| w.fx_n.hypot(w.fy_n) / (mu * q_n))
         .fold(0.0, f64::max);
-    let gains = crate::control_analysis::gains_of(&c, c.controller.kind);
-    let est = estimator_for(&c, c.controller.kind);
+    let law = LinearLaw::of(&c, c.controller.kind, v);
+    let est = estimator_for(&c);
     let tick_s = c.run.tick_us as f64 * 1e-6;
     let delay_s = 1.5 * tick_s;
     let lag_s = c.actuators.lag_s;
-    let m = closed_loop(&vehicle, (&x, &g, &t), gains, delay_s, lag_s, est.as_ref());
+    let (m, bref) = closed_loop(&vehicle, (&x, &g, &t), &law, delay_s, lag_s, est.as_ref());
     let stable = eigenvalues(&m).iter().all(|l| l.re < 0.0);
     // The loop is broken at the lag's state (the applied torque), so the
     // broken loop needs one: a 10 µs lag stands for none.
-    let m0 = closed_loop(
+    let (m0, _) = closed_loop(
         &vehicle,
         (&x, &g, &t),
-        gains,
+        &law,
         0.0,
         lag_s.max(1e-5),
         est.as_ref(),
@@ -288,7 +288,6 @@ fn analyse_point(
         dm = min(dm, d_i);
     }
     let (bandwidth_hz, peak) = if stable {
-        let bref = reference_input(gains, delay_s, lag_s, 0);
         let (bw, _) = bandwidth_of(&m, &bref);
         (bw, Some(peak_db(&m, &bref)))
     } else {

@@ -7,6 +7,7 @@ pub mod campaign;
 pub mod compare;
 pub mod config;
 pub mod control_analysis;
+pub mod design;
 pub mod envelope;
 pub mod faults;
 pub mod hil_peer;

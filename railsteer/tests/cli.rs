@@ -186,7 +186,7 @@ fn compare_writes_both_runs_and_the_wear_reduction() {
     let c = json(&railsteer(&["compare", "--out", "c", "--json"], tmp.path()));
     assert_eq!(c["conventional"]["vehicle"], "conventional");
     assert_eq!(c["active"]["vehicle"], "active");
-    assert_eq!(c["active"]["controller"], "feedforward");
+    assert_eq!(c["active"]["controller"], "two-dof");
     assert_eq!(c["active"]["supervisor_mode_final"], "active");
     assert_eq!(c["active"]["faults"], serde_json::json!([]));
     let red = c["wear_index_reduction_pct"].as_array().unwrap();
@@ -406,11 +406,12 @@ fn the_campaign_fails_with_exit_code_3_when_a_budget_is_missed() {
 }
 
 /// `analyze envelope` on a small grid: straight track and one curve at one
-/// speed, friction and conicity. Every point carries the keys the issue
-/// names; today's default law (a P gain that holds half the offset, an
-/// integral of seconds) fails the 3 Hz bandwidth there, so the exit code is
-/// 3; the folder holds the table, the JSON and the figure. The paper law,
-/// with the gyro reference, is unstable at every point.
+/// speed, friction and conicity (the design point). Every point carries
+/// the keys the issue names; the default law passes there (exit 0); the
+/// feed-forward law (a P gain that holds half the offset, an integral of
+/// seconds) fails the 3 Hz bandwidth, so the exit code is 3; the folder
+/// holds the table, the JSON and the figure. The paper law, with the gyro
+/// reference, is unstable at every point.
 #[test]
 fn analyze_envelope_judges_every_point_and_exits_3_when_one_fails() {
     let tmp = tempfile::tempdir().unwrap();
@@ -424,7 +425,16 @@ fn analyze_envelope_judges_every_point_and_exits_3_when_one_fails() {
         args.extend_from_slice(extra);
         railsteer(&args, tmp.path())
     };
-    let o = run(&["--out", "a"]);
+    let o = run(&["--out", "d"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["pass"], true);
+    for p in r["points"].as_array().unwrap() {
+        assert!(p["bandwidth_hz"].as_f64().unwrap() >= 3.0, "{p}");
+        assert!(p["peak_db"].as_f64().unwrap() <= 3.0, "{p}");
+        assert!(p["phase_margin_deg"].as_f64().unwrap() >= 45.0, "{p}");
+    }
+    let o = run(&["--out", "a", "--controller", "feedforward"]);
     assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(r["pass"], false);
@@ -456,7 +466,28 @@ fn analyze_envelope_judges_every_point_and_exits_3_when_one_fails() {
     for f in ["envelope.txt", "envelope.json", "envelope.png"] {
         assert!(dir.join(f).is_file(), "{f}");
     }
-    let o = run(&["--out", "b", "--controller", "paper"]);
+    // The paper law with the gyro reference (the path its derivative on
+    // the error destabilises).
+    std::fs::write(
+        tmp.path().join("gyro.toml"),
+        "[controller]\ncurvature-source = \"gyro\"\n[envelope]\nspeeds-kmh = [75.0]\n\
+         radii-m = [300.0]\nfriction = [0.3]\nconicities = [0.2]\n",
+    )
+    .unwrap();
+    let o = railsteer(
+        &[
+            "analyze",
+            "envelope",
+            "--config",
+            "gyro.toml",
+            "--json",
+            "--out",
+            "b",
+            "--controller",
+            "paper",
+        ],
+        tmp.path(),
+    );
     assert_eq!(o.status.code(), Some(3));
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(r["points"]

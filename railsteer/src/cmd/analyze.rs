@@ -34,7 +34,7 @@ pub enum Analysis {
         /// Time into the run at which the curving state is taken.
         #[arg(long, default_value_t = 20.0)]
         at_s: f64,
-        /// Only this law (`paper` or `feedforward`), with its timing
+        /// Only this law (`paper`, `feedforward` or `two-dof`), with its timing
         /// margins: the loop delay and the actuator lag at which its gains
         /// first lose stability, with the reference from the track map
         /// (`delay_margin_ms`, `lag_margin_ms`).
@@ -68,7 +68,10 @@ fn parse_kind(s: &str) -> Result<controller::ControllerKind, String> {
     match s {
         "paper" => Ok(controller::ControllerKind::Paper),
         "feedforward" => Ok(controller::ControllerKind::Feedforward),
-        _ => Err(format!("`{s}`: expected `paper` or `feedforward`")),
+        "two-dof" => Ok(controller::ControllerKind::TwoDof),
+        _ => Err(format!(
+            "`{s}`: expected `paper`, `feedforward` or `two-dof`"
+        )),
     }
 }
 

@@ -1,0 +1,292 @@
+//! The default steering law: two degrees of freedom, model following.
+//!
+//! Per wheelset:
+//!
+//! - a **reference model** Q(s), second order (`reference-hz`,
+//!   `reference-damping`), turns the reference offset into the response
+//!   the loop is meant to have, r_f, with its rate and acceleration;
+//! - a **feed-forward** through the inverse of the plant model (see
+//!   [`crate::model`]): the torque that makes the modelled wheelset follow
+//!   r_f, T_ff = (r_f + 2ζ/ωn ṙ_f + r̈_f/ωn²) / (G0 (1 + s/z)). It gives the
+//!   servo its bandwidth; in a curve its static part is replaced by the
+//!   radial-steering torque k_ψ l κ, which is what holds the wheelset at
+//!   Eq. (7) whatever the suspension;
+//! - a **feedback** on e = r_f - y (so it acts only on what the model did
+//!   not predict: model error, cant deficiency, creep saturation,
+//!   disturbances): a PID with the derivative on e (r_f is smooth), and a
+//!   second-order roll-off (`rolloff-hz`) below the bogie's 15-30 Hz
+//!   modes.
+//!
+//! The feedback gains are dimensionless and scheduled on speed through the
+//! model: P = kp / G0, I = ki ωn / G0, D = kd / (G0 ωn), so the loop keeps
+//! its shape as the kinematic mode moves with speed and conicity.
+
+use crate::model::ModelPoint;
+use rt_core::param::{check_range, ParamError};
+use serde::{Deserialize, Serialize};
+
+/// `[controller.two-dof]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
+pub struct TwoDofParams {
+    /// Natural frequency of the reference model Q(s).
+    pub reference_hz: f64,
+    /// Damping of the reference model (0.8: no overshoot to speak of,
+    /// -3 dB at 0.87 of `reference-hz`).
+    pub reference_damping: f64,
+    /// Scale of the model-inverse feed-forward (1: as modelled; 0: a
+    /// feedback-only loop).
+    pub model_gain: f64,
+    /// kp: P = kp / G0.
+    pub proportional: f64,
+    /// ki: I = ki ωn / G0.
+    pub integral: f64,
+    /// kd: D = kd / (G0 ωn), on the error.
+    pub derivative: f64,
+    /// Time constant of the measured offset's filter for the derivative.
+    pub derivative_filter_s: f64,
+    /// Natural frequency of the feedback's second-order roll-off.
+    pub rolloff_hz: f64,
+    /// Its damping.
+    pub rolloff_damping: f64,
+    /// Output limit either side of zero, N m.
+    pub output_limit: f64,
+}
+
+impl Default for TwoDofParams {
+    fn default() -> Self {
+        Self {
+            reference_hz: 4.5,
+            reference_damping: 0.8,
+            model_gain: 1.0,
+            proportional: 0.0,
+            integral: 0.2,
+            derivative: 0.3,
+            derivative_filter_s: 0.002,
+            rolloff_hz: 6.0,
+            rolloff_damping: 0.7,
+            output_limit: 80e3,
+        }
+    }
+}
+
+impl TwoDofParams {
+    /// Checks every field.
+    pub fn validate(&self, prefix: &str) -> Result<(), ParamError> {
+        let k = |n: &str| format!("{prefix}.{n}");
+        check_range(&k("reference-hz"), self.reference_hz, 0.1, 100.0)?;
+        check_range(&k("reference-damping"), self.reference_damping, 0.1, 2.0)?;
+        check_range(&k("model-gain"), self.model_gain, 0.0, 2.0)?;
+        check_range(&k("proportional"), self.proportional, 0.0, 100.0)?;
+        check_range(&k("integral"), self.integral, 0.0, 100.0)?;
+        check_range(&k("derivative"), self.derivative, 0.0, 100.0)?;
+        check_range(
+            &k("derivative-filter-s"),
+            self.derivative_filter_s,
+            1e-4,
+            1.0,
+        )?;
+        check_range(&k("rolloff-hz"), self.rolloff_hz, 0.5, 200.0)?;
+        check_range(&k("rolloff-damping"), self.rolloff_damping, 0.1, 2.0)?;
+        check_range(&k("output-limit"), self.output_limit, 0.0, 1e7)?;
+        Ok(())
+    }
+
+    /// The feedback gains (P, I, D) at model point `m`.
+    pub fn gains_at(&self, m: &ModelPoint) -> (f64, f64, f64) {
+        let g0 = m.dc_gain_m_per_n_m;
+        (
+            self.proportional / g0,
+            self.integral * m.natural_rad_s / g0,
+            self.derivative / (g0 * m.natural_rad_s),
+        )
+    }
+
+    /// The reference model's group delay at low frequency, 2ζ/ω: how far
+    /// r_f lags the reference, which a map reference previews away.
+    pub fn reference_lag_s(&self) -> f64 {
+        2.0 * self.reference_damping / (2.0 * std::f64::consts::PI * self.reference_hz)
+    }
+}
+
+/// One wheelset's two-degree-of-freedom loop.
+#[derive(Debug, Clone, Default)]
+pub struct TwoDofLoop {
+    primed: bool,
+    /// Reference model output and rate.
+    rf: f64,
+    rfd: f64,
+    /// Feed-forward after the model zero's low-pass.
+    tff: f64,
+    /// Integral of the error, m s.
+    z: f64,
+    /// The offset through the derivative's filter.
+    yf: f64,
+    /// Roll-off state: output and rate.
+    s1: f64,
+    s2: f64,
+}
+
+/// What the loop produced in one sample.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct TwoDofOutput {
+    /// The limited torque demand, N m: the two parts below and the curving
+    /// correction.
+    pub torque_n_m: f64,
+    /// The feed-forward part (through the model inverse), N m.
+    pub feedforward_n_m: f64,
+    /// The feedback part (after its roll-off), N m.
+    pub feedback_n_m: f64,
+    /// The reference model's output r_f, m.
+    pub model_offset_m: f64,
+}
+
+impl TwoDofLoop {
+    /// Forgets the past; the next sample starts the reference model at its
+    /// reference, at rest (bumpless).
+    pub fn reset(&mut self) {
+        *self = Self::default();
+    }
+
+    /// One sample of `dt_s`: the reference `r` (m, previewed), the measured
+    /// offset `y`, the curving torque correction `curving_n_m` (the
+    /// radial-steering torque minus the model's static torque for `r`,
+    /// added outside the model), at model point `m`.
+    pub fn update(
+        &mut self,
+        p: &TwoDofParams,
+        m: &ModelPoint,
+        dt_s: f64,
+        r: f64,
+        y: f64,
+        curving_n_m: f64,
+    ) -> TwoDofOutput {
+        let g0 = m.dc_gain_m_per_n_m;
+        let wn = m.natural_rad_s;
+        let tau = std::f64::consts::TAU;
+        let wq = tau * p.reference_hz;
+        if !self.primed {
+            self.primed = true;
+            self.rf = r;
+            self.rfd = 0.0;
+            self.tff = p.model_gain * r / g0;
+            self.yf = y;
+        }
+        // Reference model (semi-implicit Euler: stable for ω dt < 2).
+        let rfdd = wq * wq * (r - self.rf) - 2.0 * p.reference_damping * wq * self.rfd;
+        let inverse =
+            p.model_gain * (self.rf + 2.0 * m.damping / wn * self.rfd + rfdd / (wn * wn)) / g0;
+        self.tff += (1.0 - (-m.zero_rad_s * dt_s).exp()) * (inverse - self.tff);
+        // Feedback on the error to the model's response.
+        let e = self.rf - y;
+        let yf_next =
+            self.yf + rt_core::first_order_gain(p.derivative_filter_s, dt_s) * (y - self.yf);
+        let yd = (yf_next - self.yf) / dt_s;
+        self.yf = yf_next;
+        let (kp, ki, kd) = p.gains_at(m);
+        let candidate_z = self.z + e * dt_s;
+        let v = kp * e + ki * candidate_z + kd * (self.rfd - yd);
+        let wr = tau * p.rolloff_hz;
+        self.s2 += dt_s * (wr * wr * (v - self.s1) - 2.0 * p.rolloff_damping * wr * self.s2);
+        self.s1 += dt_s * self.s2;
+        let model_offset_m = self.rf;
+        self.rfd += dt_s * rfdd;
+        self.rf += dt_s * self.rfd;
+        let u = self.tff + self.s1 + curving_n_m;
+        let limit = p.output_limit;
+        // Conditional integration: no integrating further into a limit.
+        if !((u > limit && e > 0.0) || (u < -limit && e < 0.0)) {
+            self.z = candidate_z;
+        }
+        TwoDofOutput {
+            torque_n_m: u.clamp(-limit, limit),
+            feedforward_n_m: self.tff,
+            feedback_n_m: self.s1,
+            model_offset_m,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn model() -> ModelPoint {
+        ModelPoint {
+            dc_gain_m_per_n_m: 9.4e-8,
+            natural_rad_s: 13.6,
+            damping: 0.3,
+            zero_rad_s: 100.0,
+        }
+    }
+
+    /// A steady reference: the feed-forward is the model's static torque
+    /// r / G0, and the feedback adds nothing while y = r.
+    #[test]
+    fn at_rest_on_its_reference_the_loop_asks_for_the_static_torque() {
+        let p = TwoDofParams::default();
+        let mut l = TwoDofLoop::default();
+        let r = 2e-3;
+        let mut o = TwoDofOutput::default();
+        for _ in 0..2000 {
+            o = l.update(&p, &model(), 1e-3, r, r, 0.0);
+        }
+        assert!(
+            (o.torque_n_m - r / 9.4e-8).abs() < 1e-6 * r / 9.4e-8,
+            "{o:?}"
+        );
+        assert_eq!(o.model_offset_m, r);
+        // The curving correction is added as it is.
+        let o = l.update(&p, &model(), 1e-3, r, r, -1000.0);
+        assert!((o.torque_n_m - (r / 9.4e-8 - 1000.0)).abs() < 1e-3, "{o:?}");
+    }
+
+    /// The reference model follows a step with Q's response: no overshoot
+    /// to speak of at ζ 0.8, settled within 1 % by 1.5 s / f.
+    #[test]
+    fn the_reference_model_follows_a_step_like_a_second_order_system() {
+        let p = TwoDofParams::default();
+        let mut l = TwoDofLoop::default();
+        l.update(&p, &model(), 1e-3, 0.0, 0.0, 0.0);
+        let mut peak = 0.0f64;
+        let mut at_settle = 0.0;
+        for k in 0..1000 {
+            let o = l.update(&p, &model(), 1e-3, 1e-3, 0.0, 0.0);
+            peak = peak.max(o.model_offset_m);
+            if k == 250 {
+                at_settle = o.model_offset_m;
+            }
+        }
+        assert!(peak < 1.02e-3 && peak > 0.99e-3, "{peak}");
+        assert!((at_settle - 1e-3).abs() < 1e-5, "{at_settle}");
+    }
+
+    /// A persistent error is integrated away; the output never exceeds
+    /// its limit, and the integral does not wind up against it.
+    #[test]
+    fn the_feedback_integrates_and_respects_its_limit() {
+        let p = TwoDofParams {
+            output_limit: 1e4,
+            ..TwoDofParams::default()
+        };
+        let mut l = TwoDofLoop::default();
+        // Offset stuck 1 mm below a zero reference: the torque grows.
+        let mut last = 0.0;
+        for k in 0..5000 {
+            let o = l.update(&p, &model(), 1e-3, 0.0, -1e-3, 0.0);
+            assert!(o.torque_n_m.abs() <= 1e4);
+            if k == 100 {
+                last = o.torque_n_m;
+            }
+        }
+        assert!(last > 0.0);
+        let z = l.z;
+        assert!(z * p.gains_at(&model()).1 < 2e4, "wound up: {z}");
+        // The error reverses: the output leaves the limit.
+        let mut o = TwoDofOutput::default();
+        for _ in 0..200 {
+            o = l.update(&p, &model(), 1e-3, 0.0, 5e-3, 0.0);
+        }
+        assert!(o.torque_n_m < 1e4, "{o:?}");
+    }
+}
