@@ -51,6 +51,11 @@ pub enum CurvatureSource {
     /// are right. Without a valid odometer reading the gyro estimate is
     /// used.
     TrackMap,
+    /// The track map, as `track-map`, checked against the gyros: the
+    /// command says so, and the supervisor latches `curvature-disagreement`
+    /// when the map's curvature at a bogie and the bogie's yaw rate over
+    /// speed disagree for too long (a wrong map or odometer).
+    Fused,
 }
 
 impl CurvatureSource {
@@ -59,6 +64,7 @@ impl CurvatureSource {
         match self {
             CurvatureSource::Gyro => "gyro",
             CurvatureSource::TrackMap => "track-map",
+            CurvatureSource::Fused => "fused",
         }
     }
 }
@@ -156,7 +162,7 @@ impl Default for ControllerParams {
             min_speed_mps: 2.0,
             min_curvature_1pm: 1.0 / 3000.0,
             soft_start_s: 0.2,
-            curvature_source: CurvatureSource::TrackMap,
+            curvature_source: CurvatureSource::Fused,
             preview_m: 0.0,
             excitation: Excitation::default(),
         }
@@ -304,6 +310,8 @@ pub struct LawOutputs {
     pub reference_m: [f64; WHEELSETS],
     /// The curvature per bogie (at its centre) the law worked with.
     pub curvature_1pm: [f64; BOGIES],
+    /// Where it came from (`rt_core::msg::curvature_source`).
+    pub curvature_source: u8,
 }
 
 /// The four wheelset loops.
@@ -353,7 +361,7 @@ impl SteeringLaw {
     /// The curvature source in use this tick: the map needs a map and a
     /// valid odometer reading, else the gyro estimate stands in.
     fn map_in_use(&self, i: &LawInputs) -> bool {
-        self.p.curvature_source == CurvatureSource::TrackMap
+        self.p.curvature_source != CurvatureSource::Gyro
             && !self.map.is_empty()
             && i.odometer_m.is_finite()
     }
@@ -379,6 +387,11 @@ impl SteeringLaw {
         }
         let d = self.design;
         let map = self.map_in_use(i);
+        out.curvature_source = match (map, self.p.curvature_source) {
+            (false, _) => rt_core::msg::curvature_source::GYRO,
+            (true, CurvatureSource::Fused) => rt_core::msg::curvature_source::FUSED,
+            (true, _) => rt_core::msg::curvature_source::MAP,
+        };
         if map {
             for b in 0..BOGIES {
                 let ahead = if b == 0 { 1.0 } else { -1.0 } * d.bogie_half_distance_m;

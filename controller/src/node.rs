@@ -166,6 +166,8 @@ where
             frame_seq: frame.header.seq,
             permit_seq: self.permit.header.seq,
             state_seq: self.state_seq,
+            curvature_1pm: out.curvature_1pm,
+            curvature_source: out.curvature_source,
             ..ControlCommand::default()
         };
         for w in 0..WHEELSETS {

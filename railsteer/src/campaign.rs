@@ -6,7 +6,7 @@ use crate::config::Config;
 use crate::faults::{Fault, FaultKind, Onset, SimInjector, Target};
 use crate::simrun::{self, Hooks};
 use plant::{Plant, Variant};
-use rt_core::msg::{bogie_of, ActuatorState, Mode, Permit, SensorFrame, WHEELSETS};
+use rt_core::msg::{bogie_of, ActuatorState, Mode, Permit, SensorFrame, BOGIES, WHEELSETS};
 use rt_core::param::{check_range, ParamError};
 use rt_core::NodeKind;
 use serde::{Deserialize, Serialize};
@@ -124,6 +124,7 @@ fn targets(kind: FaultKind) -> Vec<Target> {
             vec![Target::Actuator(0), Target::Actuator(3)]
         }
         FaultKind::SupervisorKilled => vec![Target::Node(NodeKind::Supervisor)],
+        FaultKind::MapOffset => vec![Target::Odometer],
     }
 }
 
@@ -214,11 +215,38 @@ struct Probe {
     flange: bool,
     target: Target,
     applied_n: [f64; WHEELSETS],
+    /// The track's curvature at each bogie centre this tick, and the
+    /// largest difference from the one the controller steered by after the
+    /// onset (what a map offset did to the steering).
+    true_curvature_1pm: [f64; BOGIES],
+    bogie_half_distance_m: f64,
+    max_curvature_error_1pm: f64,
+    /// The first tick the steering curvature was off by more than the
+    /// supervisor's tolerance: when a map offset starts to matter.
+    curvature_tolerance_1pm: f64,
+    effect_tick: Option<u64>,
 }
 
 impl Hooks for Probe {
+    fn observe(&mut self, tick: u64, s: &crate::simrun::Samples) {
+        if let (true, Some(c)) = (tick >= self.onset_tick, &s.command) {
+            for b in 0..BOGIES {
+                let e = (c.curvature_1pm[b] - self.true_curvature_1pm[b]).abs();
+                self.max_curvature_error_1pm = self.max_curvature_error_1pm.max(e);
+                if e > self.curvature_tolerance_1pm && self.effect_tick.is_none() {
+                    self.effect_tick = Some(tick);
+                }
+            }
+        }
+    }
+
     fn before_tick(&mut self, tick: u64, plant: &mut Plant) {
         self.inner.before_tick(tick, plant);
+        let s = plant.position_m();
+        for b in 0..BOGIES {
+            let ahead = if b == 0 { 1.0 } else { -1.0 } * self.bogie_half_distance_m;
+            self.true_curvature_1pm[b] = plant.track().at(s + ahead).curvature_1pm;
+        }
         if tick >= self.onset_tick {
             for w in 0..WHEELSETS {
                 let y = plant.state()[plant::model::wheelset_dof(w)];
@@ -338,6 +366,11 @@ fn probe_run(
         flange: false,
         target: fault.target,
         applied_n: [0.0; WHEELSETS],
+        true_curvature_1pm: [0.0; BOGIES],
+        bogie_half_distance_m: cfg.vehicle.bogie_half_distance_m,
+        max_curvature_error_1pm: 0.0,
+        curvature_tolerance_1pm: cfg.supervisor.curvature_disagreement_1pm,
+        effect_tick: None,
     };
     let out = simrun::run_with(&cfg, Variant::Active, &mut probe);
     (cfg, probe, out)
@@ -385,19 +418,31 @@ fn run_case(
             ),
             (None, _) => (None, None, Vec::new()),
         };
-    let detection_ms = detected_tick.map(|t| (t.saturating_sub(onset_tick)) as f64 * tick_s * 1e3);
+    // A map offset matters only where the map differs a few metres on: its
+    // detection counts from when the steering's curvature first went wrong.
+    let from_tick = match kind {
+        FaultKind::MapOffset => probe.effect_tick.unwrap_or(onset_tick),
+        _ => onset_tick,
+    };
+    let detection_ms = detected_tick.map(|t| (t.saturating_sub(from_tick)) as f64 * tick_s * 1e3);
     let passive_ms = detected_tick.and_then(|d| {
         wheelsets
             .iter()
             .map(|&w| probe.passive_tick[w].map(|p| p.saturating_sub(d) as f64 * tick_s * 1e3))
             .try_fold(0.0f64, |acc, x| x.map(|x| acc.max(x)))
     });
+    // Latent: a broken actuator nothing was asked of, or a map offset that
+    // moved the steering's curvature by less than the supervisor's check
+    // tolerates (on straight track or in the body of a curve the map is
+    // the same a few metres on).
     let latent = detected_tick.is_none()
-        && matches!(
-            kind,
-            FaultKind::ActuatorForceLost | FaultKind::ActuatorJammed
-        )
-        && !probe.demanded;
+        && match kind {
+            FaultKind::ActuatorForceLost | FaultKind::ActuatorJammed => !probe.demanded,
+            FaultKind::MapOffset => {
+                probe.max_curvature_error_1pm <= cfg.supervisor.curvature_disagreement_1pm
+            }
+            _ => false,
+        };
     let budget_ms = c.budget_ms(kind);
     // The passive bogie may touch a flange in this curve by itself; the
     // reaction is to blame only for contact the passive bogie would not
@@ -513,7 +558,9 @@ pub fn table(r: &CampaignReport) -> String {
                 _ => "no",
             },
             c.final_mode,
-            if c.latent {
+            if c.latent && c.kind == FaultKind::MapOffset.name() {
+                "latent (the map is the same there)"
+            } else if c.latent {
                 "latent (nothing asked of it)"
             } else if c.pass {
                 "ok"

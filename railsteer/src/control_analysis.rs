@@ -301,7 +301,7 @@ impl Estimator {
 pub fn estimator_for(cfg: &Config) -> Option<Estimator> {
     match cfg.controller.curvature_source {
         controller::CurvatureSource::Gyro => Some(Estimator::of(cfg)),
-        controller::CurvatureSource::TrackMap => None,
+        controller::CurvatureSource::TrackMap | controller::CurvatureSource::Fused => None,
     }
 }
 

@@ -55,11 +55,15 @@ pub enum FaultKind {
     ActuatorForceLost,
     /// The supervisor is killed.
     SupervisorKilled,
+    /// The position the controller looks the track map up at is off by
+    /// `value` m (default 20 m): a map that is wrong by that much, or an
+    /// odometer that slipped. Target `odometer` (or none).
+    MapOffset,
 }
 
 impl FaultKind {
     /// Every kind, in report order.
-    pub const ALL: [FaultKind; 14] = [
+    pub const ALL: [FaultKind; 15] = [
         FaultKind::Stuck,
         FaultKind::Nan,
         FaultKind::BiasStep,
@@ -74,6 +78,7 @@ impl FaultKind {
         FaultKind::ActuatorJammed,
         FaultKind::ActuatorForceLost,
         FaultKind::SupervisorKilled,
+        FaultKind::MapOffset,
     ];
 
     /// The kebab-case name.
@@ -93,6 +98,7 @@ impl FaultKind {
             FaultKind::ActuatorJammed => "actuator-jammed",
             FaultKind::ActuatorForceLost => "actuator-force-lost",
             FaultKind::SupervisorKilled => "supervisor-killed",
+            FaultKind::MapOffset => "map-offset",
         }
     }
 
@@ -104,6 +110,7 @@ impl FaultKind {
             FaultKind::NoiseBurst => 1e-3,
             FaultKind::Gyro => 0.1,
             FaultKind::Late => 20.0,
+            FaultKind::MapOffset => 20.0,
             _ => 0.0,
         }
     }
@@ -125,6 +132,8 @@ pub enum Target {
     Node(NodeKind),
     /// Wheelset `w`'s actuator, 0..4.
     Actuator(usize),
+    /// The odometer (the track position in the sensor frame).
+    Odometer,
 }
 
 impl Target {
@@ -146,6 +155,9 @@ impl Target {
             let b: usize = n.parse().ok()?;
             return (1..=BOGIES).contains(&b).then_some(Target::Gyro(b - 1));
         }
+        if s == "odometer" {
+            return Some(Target::Odometer);
+        }
         if let Some(n) = s.strip_prefix("actuator") {
             let w: usize = n.parse().ok()?;
             return (1..=WHEELSETS)
@@ -165,6 +177,7 @@ impl Target {
             Target::Gyro(b) => format!("gyro{}", b + 1),
             Target::Node(k) => k.name().to_string(),
             Target::Actuator(w) => format!("actuator{}", w + 1),
+            Target::Odometer => "odometer".to_string(),
         }
     }
 
@@ -280,6 +293,7 @@ impl FaultSpec {
         let key = |k: &str| format!("fault[{i}].{k}");
         let target = match (&self.target, self.kind) {
             (None, FaultKind::SupervisorKilled) => Target::Node(NodeKind::Supervisor),
+            (None, FaultKind::MapOffset) => Target::Odometer,
             (None, _) => {
                 return Err(bad(path, key("target"), "(missing)".into(), "a target"));
             }
@@ -289,7 +303,7 @@ impl FaultSpec {
                     key("target"),
                     format!("{t:?}"),
                     "ws1-a .. ws4-b, gyro1, gyro2, plant, sensors, supervisor, actuators, \
-                     controller, actuator1 .. actuator4",
+                     controller, actuator1 .. actuator4, odometer",
                 )
             })?,
         };
@@ -309,6 +323,7 @@ impl FaultSpec {
                 matches!(target, Target::Actuator(_))
             }
             FaultKind::SupervisorKilled => target == Target::Node(NodeKind::Supervisor),
+            FaultKind::MapOffset => target == Target::Odometer,
         };
         if !fits {
             let expected = match self.kind {
@@ -318,6 +333,7 @@ impl FaultSpec {
                     "actuator1 .. actuator4"
                 }
                 FaultKind::SupervisorKilled => "supervisor (or no target)",
+                FaultKind::MapOffset => "odometer (or no target)",
                 FaultKind::StopsPublishing
                 | FaultKind::Killed
                 | FaultKind::Frozen
@@ -558,6 +574,9 @@ impl Hooks for SimInjector {
                 Target::Gyro(b) if a.fault.kind == FaultKind::Gyro => {
                     f.bogie_yaw_rate_radps[b] += a.fault.value;
                 }
+                Target::Odometer if a.fault.kind == FaultKind::MapOffset => {
+                    f.odometer_m += a.fault.value;
+                }
                 _ => {}
             }
         }
@@ -607,9 +626,12 @@ mod tests {
         let f = parse(
             "[[fault]]\nkind = \"nan\"\ntarget = \"ws3-b\"\nat-s = 20.0\n\
              [[fault]]\nkind = \"frozen\"\ntarget = \"controller\"\nat-m = 480.0\nduration-s = 0.2\n\
-             [[fault]]\nkind = \"supervisor-killed\"\nat-s = 1.0\n",
+             [[fault]]\nkind = \"supervisor-killed\"\nat-s = 1.0\n\
+             [[fault]]\nkind = \"map-offset\"\nat-m = 300.0\nvalue = -15.0\n",
         )
         .unwrap();
+        assert_eq!(f[3].target, Target::Odometer);
+        assert_eq!(f[3].value, -15.0);
         assert_eq!(f[0].target, Target::Channel { w: 2, b: true });
         assert_eq!(f[0].onset, Onset::Time(20.0));
         assert_eq!(f[1].onset, Onset::Position(480.0));

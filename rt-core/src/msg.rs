@@ -171,6 +171,25 @@ pub struct ControlCommand {
     /// yet). With `frame_seq`, what a replay needs to feed the controller
     /// exactly what it had.
     pub state_seq: u64,
+    /// The curvature the law steered by, per bogie (at its centre), 1/m.
+    #[serde(default)]
+    pub curvature_1pm: [f64; BOGIES],
+    /// Where that curvature came from: [`curvature_source`].
+    #[serde(default)]
+    pub curvature_source: u8,
+    /// Zero (explicit padding: the layout has none).
+    #[serde(default)]
+    pub reserved: [u8; 7],
+}
+
+/// The values of [`ControlCommand::curvature_source`].
+pub mod curvature_source {
+    /// The gyro estimate (-ω/V, low-passed).
+    pub const GYRO: u8 = 0;
+    /// The track map at the odometer's position, unchecked.
+    pub const MAP: u8 = 1;
+    /// The track map, to be checked against the gyros by the supervisor.
+    pub const FUSED: u8 = 2;
 }
 
 /// Supervisor modes, as carried in [`Permit::mode`].
@@ -375,7 +394,10 @@ mod tests {
         assert_eq!(size_of::<WheelsetTruth>(), 56);
         assert_eq!(size_of::<PlantTruth>(), 24 + 4 * 56 + 2 * 24 + 8 + 8 + 8);
         assert_eq!(size_of::<SensorFrame>(), 24 + 32 + 32 + 16 + 8 + 4 + 4 + 8);
-        assert_eq!(size_of::<ControlCommand>(), 24 + 32 + 32 + 8 + 8 + 8);
+        assert_eq!(
+            size_of::<ControlCommand>(),
+            24 + 32 + 32 + 8 + 8 + 8 + 16 + 1 + 7
+        );
         assert_eq!(size_of::<Permit>(), 24 + 1 + 4 + 3 + 2 + 2 + 4);
         assert_eq!(size_of::<ActuatorState>(), 24 + 32 + 32 + 4 + 4 + 8);
         assert_eq!(size_of::<LaunchControl>(), 24 + 8 + 8 + 8 + 8);

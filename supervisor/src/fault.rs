@@ -31,6 +31,10 @@ pub enum FaultCode {
     /// Plausibility: a gyro's yaw rate does not fit the speed and the other
     /// bogie.
     GyroInconsistent = 15,
+    /// Plausibility: the curvature the controller steers by (from the
+    /// track map) does not fit the bogies' yaw rates over speed: the map or
+    /// the odometer is wrong.
+    CurvatureDisagreement = 16,
     /// Consistency: an actuator's force does not follow its command.
     ActuatorNotFollowing = 20,
     /// Consistency: the controller at its output limit for too long.
@@ -44,7 +48,7 @@ pub enum FaultCode {
 
 impl FaultCode {
     /// Every code.
-    pub const ALL: [FaultCode; 15] = [
+    pub const ALL: [FaultCode; 16] = [
         FaultCode::SensorFrameStale,
         FaultCode::CommandStale,
         FaultCode::ActuatorStateStale,
@@ -56,6 +60,7 @@ impl FaultCode {
         FaultCode::RateImplausible,
         FaultCode::ChannelStuck,
         FaultCode::GyroInconsistent,
+        FaultCode::CurvatureDisagreement,
         FaultCode::ActuatorNotFollowing,
         FaultCode::ControllerSaturated,
         FaultCode::ActuatorEndStop,
@@ -81,6 +86,7 @@ impl FaultCode {
             FaultCode::RateImplausible => "rate-implausible",
             FaultCode::ChannelStuck => "channel-stuck",
             FaultCode::GyroInconsistent => "gyro-inconsistent",
+            FaultCode::CurvatureDisagreement => "curvature-disagreement",
             FaultCode::ActuatorNotFollowing => "actuator-not-following",
             FaultCode::ControllerSaturated => "controller-saturated",
             FaultCode::ActuatorEndStop => "actuator-end-stop",

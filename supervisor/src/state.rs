@@ -63,6 +63,27 @@ pub struct SupervisorParams {
     pub gyro_disagreement_ms: f64,
     /// A yaw rate above speed / this radius is implausible in one sample.
     pub min_radius_m: f64,
+    /// With the controller on the `fused` curvature source, its map
+    /// curvature at a bogie may differ from that bogie's yaw rate over
+    /// speed, both through a first-order low-pass of
+    /// `curvature-disagreement-filter-s`, by this much (1/m; 3e-4 is the
+    /// curvature of R 3.3 km, 0.46 mm of Eq. 7 at conicity 0.2; a healthy
+    /// baseline run stays below 1.3e-4)...
+    pub curvature_disagreement_1pm: f64,
+    /// The low-pass that takes the bogie's own yaw oscillations and the
+    /// gyro noise out of the comparison.
+    pub curvature_disagreement_filter_s: f64,
+    /// ...for this long before it is a fault (the whole car: the map or
+    /// the odometer is wrong for both bogies).
+    pub curvature_disagreement_ms: f64,
+    /// Below this speed the yaw rate says too little of the curvature
+    /// (gyro noise over speed), and the check rests.
+    pub curvature_check_min_speed_mps: f64,
+    /// The check runs only with every bogie permitted (mode active), from
+    /// this long after arming: a bogie's torques starting or stopping yaw
+    /// its frame for a few hundred milliseconds, and its gyro then says
+    /// nothing of the map.
+    pub curvature_check_after_ms: f64,
     /// An enabled actuator's force may differ from its command by this
     /// much (lag and rate limit take a few milliseconds to close a step)...
     pub follow_error_n: f64,
@@ -118,6 +139,11 @@ impl Default for SupervisorParams {
             gyro_disagreement_radps: 0.05,
             gyro_disagreement_ms: 20.0,
             min_radius_m: 50.0,
+            curvature_disagreement_1pm: 3e-4,
+            curvature_disagreement_filter_s: 0.1,
+            curvature_disagreement_ms: 50.0,
+            curvature_check_min_speed_mps: 5.0,
+            curvature_check_after_ms: 500.0,
             follow_error_n: 2000.0,
             follow_ms: 30.0,
             jam_force_change_n: 400.0,
@@ -190,6 +216,36 @@ impl SupervisorParams {
             60_000.0,
         )?;
         check_range(&k("min-radius-m"), self.min_radius_m, 1.0, 10_000.0)?;
+        check_range(
+            &k("curvature-disagreement-1pm"),
+            self.curvature_disagreement_1pm,
+            1e-5,
+            1.0,
+        )?;
+        check_range(
+            &k("curvature-disagreement-filter-s"),
+            self.curvature_disagreement_filter_s,
+            0.0,
+            10.0,
+        )?;
+        check_range(
+            &k("curvature-disagreement-ms"),
+            self.curvature_disagreement_ms,
+            1.0,
+            60_000.0,
+        )?;
+        check_range(
+            &k("curvature-check-after-ms"),
+            self.curvature_check_after_ms,
+            0.0,
+            60_000.0,
+        )?;
+        check_range(
+            &k("curvature-check-min-speed-mps"),
+            self.curvature_check_min_speed_mps,
+            0.1,
+            100.0,
+        )?;
         check_range(&k("follow-error-n"), self.follow_error_n, 1.0, 1e6)?;
         check_range(&k("follow-ms"), self.follow_ms, 1.0, 60_000.0)?;
         check_range(&k("jam-force-change-n"), self.jam_force_change_n, 10.0, 1e6)?;
@@ -319,6 +375,9 @@ pub struct Supervisor {
     /// Per enabled actuator, where its stroke has stood (the jam check).
     stroke_anchor: [Option<StrokeAnchor>; WHEELSETS],
     gyros_apart: Leaky,
+    curvature_apart: Leaky,
+    /// Per bogie: map curvature minus gyro curvature, low-passed.
+    curvature_error_1pm: [f64; BOGIES],
     /// The last frame that carried a new sample (a new origin).
     last_sample: Option<SensorFrame>,
     last_frame_seq: u64,
@@ -359,6 +418,8 @@ impl Supervisor {
             not_following: [Leaky::default(); WHEELSETS],
             stroke_anchor: [None; WHEELSETS],
             gyros_apart: Leaky::default(),
+            curvature_apart: Leaky::default(),
+            curvature_error_1pm: [0.0; BOGIES],
             last_sample: None,
             last_frame_seq: 0,
             unchanged_ms: [0.0; 10],
@@ -392,6 +453,8 @@ impl Supervisor {
             self.not_following = [Leaky::default(); WHEELSETS];
             self.stroke_anchor = [None; WHEELSETS];
             self.gyros_apart = Leaky::default();
+            self.curvature_apart = Leaky::default();
+            self.curvature_error_1pm = [0.0; BOGIES];
             self.unchanged_ms = [0.0; 10];
             self.mode = Mode::Passive;
             self.healthy_since_ns = None;
@@ -523,6 +586,40 @@ impl Supervisor {
         }
         if let Some(c) = inputs.command {
             self.last_command = Some(c);
+        }
+        if let (Some(f), Some(c)) = (&inputs.frame, self.last_command) {
+            if c.curvature_source == rt_core::msg::curvature_source::FUSED
+                && f.speed_mps.abs() >= self.p.curvature_check_min_speed_mps
+            {
+                // The bogie frame turns at -V κ (clockwise in a right-hand
+                // curve) wherever it runs on the track.
+                let alpha = rt_core::first_order_gain(
+                    self.p.curvature_disagreement_filter_s,
+                    self.period_ns as f64 * 1e-9,
+                );
+                let settled = self.mode == Mode::Active
+                    && self.healthy_since_ns.is_some_and(|since| {
+                        now_ns.saturating_sub(since) as f64
+                            >= (self.p.arming_interval_ms + self.p.curvature_check_after_ms) * 1e6
+                    });
+                let mut apart = false;
+                for b in 0..BOGIES {
+                    let gyro_1pm = -f.bogie_yaw_rate_radps[b] / f.speed_mps;
+                    let e = &mut self.curvature_error_1pm[b];
+                    *e += alpha * (c.curvature_1pm[b] - gyro_1pm - *e);
+                    apart |= e.abs() > self.p.curvature_disagreement_1pm && settled;
+                }
+                if self
+                    .curvature_apart
+                    .update(now_ns, apart, self.p.curvature_disagreement_ms)
+                {
+                    return Some((
+                        FaultCode::CurvatureDisagreement,
+                        source::VEHICLE,
+                        f.header.origin_ns,
+                    ));
+                }
+            }
         }
         if let (Some(a), Some(c)) = (&inputs.actuators, self.last_command) {
             for w in 0..WHEELSETS {
@@ -1272,6 +1369,66 @@ mod tests {
             (FaultCode::GyroInconsistent, source::gyro(1))
         );
         assert_eq!(f.detected_ns, 600 * MS);
+    }
+
+    /// A `fused` command whose map curvature leaves the bogies' yaw rate
+    /// over speed by more than 3e-4 1/m (after the 0.1 s low-pass) for 50 ms
+    /// latches the car; the same command from the unchecked map, or the
+    /// same disagreement below the check's speed, or before the check has
+    /// run 500 ms past arming, does not.
+    #[test]
+    fn a_map_curvature_the_gyros_do_not_see_is_a_fault_when_fused() {
+        let run_with_from = |source: u8, speed_mps: f64, error_1pm: f64, from_ms: u64| {
+            let mut s = Supervisor::new(SupervisorParams::default());
+            for t in 0..3000u64 {
+                let mut f = frame(t * MS);
+                f.speed_mps = speed_mps;
+                // The frame's own noise (a few 1e-5 rad/s) on -V/R.
+                for w in &mut f.bogie_yaw_rate_radps {
+                    *w += 0.07 - speed_mps / 300.0;
+                }
+                let c = ControlCommand {
+                    header: Header {
+                        seq: t + 1,
+                        stamp_ns: t * MS,
+                        origin_ns: t * MS,
+                    },
+                    frame_seq: f.header.seq,
+                    curvature_1pm: [1.0 / 300.0 + if t >= from_ms { error_1pm } else { 0.0 }; 2],
+                    curvature_source: source,
+                    ..ControlCommand::default()
+                };
+                s.step(
+                    t * MS,
+                    &Inputs {
+                        frame: Some(f),
+                        command: Some(c),
+                        ..Inputs::default()
+                    },
+                );
+            }
+            let first = s.faults().next().copied();
+            first
+        };
+        let run_with = |source: u8, speed_mps: f64, error_1pm: f64| {
+            run_with_from(source, speed_mps, error_1pm, 1000)
+        };
+        use rt_core::msg::curvature_source::{FUSED, MAP};
+        assert_eq!(run_with(FUSED, 20.8, 2.9e-4), None);
+        let f = run_with(FUSED, 20.8, 6e-4).expect("a fault");
+        assert_eq!(
+            (f.code, f.source),
+            (FaultCode::CurvatureDisagreement, source::VEHICLE)
+        );
+        // The low-pass crosses half the step after 0.1 s ln 2 = 69 ms, then
+        // the 50 ms (the first sample over counts from the one before).
+        assert_eq!(f.detected_ns, (1000 + 68 + 50) * MS);
+        assert_eq!(run_with(MAP, 20.8, 6e-4), None);
+        assert_eq!(run_with(FUSED, 4.0, 6e-4), None);
+        // Armed at 500 ms, checked from 1000 ms: a disagreement from the
+        // start is seen then (its filter long settled), 50 ms on.
+        let f = run_with_from(FUSED, 20.8, 6e-4, 0).expect("a fault");
+        assert_eq!(f.detected_ns, 1050 * MS);
     }
 
     #[test]

@@ -23,10 +23,12 @@ fn every_case_of_the_campaign_is_detected_in_budget_and_ends_passive() {
             // Only an actuator asked for nothing may go unseen: a lost
             // force on straight track, or a jam where the stroke need not
             // move (straight track, steady curving). In the transition
-            // every actuator fault must be seen.
+            // every actuator fault must be seen. A map offset in the body
+            // of the curve changes nothing the controller steers by.
             match c.kind.as_str() {
                 "actuator-force-lost" => assert_eq!(c.onset, "straight", "{what}"),
                 "actuator-jammed" => assert_ne!(c.onset, "transition", "{what}"),
+                "map-offset" => assert_eq!(c.onset, "curve", "{what}"),
                 _ => panic!("{what} may not be latent"),
             }
             continue;
@@ -42,6 +44,19 @@ fn every_case_of_the_campaign_is_detected_in_budget_and_ends_passive() {
         } else {
             assert_eq!(c.final_mode, "latched", "{what}");
         }
+    }
+    // A map wrong by 20 m is caught where the curvature changes.
+    for c in r
+        .cases
+        .iter()
+        .filter(|c| c.kind == "map-offset" && !c.latent)
+    {
+        assert_eq!(
+            c.code.as_deref(),
+            Some("curvature-disagreement"),
+            "{}",
+            c.onset
+        );
     }
     // Every plausibility fault visible in one sample is seen in that sample.
     for c in r
