@@ -7,7 +7,7 @@
 //! eigenvalue crosses into the right half-plane.
 
 use crate::model::{Geometry, State, Vehicle, DOF_NAMES, NQ, NX};
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DVector};
 use num_complex::Complex64;
 use rt_core::msg::WHEELSETS;
 
@@ -242,6 +242,84 @@ pub fn critical_speed(vehicle: &Vehicle, min_mps: f64, max_mps: f64, step_mps: f
         lo = hi;
     }
     None
+}
+
+/// The frequency response of one output of x' = m x + b u, at many
+/// frequencies: one balancing and Hessenberg reduction (O(n³)), then O(n²)
+/// per frequency instead of a full LU each.
+pub struct Resolvent {
+    h: DMatrix<f64>,
+    rhs: DVector<f64>,
+    row: DVector<f64>,
+}
+
+impl Resolvent {
+    /// Output `output` of x' = m x + b u.
+    pub fn new(m: &DMatrix<f64>, b: &[f64], output: usize) -> Self {
+        // m = D m̃ D⁻¹ and m̃ = Q H Qᵀ: x = D Q (jω - H)⁻¹ Qᵀ D⁻¹ b.
+        let (mb, d) = balance_with_scaling(m);
+        let (q, h) = mb.hessenberg().unpack();
+        let n = m.nrows();
+        let db = DVector::from_fn(n, |r, _| b[r] / d[r]);
+        Self {
+            rhs: q.transpose() * db,
+            row: q.row(output).transpose() * d[output],
+            h,
+        }
+    }
+
+    /// The response at `freq_hz` (NaN if jω is an eigenvalue).
+    pub fn at(&self, freq_hz: f64) -> Complex64 {
+        let n = self.h.nrows();
+        let jw = Complex64::new(0.0, std::f64::consts::TAU * freq_hz);
+        // (jω - H) x = rhs, H upper Hessenberg: Gaussian elimination with
+        // pivoting between neighbouring rows keeps the form.
+        let mut a: Vec<Complex64> = (0..n * n)
+            .map(|k| {
+                let (r, c) = (k / n, k % n);
+                let v = Complex64::new(-self.h[(r, c)], 0.0);
+                if r == c {
+                    v + jw
+                } else {
+                    v
+                }
+            })
+            .collect();
+        let mut x: Vec<Complex64> = self.rhs.iter().map(|&v| Complex64::new(v, 0.0)).collect();
+        for k in 0..n.saturating_sub(1) {
+            if a[(k + 1) * n + k].norm() > a[k * n + k].norm() {
+                for j in k..n {
+                    a.swap(k * n + j, (k + 1) * n + j);
+                }
+                x.swap(k, k + 1);
+            }
+            let pivot = a[k * n + k];
+            if pivot.norm() == 0.0 {
+                return Complex64::new(f64::NAN, f64::NAN);
+            }
+            let l = a[(k + 1) * n + k] / pivot;
+            if l.norm() != 0.0 {
+                for j in k..n {
+                    let v = a[k * n + j];
+                    a[(k + 1) * n + j] -= l * v;
+                }
+                let v = x[k];
+                x[k + 1] -= l * v;
+            }
+        }
+        for i in (0..n).rev() {
+            let mut s = x[i];
+            for j in i + 1..n {
+                s -= a[i * n + j] * x[j];
+            }
+            let pivot = a[i * n + i];
+            if pivot.norm() == 0.0 {
+                return Complex64::new(f64::NAN, f64::NAN);
+            }
+            x[i] = s / pivot;
+        }
+        self.row.iter().zip(&x).map(|(&r, &xi)| xi * r).sum()
+    }
 }
 
 #[cfg(test)]

@@ -13,7 +13,7 @@ use controller::{ModelPoint, SteeringModel, MODEL_SPEEDS};
 use nalgebra::DMatrix;
 use num_complex::Complex64;
 use plant::model::{wheelset_dof, State};
-use plant::stability::linearise_at;
+use plant::stability::{linearise_at, Resolvent};
 use plant::{Variant, Vehicle};
 use rt_core::msg::WHEELSETS;
 
@@ -31,22 +31,11 @@ fn fit_frequencies() -> Vec<f64> {
 /// the band the model describes anyway.
 const MAX_ZERO_RAD_S: f64 = 2.0 * std::f64::consts::PI * 50.0;
 
-/// Output `out` of x' = a x + b u at u = e^(j 2π f t).
-fn response(a: &DMatrix<f64>, b: &DMatrix<f64>, input: usize, out: usize, f: f64) -> Complex64 {
-    let n = a.nrows();
-    let jw = Complex64::new(0.0, std::f64::consts::TAU * f);
-    let m = DMatrix::<Complex64>::from_fn(n, n, |r, c| {
-        let v = Complex64::new(-a[(r, c)], 0.0);
-        if r == c {
-            v + jw
-        } else {
-            v
-        }
-    });
-    let rhs = nalgebra::DVector::<Complex64>::from_fn(n, |r, _| Complex64::new(b[(r, input)], 0.0));
-    m.lu()
-        .solve(&rhs)
-        .map_or(Complex64::new(f64::NAN, f64::NAN), |x| x[out])
+/// Output `out` of x' = a x + b u (input column `input` of `b`), as a
+/// frequency response.
+fn resolvent(a: &DMatrix<f64>, b: &DMatrix<f64>, input: usize, out: usize) -> Resolvent {
+    let col: Vec<f64> = (0..a.nrows()).map(|r| b[(r, input)]).collect();
+    Resolvent::new(a, &col, out)
 }
 
 /// |P(j2πf)| / G0 of the model at `p`.
@@ -68,7 +57,7 @@ pub fn decoupler(vehicle: &Vehicle) -> [[f64; 2]; 2] {
         &vehicle.straight_geometry(),
         &[0.0; WHEELSETS],
     );
-    let g = |r: usize, c: usize| response(&a, &b, c, wheelset_dof(r), 1e-5).re;
+    let g = |r: usize, c: usize| resolvent(&a, &b, c, wheelset_dof(r)).at(1e-5).re;
     let (g11, g12, g21, g22) = (g(0, 0), g(0, 1), g(1, 0), g(1, 1));
     let det = g11 * g22 - g12 * g21;
     let singular = det.is_nan() || det.abs() <= 1e-12 * (g11 * g22).abs();
@@ -99,11 +88,12 @@ pub fn fit_wheelset(vehicle: &Vehicle, w: usize, d: &[[f64; 2]; 2]) -> ModelPoin
     let col = nalgebra::DMatrix::from_fn(a.nrows(), 1, |r, _| {
         d[0][w % 2] * b[(r, first)] + d[1][w % 2] * b[(r, first + 1)]
     });
-    let g0 = response(&a, &col, 0, out, 1e-4).re;
+    let r = resolvent(&a, &col, 0, out);
+    let g0 = r.at(1e-4).re;
     let fs = fit_frequencies();
     let target: Vec<f64> = fs
         .iter()
-        .map(|&f| (response(&a, &col, 0, out, f).norm() / g0.abs()).ln())
+        .map(|&f| (r.at(f).norm() / g0.abs()).ln())
         .collect();
     let cost = |p: &ModelPoint| -> f64 {
         fs.iter()
@@ -235,15 +225,16 @@ mod tests {
                 // it is.
                 let col =
                     DMatrix::from_fn(a.nrows(), 1, |r, _| dc[0] * b[(r, 0)] + dc[1] * b[(r, 1)]);
-                let own = response(&a, &b, w, wheelset_dof(w), 1e-4).re;
-                let through_d = response(&a, &col, 0, wheelset_dof(w), 1e-4).re;
-                let other = response(&a, &col, 0, wheelset_dof(1 - w), 1e-4).re;
+                let own_r = resolvent(&a, &b, w, wheelset_dof(w));
+                let own = own_r.at(1e-4).re;
+                let through_d = resolvent(&a, &col, 0, wheelset_dof(w)).at(1e-4).re;
+                let other = resolvent(&a, &col, 0, wheelset_dof(1 - w)).at(1e-4).re;
                 assert!((through_d - own).abs() < 1e-6 * own, "{kmh} ws{w}");
                 assert!(other.abs() < 1e-6 * own, "{kmh} ws{w}: {other}");
                 let g0 = own;
                 assert!((p.dc_gain_m_per_n_m - g0).abs() < 0.02 * g0, "{kmh} ws{w}");
                 for f in fit_frequencies() {
-                    let truth = response(&a, &b, w, wheelset_dof(w), f).norm() / g0;
+                    let truth = own_r.at(f).norm() / g0;
                     let ratio = model_magnitude(&p, f) / truth;
                     assert!(
                         (0.75..1.33).contains(&ratio),
