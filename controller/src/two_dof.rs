@@ -51,6 +51,11 @@ pub struct TwoDofParams {
     pub rolloff_damping: f64,
     /// Output limit either side of zero, N m.
     pub output_limit: f64,
+    /// Taking over a wheelset that runs away from its reference (the loop
+    /// switching on in a curve after a passive spell), the reference starts
+    /// at the measured offset and approaches its own value with this time
+    /// constant: the offset error then never steps.
+    pub takeover_s: f64,
 }
 
 impl Default for TwoDofParams {
@@ -66,6 +71,7 @@ impl Default for TwoDofParams {
             rolloff_hz: 6.0,
             rolloff_damping: 0.7,
             output_limit: 80e3,
+            takeover_s: 0.5,
         }
     }
 }
@@ -89,6 +95,7 @@ impl TwoDofParams {
         check_range(&k("rolloff-hz"), self.rolloff_hz, 0.5, 200.0)?;
         check_range(&k("rolloff-damping"), self.rolloff_damping, 0.1, 2.0)?;
         check_range(&k("output-limit"), self.output_limit, 0.0, 1e7)?;
+        check_range(&k("takeover-s"), self.takeover_s, 0.0, 60.0)?;
         Ok(())
     }
 
@@ -125,6 +132,9 @@ pub struct TwoDofLoop {
     /// Roll-off state: output and rate.
     s1: f64,
     s2: f64,
+    /// What the reference still differs by from where the wheelset was at
+    /// the takeover (decays with `takeover-s`).
+    takeover_m: f64,
 }
 
 /// What the loop produced in one sample.
@@ -142,8 +152,10 @@ pub struct TwoDofOutput {
 }
 
 impl TwoDofLoop {
-    /// Forgets the past; the next sample starts the reference model at its
-    /// reference, at rest (bumpless).
+    /// Forgets the past; the next sample starts the reference model at the
+    /// measured offset, at rest, and leads it to the reference over
+    /// `takeover-s` (bumpless, also when the loop takes over a wheelset that
+    /// ran passive to another offset).
     pub fn reset(&mut self) {
         *self = Self::default();
     }
@@ -167,11 +179,14 @@ impl TwoDofLoop {
         let wq = tau * p.reference_hz;
         if !self.primed {
             self.primed = true;
-            self.rf = r;
+            self.takeover_m = y - r;
+            self.rf = y;
             self.rfd = 0.0;
-            self.tff = p.model_gain * r / g0;
+            self.tff = p.model_gain * y / g0;
             self.yf = y;
         }
+        self.takeover_m *= 1.0 - rt_core::first_order_gain(p.takeover_s, dt_s);
+        let r = r + self.takeover_m;
         // Reference model (semi-implicit Euler: stable for ω dt < 2).
         let rfdd = wq * wq * (r - self.rf) - 2.0 * p.reference_damping * wq * self.rfd;
         let inverse =
@@ -261,21 +276,51 @@ mod tests {
         assert!((at_settle - 1e-3).abs() < 1e-5, "{at_settle}");
     }
 
+    /// Taking over a wheelset that runs 3 mm off its reference: the model
+    /// starts where the wheelset is, so the first error is zero and the
+    /// feedback does not kick, and it reaches the reference after a few
+    /// takeover time constants.
+    #[test]
+    fn the_loop_takes_over_from_where_the_wheelset_is() {
+        let p = TwoDofParams::default();
+        let mut l = TwoDofLoop::default();
+        let (r, y) = (5e-3, 8e-3);
+        let cancel = -p.model_gain * r / 9.4e-8;
+        let first = l.update(&p, &model(), 1e-3, r, y, cancel);
+        assert_eq!(first.model_offset_m, y);
+        assert_eq!(first.feedback_n_m, 0.0);
+        // The static part holds the modelled wheelset at y (the first
+        // sample has already moved the reference one step towards r).
+        let want = (y - r) / 9.4e-8;
+        assert!((first.torque_n_m - want).abs() < 1e-2 * want, "{first:?}");
+        let mut o = first;
+        for k in 1..3000 {
+            o = l.update(&p, &model(), 1e-3, r, y, cancel);
+            if k == 250 {
+                // Half a time constant: still well away from r.
+                assert!(o.model_offset_m > r + 1e-3, "{o:?}");
+            }
+        }
+        assert!((o.model_offset_m - r).abs() < 1e-5, "{o:?}");
+    }
+
     /// A persistent error is integrated away; the output never exceeds
     /// its limit, and the integral does not wind up against it.
     #[test]
     fn the_feedback_integrates_and_respects_its_limit() {
         let p = TwoDofParams {
             output_limit: 1e4,
+            takeover_s: 0.0,
             ..TwoDofParams::default()
         };
         let mut l = TwoDofLoop::default();
-        // Offset stuck 1 mm below a zero reference: the torque grows.
+        // Offset stuck 1 mm below a zero reference: once the reference
+        // model has left the offset (it starts there), the torque grows.
         let mut last = 0.0;
         for k in 0..5000 {
             let o = l.update(&p, &model(), 1e-3, 0.0, -1e-3, 0.0);
             assert!(o.torque_n_m.abs() <= 1e4);
-            if k == 100 {
+            if k == 1000 {
                 last = o.torque_n_m;
             }
         }

@@ -293,6 +293,54 @@ fn a_nan_channel_withdraws_its_bogie_within_ticks_and_the_force_ramps_to_zero() 
     assert_eq!(out.faults[0].detected_ns, fault_tick * 1_000_000);
 }
 
+/// The default law takes over wheelsets that ran passive to another offset
+/// without a transient the supervisor objects to: after a NaN channel
+/// withdraws bogie 1 in the curve and the supervisor re-arms (auto re-arm
+/// after 1.5 s quiet), all four loops start from where their wheelsets are
+/// (bogie 1 near the flange, 3.6 mm off the reference) and reach the
+/// reference again. Before the takeover blend, the reference model started
+/// at the reference and the step of error drove wheelset 1 to 2.4 mm and
+/// tripped `stroke-not-following` and `gyro-inconsistent`.
+#[test]
+fn after_a_re_arm_the_default_law_takes_over_from_where_the_wheelsets_are() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../config/short-curve.toml"
+    ))
+    .unwrap();
+    let cfg = tests::config(&format!("{text}\n[supervisor]\nauto-rearm-s = 1.5\n"));
+    let plan = railsteer::faults::FaultPlan::parse(
+        "[[fault]]\nkind = \"nan\"\ntarget = \"ws2-a\"\nat-s = 1.5\nduration-s = 0.5\n",
+        std::path::Path::new("plan.toml"),
+    )
+    .unwrap();
+    let mut h = railsteer::faults::SimInjector::new(&plan, 1e-3, 1, 0.0);
+    let out = simrun::run_with(&cfg, Variant::Active, &mut h);
+    assert_eq!(out.faults.len(), 1, "{:?}", out.faults);
+    assert_eq!(out.faults[0].code, supervisor::FaultCode::NonFinite);
+    assert_eq!(out.final_mode, Some(rt_core::msg::Mode::Active));
+    // Re-armed and steering: every wheelset within 0.2 mm from 3 s after
+    // the re-arm to the end.
+    let rearmed = out
+        .rows
+        .iter()
+        .find(|r| r.t_s > 2.0 && r.active.unwrap().wheelsets.iter().all(|w| w.enabled))
+        .map(|r| r.t_s)
+        .expect("re-armed");
+    for r in out.rows.iter().filter(|r| r.t_s > rearmed + 3.0) {
+        for i in 0..4 {
+            let e = r.wheelsets[i].lateral_m - r.active.unwrap().wheelsets[i].reference_m;
+            assert!(
+                e.abs() < 0.2e-3,
+                "wheelset {} at {} s: {} mm",
+                i + 1,
+                r.t_s,
+                e * 1e3
+            );
+        }
+    }
+}
+
 /// A controller that loses control is caught. The paper's PID, exactly as
 /// published, is unstable in this model's curving state (see ARCHITECTURE.md):
 /// it drives the steering into the end stops. The supervisor must latch
