@@ -159,7 +159,13 @@ fn an_orderly_launch_matches_the_simulation_and_leaves_nothing_behind() {
     let cfg_path = config(tmp.path(), &p, 8.0);
     let (o, s) = finish(start(tmp.path(), &cfg_path));
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success(), "exit {:?}: {err}", o.status);
+    assert!(
+        o.status.success(),
+        "exit {:?}, faults {}, deadline misses {}: {err}",
+        o.status,
+        s["faults"],
+        s["deadline_misses"]
+    );
     assert_eq!(s["mode"], "launch");
     assert_eq!(s["faults"], serde_json::json!([]), "{err}");
     assert_eq!(s["supervisor_mode_final"], "active");
