@@ -227,12 +227,7 @@ mod tests {
     use super::*;
 
     fn model() -> ModelPoint {
-        ModelPoint {
-            dc_gain_m_per_n_m: 9.4e-8,
-            natural_rad_s: 13.6,
-            damping: 0.3,
-            zero_rad_s: 100.0,
-        }
+        crate::law::tests::model_point()
     }
 
     /// A steady reference: the feed-forward is the model's static torque
