@@ -229,6 +229,28 @@ impl simrun::Hooks for NanAt {
     }
 }
 
+/// Every recorded row after `from_s`: each of `wheelsets` within `band_m`
+/// of the reference its controller published.
+fn tracks_within(
+    out: &simrun::SimOutcome,
+    from_s: f64,
+    wheelsets: std::ops::Range<usize>,
+    band_m: f64,
+) {
+    for r in out.rows.iter().filter(|r| r.t_s > from_s) {
+        for i in wheelsets.clone() {
+            let e = r.wheelsets[i].lateral_m - r.active.unwrap().wheelsets[i].reference_m;
+            assert!(
+                e.abs() < band_m,
+                "wheelset {} at {} s: {} mm",
+                i + 1,
+                r.t_s,
+                e * 1e3
+            );
+        }
+    }
+}
+
 /// A sensor channel forced to NaN in the circular curve: the supervisor
 /// withdraws the permit of that bogie (both wheelsets) in the same tick,
 /// the forces ramp to below 1 % of their limit within the rate limit's
@@ -276,18 +298,7 @@ fn a_nan_channel_withdraws_its_bogie_within_ticks_and_the_force_ramps_to_zero() 
     );
     // And it stays stable on its reference, within 0.2 mm, with its
     // neighbour passive.
-    for r in out.rows.iter().filter(|r| r.t_s > 20.0) {
-        for i in 0..2 {
-            let e = r.wheelsets[i].lateral_m - r.active.unwrap().wheelsets[i].reference_m;
-            assert!(
-                e.abs() < 0.2e-3,
-                "wheelset {} at {} s: {} mm",
-                i + 1,
-                r.t_s,
-                e * 1e3
-            );
-        }
-    }
+    tracks_within(&out, 20.0, 0..2, 0.2e-3);
     assert_eq!(out.faults.len(), 1);
     assert_eq!(out.faults[0].code, supervisor::FaultCode::NonFinite);
     assert_eq!(out.faults[0].detected_ns, fault_tick * 1_000_000);
@@ -327,18 +338,7 @@ fn after_a_re_arm_the_default_law_takes_over_from_where_the_wheelsets_are() {
         .find(|r| r.t_s > 2.0 && r.active.unwrap().wheelsets.iter().all(|w| w.enabled))
         .map(|r| r.t_s)
         .expect("re-armed");
-    for r in out.rows.iter().filter(|r| r.t_s > rearmed + 3.0) {
-        for i in 0..4 {
-            let e = r.wheelsets[i].lateral_m - r.active.unwrap().wheelsets[i].reference_m;
-            assert!(
-                e.abs() < 0.2e-3,
-                "wheelset {} at {} s: {} mm",
-                i + 1,
-                r.t_s,
-                e * 1e3
-            );
-        }
-    }
+    tracks_within(&out, rearmed + 3.0, 0..4, 0.2e-3);
 }
 
 /// A controller that loses control is caught. The paper's PID, exactly as
