@@ -440,21 +440,17 @@ impl SteeringLaw {
                 sign * self.p.feedforward_gain * d.primary_yaw_n_m_per_rad * d.semi_wheelbase_m;
             let u = match self.p.kind {
                 ControllerKind::TwoDof => {
-                    let t = &self.p.two_dof;
-                    // The virtual torque, without the model's static torque
-                    // for the curving reference: that part is the radial-
-                    // steering torque, added physically after the mixing.
-                    let cancel = -t.model_gain * curving_reference / model.dc_gain_m_per_n_m;
                     let o = self.loops[w].update(
-                        t,
+                        &self.p.two_dof,
                         &model,
                         self.dt_s,
-                        reference,
+                        curving_reference,
+                        excitation,
                         i.offset_m[w],
-                        cancel,
+                        radial * kappa_ahead,
                     );
                     feedback_n_m[w] = o.feedback_n_m;
-                    o.feedforward_n_m + cancel + radial * kappa_ahead
+                    o.feedforward_n_m
                 }
                 kind => {
                     let ff = match kind {

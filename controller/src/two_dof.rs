@@ -4,13 +4,25 @@
 //!
 //! - a **reference model** Q(s), second order (`reference-hz`,
 //!   `reference-damping`), turns the reference offset into the response
-//!   the loop is meant to have, r_f, with its rate and acceleration;
-//! - a **feed-forward** through the inverse of the plant model (see
-//!   [`crate::model`]): the torque that makes the modelled wheelset follow
-//!   r_f, T_ff = (r_f + 2ζ/ωn ṙ_f + r̈_f/ωn²) / (G0 (1 + s/z)). It gives the
-//!   servo its bandwidth; in a curve its static part is replaced by the
-//!   radial-steering torque k_ψ l κ, which is what holds the wheelset at
-//!   Eq. (7) whatever the suspension;
+//!   the loop is meant to have, r_f, with its rate and acceleration. It
+//!   runs on the two parts of the reference apart: the curving one (Eq. 7,
+//!   and the takeover), r_c, and the wheelset's own excitation (a test
+//!   signal), r_e; r_f = Q r_c + Q r_e;
+//! - a **feed-forward** on the wheelset's own actuator. For the
+//!   excitation, the inverse of the plant model (see [`crate::model`]):
+//!   the torque that makes the modelled wheelset follow Q r_e,
+//!   T = (r + 2ζ/ωn ṙ + r̈/ωn²) / (G0 (1 + s/z)); it gives the servo its
+//!   bandwidth. For the curving part, the radial-steering torque k_ψ l κ
+//!   of the (previewed) curvature, which is what holds the wheelsets of a
+//!   bogie at Eq. (7) together whatever the suspension. The model inverse
+//!   is not used on the curving reference: the model describes a wheelset
+//!   under its own torque with its neighbour's actuator passive, and at
+//!   low conicity the trailing wheelset hardly moves under its own torque
+//!   at DC (its G0 is 1/40 of the leading one's at λ 0.1), so the
+//!   inverse's torque for a curving ramp or a takeover runs to MN m on its
+//!   own actuator and throws the leading wheelset into the flange. Q's lag
+//!   on a ramp is previewed away with the track map; what is left, and the
+//!   takeover, is the feedback's;
 //! - a **feedback** on e = r_f - y (so it acts only on what the model did
 //!   not predict: model error, cant deficiency, creep saturation,
 //!   disturbances): a PID with the derivative on e (r_f is smooth), and a
@@ -120,10 +132,13 @@ impl TwoDofParams {
 #[derive(Debug, Clone, Default)]
 pub struct TwoDofLoop {
     primed: bool,
-    /// Reference model output and rate.
+    /// Reference model output and rate, of the excitation.
     rf: f64,
     rfd: f64,
-    /// Feed-forward after the model zero's low-pass.
+    /// The same of the curving reference.
+    rc: f64,
+    rcd: f64,
+    /// The excitation's feed-forward after the model zero's low-pass.
     tff: f64,
     /// Integral of the error, m s.
     z: f64,
@@ -140,12 +155,13 @@ pub struct TwoDofLoop {
 /// What the loop produced in one sample.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct TwoDofOutput {
-    /// The limited torque demand, N m: the two parts below and the curving
-    /// correction.
+    /// The limited torque demand, N m: the two parts below.
     pub torque_n_m: f64,
-    /// The feed-forward part (through the model inverse), N m.
+    /// The part for the wheelset's own actuator (the radial torque and
+    /// the excitation's model inverse), N m.
     pub feedforward_n_m: f64,
-    /// The feedback part (after its roll-off), N m.
+    /// The feedback part (after its roll-off), for the bogie's
+    /// decoupler, N m.
     pub feedback_n_m: f64,
     /// The reference model's output r_f, m.
     pub model_offset_m: f64,
@@ -160,54 +176,69 @@ impl TwoDofLoop {
         *self = Self::default();
     }
 
-    /// One sample of `dt_s`: the reference `r` (m, previewed), the measured
-    /// offset `y`, the curving torque correction `curving_n_m` (the
-    /// radial-steering torque minus the model's static torque for `r`,
-    /// added outside the model), at model point `m`.
+    /// One sample of `dt_s`: the reference, `r_curving` (Eq. 7, m,
+    /// previewed) plus `r_excitation`, the measured offset `y`, the
+    /// radial-steering torque for the curving reference `radial_n_m`, at
+    /// model point `m`.
+    #[allow(clippy::too_many_arguments)]
     pub fn update(
         &mut self,
         p: &TwoDofParams,
         m: &ModelPoint,
         dt_s: f64,
-        r: f64,
+        r_curving: f64,
+        r_excitation: f64,
         y: f64,
-        curving_n_m: f64,
+        radial_n_m: f64,
     ) -> TwoDofOutput {
         let g0 = m.dc_gain_m_per_n_m;
         let wn = m.natural_rad_s;
         let tau = std::f64::consts::TAU;
         let wq = tau * p.reference_hz;
         if !self.primed {
+            // The whole offset is taken over as curving: held by the
+            // radial torque that would hold it there, and led to the
+            // reference from there.
             self.primed = true;
-            self.takeover_m = y - r;
-            self.rf = y;
+            self.takeover_m = y - r_curving - r_excitation;
+            self.rc = y;
+            self.rcd = 0.0;
+            self.rf = 0.0;
             self.rfd = 0.0;
-            self.tff = p.model_gain * y / g0;
+            self.tff = 0.0;
             self.yf = y;
         }
         self.takeover_m *= 1.0 - rt_core::first_order_gain(p.takeover_s, dt_s);
-        let r = r + self.takeover_m;
-        // Reference model (semi-implicit Euler: stable for ω dt < 2).
-        let rfdd = wq * wq * (r - self.rf) - 2.0 * p.reference_damping * wq * self.rfd;
-        let inverse =
-            p.model_gain * (self.rf + 2.0 * m.damping / wn * self.rfd + rfdd / (wn * wn)) / g0;
+        let r_curving = r_curving + self.takeover_m;
+        // Reference models (semi-implicit Euler: stable for ω dt < 2).
+        let second =
+            |r: f64, x: f64, xd: f64| wq * wq * (r - x) - 2.0 * p.reference_damping * wq * xd;
+        let rfdd = second(r_excitation, self.rf, self.rfd);
+        let rcdd = second(r_curving, self.rc, self.rcd);
+        // The excitation through the model inverse.
+        let k = p.model_gain / g0;
+        let inverse = k * (self.rf + 2.0 * m.damping / wn * self.rfd + rfdd / (wn * wn));
         self.tff += (1.0 - (-m.zero_rad_s * dt_s).exp()) * (inverse - self.tff);
+        // The curving reference: the radial torque for it.
+        let feedforward_n_m = self.tff + radial_n_m;
         // Feedback on the error to the model's response.
-        let e = self.rf - y;
+        let model_offset_m = self.rf + self.rc;
+        let e = model_offset_m - y;
         let yf_next =
             self.yf + rt_core::first_order_gain(p.derivative_filter_s, dt_s) * (y - self.yf);
         let yd = (yf_next - self.yf) / dt_s;
         self.yf = yf_next;
         let (kp, ki, kd) = p.gains_at(m);
         let candidate_z = self.z + e * dt_s;
-        let v = kp * e + ki * candidate_z + kd * (self.rfd - yd);
+        let v = kp * e + ki * candidate_z + kd * (self.rfd + self.rcd - yd);
         let wr = tau * p.rolloff_hz;
         self.s2 += dt_s * (wr * wr * (v - self.s1) - 2.0 * p.rolloff_damping * wr * self.s2);
         self.s1 += dt_s * self.s2;
-        let model_offset_m = self.rf;
         self.rfd += dt_s * rfdd;
         self.rf += dt_s * self.rfd;
-        let u = self.tff + self.s1 + curving_n_m;
+        self.rcd += dt_s * rcdd;
+        self.rc += dt_s * self.rcd;
+        let u = feedforward_n_m + self.s1;
         let limit = p.output_limit;
         // Conditional integration: no integrating further into a limit.
         if !((u > limit && e > 0.0) || (u < -limit && e < 0.0)) {
@@ -215,7 +246,7 @@ impl TwoDofLoop {
         }
         TwoDofOutput {
             torque_n_m: u.clamp(-limit, limit),
-            feedforward_n_m: self.tff,
+            feedforward_n_m,
             feedback_n_m: self.s1,
             model_offset_m,
         }
@@ -230,45 +261,46 @@ mod tests {
         crate::law::tests::model_point()
     }
 
-    /// A steady reference: the feed-forward is the model's static torque
-    /// r / G0, and the feedback adds nothing while y = r.
+    /// A steady reference: the feed-forward is the radial torque for the
+    /// curving part and the model's static torque r / G0 for the
+    /// excitation, and the feedback adds nothing while y = r.
     #[test]
     fn at_rest_on_its_reference_the_loop_asks_for_the_static_torque() {
         let p = TwoDofParams::default();
         let mut l = TwoDofLoop::default();
-        let r = 2e-3;
+        let (rc, re, radial) = (3e-3, 2e-3, -4e6);
         let mut o = TwoDofOutput::default();
-        for _ in 0..2000 {
-            o = l.update(&p, &model(), 1e-3, r, r, 0.0);
+        for _ in 0..3000 {
+            o = l.update(&p, &model(), 1e-3, rc, re, rc + re, radial * rc);
         }
-        assert!(
-            (o.torque_n_m - r / 9.4e-8).abs() < 1e-6 * r / 9.4e-8,
-            "{o:?}"
-        );
-        assert_eq!(o.model_offset_m, r);
-        // The curving correction is added as it is.
-        let o = l.update(&p, &model(), 1e-3, r, r, -1000.0);
-        assert!((o.torque_n_m - (r / 9.4e-8 - 1000.0)).abs() < 1e-3, "{o:?}");
+        let want = re / 9.4e-8 + radial * rc;
+        assert!((o.torque_n_m - want).abs() < 1e-6 * want.abs(), "{o:?}");
+        assert_eq!(o.torque_n_m, o.feedforward_n_m + o.feedback_n_m);
+        assert!(o.feedback_n_m.abs() < 1e-6 * want.abs(), "{o:?}");
+        assert!((o.model_offset_m - (rc + re)).abs() < 1e-12, "{o:?}");
     }
 
     /// The reference model follows a step with Q's response: no overshoot
-    /// to speak of at ζ 0.8, settled within 1 % by 1.5 s / f.
+    /// to speak of at ζ 0.8, settled within 1 % by 1.5 s / f; the same for
+    /// a step of the curving reference and one of the excitation.
     #[test]
     fn the_reference_model_follows_a_step_like_a_second_order_system() {
         let p = TwoDofParams::default();
-        let mut l = TwoDofLoop::default();
-        l.update(&p, &model(), 1e-3, 0.0, 0.0, 0.0);
-        let mut peak = 0.0f64;
-        let mut at_settle = 0.0;
-        for k in 0..1000 {
-            let o = l.update(&p, &model(), 1e-3, 1e-3, 0.0, 0.0);
-            peak = peak.max(o.model_offset_m);
-            if k == 250 {
-                at_settle = o.model_offset_m;
+        for (rc, re) in [(1e-3, 0.0), (0.0, 1e-3)] {
+            let mut l = TwoDofLoop::default();
+            l.update(&p, &model(), 1e-3, 0.0, 0.0, 0.0, 0.0);
+            let mut peak = 0.0f64;
+            let mut at_settle = 0.0;
+            for k in 0..1000 {
+                let o = l.update(&p, &model(), 1e-3, rc, re, 0.0, 0.0);
+                peak = peak.max(o.model_offset_m);
+                if k == 250 {
+                    at_settle = o.model_offset_m;
+                }
             }
+            assert!(peak < 1.02e-3 && peak > 0.99e-3, "{peak}");
+            assert!((at_settle - 1e-3).abs() < 1e-5, "{at_settle}");
         }
-        assert!(peak < 1.02e-3 && peak > 0.99e-3, "{peak}");
-        assert!((at_settle - 1e-3).abs() < 1e-5, "{at_settle}");
     }
 
     /// Taking over a wheelset that runs 3 mm off its reference: the model
@@ -279,18 +311,15 @@ mod tests {
     fn the_loop_takes_over_from_where_the_wheelset_is() {
         let p = TwoDofParams::default();
         let mut l = TwoDofLoop::default();
-        let (r, y) = (5e-3, 8e-3);
-        let cancel = -p.model_gain * r / 9.4e-8;
-        let first = l.update(&p, &model(), 1e-3, r, y, cancel);
+        let (r, y, radial) = (5e-3, 8e-3, -4e6);
+        let first = l.update(&p, &model(), 1e-3, r, 0.0, y, radial * r);
         assert_eq!(first.model_offset_m, y);
+        // The radial torque for r, and no kick of the feedback.
+        assert_eq!(first.torque_n_m, radial * r);
         assert_eq!(first.feedback_n_m, 0.0);
-        // The static part holds the modelled wheelset at y (the first
-        // sample has already moved the reference one step towards r).
-        let want = (y - r) / 9.4e-8;
-        assert!((first.torque_n_m - want).abs() < 1e-2 * want, "{first:?}");
         let mut o = first;
         for k in 1..3000 {
-            o = l.update(&p, &model(), 1e-3, r, y, cancel);
+            o = l.update(&p, &model(), 1e-3, r, 0.0, y, radial * r);
             if k == 250 {
                 // Half a time constant: still well away from r.
                 assert!(o.model_offset_m > r + 1e-3, "{o:?}");
@@ -313,7 +342,7 @@ mod tests {
         // model has left the offset (it starts there), the torque grows.
         let mut last = 0.0;
         for k in 0..5000 {
-            let o = l.update(&p, &model(), 1e-3, 0.0, -1e-3, 0.0);
+            let o = l.update(&p, &model(), 1e-3, 0.0, 0.0, -1e-3, 0.0);
             assert!(o.torque_n_m.abs() <= 1e4);
             if k == 1000 {
                 last = o.torque_n_m;
@@ -325,7 +354,7 @@ mod tests {
         // The error reverses: the output leaves the limit.
         let mut o = TwoDofOutput::default();
         for _ in 0..200 {
-            o = l.update(&p, &model(), 1e-3, 0.0, 5e-3, 0.0);
+            o = l.update(&p, &model(), 1e-3, 0.0, 0.0, 5e-3, 0.0);
         }
         assert!(o.torque_n_m < 1e4, "{o:?}");
     }

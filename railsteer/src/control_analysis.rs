@@ -58,23 +58,27 @@ pub struct LoopReport {
 
 /// The most states any law needs per wheelset (the two-dof law's seven;
 /// a PID uses two and leaves the rest decoupled).
-pub const LAW_STATES: usize = 7;
+pub const LAW_STATES: usize = 9;
 
 /// Per wheelset: the law's states, the delay's two Padé states and the
 /// applied torque (the actuator's lag).
 const EXTRA: usize = LAW_STATES + 3;
 
 /// One wheelset's control law as a linear system about its operating
-/// point, with the wheelset's reference r, its measured offset y and the
+/// point, with the wheelset's reference r (a test excitation), its curving
+/// reference r_c (Eq. 7 of the curvature), its measured offset y and the
 /// curvature κ as inputs:
 ///
-/// x' = a x + b_r r + b_y y,   u = c·x + d_r r + d_y y + u_per_curvature κ.
+/// x' = a x + b_r r + b_c r_c + b_y y,
+/// u = c·x + d_r r + d_c r_c + d_y y + u_per_curvature κ.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WheelsetLaw {
     /// LAW_STATES × LAW_STATES.
     pub a: DMatrix<f64>,
     /// The reference's input column.
     pub b_r: Vec<f64>,
+    /// The curving reference's input column.
+    pub b_c: Vec<f64>,
     /// The measurement's input column.
     pub b_y: Vec<f64>,
     /// The output row of the part applied through the law's mix (the
@@ -85,6 +89,8 @@ pub struct WheelsetLaw {
     pub c_own: Vec<f64>,
     /// The reference's feed-through.
     pub d_r: f64,
+    /// The curving reference's feed-through.
+    pub d_c: f64,
     /// The measurement's feed-through.
     pub d_y: f64,
     /// Torque per unit curvature outside the reference (the curving
@@ -103,10 +109,12 @@ impl WheelsetLaw {
         Self {
             a,
             b_r: vec![0.0; LAW_STATES],
+            b_c: vec![0.0; LAW_STATES],
             b_y: vec![0.0; LAW_STATES],
             c: vec![0.0; LAW_STATES],
             c_own: vec![0.0; LAW_STATES],
             d_r: 0.0,
+            d_c: 0.0,
             d_y: 0.0,
             u_per_curvature: 0.0,
         }
@@ -136,15 +144,19 @@ impl WheelsetLaw {
             } else {
                 g.d / tf
             };
+        // A PID does not tell the two references apart.
+        l.b_c = l.b_r.clone();
+        l.d_c = l.d_r;
         l.u_per_curvature = u_per_curvature;
         l
     }
 
     /// The two-dof law of `p` at model point `m` (see
-    /// [`controller::two_dof`]), plus a curving torque of
-    /// `u_per_curvature` N m². States: r_f, ṙ_f, the feed-forward after
-    /// the model zero's low-pass, the integral, the derivative's filter
-    /// and the roll-off's two.
+    /// [`controller::two_dof`]), plus a radial-steering torque of
+    /// `u_per_curvature` N m². States: the excitation's reference model
+    /// r_f, ṙ_f, its feed-forward after the model zero's low-pass, the
+    /// integral, the derivative's filter, the roll-off's two, and the
+    /// curving reference's model r_c, ṙ_c.
     pub fn two_dof(p: &TwoDofParams, m: &ModelPoint, u_per_curvature: f64) -> Self {
         let mut l = Self::zeros();
         let tau = std::f64::consts::TAU;
@@ -162,6 +174,12 @@ impl WheelsetLaw {
         l.a[(1, 0)] = -wq * wq;
         l.a[(1, 1)] = -2.0 * zq * wq;
         l.b_r[1] = wq * wq;
+        // The same for the curving reference: r_c'' = wq² (r_c - x7) - ...
+        l.a[(7, 7)] = 0.0;
+        l.a[(7, 8)] = 1.0;
+        l.a[(8, 7)] = -wq * wq;
+        l.a[(8, 8)] = -2.0 * zq * wq;
+        l.b_c[8] = wq * wq;
         // inverse = k (r_f + 2ζ/ωn r_f' + r_f''/ωn²) / G0, through 1/(1 + s/z).
         let k = p.model_gain / g0;
         let c_rf = k * (1.0 - wq * wq / (wn * wn));
@@ -171,19 +189,22 @@ impl WheelsetLaw {
         l.a[(2, 1)] = z * c_rfd;
         l.a[(2, 2)] = -z;
         l.b_r[2] = z * c_r;
-        // z' = r_f - y.
+        // z' = r_f + r_c - y.
         l.a[(3, 3)] = 0.0;
         l.a[(3, 0)] = 1.0;
+        l.a[(3, 7)] = 1.0;
         l.b_y[3] = -1.0;
         // Filtered offset: f' = (y - f)/td, its rate (y - f)/td.
         let td = p.derivative_filter_s;
         l.a[(4, 4)] = -1.0 / td;
         l.b_y[4] = 1.0 / td;
-        // v = kp (r_f - y) + ki z + kd (r_f' - (y - f)/td).
+        // v = kp (r_f + r_c - y) + ki z + kd (r_f' + r_c' - (y - f)/td).
         let (kp, ki, kd) = p.gains_at(m);
         let mut v_x = [0.0; LAW_STATES];
         v_x[0] = kp;
+        v_x[7] = kp;
         v_x[1] = kd;
+        v_x[8] = kd;
         v_x[3] = ki;
         v_x[4] = kd / td;
         let v_y = -kp - kd / td;
@@ -242,7 +263,6 @@ impl LinearLaw {
             let sign = if w.is_multiple_of(2) { -1.0 } else { 1.0 };
             sign * c.feedforward_gain * d.primary_yaw_n_m_per_rad * d.semi_wheelbase_m
         };
-        let rho = d.half_gauge_m * d.wheel_radius_m / d.conicity;
         let mix = match kind {
             ControllerKind::TwoDof => std::array::from_fn(|j| {
                 std::array::from_fn(|i| {
@@ -260,12 +280,7 @@ impl LinearLaw {
                 ControllerKind::Paper => WheelsetLaw::pid(&c.paper, 0.0),
                 ControllerKind::Feedforward => WheelsetLaw::pid(&c.feedforward, radial(w)),
                 ControllerKind::TwoDof => {
-                    let m = d.steering.at(w, speed_mps);
-                    // The feed-forward's static torque for the curving
-                    // reference (ρ per unit curvature) is replaced by the
-                    // radial one.
-                    let cancel = c.two_dof.model_gain * rho / m.dc_gain_m_per_n_m;
-                    WheelsetLaw::two_dof(&c.two_dof, &m, radial(w) - cancel)
+                    WheelsetLaw::two_dof(&c.two_dof, &d.steering.at(w, speed_mps), radial(w))
                 }
             }),
             mix,
@@ -480,7 +495,7 @@ pub fn closed_loop(
             }
             m[(base + r, y)] += l.b_y[r];
             if estimator.is_some() {
-                m[(base + r, k)] += l.b_r[r] * rho;
+                m[(base + r, k)] += l.b_c[r] * rho;
             }
             if i == 0 {
                 bref[base + r] += l.b_r[r];
@@ -492,7 +507,7 @@ pub fn closed_loop(
         }
         virt[i][y] += l.d_y;
         if estimator.is_some() {
-            virt[i][k] += l.d_r * rho;
+            virt[i][k] += l.d_c * rho;
         }
         virt_r[i] = if i == 0 { l.d_r } else { 0.0 };
     }

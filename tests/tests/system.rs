@@ -304,6 +304,30 @@ fn a_nan_channel_withdraws_its_bogie_within_ticks_and_the_force_ramps_to_zero() 
     assert_eq!(out.faults[0].detected_ns, fault_tick * 1_000_000);
 }
 
+/// At low conicity (λ 0.1) the trailing wheelset hardly moves under its
+/// own torque at DC (its model gain is 1/40 of the leading one's), so a
+/// feed-forward through its own model's inverse asks for MN m on a
+/// curving ramp. The default law steers the curving reference with the
+/// radial torque instead: through the R 600 m curve at 75 km/h (Eq. 7:
+/// 5.1 mm) no fault, and every wheelset on its reference in the body.
+/// Before, the trailing actuator's feed-forward threw wheelset 1 into the
+/// flange in the transition and `curvature-disagreement` latched at 2.05 s.
+#[test]
+fn at_low_conicity_the_default_law_steers_through_the_curve() {
+    let cfg = tests::config(
+        "[run]\nspeed-kmh = 75.0\nduration-s = 14.0\nwindow-s = [8.0, 14.0]\n\
+         [vehicle]\nconicity-active = 0.1\n\
+         [[track.segment]]\nkind = \"straight\"\nlength-m = 30.0\n\
+         [[track.segment]]\nkind = \"transition\"\nlength-m = 60.0\n\
+         [[track.segment]]\nkind = \"curve\"\nlength-m = 400.0\nradius-m = 600.0\n\
+         cant-mm = 150.0\ndirection = \"right\"\n",
+    );
+    let out = simrun::run(&cfg, Variant::Active);
+    assert!(out.faults.is_empty(), "{:?}", out.faults);
+    // The rear bogie's last wheelset is in the body from about 6 s.
+    tracks_within(&out, 8.0, 0..4, 0.2e-3);
+}
+
 /// The default law takes over wheelsets that ran passive to another offset
 /// without a transient the supervisor objects to: after a NaN channel
 /// withdraws bogie 1 in the curve and the supervisor re-arms (auto re-arm
