@@ -106,6 +106,11 @@ pub struct ControllerParams {
     /// by its reference model's lag, speed × 2ζ/ω, on top.) The reference
     /// the law publishes is the one at the wheelset itself.
     pub preview_m: f64,
+    /// The reference offset stays this far inside the flangeway clearance:
+    /// where Eq. (7) asks for more (a tight curve at low conicity), no
+    /// offset inside the clearance rolls purely, and steering the wheelset
+    /// onto its flange would only add the flange's wear to the creep's.
+    pub flange_margin_m: f64,
     /// A sine added to one wheelset's reference, to sweep the loop.
     pub excitation: Excitation,
 }
@@ -164,6 +169,7 @@ impl Default for ControllerParams {
             soft_start_s: 0.2,
             curvature_source: CurvatureSource::Fused,
             preview_m: 0.0,
+            flange_margin_m: 1e-3,
             excitation: Excitation::default(),
         }
     }
@@ -224,6 +230,7 @@ impl ControllerParams {
         check_range(&k("min-curvature-1pm"), self.min_curvature_1pm, 0.0, 0.05)?;
         check_range(&k("soft-start-s"), self.soft_start_s, 0.0, 10.0)?;
         check_range(&k("preview-m"), self.preview_m, -50.0, 50.0)?;
+        check_range(&k("flange-margin-m"), self.flange_margin_m, 0.0, 0.02)?;
         let e = |n: &str| format!("{prefix}.excitation.{n}");
         check_range(
             &e("wheelset"),
@@ -254,6 +261,8 @@ pub struct VehicleDesign {
     pub semi_wheelbase_m: f64,
     /// Half the distance between the bogie centres.
     pub bogie_half_distance_m: f64,
+    /// The lateral offset at which the flange touches the rail.
+    pub flange_clearance_m: f64,
     /// Each wheelset's offset response to its torque, scheduled on speed
     /// (the two-dof law's plant model).
     pub steering: SteeringModel,
@@ -402,6 +411,7 @@ impl SteeringLaw {
             ControllerKind::TwoDof => i.speed_mps.max(0.0) * self.p.two_dof.reference_lag_s(),
             _ => 0.0,
         };
+        let reachable_m = (d.flange_clearance_m - self.p.flange_margin_m).max(0.0);
         let mut feedback_n_m = [0.0; WHEELSETS];
         let mut fades = [0.0; WHEELSETS];
         for w in 0..WHEELSETS {
@@ -417,8 +427,10 @@ impl SteeringLaw {
                 let k = out.curvature_1pm[bogie_of(w)];
                 (k, k)
             };
-            let eq7 =
-                |k: f64| pure_rolling_offset_m(d.half_gauge_m, d.wheel_radius_m, d.conicity, k);
+            let eq7 = |k: f64| {
+                pure_rolling_offset_m(d.half_gauge_m, d.wheel_radius_m, d.conicity, k)
+                    .clamp(-reachable_m, reachable_m)
+            };
             let excitation = self.p.excitation.at(w, t_s);
             out.reference_m[w] = eq7(kappa) + excitation;
             let curving_reference = eq7(kappa_ahead);
@@ -503,6 +515,7 @@ pub(crate) mod tests {
             primary_yaw_n_m_per_rad: 13.2e6,
             semi_wheelbase_m: 1.05,
             bogie_half_distance_m: 6.9,
+            flange_clearance_m: 7.5e-3,
             steering: crate::model::SteeringModel::uniform(model_point(), model_point()),
         }
     }
@@ -553,6 +566,42 @@ pub(crate) mod tests {
         }
         assert_eq!(o.torque_n_m, [0.0; 4]);
         assert!(o.reference_m[0].abs() < 1e-6);
+    }
+
+    /// In an R 200 m curve Eq. (7) asks for 7.7 mm at conicity 0.2, past
+    /// the 7.5 mm flangeway clearance: the reference stops 1 mm inside it,
+    /// on both sides, and the radial torque is still the curve's.
+    #[test]
+    fn the_reference_stays_inside_the_flangeway_clearance() {
+        let p = ControllerParams {
+            curvature_source: CurvatureSource::Gyro,
+            ..ControllerParams::default()
+        };
+        for sign in [1.0, -1.0] {
+            let mut law = SteeringLaw::new(p.clone(), design(), 1e-3);
+            let mut i = curving(false);
+            i.yaw_rate_radps = [-sign * i.speed_mps / 200.0; 2];
+            i.offset_m = [sign * 6.5e-3; 4];
+            // The curvature estimate settles, loop off; then on.
+            for _ in 0..3000 {
+                law.update(&i);
+            }
+            i.permitted = [true; 4];
+            let mut o = law.update(&i);
+            for _ in 0..1000 {
+                o = law.update(&i);
+            }
+            for w in 0..4 {
+                assert!((o.reference_m[w] - sign * 6.5e-3).abs() < 1e-12, "{o:?}");
+            }
+            // On its (capped) reference, the feed-forward is the radial
+            // torque of the R 200 m curve.
+            let radial = 13.2e6 * 1.05 / 200.0;
+            for w in 0..4 {
+                let want = if w % 2 == 0 { -sign } else { sign } * radial;
+                assert!((o.torque_n_m[w] - want).abs() < 1e-3 * radial, "{o:?}");
+            }
+        }
     }
 
     /// Both laws with a curving feed-forward: on the reference in a steady

@@ -139,6 +139,7 @@ pub fn vehicle_design(cfg: &Config) -> VehicleDesign {
         primary_yaw_n_m_per_rad: 2.0 * cfg.vehicle.primary.longitudinal_stiffness_n_per_m * b1 * b1,
         semi_wheelbase_m: cfg.vehicle.semi_wheelbase_m,
         bogie_half_distance_m: cfg.vehicle.bogie_half_distance_m,
+        flange_clearance_m: cfg.contact.flange_clearance_m,
         steering: crate::design::steering_model(cfg),
     }
 }
