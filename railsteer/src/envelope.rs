@@ -137,7 +137,8 @@ pub struct EnvelopePoint {
     pub uncompensated_mps2: f64,
     /// The most any wheel's creep force uses of its friction limit at the
     /// operating point, against μ times the static wheel load (with the
-    /// quasi-static load transfer a loaded outer wheel can exceed 1).
+    /// quasi-static load transfer a loaded outer wheel can exceed 1). After
+    /// a latched fault the operating point is the passive vehicle's.
     pub creep_utilisation_max: f64,
     /// Whether the actuators have authority there (no wheel's creep at its
     /// friction limit).
@@ -155,10 +156,17 @@ pub struct EnvelopePoint {
     pub bandwidth_hz: Option<f64>,
     /// The reference response's peak over DC.
     pub peak_db: Option<f64>,
-    /// Whether the nonlinear run to the operating point latched a fault.
+    /// The fault the supervisor latched first in the nonlinear run to the
+    /// operating point, if any: it withdrew the bogie(s), which ran the
+    /// rest passive. A latch fails the point.
     pub fault_on_the_way: Option<String>,
-    /// The point meets every criterion (or, without authority, is stable
-    /// and the law made it no worse than passive: see the report).
+    /// Without authority, in a curve: the largest ratio over the wheelsets
+    /// of the wear index (outer and inner wheel, over the run) to that of
+    /// the same run with the loop off. Above 1.02 the law made the wheelset
+    /// worse than passive, and the point fails.
+    pub wear_ratio_to_passive: Option<f64>,
+    /// The point meets every criterion (or, without authority, is stable,
+    /// no fault latched and no wheelset wears more than passive).
     pub pass: bool,
     /// What failed, if anything.
     pub failed: Vec<String>,
@@ -220,6 +228,16 @@ fn point_config(
     c
 }
 
+/// Each wheelset's wear index over the run, outer and inner wheel.
+fn wheelset_wear(cfg: &Config, out: &crate::simrun::SimOutcome) -> [f64; WHEELSETS] {
+    let s = crate::summary::summarise(cfg, out, "", 0.0);
+    std::array::from_fn(|i| {
+        s.wheelsets
+            .get(i)
+            .map_or(0.0, |w| w.wear_index_outer_mean + w.wear_index_inner_mean)
+    })
+}
+
 /// Analyses one point.
 fn analyse_point(
     cfg: &Config,
@@ -235,17 +253,18 @@ fn analyse_point(
     let uncompensated_mps2 = radius_m.map_or(0.0, |r| {
         v * v / r - c.contact.gravity_mps2 * e.cant_mm * 1e-3 / gauge_contact_m
     });
-    let (vehicle, x, g, t, fault) = match radius_m {
+    let (vehicle, x, g, t, fault, wear) = match radius_m {
         None => {
             let vehicle = Vehicle::new(&c.vehicle, &c.contact, Variant::Active, v);
             let g = vehicle.straight_geometry();
-            (vehicle, State::zeros(), g, [0.0; WHEELSETS], None)
+            (vehicle, State::zeros(), g, [0.0; WHEELSETS], None, None)
         }
         Some(_) => {
             let out = crate::simrun::run(&c, Variant::Active);
             let (x, g, t) = out.final_point.expect("the run records its final point");
             let fault = out.faults.first().map(|f| f.code.name().to_string());
-            (out.vehicle, x, g, t, fault)
+            let wear = wheelset_wear(&c, &out);
+            (out.vehicle, x, g, t, fault, Some(wear))
         }
     };
     // How much of each wheel's friction limit its creep force uses.
@@ -294,9 +313,33 @@ fn analyse_point(
         (None, None)
     };
     let authority = utilisation < e.authority_utilisation;
+    // Without authority the law must not make a wheelset worse than the
+    // same run with the loop off (it never switches on below a curvature
+    // of 0.05/m).
+    let wear_ratio_to_passive = match wear {
+        Some(active) if !authority => {
+            let mut off = c.clone();
+            off.controller.min_curvature_1pm = 0.05;
+            let passive = wheelset_wear(&off, &crate::simrun::run(&off, Variant::Active));
+            Some(
+                active
+                    .iter()
+                    .zip(&passive)
+                    .map(|(a, p)| a / p.max(1e-12))
+                    .fold(0.0, f64::max),
+            )
+        }
+        _ => None,
+    };
     let mut failed = Vec::new();
     if !stable {
         failed.push("unstable".to_string());
+    }
+    if let Some(code) = &fault {
+        failed.push(format!("supervisor latched {code}"));
+    }
+    if let Some(r) = wear_ratio_to_passive.filter(|r| *r > 1.02) {
+        failed.push(format!("wear {r:.2} x passive"));
     }
     if authority {
         if gm.is_some_and(|x| x < e.min_gain_margin_db) {
@@ -330,6 +373,7 @@ fn analyse_point(
         bandwidth_hz,
         peak_db: peak,
         fault_on_the_way: fault,
+        wear_ratio_to_passive,
         pass: failed.is_empty(),
         failed,
     }
@@ -386,7 +430,8 @@ pub fn table(r: &EnvelopeReport) -> String {
     let _ = writeln!(
         s,
         "criteria: GM >= {} dB, PM >= {}°, delay margin >= {} ms, bandwidth >= {} Hz, peak <= {} dB \
-         (no authority: creep using >= {:.0} % of friction, then stable only)",
+         (no authority: creep using >= {:.0} % of friction, then stable and wear/p, each wheelset's \
+         wear over that with the loop off, <= 1.02); a fault the supervisor latches fails a point",
         c.min_gain_margin_db,
         c.min_phase_margin_deg,
         c.min_delay_margin_ms,
@@ -396,7 +441,7 @@ pub fn table(r: &EnvelopeReport) -> String {
     );
     let _ = writeln!(
         s,
-        "{:>6} {:>7} {:>5} {:>5} {:>6} {:>5} {:>4} {:>6} {:>7} {:>7} {:>7} {:>6} {:>4}  failed",
+        "{:>6} {:>7} {:>5} {:>5} {:>6} {:>5} {:>4} {:>6} {:>7} {:>7} {:>7} {:>6} {:>6} {:>4}  failed",
         "km/h",
         "R m",
         "mu",
@@ -409,12 +454,13 @@ pub fn table(r: &EnvelopeReport) -> String {
         "DM ms",
         "bw Hz",
         "pk dB",
+        "wear/p",
         "pass"
     );
     for p in &r.points {
         let _ = writeln!(
             s,
-            "{:>6.0} {:>7} {:>5.2} {:>5.2} {:>6.2} {:>5.2} {:>4} {:>6} {:>7} {:>7} {:>7} {:>6} {:>4}  {}",
+            "{:>6.0} {:>7} {:>5.2} {:>5.2} {:>6.2} {:>5.2} {:>4} {:>6} {:>7} {:>7} {:>7} {:>6} {:>6} {:>4}  {}",
             p.speed_kmh,
             p.radius_m.map_or("-".into(), |x| format!("{x:.0}")),
             p.mu,
@@ -427,6 +473,7 @@ pub fn table(r: &EnvelopeReport) -> String {
             opt(p.delay_margin_ms, 2),
             opt(p.bandwidth_hz, 2),
             opt(p.peak_db, 2),
+            opt(p.wear_ratio_to_passive, 2),
             if p.pass { "ok" } else { "FAIL" },
             p.failed.join(", ")
         );
@@ -561,4 +608,36 @@ pub fn plot(r: &EnvelopeReport, path: &std::path::Path) -> Result<(), String> {
             ),
         ],
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// R 150 m at 40 km/h, conicity 0.2: Eq. 7 lies past the flangeway and
+    /// the radial torque past the actuators, the creep saturates. The
+    /// point is reported without authority, with the fault the supervisor
+    /// latched on the way and the wear against the loop off, and it fails
+    /// for the latch, whatever the linearisation at the passive state says.
+    #[test]
+    fn a_point_without_authority_states_the_latch_and_the_wear_against_passive() {
+        let cfg = Config::baseline();
+        let p = analyse_point(&cfg, 40.0, Some(150.0), 0.3, 0.2);
+        assert!(!p.authority, "{p:?}");
+        let code = p.fault_on_the_way.clone().expect("a latch on the way");
+        assert!(
+            p.failed.contains(&format!("supervisor latched {code}")),
+            "{p:?}"
+        );
+        let r = p.wear_ratio_to_passive.expect("compared with passive");
+        assert!(r.is_finite() && r > 0.0, "{p:?}");
+        assert!(!p.pass);
+        // On straight track there is nothing to compare or latch.
+        let s = analyse_point(&cfg, 40.0, None, 0.3, 0.2);
+        assert!(
+            s.authority && s.pass && s.fault_on_the_way.is_none(),
+            "{s:?}"
+        );
+        assert_eq!(s.wear_ratio_to_passive, None);
+    }
 }
