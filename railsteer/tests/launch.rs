@@ -255,7 +255,13 @@ fn an_orderly_launch_matches_the_simulation_and_leaves_nothing_behind() {
         .arg(tmp.path().join("runs"))
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "{:?}\n{}\n{}",
+        o.status.code(),
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
     let played: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(played["io"], "replay");
     let rp = &played["replay"];
