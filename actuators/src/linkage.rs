@@ -290,6 +290,13 @@ impl Linkage {
         torque_n_m * (self.dx_c(th) / self.p.axle_box_arm_m) / self.dx_a(th)
     }
 
+    /// The yaw torque that force `force_n` gives with the actuator at
+    /// `stroke_m` (the inverse of [`Linkage::force_for_torque_at_stroke`]).
+    pub fn torque_for_force_at_stroke(&self, force_n: f64, stroke_m: f64) -> f64 {
+        let th = self.theta_for_stroke(stroke_m);
+        force_n * self.dx_a(th) / (self.dx_c(th) / self.p.axle_box_arm_m)
+    }
+
     /// The stroke at a steering angle.
     pub fn stroke_for_steering(&self, steering_rad: f64) -> f64 {
         self.x_a(self.theta_for_steering(steering_rad)) - self.p.actuator_link_m

@@ -263,6 +263,9 @@ pub struct VehicleDesign {
     pub bogie_half_distance_m: f64,
     /// The lateral offset at which the flange touches the rail.
     pub flange_clearance_m: f64,
+    /// The actuators' force limit (the node turns it into a torque
+    /// capacity through the linkage at the stroke).
+    pub actuator_force_limit_n: f64,
     /// Each wheelset's offset response to its torque, scheduled on speed
     /// (the two-dof law's plant model).
     pub steering: SteeringModel,
@@ -278,8 +281,9 @@ impl VehicleDesign {
 }
 
 /// One tick's inputs: the measured offsets (already fused from A and B),
-/// the gyros, the speed, and which loops may push.
-#[derive(Debug, Clone, Copy, Default)]
+/// the gyros, the speed, which loops may push, and how much each actuator
+/// can push.
+#[derive(Debug, Clone, Copy)]
 pub struct LawInputs {
     /// Measured lateral offset per wheelset.
     pub offset_m: [f64; WHEELSETS],
@@ -291,6 +295,22 @@ pub struct LawInputs {
     pub odometer_m: f64,
     /// Which wheelsets hold a permit.
     pub permitted: [bool; WHEELSETS],
+    /// The yaw torque each actuator can give at its stroke (its force
+    /// limit through the linkage), N m; infinite: not known.
+    pub torque_capacity_n_m: [f64; WHEELSETS],
+}
+
+impl Default for LawInputs {
+    fn default() -> Self {
+        Self {
+            offset_m: [0.0; WHEELSETS],
+            yaw_rate_radps: [0.0; BOGIES],
+            speed_mps: 0.0,
+            odometer_m: f64::NAN,
+            permitted: [false; WHEELSETS],
+            torque_capacity_n_m: [f64::INFINITY; WHEELSETS],
+        }
+    }
 }
 
 impl LawInputs {
@@ -306,6 +326,7 @@ impl LawInputs {
             speed_mps: lerp(self.speed_mps, next.speed_mps),
             odometer_m: lerp(self.odometer_m, next.odometer_m),
             permitted: next.permitted,
+            torque_capacity_n_m: next.torque_capacity_n_m,
         }
     }
 }
@@ -373,6 +394,11 @@ impl SteeringLaw {
         self.p.curvature_source != CurvatureSource::Gyro
             && !self.map.is_empty()
             && i.odometer_m.is_finite()
+    }
+
+    /// The design data the law was built with.
+    pub fn design(&self) -> &VehicleDesign {
+        &self.design
     }
 
     /// Which law runs.
@@ -490,13 +516,30 @@ impl SteeringLaw {
         // The two-dof law's feedback torques through the bogies' decoupler
         // (a wheelset off contributes nothing to its neighbour), then the
         // fade-in and the limit.
-        let limit = self.p.two_dof.output_limit;
-        for (w, (torque, fade)) in out.torque_n_m.iter_mut().zip(fades).enumerate() {
+        for (w, fade) in fades.into_iter().enumerate() {
             if self.p.kind == ControllerKind::TwoDof && fade > 0.0 {
-                let mixed = d.steering.mix(w, &feedback_n_m);
-                *torque = (*torque + mixed).clamp(-limit, limit);
+                let limit = self
+                    .p
+                    .two_dof
+                    .output_limit
+                    .min(i.torque_capacity_n_m[w].abs());
+                let u = out.torque_n_m[w] + d.steering.mix(w, &feedback_n_m);
+                if u.abs() > limit {
+                    // The actuator is at its limit: a loop whose integral
+                    // pushes it further in (through the decoupler) gives
+                    // this sample's step back.
+                    let first = w - w % 2;
+                    for j in first..first + 2 {
+                        let push = d.steering.decoupler[w % 2][j % 2]
+                            * self.loops[j].last_integration_m_s();
+                        if push * u > 0.0 {
+                            self.loops[j].take_back_integration();
+                        }
+                    }
+                }
+                out.torque_n_m[w] = u.clamp(-limit, limit);
             }
-            *torque *= fade;
+            out.torque_n_m[w] *= fade;
         }
         out
     }
@@ -516,6 +559,7 @@ pub(crate) mod tests {
             semi_wheelbase_m: 1.05,
             bogie_half_distance_m: 6.9,
             flange_clearance_m: 7.5e-3,
+            actuator_force_limit_n: 20e3,
             steering: crate::model::SteeringModel::uniform(model_point(), model_point()),
         }
     }
@@ -538,6 +582,7 @@ pub(crate) mod tests {
             speed_mps: v,
             odometer_m: f64::NAN,
             permitted: [permitted; 4],
+            ..LawInputs::default()
         }
     }
 
@@ -602,6 +647,48 @@ pub(crate) mod tests {
                 assert!((o.torque_n_m[w] - want).abs() < 1e-3 * radial, "{o:?}");
             }
         }
+    }
+
+    /// The two-dof law never asks an actuator for more than it can give at
+    /// its stroke, and its integrals do not wind up against that limit:
+    /// held 2 mm short of the reference with 60 kN m of capacity, the
+    /// trailing wheelsets' demand (the radial 46 kN m plus the feedback)
+    /// sits at the limit; once the error reverses it leaves the limit
+    /// within 0.3 s (it takes 2 ms; with the integral stopped only at the
+    /// law's own 80 kN m it took 0.78 s).
+    #[test]
+    fn the_two_dof_integrals_stop_at_the_actuators_capacity() {
+        let p = ControllerParams {
+            curvature_source: CurvatureSource::Gyro,
+            ..ControllerParams::default()
+        };
+        let mut law = SteeringLaw::new(p, design(), 1e-3);
+        let r = pure_rolling_offset_m(0.7175, 0.43, 0.2, 1.0 / 300.0);
+        let mut i = curving(false);
+        i.torque_capacity_n_m = [60e3; 4];
+        i.offset_m = [r - 2e-3; 4];
+        for _ in 0..3000 {
+            law.update(&i);
+        }
+        i.permitted = [true; 4];
+        let mut at_limit = false;
+        for _ in 0..3000 {
+            let o = law.update(&i);
+            for t in o.torque_n_m {
+                assert!(t.abs() <= 60e3, "{o:?}");
+            }
+            at_limit = o.torque_n_m[1] == 60e3;
+        }
+        assert!(
+            at_limit,
+            "the trailing wheelset's demand reaches the capacity"
+        );
+        i.offset_m = [r + 1e-3; 4];
+        let off = (0..300).position(|_| law.update(&i).torque_n_m[1] < 60e3);
+        assert!(
+            off.is_some(),
+            "still at the limit 0.3 s after the error reversed"
+        );
     }
 
     /// Both laws with a curving feed-forward: on the reference in a steady

@@ -28,6 +28,9 @@ pub struct ControllerNode<F, P, A, O> {
     /// sample.
     held_steps: u64,
     tick_ns: u64,
+    /// The actuators' force limit, turned into a torque capacity at each
+    /// stroke for the law.
+    force_limit_n: f64,
 }
 
 /// The most periods the law catches up in one step (a gap longer than this
@@ -65,6 +68,7 @@ where
             last_sample: None,
             held_steps: 0,
             tick_ns: (law.dt_s() * 1e9).round() as u64,
+            force_limit_n: law.design().actuator_force_limit_n,
             law,
         }
     }
@@ -153,6 +157,11 @@ where
                 f64::NAN
             },
             permitted: std::array::from_fn(|w| self.permit.permit[w] != 0),
+            torque_capacity_n_m: std::array::from_fn(|w| {
+                self.linkage
+                    .torque_for_force_at_stroke(self.force_limit_n, self.stroke_m[w])
+                    .abs()
+            }),
         };
         let out = self.advance(frame.header.origin_ns, inputs);
         self.seq += 1;

@@ -150,6 +150,8 @@ pub struct TwoDofLoop {
     /// What the reference still differs by from where the wheelset was at
     /// the takeover (decays with `takeover-s`).
     takeover_m: f64,
+    /// What the last sample added to the integral (0: nothing).
+    last_step_m_s: f64,
 }
 
 /// What the loop produced in one sample.
@@ -174,6 +176,19 @@ impl TwoDofLoop {
     /// ran passive to another offset).
     pub fn reset(&mut self) {
         *self = Self::default();
+    }
+
+    /// What the last sample added to the integral of the error, m s.
+    pub fn last_integration_m_s(&self) -> f64 {
+        self.last_step_m_s
+    }
+
+    /// Takes back what the last sample added to the integral (the
+    /// actuator the feedback acts through is at its limit; its own output
+    /// limit is not the only one).
+    pub fn take_back_integration(&mut self) {
+        self.z -= self.last_step_m_s;
+        self.last_step_m_s = 0.0;
     }
 
     /// One sample of `dt_s`: the reference, `r_curving` (Eq. 7, m,
@@ -241,7 +256,9 @@ impl TwoDofLoop {
         let u = feedforward_n_m + self.s1;
         let limit = p.output_limit;
         // Conditional integration: no integrating further into a limit.
+        self.last_step_m_s = 0.0;
         if !((u > limit && e > 0.0) || (u < -limit && e < 0.0)) {
+            self.last_step_m_s = candidate_z - self.z;
             self.z = candidate_z;
         }
         TwoDofOutput {

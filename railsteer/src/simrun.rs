@@ -140,6 +140,7 @@ pub fn vehicle_design(cfg: &Config) -> VehicleDesign {
         semi_wheelbase_m: cfg.vehicle.semi_wheelbase_m,
         bogie_half_distance_m: cfg.vehicle.bogie_half_distance_m,
         flange_clearance_m: cfg.contact.flange_clearance_m,
+        actuator_force_limit_n: cfg.actuators.force_limit_n,
         steering: crate::design::steering_model(cfg),
     }
 }
