@@ -211,9 +211,10 @@ impl TwoDofLoop {
         let tau = std::f64::consts::TAU;
         let wq = tau * p.reference_hz;
         if !self.primed {
-            // The whole offset is taken over as curving: held by the
-            // radial torque that would hold it there, and led to the
-            // reference from there.
+            // The whole offset is taken over by the curving reference
+            // model, which leads it to the reference from there (the
+            // radial torque stays the curve's; the feedback holds the
+            // rest).
             self.primed = true;
             self.takeover_m = y - r_curving - r_excitation;
             self.rc = y;
