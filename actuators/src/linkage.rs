@@ -286,14 +286,25 @@ impl Linkage {
     /// The actuator force that gives yaw torque `torque_n_m` with the
     /// actuator at `stroke_m` (one inverse instead of two).
     pub fn force_for_torque_at_stroke(&self, torque_n_m: f64, stroke_m: f64) -> f64 {
-        let th = self.theta_for_stroke(stroke_m);
+        self.force_for_torque_at_theta(torque_n_m, self.theta_for_stroke(stroke_m))
+    }
+
+    /// The same at the driving-link angle `theta_rad` (from
+    /// [`Linkage::theta_for_stroke`], solved once for several uses).
+    pub fn force_for_torque_at_theta(&self, torque_n_m: f64, theta_rad: f64) -> f64 {
+        let th = theta_rad;
         torque_n_m * (self.dx_c(th) / self.p.axle_box_arm_m) / self.dx_a(th)
     }
 
     /// The yaw torque that force `force_n` gives with the actuator at
     /// `stroke_m` (the inverse of [`Linkage::force_for_torque_at_stroke`]).
     pub fn torque_for_force_at_stroke(&self, force_n: f64, stroke_m: f64) -> f64 {
-        let th = self.theta_for_stroke(stroke_m);
+        self.torque_for_force_at_theta(force_n, self.theta_for_stroke(stroke_m))
+    }
+
+    /// The same at the driving-link angle `theta_rad`.
+    pub fn torque_for_force_at_theta(&self, force_n: f64, theta_rad: f64) -> f64 {
+        let th = theta_rad;
         force_n * self.dx_a(th) / (self.dx_c(th) / self.p.axle_box_arm_m)
     }
 

@@ -147,6 +147,10 @@ where
         let Some(frame) = self.frames.latest() else {
             return;
         };
+        // The linkage's angle at each reported stroke, solved once for the
+        // capacity and the force.
+        let theta: [f64; WHEELSETS] =
+            std::array::from_fn(|w| self.linkage.theta_for_stroke(self.stroke_m[w]));
         let inputs = LawInputs {
             offset_m: std::array::from_fn(|w| fused_offset(&frame, w)),
             yaw_rate_radps: frame.bogie_yaw_rate_radps,
@@ -159,13 +163,13 @@ where
             permitted: std::array::from_fn(|w| self.permit.permit[w] != 0),
             torque_capacity_n_m: std::array::from_fn(|w| {
                 self.linkage
-                    .torque_for_force_at_stroke(self.force_limit_n, self.stroke_m[w])
+                    .torque_for_force_at_theta(self.force_limit_n, theta[w])
                     .abs()
             }),
         };
         let out = self.advance(frame.header.origin_ns, inputs);
         self.seq += 1;
-        let mut cmd = ControlCommand {
+        let cmd = ControlCommand {
             header: Header {
                 seq: self.seq,
                 stamp_ns: now_ns,
@@ -177,13 +181,12 @@ where
             state_seq: self.state_seq,
             curvature_1pm: out.curvature_1pm,
             curvature_source: out.curvature_source,
+            force_n: std::array::from_fn(|w| {
+                self.linkage
+                    .force_for_torque_at_theta(out.torque_n_m[w], theta[w])
+            }),
             ..ControlCommand::default()
         };
-        for w in 0..WHEELSETS {
-            cmd.force_n[w] = self
-                .linkage
-                .force_for_torque_at_stroke(out.torque_n_m[w], self.stroke_m[w]);
-        }
         if self.command.send(&cmd).is_err() {
             self.send_failures += 1;
         }
