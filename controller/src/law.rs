@@ -3,6 +3,7 @@
 use crate::model::SteeringModel;
 use crate::pid::{Pid, PidGains};
 use crate::reference::{pure_rolling_offset_m, CurvatureEstimator};
+use crate::stroke_hold::{StrokeHold, StrokeHoldParams, StrokeNow};
 use crate::two_dof::{TwoDofLoop, TwoDofParams};
 use rt_core::msg::{bogie_of, BOGIES, WHEELSETS};
 use rt_core::param::{check_range, ParamError};
@@ -85,6 +86,9 @@ pub struct ControllerParams {
     /// The two-degree-of-freedom law's reference model, feed-forward and
     /// feedback.
     pub two_dof: TwoDofParams,
+    /// The two-dof law's hold of each actuator short of its end stop (see
+    /// [`crate::stroke_hold`]).
+    pub stroke_hold: StrokeHoldParams,
     /// Scale of the radial-steering torque k_ψ l κ that the feed-forward
     /// and two-dof laws add (1: all of it).
     pub feedforward_gain: f64,
@@ -162,6 +166,7 @@ impl Default for ControllerParams {
             paper: PidGains::default(),
             feedforward: feedforward_default_gains(),
             two_dof: TwoDofParams::default(),
+            stroke_hold: StrokeHoldParams::default(),
             feedforward_gain: 1.0,
             curvature_filter_s: 0.2,
             min_speed_mps: 2.0,
@@ -224,6 +229,7 @@ impl ControllerParams {
             check_range(&kk("output-limit"), g.output_limit, 0.0, 1e7)?;
         }
         self.two_dof.validate(&k("two-dof"))?;
+        self.stroke_hold.validate(&k("stroke-hold"))?;
         check_range(&k("feedforward-gain"), self.feedforward_gain, 0.0, 2.0)?;
         check_range(&k("curvature-filter-s"), self.curvature_filter_s, 0.0, 10.0)?;
         check_range(&k("min-speed-mps"), self.min_speed_mps, 0.1, 50.0)?;
@@ -266,6 +272,9 @@ pub struct VehicleDesign {
     /// The actuators' force limit (the node turns it into a torque
     /// capacity through the linkage at the stroke).
     pub actuator_force_limit_n: f64,
+    /// The actuators' stroke limit either side of nominal, where the
+    /// linkage meets its end stops.
+    pub stroke_limit_m: f64,
     /// Each wheelset's offset response to its torque, scheduled on speed
     /// (the two-dof law's plant model).
     pub steering: SteeringModel,
@@ -298,6 +307,10 @@ pub struct LawInputs {
     /// The yaw torque each actuator can give at its stroke (its force
     /// limit through the linkage), N m; infinite: not known.
     pub torque_capacity_n_m: [f64; WHEELSETS],
+    /// Each actuator's reported stroke, m (NaN: not known).
+    pub stroke_m: [f64; WHEELSETS],
+    /// The wheelset's steering angle at that stroke, by the linkage, rad.
+    pub steering_rad: [f64; WHEELSETS],
 }
 
 impl Default for LawInputs {
@@ -309,6 +322,8 @@ impl Default for LawInputs {
             odometer_m: f64::NAN,
             permitted: [false; WHEELSETS],
             torque_capacity_n_m: [f64::INFINITY; WHEELSETS],
+            stroke_m: [f64::NAN; WHEELSETS],
+            steering_rad: [f64::NAN; WHEELSETS],
         }
     }
 }
@@ -327,6 +342,8 @@ impl LawInputs {
             odometer_m: lerp(self.odometer_m, next.odometer_m),
             permitted: next.permitted,
             torque_capacity_n_m: next.torque_capacity_n_m,
+            stroke_m: next.stroke_m,
+            steering_rad: next.steering_rad,
         }
     }
 }
@@ -342,6 +359,8 @@ pub struct LawOutputs {
     pub curvature_1pm: [f64; BOGIES],
     /// Where it came from (`rt_core::msg::curvature_source`).
     pub curvature_source: u8,
+    /// Which actuators the stroke hold is holding short of their end stop.
+    pub stroke_held: [bool; WHEELSETS],
 }
 
 /// The four wheelset loops.
@@ -352,6 +371,7 @@ pub struct SteeringLaw {
     dt_s: f64,
     pids: [Pid; WHEELSETS],
     loops: [TwoDofLoop; WHEELSETS],
+    holds: [StrokeHold; WHEELSETS],
     curvature: [CurvatureEstimator; BOGIES],
     on_for_s: [f64; WHEELSETS],
     map: crate::map::TrackMap,
@@ -369,6 +389,7 @@ impl SteeringLaw {
         Self {
             pids: std::array::from_fn(|_| Pid::new(gains.clone(), dt_s)),
             loops: Default::default(),
+            holds: Default::default(),
             curvature: std::array::from_fn(|_| {
                 CurvatureEstimator::new(p.curvature_filter_s, dt_s, p.min_speed_mps)
             }),
@@ -468,6 +489,7 @@ impl SteeringLaw {
                 // Off: forget the past so the next start is bumpless.
                 self.pids[w].reset(0.0);
                 self.loops[w].reset();
+                self.holds[w].reset();
                 self.on_for_s[w] = 0.0;
                 continue;
             }
@@ -515,7 +537,8 @@ impl SteeringLaw {
         }
         // The two-dof law's feedback torques through the bogies' decoupler
         // (a wheelset off contributes nothing to its neighbour), then the
-        // fade-in and the limit.
+        // limits: the output limit, the actuator's capacity at its stroke
+        // and the stroke hold's ceiling; then the fade-in.
         for (w, fade) in fades.into_iter().enumerate() {
             if self.p.kind == ControllerKind::TwoDof && fade > 0.0 {
                 let limit = self
@@ -524,20 +547,35 @@ impl SteeringLaw {
                     .output_limit
                     .min(i.torque_capacity_n_m[w].abs());
                 let u = out.torque_n_m[w] + d.steering.mix(w, &feedback_n_m);
-                if u.abs() > limit {
-                    // The actuator is at its limit: a loop whose integral
+                let now = StrokeNow {
+                    stroke_m: i.stroke_m[w],
+                    steering_rad: i.steering_rad[w],
+                    limit_m: d.stroke_limit_m,
+                    yaw_stiffness_n_m_per_rad: d.primary_yaw_n_m_per_rad,
+                };
+                let (lo, hi) = self.holds[w].bounds(
+                    &self.p.stroke_hold,
+                    &now,
+                    u.clamp(-limit, limit),
+                    self.dt_s,
+                );
+                let (lo, hi) = (lo.clamp(-limit, limit), hi.clamp(-limit, limit));
+                let bounded = u.clamp(lo, hi);
+                if bounded != u {
+                    // The actuator is at a limit: a loop whose integral
                     // pushes it further in (through the decoupler) gives
                     // this sample's step back.
                     let first = w - w % 2;
                     for j in first..first + 2 {
                         let push = d.steering.decoupler[w % 2][j % 2]
                             * self.loops[j].last_integration_m_s();
-                        if push * u > 0.0 {
+                        if push * (u - bounded) > 0.0 {
                             self.loops[j].take_back_integration();
                         }
                     }
                 }
-                out.torque_n_m[w] = u.clamp(-limit, limit);
+                out.torque_n_m[w] = bounded;
+                out.stroke_held[w] = self.holds[w].armed();
             }
             out.torque_n_m[w] *= fade;
         }
@@ -560,6 +598,7 @@ pub(crate) mod tests {
             bogie_half_distance_m: 6.9,
             flange_clearance_m: 7.5e-3,
             actuator_force_limit_n: 20e3,
+            stroke_limit_m: 0.030,
             steering: crate::model::SteeringModel::uniform(model_point(), model_point()),
         }
     }
@@ -689,6 +728,54 @@ pub(crate) mod tests {
             off.is_some(),
             "still at the limit 0.3 s after the error reversed"
         );
+    }
+
+    /// An actuator reported at its holding point (27 mm, 3 mm inside the
+    /// limit) while the loop still asks for more: the law holds the
+    /// outward torque where it was when the hold armed (no further),
+    /// says so in its outputs, takes back the loop's integral steps, and
+    /// lets go when the stroke comes back in. The other three, with the
+    /// same demand and their strokes at 10 mm, are not held.
+    #[test]
+    fn an_actuator_at_its_holding_point_is_not_pushed_further() {
+        let p = ControllerParams {
+            curvature_source: CurvatureSource::Gyro,
+            ..ControllerParams::default()
+        };
+        let mut law = SteeringLaw::new(p, design(), 1e-3);
+        let mut i = curving(true);
+        // 2 mm short of the reference: the loops integrate outward.
+        let r = pure_rolling_offset_m(0.7175, 0.43, 0.2, 1.0 / 300.0);
+        i.offset_m = [r - 2e-3; 4];
+        // The baseline linkage: steering about -0.14 rad per m of stroke.
+        let at = |s: f64| (s, -0.14 * s);
+        for w in 0..4 {
+            let out = if w % 2 == 0 { 1.0 } else { -1.0 };
+            (i.stroke_m[w], i.steering_rad[w]) = at(-out * 0.010);
+        }
+        for _ in 0..500 {
+            law.update(&i);
+        }
+        // Wheelset 1 (outward: positive torque) reaches its holding point.
+        (i.stroke_m[0], i.steering_rad[0]) = at(-0.027);
+        let first = law.update(&i);
+        assert_eq!(first.stroke_held, [true, false, false, false]);
+        let mut o = first;
+        for _ in 0..500 {
+            o = law.update(&i);
+        }
+        assert!(
+            o.torque_n_m[0] <= first.torque_n_m[0] + 1e-9,
+            "{first:?} {o:?}"
+        );
+        assert!(o.stroke_held[0]);
+        // The free ones kept integrating outward.
+        assert!(o.torque_n_m[2] > o.torque_n_m[0] + 1e3, "{o:?}");
+        // Back at 15 mm, the ceiling rises with the stroke error until it
+        // clears the demand, and the hold lets go.
+        (i.stroke_m[0], i.steering_rad[0]) = at(-0.015);
+        let released = (0..50).position(|_| !law.update(&i).stroke_held[0]);
+        assert!(released.is_some(), "still held 50 ms after coming back in");
     }
 
     /// Both laws with a curving feed-forward: on the reference in a steady

@@ -15,6 +15,7 @@ pub mod model;
 pub mod node;
 pub mod pid;
 pub mod reference;
+pub mod stroke_hold;
 pub mod two_dof;
 
 pub use law::{
@@ -25,4 +26,5 @@ pub use model::{ModelPoint, SteeringModel, MODEL_SPEEDS};
 pub use node::ControllerNode;
 pub use pid::{Pid, PidGains};
 pub use reference::{pure_rolling_offset_m, CurvatureEstimator};
+pub use stroke_hold::{StrokeHold, StrokeHoldParams};
 pub use two_dof::{TwoDofLoop, TwoDofParams};

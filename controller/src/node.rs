@@ -166,6 +166,8 @@ where
                     .torque_for_force_at_theta(self.force_limit_n, theta[w])
                     .abs()
             }),
+            stroke_m: self.stroke_m,
+            steering_rad: std::array::from_fn(|w| self.linkage.steering_at_theta(theta[w])),
         };
         let out = self.advance(frame.header.origin_ns, inputs);
         self.seq += 1;
@@ -181,6 +183,9 @@ where
             state_seq: self.state_seq,
             curvature_1pm: out.curvature_1pm,
             curvature_source: out.curvature_source,
+            stroke_held: (0..WHEELSETS)
+                .filter(|&w| out.stroke_held[w])
+                .fold(0, |bits, w| bits | 1 << w),
             force_n: std::array::from_fn(|w| {
                 self.linkage
                     .force_for_torque_at_theta(out.torque_n_m[w], theta[w])

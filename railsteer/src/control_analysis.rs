@@ -58,7 +58,12 @@ pub struct LoopReport {
 
 /// The most states any law needs per wheelset (the two-dof law's seven;
 /// a PID uses two and leaves the rest decoupled).
-pub const LAW_STATES: usize = 9;
+pub const LAW_STATES: usize = 10;
+
+/// The two-dof law's integral among a wheelset's law states.
+const INTEGRAL_STATE: usize = 3;
+/// The stroke hold's ceiling among them (unused but when held).
+const HOLD_STATE: usize = 9;
 
 /// Per wheelset: the law's states, the delay's two Padé states and the
 /// applied torque (the actuator's lag).
@@ -236,6 +241,14 @@ pub struct LinearLaw {
     pub wheelsets: [WheelsetLaw; WHEELSETS],
     /// The actuator demands per virtual torque.
     pub mix: [[f64; WHEELSETS]; WHEELSETS],
+    /// The wheelsets whose actuator the two-dof law's stroke hold holds
+    /// short of its end stop at the operating point (see
+    /// [`controller::stroke_hold`]): their demand is the hold's ceiling, an
+    /// integral on the steering angle, C' = -K (ψ_w - ψ_b), and their own
+    /// loop's integral stands (the law takes its steps back).
+    pub held: [bool; WHEELSETS],
+    /// K, N m per rad s.
+    pub hold_rate_n_m_per_rad_s: f64,
 }
 
 /// The identity mix.
@@ -249,6 +262,8 @@ impl LinearLaw {
         Self {
             wheelsets: std::array::from_fn(|_| WheelsetLaw::pid(g, 0.0)),
             mix: identity_mix(),
+            held: [false; WHEELSETS],
+            hold_rate_n_m_per_rad_s: 0.0,
         }
     }
 
@@ -284,7 +299,23 @@ impl LinearLaw {
                 }
             }),
             mix,
+            held: [false; WHEELSETS],
+            hold_rate_n_m_per_rad_s: c.stroke_hold.gain
+                * d.primary_yaw_n_m_per_rad
+                * std::f64::consts::TAU
+                * c.stroke_hold.integral_hz,
         }
+    }
+
+    /// The same law with the actuators of `held` held short of their end
+    /// stops (the two-dof law with its stroke hold on; the others have
+    /// none).
+    pub fn holding(mut self, cfg: &Config, held: [bool; WHEELSETS]) -> Self {
+        let hold = &cfg.controller.stroke_hold;
+        if cfg.controller.kind == ControllerKind::TwoDof && hold.enabled {
+            self.held = held;
+        }
+        self
     }
 }
 
@@ -490,6 +521,9 @@ pub fn closed_loop(
         // estimator), y the offset.
         let k = kappa(bogie_of(i));
         for r in 0..LAW_STATES {
+            if law.held[i] && (r == HOLD_STATE || r == INTEGRAL_STATE) {
+                continue;
+            }
             for c in 0..LAW_STATES {
                 m[(base + r, base + c)] = l.a[(r, c)];
             }
@@ -500,6 +534,14 @@ pub fn closed_loop(
             if i == 0 {
                 bref[base + r] += l.b_r[r];
             }
+        }
+        if law.held[i] {
+            // The integral stands; the ceiling integrates the steering
+            // angle (the wheelset's yaw against its bogie frame's).
+            m[(base + INTEGRAL_STATE, base + INTEGRAL_STATE)] = -1.0;
+            let k = law.hold_rate_n_m_per_rad_s;
+            m[(base + HOLD_STATE, y + 1)] = -k;
+            m[(base + HOLD_STATE, bogie_dof(bogie_of(i)) + 1)] = k;
         }
         for c in 0..LAW_STATES {
             virt[i][base + c] = l.c[c];
@@ -517,8 +559,13 @@ pub fn closed_loop(
         // torque.
         let mut u = own[i].clone();
         let mut u_r = 0.0;
+        if law.held[i] {
+            // Held: the ceiling is the demand, whatever the loops ask.
+            u = vec![0.0; n];
+            u[loop_states(i).0 + HOLD_STATE] = 1.0;
+        }
         for (j, v) in virt.iter().enumerate() {
-            let f = law.mix[i][j];
+            let f = if law.held[i] { 0.0 } else { law.mix[i][j] };
             if f != 0.0 {
                 for (uc, vc) in u.iter_mut().zip(v) {
                     *uc += f * vc;
@@ -526,7 +573,7 @@ pub fn closed_loop(
                 u_r += f * virt_r[j];
             }
         }
-        if estimator.is_some() {
+        if estimator.is_some() && !law.held[i] {
             u[kappa(bogie_of(i))] += law.wheelsets[i].u_per_curvature;
         }
         // The demand after the delay, u_d, as coefficients of the state:

@@ -140,9 +140,13 @@ pub struct EnvelopePoint {
     /// quasi-static load transfer a loaded outer wheel can exceed 1). After
     /// a latched fault the operating point is the passive vehicle's.
     pub creep_utilisation_max: f64,
-    /// Whether the actuators have authority there (no wheel's creep at its
-    /// friction limit).
+    /// Whether the actuators have authority there: no wheel's creep at its
+    /// friction limit, and no actuator held short of its end stop.
     pub authority: bool,
+    /// The wheelsets (1-4) whose actuator the law holds short of its end
+    /// stop at the operating point (the curve asks for more steering than
+    /// the linkage's stroke gives; see `controller::stroke_hold`).
+    pub stroke_held: Vec<usize>,
     /// Every closed-loop eigenvalue in the left half-plane.
     pub stable: bool,
     /// The smallest gain margin of any wheelset's loop (`None`: no phase
@@ -253,18 +257,28 @@ fn analyse_point(
     let uncompensated_mps2 = radius_m.map_or(0.0, |r| {
         v * v / r - c.contact.gravity_mps2 * e.cant_mm * 1e-3 / gauge_contact_m
     });
-    let (vehicle, x, g, t, fault, wear) = match radius_m {
+    let (vehicle, x, g, t, fault, wear, held) = match radius_m {
         None => {
             let vehicle = Vehicle::new(&c.vehicle, &c.contact, Variant::Active, v);
             let g = vehicle.straight_geometry();
-            (vehicle, State::zeros(), g, [0.0; WHEELSETS], None, None)
+            let none = [false; WHEELSETS];
+            (
+                vehicle,
+                State::zeros(),
+                g,
+                [0.0; WHEELSETS],
+                None,
+                None,
+                none,
+            )
         }
         Some(_) => {
             let out = crate::simrun::run(&c, Variant::Active);
             let (x, g, t) = out.final_point.expect("the run records its final point");
             let fault = out.faults.first().map(|f| f.code.name().to_string());
             let wear = wheelset_wear(&c, &out);
-            (out.vehicle, x, g, t, fault, Some(wear))
+            let held = out.final_stroke_held;
+            (out.vehicle, x, g, t, fault, Some(wear), held)
         }
     };
     // How much of each wheel's friction limit its creep force uses.
@@ -277,7 +291,7 @@ fn analyse_point(
         })
         .map(|w| w.fx_n.hypot(w.fy_n) / (mu * q_n))
         .fold(0.0, f64::max);
-    let law = LinearLaw::of(&c, c.controller.kind, v);
+    let law = LinearLaw::of(&c, c.controller.kind, v).holding(&c, held);
     let est = estimator_for(&c);
     let tick_s = c.run.tick_us as f64 * 1e-6;
     let delay_s = 1.5 * tick_s;
@@ -312,7 +326,10 @@ fn analyse_point(
     } else {
         (None, None)
     };
-    let authority = utilisation < e.authority_utilisation;
+    // The stroke a held actuator has left is none: the linkage steers no
+    // further, whatever the creep could take.
+    let stroke_held: Vec<usize> = (0..WHEELSETS).filter(|&w| held[w]).map(|w| w + 1).collect();
+    let authority = utilisation < e.authority_utilisation && stroke_held.is_empty();
     // Without authority the law must not make a wheelset worse than the
     // same run with the loop off (it never switches on below a curvature
     // of 0.05/m).
@@ -366,6 +383,7 @@ fn analyse_point(
         uncompensated_mps2,
         creep_utilisation_max: utilisation,
         authority,
+        stroke_held,
         stable,
         gain_margin_db: gm,
         phase_margin_deg: pm,
@@ -430,7 +448,7 @@ pub fn table(r: &EnvelopeReport) -> String {
     let _ = writeln!(
         s,
         "criteria: GM >= {} dB, PM >= {}°, delay margin >= {} ms, bandwidth >= {} Hz, peak <= {} dB \
-         (no authority: creep using >= {:.0} % of friction, then stable and wear/p, each wheelset's \
+         (no authority: creep using >= {:.0} % of friction or an actuator held short of its end stop (held: which), then stable and wear/p, each wheelset's \
          wear over that with the loop off, <= 1.02); a fault the supervisor latches fails a point",
         c.min_gain_margin_db,
         c.min_phase_margin_deg,
@@ -441,13 +459,14 @@ pub fn table(r: &EnvelopeReport) -> String {
     );
     let _ = writeln!(
         s,
-        "{:>6} {:>7} {:>5} {:>5} {:>6} {:>5} {:>4} {:>6} {:>7} {:>7} {:>7} {:>6} {:>6} {:>4}  failed",
+        "{:>6} {:>7} {:>5} {:>5} {:>6} {:>5} {:>4} {:>4} {:>6} {:>7} {:>7} {:>7} {:>6} {:>6} {:>4}  failed",
         "km/h",
         "R m",
         "mu",
         "lam",
         "a m/s2",
         "creep",
+        "held",
         "auth",
         "GM dB",
         "PM deg",
@@ -460,13 +479,18 @@ pub fn table(r: &EnvelopeReport) -> String {
     for p in &r.points {
         let _ = writeln!(
             s,
-            "{:>6.0} {:>7} {:>5.2} {:>5.2} {:>6.2} {:>5.2} {:>4} {:>6} {:>7} {:>7} {:>7} {:>6} {:>6} {:>4}  {}",
+            "{:>6.0} {:>7} {:>5.2} {:>5.2} {:>6.2} {:>5.2} {:>4} {:>4} {:>6} {:>7} {:>7} {:>7} {:>6} {:>6} {:>4}  {}",
             p.speed_kmh,
             p.radius_m.map_or("-".into(), |x| format!("{x:.0}")),
             p.mu,
             p.conicity,
             p.uncompensated_mps2,
             p.creep_utilisation_max,
+            if p.stroke_held.is_empty() {
+                "-".to_string()
+            } else {
+                p.stroke_held.iter().map(|w| w.to_string()).collect::<String>()
+            },
             if p.authority { "yes" } else { "no" },
             opt(p.gain_margin_db, 1),
             opt(p.phase_margin_deg, 1),
@@ -615,22 +639,32 @@ mod tests {
     use super::*;
 
     /// R 150 m at 40 km/h, conicity 0.2: Eq. 7 lies past the flangeway and
-    /// the radial torque past the actuators, the creep saturates. The
-    /// point is reported without authority, with the fault the supervisor
-    /// latched on the way and the wear against the loop off, and it fails
-    /// for the latch, whatever the linearisation at the passive state says.
+    /// radial steering past the linkage's stroke. The law holds every
+    /// actuator short of its end stop: the point is reported without
+    /// authority, with the held wheelsets as the evidence, stable with the
+    /// hold in the loop, nothing latched, every wheelset wearing less than
+    /// with the loop off; it passes. Without the hold the stroke runs onto
+    /// its end stop, the supervisor latches on the way, and the point fails
+    /// for the latch whatever the linearisation at the passive state says.
     #[test]
-    fn a_point_without_authority_states_the_latch_and_the_wear_against_passive() {
+    fn a_point_without_authority_states_the_evidence_the_latch_and_the_wear_against_passive() {
         let cfg = Config::baseline();
         let p = analyse_point(&cfg, 40.0, Some(150.0), 0.3, 0.2);
+        assert!(!p.authority, "{p:?}");
+        assert_eq!(p.stroke_held, vec![1, 2, 3, 4], "{p:?}");
+        assert!(p.stable && p.fault_on_the_way.is_none(), "{p:?}");
+        let r = p.wear_ratio_to_passive.expect("compared with passive");
+        assert!(r.is_finite() && r > 0.0 && r < 1.0, "{p:?}");
+        assert!(p.pass, "{p:?}");
+        let mut unheld = cfg.clone();
+        unheld.controller.stroke_hold.enabled = false;
+        let p = analyse_point(&unheld, 40.0, Some(150.0), 0.3, 0.2);
         assert!(!p.authority, "{p:?}");
         let code = p.fault_on_the_way.clone().expect("a latch on the way");
         assert!(
             p.failed.contains(&format!("supervisor latched {code}")),
             "{p:?}"
         );
-        let r = p.wear_ratio_to_passive.expect("compared with passive");
-        assert!(r.is_finite() && r > 0.0, "{p:?}");
         assert!(!p.pass);
         // On straight track there is nothing to compare or latch.
         let s = analyse_point(&cfg, 40.0, None, 0.3, 0.2);

@@ -355,6 +355,7 @@ fn write_folder(
         final_mode: None,
         faults: Vec::new(),
         final_point: None,
+        final_stroke_held: [false; rt_core::msg::WHEELSETS],
     };
     let mut summary = crate::runfolder::write_sim_run(dir, cfg, &outcome, 1.0)?;
     // Forces came from outside: the actuation was active, and the box does

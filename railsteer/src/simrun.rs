@@ -46,6 +46,8 @@ pub struct SimOutcome {
     /// The plant's state, track geometry and yaw torques at the end: the
     /// operating point for a linearisation (simulation runs).
     pub final_point: Option<(State, plant::model::Geometry, [f64; WHEELSETS])>,
+    /// The actuators the law's last command held short of their end stops.
+    pub final_stroke_held: [bool; WHEELSETS],
 }
 
 /// Something a test or a fault plan does to the run as it goes.
@@ -141,6 +143,7 @@ pub fn vehicle_design(cfg: &Config) -> VehicleDesign {
         bogie_half_distance_m: cfg.vehicle.bogie_half_distance_m,
         flange_clearance_m: cfg.contact.flange_clearance_m,
         actuator_force_limit_n: cfg.actuators.force_limit_n,
+        stroke_limit_m: cfg.actuators.linkage.stroke_limit_m,
         steering: crate::design::steering_model(cfg),
     }
 }
@@ -279,6 +282,7 @@ pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimO
             final_mode: None,
             faults: Vec::new(),
             final_point,
+            final_stroke_held: [false; WHEELSETS],
         };
     }
 
@@ -410,5 +414,8 @@ pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimO
         final_mode: Some(sup.mode()),
         faults: sup.faults().copied().collect(),
         final_point,
+        final_stroke_held: command_rx.peek().map_or([false; WHEELSETS], |c| {
+            std::array::from_fn(|w| c.stroke_held & (1 << w) != 0)
+        }),
     }
 }

@@ -177,9 +177,14 @@ pub struct ControlCommand {
     /// Where that curvature came from: [`curvature_source`].
     #[serde(default)]
     pub curvature_source: u8,
+    /// Bit w set: the law holds wheelset w's actuator short of its end
+    /// stop on purpose (its force then moves while its stroke stands, which
+    /// the supervisor's jam check would take for a locked rod).
+    #[serde(default)]
+    pub stroke_held: u8,
     /// Zero (explicit padding: the layout has none).
     #[serde(default)]
-    pub reserved: [u8; 7],
+    pub reserved: [u8; 6],
 }
 
 /// The values of [`ControlCommand::curvature_source`].
@@ -396,7 +401,7 @@ mod tests {
         assert_eq!(size_of::<SensorFrame>(), 24 + 32 + 32 + 16 + 8 + 4 + 4 + 8);
         assert_eq!(
             size_of::<ControlCommand>(),
-            24 + 32 + 32 + 8 + 8 + 8 + 16 + 1 + 7
+            24 + 32 + 32 + 8 + 8 + 8 + 16 + 1 + 1 + 6
         );
         assert_eq!(size_of::<Permit>(), 24 + 1 + 4 + 3 + 2 + 2 + 4);
         assert_eq!(size_of::<ActuatorState>(), 24 + 32 + 32 + 4 + 4 + 8);

@@ -109,6 +109,13 @@ pub struct SupervisorParams {
     /// The force must stay that far off for this long (the wheelset takes
     /// a few milliseconds to turn, and a lost force is the follow check's).
     pub jam_ms: f64,
+    /// A command that says it holds an actuator short of its end stop
+    /// (`stroke_held`) pauses that actuator's jam check, but only while the
+    /// reported stroke is at least this far out: a hold is believed only
+    /// near the end stops, where the law's stroke hold works (27 mm ± its
+    /// 2 mm arming band on the baseline). A rod that locks during a hold
+    /// is where the law wants it, and is seen once the hold lets go.
+    pub held_stroke_min_m: f64,
     /// Auto re-arm: a latched supervisor resets itself after this long
     /// without any fault check failing (and then arms after the healthy
     /// interval). 0, the default, is off: only `railsteer reset` re-arms.
@@ -149,6 +156,7 @@ impl Default for SupervisorParams {
             jam_force_change_n: 400.0,
             jam_stroke_change_m: 0.03e-3,
             jam_ms: 20.0,
+            held_stroke_min_m: 0.024,
             max_sequence_gap: 10,
             auto_rearm_s: 0.0,
         }
@@ -250,6 +258,7 @@ impl SupervisorParams {
         check_range(&k("follow-ms"), self.follow_ms, 1.0, 60_000.0)?;
         check_range(&k("jam-force-change-n"), self.jam_force_change_n, 10.0, 1e6)?;
         check_range(&k("jam-ms"), self.jam_ms, 1.0, 60_000.0)?;
+        check_range(&k("held-stroke-min-m"), self.held_stroke_min_m, 0.0, 1.0)?;
         check_range(
             &k("jam-stroke-change-m"),
             self.jam_stroke_change_m,
@@ -642,6 +651,14 @@ impl Supervisor {
                 let follows = self
                     .last_command
                     .is_some_and(|c| (a.force_n[w] - c.force_n[w]).abs() <= self.p.follow_error_n);
+                let held = self
+                    .last_command
+                    .is_some_and(|c| c.stroke_held & (1 << w) != 0)
+                    && a.stroke_m[w].abs() >= self.p.held_stroke_min_m;
+                if held {
+                    self.stroke_anchor[w] = None;
+                    continue;
+                }
                 if let Some(since_ns) = self.stroke_jammed(w, a, follows, now_ns) {
                     return Some((FaultCode::StrokeNotFollowing, source::wheelset(w), since_ns));
                 }
@@ -1027,6 +1044,19 @@ mod tests {
     /// One step with actuator `w` enabled everywhere, at `force` (which
     /// follows its command) and `stroke`.
     fn step_actuator(s: &mut Supervisor, t: u64, w: usize, force: f64, stroke: f64) -> Permit {
+        step_actuator_held(s, t, w, force, stroke, false)
+    }
+
+    /// The same, with the command saying whether it holds the stroke short
+    /// of its end stop.
+    fn step_actuator_held(
+        s: &mut Supervisor,
+        t: u64,
+        w: usize,
+        force: f64,
+        stroke: f64,
+        held: bool,
+    ) -> Permit {
         let mut a = ActuatorState {
             enabled: [1; 4],
             ..ActuatorState::default()
@@ -1035,6 +1065,7 @@ mod tests {
         a.stroke_m[w] = stroke;
         let mut c = ControlCommand::default();
         c.force_n[w] = force;
+        c.stroke_held = if held { 1 << w } else { 0 };
         s.step(
             t * MS,
             &Inputs {
@@ -1088,6 +1119,36 @@ mod tests {
             let p = step_actuator(&mut s, t, 0, f, stroke);
             assert_eq!(p.fault_code, 0, "t = {t}");
         }
+    }
+
+    /// A stroke the law holds short of its end stop stands while its force
+    /// moves (the loads on the wheelset change): with the command saying
+    /// so and the stroke out at 27 mm, no jam; the same hold claimed at
+    /// 10 mm, where no hold works, is not believed and the jam is caught;
+    /// and a rod that stays locked once the hold lets go is caught then.
+    #[test]
+    fn a_held_stroke_pauses_the_jam_check_only_near_the_end_stop() {
+        let run = |stroke: f64, held_until: u64| {
+            let mut s = Supervisor::new(SupervisorParams::default());
+            for t in 0..1400 {
+                let f = if t < 600 {
+                    10e3
+                } else {
+                    10e3 + (t - 600) as f64 * 10.0
+                };
+                let p = step_actuator_held(&mut s, t, 1, f, stroke, t < held_until);
+                if p.fault_code != 0 {
+                    return Some((t, p.fault_code));
+                }
+            }
+            None
+        };
+        assert_eq!(run(0.027, 1400), None);
+        let code = FaultCode::StrokeNotFollowing as u16;
+        assert_eq!(run(0.010, 1400), Some((661, code)));
+        // Held to 1000 ms, the force still ramping, the stroke still not
+        // moving: 400 N more by 1040 ms, the fault 20 ms later.
+        assert_eq!(run(0.027, 1000), Some((1061, code)));
     }
 
     #[test]

@@ -328,6 +328,61 @@ fn at_low_conicity_the_default_law_steers_through_the_curve() {
     tracks_within(&out, 8.0, 0..4, 0.2e-3);
 }
 
+/// In a curve tighter than the linkage's stroke can steer (R 150 m at
+/// 40 km/h: radial steering needs about 50 mm of the 30 mm stroke), the
+/// default law holds each actuator 3 mm short of its end stop instead of
+/// driving it onto it: nothing latches, every stroke stands at 27 mm in
+/// the body, the command says so (so the supervisor's jam check pauses),
+/// and every wheelset wears less than with the loop off. Before the hold,
+/// the leading stroke ran onto its end stop at 5.9 s, the flange kicked the
+/// bogie, `gyro-inconsistent` latched and the car ran the curve passive.
+#[test]
+fn in_a_curve_tighter_than_the_stroke_the_default_law_holds_short_of_the_end_stops() {
+    let text = "[run]\nspeed-kmh = 40.0\nduration-s = 14.0\nwindow-s = [10.0, 14.0]\n\
+         [[track.segment]]\nkind = \"straight\"\nlength-m = 30.0\n\
+         [[track.segment]]\nkind = \"transition\"\nlength-m = 60.0\n\
+         [[track.segment]]\nkind = \"curve\"\nlength-m = 400.0\nradius-m = 150.0\n\
+         cant-mm = 150.0\ndirection = \"right\"\n";
+    let cfg = tests::config(text);
+    let out = simrun::run(&cfg, Variant::Active);
+    assert!(out.faults.is_empty(), "{:?}", out.faults);
+    assert_eq!(out.final_stroke_held, [true; 4]);
+    let hold_m = cfg.actuators.linkage.stroke_limit_m - cfg.controller.stroke_hold.margin_m;
+    let end_stop_m = cfg.supervisor.end_stop_stroke_m;
+    for r in &out.rows {
+        for w in r.active.unwrap().wheelsets {
+            assert!(w.stroke_m.abs() < end_stop_m, "{} s: {w:?}", r.t_s);
+            if r.t_s >= 10.0 {
+                assert!(
+                    (w.stroke_m.abs() - hold_m).abs() < 0.1e-3,
+                    "{} s: {w:?}",
+                    r.t_s
+                );
+            }
+        }
+    }
+    let off = tests::config(&format!("{text}[controller]\nmin-curvature-1pm = 0.05\n"));
+    let wear = |o: &simrun::SimOutcome, c: &Config| {
+        summarise(c, o, "", 0.0)
+            .wheelsets
+            .iter()
+            .map(|w| w.wear_index_outer_mean + w.wear_index_inner_mean)
+            .collect::<Vec<_>>()
+    };
+    let passive = simrun::run(&off, Variant::Active);
+    for (w, (a, p)) in wear(&out, &cfg)
+        .iter()
+        .zip(wear(&passive, &off))
+        .enumerate()
+    {
+        assert!(
+            *a < p,
+            "wheelset {}: {a} against {p} with the loop off",
+            w + 1
+        );
+    }
+}
+
 /// The default law takes over wheelsets that ran passive to another offset
 /// without a transient the supervisor objects to: after a NaN channel
 /// withdraws bogie 1 in the curve and the supervisor re-arms (auto re-arm

@@ -1064,6 +1064,7 @@ fn gather(
             })
             .collect(),
         final_point: None,
+        final_stroke_held: [false; rt_core::msg::WHEELSETS],
     };
     let launch = LaunchSummary {
         deadline_misses: reports
