@@ -747,8 +747,8 @@ pub(crate) mod tests {
         // 2 mm short of the reference: the loops integrate outward.
         let r = pure_rolling_offset_m(0.7175, 0.43, 0.2, 1.0 / 300.0);
         i.offset_m = [r - 2e-3; 4];
-        // The baseline linkage: steering about -0.14 rad per m of stroke.
-        let at = |s: f64| (s, -0.14 * s);
+        // The baseline linkage: steering about -0.2 rad per m of stroke.
+        let at = |s: f64| (s, -0.2 * s);
         for w in 0..4 {
             let out = if w % 2 == 0 { 1.0 } else { -1.0 };
             (i.stroke_m[w], i.steering_rad[w]) = at(-out * 0.010);

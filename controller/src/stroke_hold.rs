@@ -2,7 +2,8 @@
 //! torque.
 //!
 //! In a curve tighter than the linkage can steer radially (R 150 m needs
-//! about 50 mm of stroke; the mechanism has 30), the offset loop asks for
+//! 7 mrad of yaw against the frame, about 35 mm of stroke, and more with
+//! the frame's own angle of attack; the mechanism has 30), the offset loop asks for
 //! ever more yaw, the stroke runs onto its end stop, the end stop's
 //! stiffness takes over the wheelset's yaw and the loop is no longer in
 //! control. The supervisor then latches `actuator-end-stop` and the bogie
@@ -168,9 +169,9 @@ mod tests {
     fn at(stroke_m: f64) -> StrokeNow {
         StrokeNow {
             stroke_m,
-            // The baseline linkage: about -0.14 rad of steering per m of
+            // The baseline linkage: about -0.2 rad of steering per m of
             // stroke.
-            steering_rad: -0.14 * stroke_m,
+            steering_rad: -0.2 * stroke_m,
             limit_m: 0.030,
             yaw_stiffness_n_m_per_rad: 13.2e6,
         }
@@ -199,7 +200,7 @@ mod tests {
         let p = StrokeHoldParams::default();
         let mut h = StrokeHold::default();
         // Negative stroke: steering positive, outward torque positive.
-        let stroke_of = |torque: f64| -torque / 13.2e6 / 0.14;
+        let stroke_of = |torque: f64| -torque / 13.2e6 / 0.2;
         let mut torque = 0.0;
         let mut stroke = 0.0;
         for k in 0..5000 {

@@ -329,7 +329,7 @@ fn at_low_conicity_the_default_law_steers_through_the_curve() {
 }
 
 /// In a curve tighter than the linkage's stroke can steer (R 150 m at
-/// 40 km/h: radial steering needs about 50 mm of the 30 mm stroke), the
+/// 40 km/h: radial steering needs 35 mm and more of the 30 mm stroke), the
 /// default law holds each actuator 3 mm short of its end stop instead of
 /// driving it onto it: nothing latches, every stroke stands at 27 mm in
 /// the body, the command says so (so the supervisor's jam check pauses),
