@@ -59,7 +59,7 @@ impl Default for StrokeHoldParams {
             margin_m: 3e-3,
             arming_m: 2e-3,
             gain: 1.0,
-            integral_hz: 2.0,
+            integral_hz: 1.0,
         }
     }
 }

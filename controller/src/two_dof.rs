@@ -61,7 +61,11 @@ pub struct TwoDofParams {
     pub rolloff_hz: f64,
     /// Its damping.
     pub rolloff_damping: f64,
-    /// Output limit either side of zero, N m.
+    /// Output limit either side of zero, N m (100 kN m: the actuators'
+    /// 20 kN through the linkage's 5 m at nominal, so the actuator's
+    /// capacity at its stroke, which the law also stops at, is the limit
+    /// that binds; a tight curve needs it to bring the stroke to its hold
+    /// with the leading wheelset on its flange).
     pub output_limit: f64,
     /// Taking over a wheelset that runs away from its reference (the loop
     /// switching on in a curve after a passive spell), the reference starts
@@ -82,7 +86,7 @@ impl Default for TwoDofParams {
             derivative_filter_s: 0.002,
             rolloff_hz: 6.0,
             rolloff_damping: 0.7,
-            output_limit: 80e3,
+            output_limit: 100e3,
             takeover_s: 0.5,
         }
     }

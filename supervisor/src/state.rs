@@ -40,8 +40,11 @@ pub struct SupervisorParams {
     /// At the end stop for this long while permitted is a fault.
     pub end_stop_ms: f64,
     /// A force demand of this magnitude or more counts as the controller at
-    /// its output limit (the default law's 80 kN m through k·La = 5 m is
-    /// 16 kN; steady curving needs about 13 kN at most).
+    /// its output limit (the paper's and the feed-forward law's 80 kN m
+    /// through k·La = 5 m is 16 kN; steady curving outside R 150 m needs
+    /// about 13 kN at most). A demand the command says holds its stroke
+    /// short of the end stop does not count, with the stroke at least
+    /// `held-stroke-min-m` out.
     pub saturated_force_n: f64,
     /// At the limit for this long is a fault.
     pub saturated_ms: f64,
@@ -110,7 +113,7 @@ pub struct SupervisorParams {
     /// a few milliseconds to turn, and a lost force is the follow check's).
     pub jam_ms: f64,
     /// A command that says it holds an actuator short of its end stop
-    /// (`stroke_held`) pauses that actuator's jam check, but only while the
+    /// (`stroke_held`) pauses that actuator's jam and saturation checks, but only while the
     /// reported stroke is at least this far out: a hold is believed only
     /// near the end stops, where the law's stroke hold works (27 mm ± its
     /// 2 mm arming band on the baseline). A rod that locks during a hold
@@ -676,7 +679,16 @@ impl Supervisor {
                 }
             }
             if let Some(c) = &inputs.command {
-                let pinned = c.force_n[w].abs() >= self.p.saturated_force_n;
+                // A demand the law holds short of the end stop is the law
+                // at the mechanism's limit on purpose, not out of control
+                // (believed only with the stroke out there, as for the jam
+                // check).
+                let held = c.stroke_held & (1 << w) != 0
+                    && inputs
+                        .actuators
+                        .as_ref()
+                        .is_some_and(|a| a.stroke_m[w].abs() >= self.p.held_stroke_min_m);
+                let pinned = c.force_n[w].abs() >= self.p.saturated_force_n && !held;
                 if self.saturated[w].update(now_ns, pinned, self.p.saturated_ms) {
                     return Some((
                         FaultCode::ControllerSaturated,
@@ -1149,6 +1161,34 @@ mod tests {
         // Held to 1000 ms, the force still ramping, the stroke still not
         // moving: 400 N more by 1040 ms, the fault 20 ms later.
         assert_eq!(run(0.027, 1000), Some((1061, code)));
+    }
+
+    /// A demand held at 17 kN for a second, past the 15.5 kN saturation
+    /// threshold: with the command saying the law holds that stroke short
+    /// of its end stop and the stroke out at 27 mm, the law is at the
+    /// mechanism's limit on purpose and nothing latches; claimed at 10 mm,
+    /// the hold is not believed and `controller-saturated` latches after
+    /// its 500 ms.
+    #[test]
+    fn a_held_stroke_pauses_the_saturation_check_only_near_the_end_stop() {
+        // The stroke, and how far it moves per N (held: it stands).
+        let run = |stroke: f64, compliance: f64| {
+            let mut s = Supervisor::new(SupervisorParams::default());
+            for t in 0..1600 {
+                let f = if t < 600 { 10e3 } else { 17e3 };
+                let at = stroke + (f - 10e3) * compliance;
+                let p = step_actuator_held(&mut s, t, 1, f, at, true);
+                if p.fault_code != 0 {
+                    return Some((t, p.fault_code));
+                }
+            }
+            None
+        };
+        assert_eq!(run(0.027, 0.0), None);
+        // A free mechanism, 1 mm per kN.
+        let (t, code) = run(0.010, 1e-6).expect("saturation caught");
+        assert_eq!(code, FaultCode::ControllerSaturated as u16);
+        assert_eq!(t, 1100);
     }
 
     #[test]

@@ -338,14 +338,27 @@ fn at_low_conicity_the_default_law_steers_through_the_curve() {
 /// bogie, `gyro-inconsistent` latched and the car ran the curve passive.
 #[test]
 fn in_a_curve_tighter_than_the_stroke_the_default_law_holds_short_of_the_end_stops() {
-    let text = "[run]\nspeed-kmh = 40.0\nduration-s = 14.0\nwindow-s = [10.0, 14.0]\n\
+    // 40 km/h at conicity 0.2, and 60 km/h at 0.1, where the leading
+    // wheelset rides its flange before its stroke reaches the hold and the
+    // law needs more than 80 kN m to bring it there (with 80 kN m it sat
+    // at its limit, and `controller-saturated` latched at 4.5 s).
+    for (speed_kmh, conicity) in [(40.0, 0.2), (60.0, 0.1)] {
+        held_short_of_the_end_stops(speed_kmh, conicity);
+    }
+}
+
+fn held_short_of_the_end_stops(speed_kmh: f64, conicity: f64) {
+    let text = format!(
+        "[run]\nspeed-kmh = {speed_kmh}\nduration-s = 14.0\nwindow-s = [10.0, 14.0]\n\
+         [vehicle]\nconicity-active = {conicity}\n\
          [[track.segment]]\nkind = \"straight\"\nlength-m = 30.0\n\
          [[track.segment]]\nkind = \"transition\"\nlength-m = 60.0\n\
          [[track.segment]]\nkind = \"curve\"\nlength-m = 400.0\nradius-m = 150.0\n\
-         cant-mm = 150.0\ndirection = \"right\"\n";
-    let cfg = tests::config(text);
+         cant-mm = 150.0\ndirection = \"right\"\n"
+    );
+    let cfg = tests::config(&text);
     let out = simrun::run(&cfg, Variant::Active);
-    assert!(out.faults.is_empty(), "{:?}", out.faults);
+    assert!(out.faults.is_empty(), "{speed_kmh} km/h: {:?}", out.faults);
     assert_eq!(out.final_stroke_held, [true; 4]);
     let hold_m = cfg.actuators.linkage.stroke_limit_m - cfg.controller.stroke_hold.margin_m;
     let end_stop_m = cfg.supervisor.end_stop_stroke_m;
@@ -377,7 +390,7 @@ fn in_a_curve_tighter_than_the_stroke_the_default_law_holds_short_of_the_end_sto
     {
         assert!(
             *a < p,
-            "wheelset {}: {a} against {p} with the loop off",
+            "{speed_kmh} km/h, wheelset {}: {a} against {p} with the loop off",
             w + 1
         );
     }
