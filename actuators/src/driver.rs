@@ -5,7 +5,7 @@
 //! same way) the force ramps to zero at the rate limit and the mechanism is
 //! left free: the wheelset is held by the primary suspension alone.
 
-use crate::linkage::LinkageParams;
+use linkage::LinkageParams;
 use rt_core::param::{check_range, ParamError};
 use serde::{Deserialize, Serialize};
 

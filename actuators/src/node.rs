@@ -1,7 +1,7 @@
 //! The actuators as a node: command and permit in, actuator state out.
 
 use crate::driver::{ActuatorParams, ForceServo};
-use crate::linkage::Linkage;
+use linkage::Linkage;
 use rt_core::msg::{ActuatorState, ControlCommand, Header, Permit, PlantTruth, WHEELSETS};
 use rt_core::node::Node;
 use rt_core::port::{Publisher, Subscriber};

@@ -1,7 +1,7 @@
 //! The controller as a node: frame and permit in, command out.
 
 use crate::law::{LawInputs, LawOutputs, SteeringLaw};
-use actuators::Linkage;
+use linkage::Linkage;
 use rt_core::msg::{
     validity, ActuatorState, ControlCommand, Header, Permit, SensorFrame, WHEELSETS,
 };
@@ -202,7 +202,7 @@ where
 mod tests {
     use super::*;
     use crate::law::ControllerParams;
-    use actuators::LinkageParams;
+    use linkage::LinkageParams;
     use rt_core::port::{local_topic, LocalPublisher, LocalSubscriber};
 
     type Under = ControllerNode<

@@ -2,7 +2,7 @@
 //! `plant/truth`, integrates one tick.
 
 use crate::sim::Plant;
-use actuators::Linkage;
+use linkage::Linkage;
 use rt_core::msg::{ActuatorState, PlantTruth, WHEELSETS};
 use rt_core::node::Node;
 use rt_core::port::{Publisher, Subscriber};

@@ -1,7 +1,7 @@
 //! Prints the linkage over its stroke range (the paper's Fig. 4):
-//! `cargo run -p actuators --example linkage_table`.
+//! `cargo run -p linkage --example linkage_table`.
 
-use actuators::{Linkage, LinkageParams};
+use linkage::{Linkage, LinkageParams};
 
 fn main() {
     let l = Linkage::new(LinkageParams::default());
