@@ -559,8 +559,11 @@ impl SteeringLaw {
                     u.clamp(-limit, limit),
                     self.dt_s,
                 );
-                let (lo, hi) = (lo.clamp(-limit, limit), hi.clamp(-limit, limit));
-                let bounded = u.clamp(lo, hi);
+                // max/min, not clamp (which panics on a NaN bound); a NaN
+                // demand stays NaN (no actuator takes it) instead of
+                // becoming a bound.
+                let (lo, hi) = (lo.max(-limit).min(limit), hi.max(-limit).min(limit));
+                let bounded = if u.is_nan() { u } else { u.max(lo).min(hi) };
                 if bounded != u {
                     // The actuator is at a limit: a loop whose integral
                     // pushes it further in (through the decoupler) gives

@@ -128,7 +128,8 @@ impl StrokeHold {
         let open = (f64::NEG_INFINITY, f64::INFINITY);
         let hold_m = now.limit_m - p.margin_m;
         let s = now.stroke_m.abs();
-        if !p.enabled || !s.is_finite() || !now.steering_rad.is_finite() || s <= 1e-4 {
+        let known = s.is_finite() && now.steering_rad.is_finite() && demand_n_m.is_finite();
+        if !p.enabled || !known || s <= 1e-4 {
             self.reset();
             return open;
         }
@@ -230,6 +231,25 @@ mod tests {
         }
         assert!(!h.armed());
         assert_eq!(last, (f64::NEG_INFINITY, f64::INFINITY));
+    }
+
+    /// A demand that is not a number (a law fed one) while the hold is
+    /// armed opens the hold instead of leaving a NaN ceiling behind.
+    #[test]
+    fn a_demand_that_is_not_a_number_opens_the_hold() {
+        let p = StrokeHoldParams::default();
+        let mut h = StrokeHold::default();
+        h.bounds(&p, &at(0.0275), -1e5, 1e-3);
+        assert!(h.armed());
+        let open = (f64::NEG_INFINITY, f64::INFINITY);
+        assert_eq!(h.bounds(&p, &at(0.0275), f64::NAN, 1e-3), open);
+        assert!(!h.armed());
+        // And it arms again, with a finite ceiling, on the next number.
+        let (lo, hi) = h.bounds(&p, &at(0.0275), -1e5, 1e-3);
+        assert!(
+            h.armed() && lo.is_finite() && hi == f64::INFINITY,
+            "{lo} {hi}"
+        );
     }
 
     /// An unknown stroke bounds nothing.
