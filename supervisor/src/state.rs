@@ -386,6 +386,8 @@ pub struct Supervisor {
     not_following: [Leaky; WHEELSETS],
     /// Per enabled actuator, where its stroke has stood (the jam check).
     stroke_anchor: [Option<StrokeAnchor>; WHEELSETS],
+    /// The stroke each actuator last reported (NaN: none yet).
+    last_stroke_m: [f64; WHEELSETS],
     gyros_apart: Leaky,
     curvature_apart: Leaky,
     /// Per bogie: map curvature minus gyro curvature, low-passed.
@@ -429,6 +431,7 @@ impl Supervisor {
             saturated: [Leaky::default(); WHEELSETS],
             not_following: [Leaky::default(); WHEELSETS],
             stroke_anchor: [None; WHEELSETS],
+            last_stroke_m: [f64::NAN; WHEELSETS],
             gyros_apart: Leaky::default(),
             curvature_apart: Leaky::default(),
             curvature_error_1pm: [0.0; BOGIES],
@@ -599,6 +602,9 @@ impl Supervisor {
         if let Some(c) = inputs.command {
             self.last_command = Some(c);
         }
+        if let Some(a) = &inputs.actuators {
+            self.last_stroke_m = a.stroke_m;
+        }
         if let (Some(f), Some(c)) = (&inputs.frame, self.last_command) {
             if c.curvature_source == rt_core::msg::curvature_source::FUSED
                 && f.speed_mps.abs() >= self.p.curvature_check_min_speed_mps
@@ -654,11 +660,7 @@ impl Supervisor {
                 let follows = self
                     .last_command
                     .is_some_and(|c| (a.force_n[w] - c.force_n[w]).abs() <= self.p.follow_error_n);
-                let held = self
-                    .last_command
-                    .is_some_and(|c| c.stroke_held & (1 << w) != 0)
-                    && a.stroke_m[w].abs() >= self.p.held_stroke_min_m;
-                if held {
+                if self.last_command.is_some_and(|c| self.believed_held(&c, w)) {
                     self.stroke_anchor[w] = None;
                     continue;
                 }
@@ -680,15 +682,9 @@ impl Supervisor {
             }
             if let Some(c) = &inputs.command {
                 // A demand the law holds short of the end stop is the law
-                // at the mechanism's limit on purpose, not out of control
-                // (believed only with the stroke out there, as for the jam
-                // check).
-                let held = c.stroke_held & (1 << w) != 0
-                    && inputs
-                        .actuators
-                        .as_ref()
-                        .is_some_and(|a| a.stroke_m[w].abs() >= self.p.held_stroke_min_m);
-                let pinned = c.force_n[w].abs() >= self.p.saturated_force_n && !held;
+                // at the mechanism's limit on purpose, not out of control.
+                let pinned =
+                    c.force_n[w].abs() >= self.p.saturated_force_n && !self.believed_held(c, w);
                 if self.saturated[w].update(now_ns, pinned, self.p.saturated_ms) {
                     return Some((
                         FaultCode::ControllerSaturated,
@@ -699,6 +695,14 @@ impl Supervisor {
             }
         }
         None
+    }
+
+    /// Whether command `c` says the law holds actuator `w`'s stroke short
+    /// of its end stop, and the stroke it last reported is out where a
+    /// hold works (`held-stroke-min-m`): only then the jam and saturation
+    /// checks pause for it.
+    fn believed_held(&self, c: &ControlCommand, w: usize) -> bool {
+        c.stroke_held & (1 << w) != 0 && self.last_stroke_m[w].abs() >= self.p.held_stroke_min_m
     }
 
     /// The jam check of actuator `w` on a new state: the force moved by
