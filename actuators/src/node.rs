@@ -1,8 +1,8 @@
 //! The actuators as a node: command and permit in, actuator state out.
+//! What it drives is its [`Backend`]: simulated servos or an I/O box.
 
-use crate::driver::{ActuatorParams, ForceServo};
-use linkage::Linkage;
-use rt_core::msg::{ActuatorState, ControlCommand, Header, Permit, PlantTruth, WHEELSETS};
+use crate::backend::Backend;
+use rt_core::msg::{ActuatorState, ControlCommand, Header, Permit};
 use rt_core::node::Node;
 use rt_core::port::{Publisher, Subscriber};
 
@@ -50,49 +50,31 @@ impl<C: Subscriber<ControlCommand>, P: Subscriber<Permit>> DriverInputs<C, P> {
     }
 }
 
-/// The four actuator drivers of the car.
-pub struct ActuatorsNode<C, P, T, O> {
-    servos: [ForceServo; WHEELSETS],
-    linkage: Linkage,
+/// The four actuator drivers of the car, over a [`Backend`]: the same
+/// node whether the servos are simulated or in an I/O box.
+pub struct ActuatorsNode<C, P, B, O> {
     inputs: DriverInputs<C, P>,
-    truth: T,
+    backend: B,
     state: O,
-    stroke_m: [f64; WHEELSETS],
-    dt_s: f64,
-    last_step_ns: Option<u64>,
     seq: u64,
     send_failures: u64,
 }
 
-impl<C, P, T, O> ActuatorsNode<C, P, T, O>
+impl<C, P, B, O> ActuatorsNode<C, P, B, O>
 where
     C: Subscriber<ControlCommand>,
     P: Subscriber<Permit>,
-    T: Subscriber<PlantTruth>,
+    B: Backend,
     O: Publisher<ActuatorState>,
 {
-    /// Drivers stepped every `dt_s`. `truth` stands for the actuators' own
-    /// stroke sensors: in simulation the stroke follows from the wheelset's
-    /// steering angle through the linkage.
-    pub fn new(
-        p: ActuatorParams,
-        linkage: Linkage,
-        dt_s: f64,
-        commands: C,
-        permits: P,
-        truth: T,
-        state: O,
-    ) -> Self {
-        let limit = linkage.params().stroke_limit_m;
+    /// Drivers reading `commands` and `permits` (a permit not heard again
+    /// within `permit_timeout_ms` is no permit), driving `backend` and
+    /// publishing what it measures on `state`.
+    pub fn new(backend: B, commands: C, permits: P, permit_timeout_ms: f64, state: O) -> Self {
         Self {
-            servos: std::array::from_fn(|_| ForceServo::new(p.clone(), limit, dt_s)),
-            linkage,
-            inputs: DriverInputs::new(commands, permits, p.permit_timeout_ms),
-            truth,
+            inputs: DriverInputs::new(commands, permits, permit_timeout_ms),
+            backend,
             state,
-            stroke_m: [0.0; WHEELSETS],
-            dt_s,
-            last_step_ns: None,
             seq: 0,
             send_failures: 0,
         }
@@ -103,17 +85,27 @@ where
         self.inputs.command().header.origin_ns
     }
 
+    /// The backend (its counters).
+    pub fn backend(&self) -> &B {
+        &self.backend
+    }
+
+    /// The backend, to tell it the run's phase.
+    pub fn backend_mut(&mut self) -> &mut B {
+        &mut self.backend
+    }
+
     /// States that could not be published.
     pub fn send_failures(&self) -> u64 {
         self.send_failures
     }
 }
 
-impl<C, P, T, O> Node for ActuatorsNode<C, P, T, O>
+impl<C, P, B, O> Node for ActuatorsNode<C, P, B, O>
 where
     C: Subscriber<ControlCommand>,
     P: Subscriber<Permit>,
-    T: Subscriber<PlantTruth>,
+    B: Backend,
     O: Publisher<ActuatorState>,
 {
     fn name(&self) -> &'static str {
@@ -123,35 +115,23 @@ where
     fn step(&mut self, now_ns: u64) {
         let fresh = self.inputs.update(now_ns);
         let command = *self.inputs.command();
-        if let Some(t) = self.truth.latest() {
-            for (s, w) in self.stroke_m.iter_mut().zip(t.wheelsets.iter()) {
-                *s = self.linkage.stroke_for_steering(w.yaw_rel_bogie_rad);
-            }
-        }
-        let mut out = ActuatorState {
+        let permitted = std::array::from_fn(|w| fresh.is_some_and(|p| p.permit[w] != 0));
+        let Some(m) = self.backend.drive(now_ns, &command, &permitted) else {
+            return;
+        };
+        self.seq += 1;
+        let out = ActuatorState {
             header: Header {
-                seq: self.seq + 1,
+                seq: self.seq,
                 stamp_ns: now_ns,
                 origin_ns: command.header.origin_ns,
             },
             command_seq: command.header.seq,
-            stroke_m: self.stroke_m,
-            ..ActuatorState::default()
+            stroke_m: m.stroke_m,
+            force_n: m.force_n,
+            enabled: m.enabled,
+            reserved: 0,
         };
-        // The real time since the last step (a late step ramps as far as
-        // the time that passed), at most 50 ms (after a long freeze the
-        // servo does not leap).
-        let dt_s = self.last_step_ns.map_or(self.dt_s, |t| {
-            (now_ns.saturating_sub(t) as f64 * 1e-9).clamp(1e-6, 0.05)
-        });
-        self.last_step_ns = Some(now_ns);
-        for w in 0..WHEELSETS {
-            let permitted = fresh.is_some_and(|p| p.permit[w] != 0);
-            out.force_n[w] =
-                self.servos[w].step_over(command.force_n[w], permitted, self.stroke_m[w], dt_s);
-            out.enabled[w] = u8::from(permitted);
-        }
-        self.seq += 1;
         if self.state.send(&out).is_err() {
             self.send_failures += 1;
         }

@@ -31,9 +31,9 @@ use crate::process::node::PlantReport;
 use crate::process::rt::{self, Attestation};
 use crate::record::{ActiveRow, ActuationRow, Recorder};
 use crate::simrun::build_plant;
-use crate::udp::{Counters, Demand, Feedback, Link, Measurement};
 use actuators::{ActuatorsNode, Linkage};
 use anyhow::Context;
+use iolink::{Counters, Demand, Feedback, Link, Measurement};
 use plant::node::PlantNode;
 use rt_core::msg::{ActuatorState, ControlCommand, Header, Mode, Permit, SensorFrame};
 use rt_core::node::Node;
@@ -140,17 +140,14 @@ pub fn run(opts: PeerOptions) -> anyhow::Result<PeerReport> {
     let linkage = Linkage::new(cfg.actuators.linkage.clone());
     let mut plant = PlantNode::new(plant, truth_tx, Some((linkage.clone(), state_rx)));
     let mut servos = ActuatorsNode::new(
-        cfg.actuators.clone(),
-        linkage,
-        dt_s,
+        actuators::SimBackend::new(&cfg.actuators, linkage, dt_s, truth_rx.clone()),
         command_rx,
         permit_rx,
-        truth_rx.clone(),
+        cfg.actuators.permit_timeout_ms,
         state_tx,
     );
     let mut sensors = SensorsNode::new(
-        SimSensors::new(cfg.sensors.clone(), cfg.run.seed),
-        truth_rx,
+        sensors::SimBackend::new(SimSensors::new(cfg.sensors.clone(), cfg.run.seed), truth_rx),
         MeasurementOut {
             link: measurement_link,
             epoch_ns: opts.epoch_ns,
@@ -318,7 +315,7 @@ pub fn run(opts: PeerOptions) -> anyhow::Result<PeerReport> {
 }
 
 fn sensors_counters<S: Subscriber<rt_core::msg::PlantTruth>>(
-    s: &SensorsNode<S, MeasurementOut>,
+    s: &SensorsNode<sensors::SimBackend<S>, MeasurementOut>,
 ) -> Counters {
     s.publisher().link.counters()
 }

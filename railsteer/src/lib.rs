@@ -19,4 +19,3 @@ pub mod replay;
 pub mod runfolder;
 pub mod simrun;
 pub mod summary;
-pub mod udp;

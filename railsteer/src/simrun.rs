@@ -293,8 +293,10 @@ pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimO
     let truth_seen = truth_rx.clone();
     let frames_seen = frame_rx.clone();
     let mut sensors_node = SensorsNode::new(
-        SimSensors::new(cfg.sensors.clone(), cfg.run.seed),
-        truth_rx.clone(),
+        sensors::SimBackend::new(
+            SimSensors::new(cfg.sensors.clone(), cfg.run.seed),
+            truth_rx.clone(),
+        ),
         raw_tx,
     );
     let mut relay = FrameRelay {
@@ -322,12 +324,10 @@ pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimO
     );
     let (raw_state_tx, raw_state_rx) = local_topic::<ActuatorState>();
     let mut actuators_node = ActuatorsNode::new(
-        cfg.actuators.clone(),
-        linkage,
-        dt_s,
+        actuators::SimBackend::new(&cfg.actuators, linkage, dt_s, truth_rx),
         command_rx.clone(),
         permit_rx.clone(),
-        truth_rx,
+        cfg.actuators.permit_timeout_ms,
         raw_state_tx,
     );
     let mut state_relay = StateRelay {

@@ -193,7 +193,7 @@ pub struct LaunchSummary {
     /// The UDP I/O link's counters per end (`sensors`, `actuators`, and
     /// the demands `hil-peer` received); empty without a link.
     #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
-    pub links: std::collections::BTreeMap<String, crate::udp::Counters>,
+    pub links: std::collections::BTreeMap<String, iolink::Counters>,
     /// With `io.backend = "replay"`: the commands of this run against the
     /// played recording's, matched by the frame they were computed from.
     #[serde(skip_serializing_if = "Option::is_none")]

@@ -1,40 +1,34 @@
-//! The sensors as a node: `plant/truth` in, `sensors/frame` out.
+//! The sensors as a node: frames from a [`Backend`] out on `sensors/frame`.
+//!
+//! The node is the same whatever the backend (simulated from plant truth,
+//! a UDP I/O link, a recording), so a run over the I/O link executes the
+//! node code a simulation runs.
 
-use crate::sim::SimSensors;
-use rt_core::msg::{PlantTruth, SensorFrame};
+use crate::backend::Backend;
+use rt_core::msg::SensorFrame;
 use rt_core::node::Node;
-use rt_core::port::{Publisher, Subscriber};
+use rt_core::port::Publisher;
 
-/// Samples the plant's truth every tick and publishes a frame.
-pub struct SensorsNode<S, P> {
-    sensors: SimSensors,
-    truth: S,
+/// Publishes every frame its backend acquired, in order.
+pub struct SensorsNode<B, P> {
+    backend: B,
     frame: P,
-    last_truth: Option<PlantTruth>,
-    truth_timeout_ns: u64,
     send_failures: u64,
 }
 
-impl<S: Subscriber<PlantTruth>, P: Publisher<SensorFrame>> SensorsNode<S, P> {
-    /// A node reading `truth` and publishing on `frame`.
-    pub fn new(sensors: SimSensors, truth: S, frame: P) -> Self {
+impl<B: Backend, P: Publisher<SensorFrame>> SensorsNode<B, P> {
+    /// A node taking frames from `backend` and publishing them on `frame`.
+    pub fn new(backend: B, frame: P) -> Self {
         Self {
-            sensors,
-            truth,
+            backend,
             frame,
-            last_truth: None,
-            truth_timeout_ns: u64::MAX,
             send_failures: 0,
         }
     }
 
-    /// Stops measuring when the newest truth is older than `timeout_ns`:
-    /// the simulated lasers look at a simulated world, and a plant that
-    /// stopped publishing is no world (the supervisor then sees the frames
-    /// go stale). In simulation mode truth arrives every tick.
-    pub fn with_truth_timeout(mut self, timeout_ns: u64) -> Self {
-        self.truth_timeout_ns = timeout_ns;
-        self
+    /// The backend (its counters, what it played).
+    pub fn backend(&self) -> &B {
+        &self.backend
     }
 
     /// Where the frames go.
@@ -48,25 +42,19 @@ impl<S: Subscriber<PlantTruth>, P: Publisher<SensorFrame>> SensorsNode<S, P> {
     }
 }
 
-impl<S: Subscriber<PlantTruth>, P: Publisher<SensorFrame>> Node for SensorsNode<S, P> {
+impl<B: Backend, P: Publisher<SensorFrame>> Node for SensorsNode<B, P> {
     fn name(&self) -> &'static str {
         "sensors"
     }
 
-    /// Without any truth yet there is nothing to measure, and nothing is
-    /// published: the supervisor sees the silence.
+    /// A step with nothing acquired publishes nothing: the supervisor sees
+    /// the silence.
     fn step(&mut self, now_ns: u64) {
-        if let Some(t) = self.truth.latest() {
-            self.last_truth = Some(t);
-        }
-        if let Some(t) = self
-            .last_truth
-            .filter(|t| now_ns.saturating_sub(t.header.stamp_ns) <= self.truth_timeout_ns)
-        {
-            let f = self.sensors.measure(&t, now_ns);
-            if self.frame.send(&f).is_err() {
-                self.send_failures += 1;
+        let (frame, failures) = (&mut self.frame, &mut self.send_failures);
+        self.backend.acquire(now_ns, &mut |f| {
+            if frame.send(f).is_err() {
+                *failures += 1;
             }
-        }
+        });
     }
 }

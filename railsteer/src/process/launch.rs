@@ -1029,7 +1029,7 @@ fn gather(
         .iter()
         .filter_map(|&k| read_report(dir, k).ok())
         .collect();
-    let mut links: std::collections::BTreeMap<String, crate::udp::Counters> = reports
+    let mut links: std::collections::BTreeMap<String, iolink::Counters> = reports
         .iter()
         .filter_map(|r| Some((r.node.clone(), r.link?)))
         .collect();

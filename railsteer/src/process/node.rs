@@ -30,7 +30,7 @@ use rt_core::msg::{
 };
 use rt_core::port::{Publisher, Subscriber};
 use rt_core::{Node, NodeKind};
-use sensors::{SensorsNode, SimSensors};
+use sensors::{SensorsNode, SimBackend, SimSensors};
 use serde::{Deserialize, Serialize};
 use std::cell::Cell;
 use std::collections::BTreeMap;
@@ -118,7 +118,7 @@ pub struct NodeReport {
     /// The UDP I/O link's counters (`io.backend = "udp"`, sensors and
     /// actuators only): what was received, accepted, dropped and why.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub link: Option<crate::udp::Counters>,
+    pub link: Option<iolink::Counters>,
 }
 
 /// What the plant hands the run folder (`nodes/plant-rows.json`).
@@ -271,7 +271,7 @@ struct Ctx {
     /// Where sensors and actuators read plant time (their truth).
     time_source: Option<IpcSubscriber<PlantTruth>>,
     /// The I/O link's counters at the end (UDP backends).
-    link: Option<crate::udp::Counters>,
+    link: Option<iolink::Counters>,
 }
 
 /// A node's faults, as the 1 kHz loop applies them.
@@ -717,24 +717,17 @@ fn run_sensors(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
         faults: ctx.faults.clone(),
         plant_tick: Rc::clone(&ctx.plant_tick),
     };
-    let phase_ns = cfg.launch.sensors_phase_us * 1000;
     match cfg.io.backend {
         IoBackend::Sim => {
             let truth = ctx.timed::<PlantTruth>(topic::TRUTH, true, false)?;
-            let mut node = SensorsNode::new(
+            let backend = SimBackend::new(
                 SimSensors::new(cfg.sensors.clone(), cfg.run.seed),
                 truth.clone(),
-                frames,
             )
             .with_truth_timeout((cfg.launch.sensors_truth_timeout_ms * 1e6) as u64);
-            let Some(att) = setup_rt(ctx, nodes)? else {
-                return Ok((0, None, None));
-            };
-            ctx.periodic(phase_ns, |_, _, now, _| {
-                node.step(now);
-                truth.lost_samples()
-            });
-            Ok((truth.lost_samples(), Some("plant -> sensors"), Some(att)))
+            let lost = move || truth.lost_samples();
+            let hop = Some("plant -> sensors");
+            drive_sensors(ctx, nodes, backend, frames, lost, hop, |_| {})
         }
         IoBackend::Udp => {
             let io = &cfg.io;
@@ -744,17 +737,9 @@ fn run_sensors(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
                 io.box_sensors_addr,
                 io.max_age_ns(),
             )?;
-            let clock = super::io::LinkClock::of(io, ctx.clock.epoch_ns());
-            let mut node = super::io::UdpSensors::new(link, frames, clock);
-            let Some(att) = setup_rt(ctx, nodes)? else {
-                return Ok((0, None, None));
-            };
-            ctx.periodic(phase_ns, |_, _, now, _| {
-                node.step(now);
-                node.counters().lost
-            });
-            ctx.link = Some(node.counters());
-            Ok((node.counters().lost, None, Some(att)))
+            let clock = super::io::link_clock(io, ctx.clock.epoch_ns());
+            let backend = sensors::udp::UdpBackend::new(link, clock);
+            drive_sensors(ctx, nodes, backend, frames, || 0, None, |_| {})
         }
         IoBackend::Replay => {
             let tape = crate::recording::read(&cfg.io.replay)
@@ -765,18 +750,47 @@ fn run_sensors(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
                     cfg.io.replay.display()
                 );
             }
-            let mut node = super::io::ReplaySensors::new(tape.frames, frames);
-            let Some(att) = setup_rt(ctx, nodes)? else {
-                return Ok((0, None, None));
-            };
-            ctx.periodic(phase_ns, |_, _, now, _| {
-                node.step(now);
-                0
-            });
-            tracing::info!("replayed {} recorded frames", node.played());
-            Ok((0, None, Some(att)))
+            let backend = sensors::replay::ReplayBackend::new(tape.frames);
+            drive_sensors(
+                ctx,
+                nodes,
+                backend,
+                frames,
+                || 0,
+                None,
+                |b| {
+                    tracing::info!("replayed {} recorded frames", b.played());
+                },
+            )
         }
     }
+}
+
+/// The sensors' loop, whatever the backend: on an absolute period, at the
+/// sensors' phase. The input samples lost are those `truth_lost` counts
+/// (simulated sensors) or the link's (a backend behind one); `at_end` sees
+/// the backend once the loop is over.
+fn drive_sensors<B: sensors::Backend>(
+    ctx: &mut Ctx,
+    nodes: &Path,
+    backend: B,
+    frames: impl Publisher<SensorFrame>,
+    truth_lost: impl Fn() -> u64,
+    hop: Option<&'static str>,
+    at_end: impl FnOnce(&B),
+) -> anyhow::Result<Ran> {
+    let mut node = SensorsNode::new(backend, frames);
+    let Some(att) = setup_rt(ctx, nodes)? else {
+        return Ok((0, None, None));
+    };
+    let lost = |b: &B| b.link_counters().map_or_else(&truth_lost, |c| c.lost);
+    ctx.periodic(ctx.cfg.launch.sensors_phase_us * 1000, |_, _, now, _| {
+        node.step(now);
+        lost(node.backend())
+    });
+    ctx.link = node.backend().link_counters();
+    at_end(node.backend());
+    Ok((lost(node.backend()), hop, Some(att)))
 }
 
 fn run_supervisor(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
@@ -872,49 +886,6 @@ fn run_controller(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
     Ok((lost, Some("sensors -> controller"), Some(att)))
 }
 
-/// What the actuators node's loop drives: the simulated drivers, or the
-/// demands to a box's servos over a UDP link.
-trait Drivers: Node {
-    /// The sensor origin of the command applied (0: none yet).
-    fn command_origin_ns(&self) -> u64;
-    /// Told the launcher's phase before each step.
-    fn set_phase(&mut self, _phase: Phase) {}
-    /// The link's counters (UDP).
-    fn link(&self) -> Option<crate::udp::Counters> {
-        None
-    }
-}
-
-impl<C, P, T, O> Drivers for ActuatorsNode<C, P, T, O>
-where
-    C: rt_core::port::Subscriber<ControlCommand>,
-    P: rt_core::port::Subscriber<Permit>,
-    T: rt_core::port::Subscriber<PlantTruth>,
-    O: Publisher<ActuatorState>,
-{
-    fn command_origin_ns(&self) -> u64 {
-        ActuatorsNode::command_origin_ns(self)
-    }
-}
-
-impl<C, P, O> Drivers for super::io::UdpActuators<C, P, O>
-where
-    C: rt_core::port::Subscriber<ControlCommand>,
-    P: rt_core::port::Subscriber<Permit>,
-    O: Publisher<ActuatorState>,
-{
-    fn command_origin_ns(&self) -> u64 {
-        super::io::UdpActuators::command_origin_ns(self)
-    }
-    fn set_phase(&mut self, phase: Phase) {
-        // The box holds the car until the first demand: start with the run.
-        self.set_sending(phase != Phase::Hold);
-    }
-    fn link(&self) -> Option<crate::udp::Counters> {
-        Some(self.counters())
-    }
-}
-
 fn run_actuators(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
     let cfg = ctx.cfg.clone();
     let dt_s = cfg.run.tick_us as f64 * 1e-6;
@@ -928,6 +899,7 @@ fn run_actuators(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
         faults: ctx.faults.clone(),
         plant_tick: Rc::clone(&ctx.plant_tick),
     };
+    let timeout_ms = cfg.actuators.permit_timeout_ms;
     if cfg.io.backend == crate::config::IoBackend::Udp {
         let io = &cfg.io;
         let link = super::io::bind(
@@ -936,34 +908,35 @@ fn run_actuators(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
             io.box_actuators_addr,
             io.max_age_ns(),
         )?;
-        let clock = super::io::LinkClock::of(io, ctx.clock.epoch_ns());
-        let node = super::io::UdpActuators::new(
-            link,
-            (commands.clone(), permits, states),
-            clock,
-            cfg.actuators.permit_timeout_ms,
-            cfg.actuators.force_limit_n,
-        );
+        let clock = super::io::link_clock(io, ctx.clock.epoch_ns());
+        let backend = actuators::udp::UdpBackend::new(link, clock, cfg.actuators.force_limit_n);
+        let node = ActuatorsNode::new(backend, commands.clone(), permits, timeout_ms, states);
         return drive_actuators(ctx, nodes, node, &listener, &commands);
     }
-    let node = ActuatorsNode::new(
-        cfg.actuators.clone(),
+    let backend = actuators::SimBackend::new(
+        &cfg.actuators,
         Linkage::new(cfg.actuators.linkage.clone()),
         dt_s,
-        commands.clone(),
-        permits,
         ctx.ipc.subscriber::<PlantTruth>(topic::TRUTH)?,
-        states,
     );
+    let node = ActuatorsNode::new(backend, commands.clone(), permits, timeout_ms, states);
     drive_actuators(ctx, nodes, node, &listener, &commands)
 }
 
+/// The actuators node on its process's ports, over backend `B`.
+type ProcessActuators<B> = ActuatorsNode<
+    Shared<Timed<ControlCommand>>,
+    IpcSubscriber<Permit>,
+    B,
+    FaultyStates<IpcPublisher<ActuatorState>>,
+>;
+
 /// The actuators' loop: woken by each command, and stepping at least every
 /// `launch.actuators-deadline-ms` without one.
-fn drive_actuators(
+fn drive_actuators<B: actuators::Backend>(
     ctx: &mut Ctx,
     nodes: &Path,
-    mut node: impl Drivers,
+    mut node: ProcessActuators<B>,
     listener: &rt_core::ipc::IpcListener,
     commands: &Shared<Timed<ControlCommand>>,
 ) -> anyhow::Result<Ran> {
@@ -996,7 +969,7 @@ fn drive_actuators(
             ctx.misses += 1;
         }
         ctx.now.set(now);
-        node.set_phase(phase);
+        node.backend_mut().set_running(phase != Phase::Hold);
         ctx.faulty_step(|_| node.step(now));
         last_step = now;
         let done = ctx.clock.now();
@@ -1012,7 +985,7 @@ fn drive_actuators(
         ctx.count_step(lost);
     }
     drop(counted);
-    ctx.link = node.link();
+    ctx.link = node.backend().link_counters();
     let lost = commands.lost_samples();
     Ok((lost, Some("controller -> actuators"), Some(att)))
 }

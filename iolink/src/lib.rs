@@ -1,6 +1,8 @@
 //! The datagrams of the I/O link to a real-time I/O box or a HIL simulator,
 //! and a validated UDP endpoint for them. The format is specified in
-//! `docs/io-datagram.md`; this module is its reference implementation.
+//! `docs/io-datagram.md`; this crate is its reference implementation, used
+//! by the sensors' and the actuators' UDP backends and by `railsteer
+//! hil-peer` on the box's side.
 //!
 //! Every datagram is checked before anything in it is used: length, magic,
 //! version, kind, payload length, CRC-32, sender address, sequence (a
@@ -398,6 +400,29 @@ impl<I: Payload, O> Link<I, O> {
             }
             self.counters.accepted += 1;
             accept(d);
+        }
+    }
+}
+
+/// How the vehicle side reads the times in the box's datagrams.
+#[derive(Debug, Clone, Copy)]
+pub struct LinkClock {
+    /// The run's zero on `CLOCK_MONOTONIC` (datagrams carry raw monotonic
+    /// times; nodes count from the run's zero).
+    pub epoch_ns: u64,
+    /// Whether the box reads the same clock (one machine): only then is a
+    /// datagram's sample time a sensor origin this side can use.
+    pub shared: bool,
+}
+
+impl LinkClock {
+    /// The run time of the box's instant `box_ns`, or `fallback_ns` when
+    /// the box has its own clock.
+    pub fn run_time(&self, box_ns: u64, fallback_ns: u64) -> u64 {
+        if self.shared {
+            box_ns.saturating_sub(self.epoch_ns)
+        } else {
+            fallback_ns
         }
     }
 }
