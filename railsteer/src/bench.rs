@@ -17,12 +17,12 @@
 use crate::config::Config;
 use crate::control_analysis::{self, Crossover};
 use crate::process::chain::Role;
-use crate::process::clock::monotonic_ns;
 use crate::process::launch::{launch, LaunchOptions};
 use crate::process::node::NodeReport;
-use crate::process::timing::{self, Percentiles};
 use anyhow::{bail, Context};
 use hdrhistogram::Histogram;
+use rt_core::exec::clock::monotonic_ns;
+use rt_core::exec::timing::{self, Percentiles};
 use rt_core::param::{check_range, ParamError};
 use rt_core::NodeKind;
 use serde::{Deserialize, Serialize};
@@ -363,7 +363,7 @@ fn baseline_round(
                     let _ = child.wait();
                     break None;
                 }
-                Ok(None) => crate::process::clock::sleep_until(monotonic_ns() + 20_000_000),
+                Ok(None) => rt_core::exec::clock::sleep_until(monotonic_ns() + 20_000_000),
                 Err(_) => break None,
             }
         };

@@ -236,20 +236,20 @@ pub struct LaunchConfig {
     /// Offset of the supervisor's period against the plant's.
     pub supervisor_phase_us: u64,
     /// The plant node.
-    pub plant: crate::process::rt::RtParams,
+    pub plant: rt_core::exec::rt::RtParams,
     /// The sensors node.
-    pub sensors: crate::process::rt::RtParams,
+    pub sensors: rt_core::exec::rt::RtParams,
     /// The supervisor node.
-    pub supervisor: crate::process::rt::RtParams,
+    pub supervisor: rt_core::exec::rt::RtParams,
     /// The actuators node.
-    pub actuators: crate::process::rt::RtParams,
+    pub actuators: rt_core::exec::rt::RtParams,
     /// The controller node.
-    pub controller: crate::process::rt::RtParams,
+    pub controller: rt_core::exec::rt::RtParams,
 }
 
 impl Default for LaunchConfig {
     fn default() -> Self {
-        use crate::process::rt::RtParams;
+        use rt_core::exec::rt::RtParams;
         let rt = |priority: u8, cpu: usize| RtParams {
             priority,
             cpus: vec![cpu],
@@ -284,7 +284,7 @@ impl Default for LaunchConfig {
 
 impl LaunchConfig {
     /// The real-time set-up of node `kind`.
-    pub fn rt(&self, kind: rt_core::NodeKind) -> &crate::process::rt::RtParams {
+    pub fn rt(&self, kind: rt_core::NodeKind) -> &rt_core::exec::rt::RtParams {
         use rt_core::NodeKind::*;
         match kind {
             Plant => &self.plant,

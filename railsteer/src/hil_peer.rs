@@ -26,15 +26,15 @@
 //! and `peer.json` with the link's counters.
 
 use crate::config::Config;
-use crate::process::clock::{monotonic_ns, RunClock};
 use crate::process::node::PlantReport;
-use crate::process::rt::{self, Attestation};
 use crate::record::{ActiveRow, ActuationRow, Recorder};
 use crate::simrun::build_plant;
 use actuators::{ActuatorsNode, Linkage};
 use anyhow::Context;
 use iolink::{Counters, Demand, Feedback, Link, Measurement};
 use plant::node::PlantNode;
+use rt_core::exec::clock::{monotonic_ns, RunClock};
+use rt_core::exec::rt::{self, Attestation};
 use rt_core::msg::{ActuatorState, ControlCommand, Header, Mode, Permit, SensorFrame};
 use rt_core::node::Node;
 use rt_core::port::{local_topic, Publisher, SendError, Subscriber};
@@ -246,7 +246,7 @@ pub fn run(opts: PeerOptions) -> anyhow::Result<PeerReport> {
             sensors.step(now);
         } else {
             if counting.is_none() {
-                counting = Some(crate::process::alloc::LoopGuard::enter());
+                counting = Some(rt_core::exec::alloc::LoopGuard::enter());
             }
             let start = *run_start_ns.get_or_insert(now);
             for _ in 0..=behind.min(20) {
@@ -293,7 +293,7 @@ pub fn run(opts: PeerOptions) -> anyhow::Result<PeerReport> {
     let report = PeerReport {
         ended,
         ticks: tick,
-        loop_allocations: crate::process::alloc::loop_allocations(),
+        loop_allocations: rt_core::exec::alloc::loop_allocations(),
         held_ticks: held,
         deadline_misses: misses,
         run_start_ns: run_start_ns.unwrap_or(0),

@@ -8,8 +8,7 @@ use std::process::ExitCode;
 
 /// Counts what a node's loop allocates; each launch reports the count.
 #[global_allocator]
-static ALLOCATOR: railsteer::process::alloc::CountingAllocator =
-    railsteer::process::alloc::CountingAllocator;
+static ALLOCATOR: rt_core::exec::alloc::CountingAllocator = rt_core::exec::alloc::CountingAllocator;
 
 /// railsteer: the active steering bogie, simulated, launched and measured.
 #[derive(Parser)]

@@ -19,8 +19,8 @@
 //! the last chunk it completed, at most 100 ms short; the reader reports
 //! where such a file ends.
 
-use crate::process::node::topic;
 use anyhow::{bail, Context};
+use rt_core::msg::topic;
 use rt_core::msg::{ActuatorState, ControlCommand, Permit, PlantTruth, SensorFrame};
 use serde::Serialize;
 use std::collections::BTreeMap;

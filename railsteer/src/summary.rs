@@ -165,12 +165,12 @@ pub struct LaunchSummary {
     /// Input samples lost per node (sequence gaps).
     pub lost_samples: std::collections::BTreeMap<String, u64>,
     /// What each node's real-time set-up really got.
-    pub attestation: Vec<crate::process::rt::Attestation>,
+    pub attestation: Vec<rt_core::exec::rt::Attestation>,
     /// Percentiles per node and metric (`lateness`, `step`, `hop`,
     /// `end-to-end`), microseconds.
     pub timing: std::collections::BTreeMap<
         String,
-        std::collections::BTreeMap<String, crate::process::timing::Percentiles>,
+        std::collections::BTreeMap<String, rt_core::exec::timing::Percentiles>,
     >,
     /// The hop each node measures (its `hop` histogram).
     pub hops: std::collections::BTreeMap<String, String>,

@@ -5,7 +5,7 @@
 //! reports subtract that count, and this test pins it, so an iceoryx2 that
 //! stops allocating (or a send of ours that starts) shows here.
 
-use railsteer::process::alloc::{loop_allocations, CountingAllocator, LoopGuard};
+use rt_core::exec::alloc::{loop_allocations, CountingAllocator, LoopGuard};
 use rt_core::ipc::{loans, remove_domain_leftovers, IpcNode};
 use rt_core::msg::{LaunchControl, SensorFrame};
 use rt_core::port::{Publisher, Subscriber};
@@ -89,7 +89,7 @@ fn ipc_operations_of_the_loop_allocate_only_inside_iceoryx2_loans() {
         );
         assert_eq!(
             counted(|| {
-                let _ = railsteer::process::clock::monotonic_ns();
+                let _ = rt_core::exec::clock::monotonic_ns();
             }),
             (0, 0),
             "the clock"

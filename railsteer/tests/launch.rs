@@ -716,8 +716,8 @@ fn a_bench_reports_what_its_histogram_files_hold_and_judges_the_loop() {
                 "{name} {key}: summary {want} outside the file's {lo}..{hi}"
             );
         }
-        let back = railsteer::process::timing::read_hdr(&file.with_extension("hdr")).unwrap();
-        let pc = railsteer::process::timing::percentiles(&back);
+        let back = rt_core::exec::timing::read_hdr(&file.with_extension("hdr")).unwrap();
+        let pc = rt_core::exec::timing::percentiles(&back);
         for (key, v) in [
             ("p50_us", pc.p50_us),
             ("p99_us", pc.p99_us),

@@ -1,12 +1,16 @@
 //! The ground every railsteer node stands on: the fixed-size message types
-//! that cross process boundaries, the injected [`Clock`], the port traits a
-//! node is written against, and the deterministic simulation runtime.
+//! that cross process boundaries and their topics, the injected [`Clock`],
+//! the port traits a node is written against, and the two runtimes that
+//! step nodes: the deterministic simulation runtime ([`SimRuntime`], one
+//! thread, simulated clock, in-process topics) and the real-time executor
+//! of process mode ([`exec`], one node per process, iceoryx2 ports, the
+//! monotonic clock).
 //!
-//! This crate refuses to know any physics, any control law or any transport
-//! beyond the in-process one used by simulation mode. It reads no clock of
-//! its own: time comes from a [`Clock`] implementation chosen by `main`.
+//! This crate refuses to know any physics or any control law. Nodes read
+//! no clock of their own: time comes from the runtime that steps them.
 
 pub mod clock;
+pub mod exec;
 pub mod ipc;
 pub mod msg;
 pub mod node;

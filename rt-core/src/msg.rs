@@ -386,6 +386,59 @@ pub struct NodeHealth {
     pub lost_samples: u64,
 }
 
+/// The topics of the process set. Each message type names its own
+/// ([`Topic::TOPIC`]); a node's health has one per node.
+pub mod topic {
+    use super::Topic;
+
+    /// `plant/truth`.
+    pub const TRUTH: &str = super::PlantTruth::TOPIC;
+    /// `sensors/frame`.
+    pub const FRAME: &str = super::SensorFrame::TOPIC;
+    /// `controller/command`.
+    pub const COMMAND: &str = super::ControlCommand::TOPIC;
+    /// `supervisor/permit`.
+    pub const PERMIT: &str = super::Permit::TOPIC;
+    /// `actuators/state`.
+    pub const STATE: &str = super::ActuatorState::TOPIC;
+    /// `launch/control`.
+    pub const CONTROL: &str = super::LaunchControl::TOPIC;
+    /// `launch/reset`.
+    pub const RESET: &str = super::ResetRequest::TOPIC;
+    /// `health/<node>`.
+    pub fn health(kind: crate::NodeKind) -> String {
+        format!("health/{}", kind.name())
+    }
+}
+
+/// A message type with a topic of its own.
+pub trait Topic {
+    /// The topic's name.
+    const TOPIC: &'static str;
+}
+
+impl Topic for PlantTruth {
+    const TOPIC: &'static str = "plant/truth";
+}
+impl Topic for SensorFrame {
+    const TOPIC: &'static str = "sensors/frame";
+}
+impl Topic for ControlCommand {
+    const TOPIC: &'static str = "controller/command";
+}
+impl Topic for Permit {
+    const TOPIC: &'static str = "supervisor/permit";
+}
+impl Topic for ActuatorState {
+    const TOPIC: &'static str = "actuators/state";
+}
+impl Topic for LaunchControl {
+    const TOPIC: &'static str = "launch/control";
+}
+impl Topic for ResetRequest {
+    const TOPIC: &'static str = "launch/reset";
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

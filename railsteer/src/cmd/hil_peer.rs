@@ -2,7 +2,7 @@
 
 use anyhow::Context;
 use railsteer::hil_peer::{self, PeerOptions};
-use railsteer::process::clock::monotonic_ns;
+use rt_core::exec::clock::monotonic_ns;
 
 /// Options of `railsteer hil-peer`.
 #[derive(clap::Args)]
@@ -38,7 +38,7 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
         }
     }
     let cfg = super::load_config(args.config.as_deref())?;
-    let stop = railsteer::process::stop_flag()?;
+    let stop = rt_core::exec::stop_flag()?;
     let dir = match args.dir {
         Some(d) => {
             std::fs::create_dir_all(&d).with_context(|| format!("creating {}", d.display()))?;

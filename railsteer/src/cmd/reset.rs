@@ -1,10 +1,10 @@
 //! `railsteer reset`: clear the latched faults of a running launch.
 
 use anyhow::{bail, Context};
-use railsteer::process::clock::{monotonic_ns, sleep_until};
-use railsteer::process::domain::DomainLease;
-use railsteer::process::node::topic;
+use rt_core::exec::clock::{monotonic_ns, sleep_until};
+use rt_core::exec::domain::DomainLease;
 use rt_core::ipc::IpcNode;
+use rt_core::msg::topic;
 use rt_core::msg::{Header, Mode, Permit, ResetRequest};
 use rt_core::port::{Publisher, Subscriber};
 

@@ -14,12 +14,12 @@
 //! (not `rt_core::ipc`), so what they measure is iceoryx2 and the kernel,
 //! and they record into the same off-path timing queue as the nodes.
 
-use super::alloc::LoopGuard;
-use super::clock::monotonic_ns;
-use super::timing::{self, Metric};
 use crate::config::Config;
 use anyhow::{bail, Context};
 use iceoryx2::prelude::*;
+use rt_core::exec::alloc::LoopGuard;
+use rt_core::exec::clock::monotonic_ns;
+use rt_core::exec::timing::{self, Metric};
 use rt_core::msg::{ControlCommand, Header, SensorFrame};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
@@ -97,7 +97,10 @@ pub fn run(args: &ChainArgs) -> anyhow::Result<i32> {
     let lease = if args.role == Role::Sleep {
         None
     } else {
-        Some(super::domain::DomainLease::join(&args.dir, &args.prefix)?)
+        Some(rt_core::exec::domain::DomainLease::join(
+            &args.dir,
+            &args.prefix,
+        )?)
     };
     let result = run_inner(args);
     if let Some(l) = lease {
@@ -107,13 +110,13 @@ pub fn run(args: &ChainArgs) -> anyhow::Result<i32> {
 }
 
 fn run_inner(args: &ChainArgs) -> anyhow::Result<i32> {
-    let stop = super::stop_flag()?;
+    let stop = rt_core::exec::stop_flag()?;
     let recorder = timing::Recorder::start().context("starting the timing thread")?;
     let probe = recorder.probe();
     let l = &args.cfg.launch;
     match args.role {
         Role::Sleep => {
-            let (att, hold) = super::rt::apply(&args.name, l.rt(args.rt_of), l.dma_latency);
+            let (att, hold) = rt_core::exec::rt::apply(&args.name, l.rt(args.rt_of), l.dma_latency);
             let _hold = hold;
             write_attestation(args, &att)?;
             let guard = LoopGuard::enter();
@@ -135,7 +138,7 @@ fn run_inner(args: &ChainArgs) -> anyhow::Result<i32> {
     }
     let (hist, dropped) = recorder.finish();
     let counts = serde_json::json!({
-        "loop_allocations": super::alloc::loop_allocations(),
+        "loop_allocations": rt_core::exec::alloc::loop_allocations(),
         "loop_loans": LOANS.load(Ordering::Relaxed),
         "timing_dropped": dropped,
     });
@@ -172,7 +175,7 @@ fn every_period(
         if release >= args.end_ns {
             break;
         }
-        super::clock::sleep_until(release);
+        rt_core::exec::clock::sleep_until(release);
         let woke = monotonic_ns();
         let late = woke.saturating_sub(release);
         probe.record(Metric::Lateness, late);
@@ -181,7 +184,7 @@ fn every_period(
     }
 }
 
-fn write_attestation(args: &ChainArgs, att: &super::rt::Attestation) -> anyhow::Result<()> {
+fn write_attestation(args: &ChainArgs, att: &rt_core::exec::rt::Attestation) -> anyhow::Result<()> {
     let path = args.dir.join(format!("{}.attestation.json", args.name));
     std::fs::write(&path, serde_json::to_string_pretty(att)?)
         .with_context(|| format!("writing {}", path.display()))
@@ -242,7 +245,8 @@ fn chain_role(
                 "frame notifier",
                 event(node, FRAME)?.notifier_builder().create()
             );
-            let (att, _hold) = super::rt::apply(&args.name, l.rt(args.rt_of), l.dma_latency);
+            let (att, _hold) =
+                rt_core::exec::rt::apply(&args.name, l.rt(args.rt_of), l.dma_latency);
             write_attestation(args, &att)?;
             let phase = l.sensors_phase_us * 1000;
             let tick_ns = args.cfg.run.tick_us * 1000;
@@ -308,7 +312,8 @@ fn chain_role(
             } else {
                 None
             };
-            let (att, _hold) = super::rt::apply(&args.name, l.rt(args.rt_of), l.dma_latency);
+            let (att, _hold) =
+                rt_core::exec::rt::apply(&args.name, l.rt(args.rt_of), l.dma_latency);
             write_attestation(args, &att)?;
             // Counted from the second sample on (see the source).
             let mut guard = None;

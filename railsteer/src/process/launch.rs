@@ -11,20 +11,20 @@
 //! reaches only the launcher, which then stops them in order) and carry a
 //! parent-death signal, so none survives a launcher killed with SIGKILL.
 
-use super::clock::{monotonic_ns, sleep_until};
-use super::domain::DomainLease;
 use super::node::{
-    read_json, read_report, topic, NodeReport, PlantReport, SupervisorReport, EXIT_RT_REFUSED,
+    read_json, read_report, NodeReport, PlantReport, SupervisorReport, EXIT_RT_REFUSED,
 };
-use super::rt::{self, Attestation};
 use crate::config::{Config, IoBackend, IoPeer};
 use crate::runfolder::{new_run_dir, write_launch_run};
 use crate::simrun::SimOutcome;
 use crate::summary::{LaunchSummary, NodeExit, Summary};
 use anyhow::{bail, Context};
+use rt_core::exec::clock::{monotonic_ns, sleep_until};
+use rt_core::exec::domain::DomainLease;
+use rt_core::exec::rt::{self, Attestation};
 use rt_core::ipc::{IpcNode, IpcPublisher, IpcSubscriber};
 use rt_core::msg::{
-    ActuatorState, ControlCommand, Header, LaunchControl, Mode, NodeHealth, Permit, Phase,
+    topic, ActuatorState, ControlCommand, Header, LaunchControl, Mode, NodeHealth, Permit, Phase,
     PlantTruth, SensorFrame, WHEELSETS,
 };
 use rt_core::port::{Publisher, Subscriber};
@@ -533,7 +533,7 @@ fn run_launch(
     prefix: &str,
     (plan, plan_path): (&[crate::faults::Fault], Option<&Path>),
 ) -> anyhow::Result<Ran> {
-    let stop = super::stop_flag()?;
+    let stop = rt_core::exec::stop_flag()?;
     let ipc = IpcNode::new("launcher", prefix)?;
     let mut obs = Observer::new(&ipc)?;
     let epoch = monotonic_ns();

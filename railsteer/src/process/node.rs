@@ -2,66 +2,44 @@
 //! starts it.
 //!
 //! Start-up (allocation allowed): parent-death signal, signal flags, the
-//! timing thread, iceoryx2 ports, the real-time set-up and its
-//! attestation. Then the 1 kHz loop, which allocates nothing, takes no
-//! lock and makes no system call besides iceoryx2's and the clock's:
-//! plant, sensors and supervisor on an absolute period
-//! (`clock_nanosleep(TIMER_ABSTIME)`), controller and actuators woken by
-//! their input's event with a deadline. At the end (allocation allowed
-//! again) the node writes its report, its histograms and, for the plant
-//! and the supervisor, what the run folder needs.
+//! executor (`rt_core::exec`) with its timing thread, the node's iceoryx2
+//! ports and backend, the real-time set-up and its attestation. Then the
+//! executor runs the node's 1 kHz loop, which allocates nothing, takes no
+//! lock and makes no system call besides iceoryx2's, the clock's and a UDP
+//! backend's socket: plant, sensors and supervisor on an absolute period
+//! with their phases, controller and actuators woken by their input's
+//! event with a deadline. At the end (allocation allowed again) the node
+//! writes its report, its histograms and, for the plant and the
+//! supervisor, what the run folder needs.
 
-use super::clock::RunClock;
-use super::rt::{self, Attestation};
-use super::timing::{self, Metric, Percentiles, Probe};
 use crate::config::Config;
-use crate::faults::{FaultKind, SimInjector};
+use crate::faults::{FaultKind, SimInjector, Target};
 use crate::record::{ActiveRow, ActuationRow, Recorder, Row};
-use crate::simrun::build_plant;
-use crate::simrun::Hooks;
+use crate::simrun::{build_plant, Hooks};
 use actuators::{ActuatorsNode, Linkage};
 use anyhow::{bail, Context};
 use controller::ControllerNode;
 use plant::node::PlantNode;
+use rt_core::exec::ports::{Measure, Shared, Timed};
+use rt_core::exec::rt::Attestation;
+use rt_core::exec::timing::{self, Metric, Percentiles};
+use rt_core::exec::{Executor, Gate, RunClock, Schedule, Wake};
 use rt_core::ipc::{IpcNode, IpcPublisher, IpcSubscriber};
 use rt_core::msg::{
-    ActuatorState, ControlCommand, LaunchControl, Mode, NodeHealth, Permit, Phase, PlantTruth,
-    SensorFrame, Stamped,
+    topic, ActuatorState, ControlCommand, LaunchControl, Mode, Permit, Phase, PlantTruth,
+    SensorFrame,
 };
 use rt_core::port::{Publisher, Subscriber};
 use rt_core::{Node, NodeKind};
 use sensors::{SensorsNode, SimBackend, SimSensors};
 use serde::{Deserialize, Serialize};
-use std::cell::Cell;
+use std::cell::{Cell, RefCell};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::rc::Rc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
-use std::time::Duration;
 use supervisor::{Fault, Supervisor, SupervisorNode};
-
-/// The topics of the process set.
-pub mod topic {
-    /// `plant/truth`.
-    pub const TRUTH: &str = "plant/truth";
-    /// `sensors/frame`.
-    pub const FRAME: &str = "sensors/frame";
-    /// `controller/command`.
-    pub const COMMAND: &str = "controller/command";
-    /// `supervisor/permit`.
-    pub const PERMIT: &str = "supervisor/permit";
-    /// `actuators/state`.
-    pub const STATE: &str = "actuators/state";
-    /// `launch/control`.
-    pub const CONTROL: &str = "launch/control";
-    /// `launch/reset`.
-    pub const RESET: &str = "launch/reset";
-    /// `health/<node>`.
-    pub fn health(kind: rt_core::NodeKind) -> String {
-        format!("health/{}", kind.name())
-    }
-}
 
 /// Exit code of a node whose real-time set-up was refused while the config
 /// says `launch.require-rt = true`.
@@ -145,44 +123,11 @@ pub struct SupervisorReport {
     pub faults: Vec<Fault>,
 }
 
-/// A subscriber that measures, at each new sample, its hop (now minus the
-/// publisher's stamp) and its end-to-end age (now minus the sensor origin).
-struct Timed<T: std::fmt::Debug + rt_core::ipc::ZeroCopySend + 'static> {
-    inner: IpcSubscriber<T>,
-    now: Rc<Cell<u64>>,
-    probe: Probe,
-    hop: bool,
-    end_to_end: bool,
-}
-
-impl<T> Subscriber<T> for Timed<T>
-where
-    T: std::fmt::Debug + rt_core::ipc::ZeroCopySend + Copy + Stamped + 'static,
-{
-    fn latest(&mut self) -> Option<T> {
-        self.drain(&mut |_| {})
-    }
-
-    fn drain(&mut self, older: &mut dyn FnMut(T)) -> Option<T> {
-        let v = self.inner.drain(older)?;
-        let now = self.now.get();
-        if self.hop {
-            self.probe
-                .record(Metric::Hop, now.saturating_sub(v.header().stamp_ns));
-        }
-        if self.end_to_end && v.header().origin_ns != 0 {
-            self.probe
-                .record(Metric::EndToEnd, now.saturating_sub(v.header().origin_ns));
-        }
-        Some(v)
-    }
-}
-
 /// The sensors' publisher with the plan's data faults applied to every
 /// frame on its way out (a dropout sends nothing).
 struct FaultyFrames<P> {
     inner: P,
-    faults: Option<Rc<std::cell::RefCell<SimInjector>>>,
+    faults: Option<Rc<RefCell<SimInjector>>>,
     plant_tick: Rc<Cell<u64>>,
 }
 
@@ -206,7 +151,7 @@ impl<P: Publisher<SensorFrame>> Publisher<SensorFrame> for FaultyFrames<P> {
 /// what the lost force leaves: nothing).
 struct FaultyStates<P> {
     inner: P,
-    faults: Option<Rc<std::cell::RefCell<SimInjector>>>,
+    faults: Option<Rc<RefCell<SimInjector>>>,
     plant_tick: Rc<Cell<u64>>,
 }
 
@@ -222,229 +167,95 @@ impl<P: Publisher<ActuatorState>> Publisher<ActuatorState> for FaultyStates<P> {
     }
 }
 
-/// A subscriber shared by the loop and the node it drives (both read it,
-/// one at a time, on the one thread).
-struct Shared<S>(Rc<std::cell::RefCell<S>>);
-
-impl<T: std::fmt::Debug + rt_core::ipc::ZeroCopySend + 'static> Shared<Timed<T>> {
-    /// Samples the subscriber never received.
-    fn lost_samples(&self) -> u64 {
-        self.0.borrow().inner.lost_samples()
-    }
+/// How a node's process ended its loop.
+enum Outcome {
+    /// The real-time set-up was refused and the config requires it: the
+    /// node did not run (exit [`EXIT_RT_REFUSED`]).
+    RtRefused,
+    /// The loop ran until the launcher said exit.
+    Ran {
+        /// What the real-time set-up got.
+        attestation: Attestation,
+        /// Input samples lost (sequence gaps).
+        lost_samples: u64,
+        /// The hop this node measures, e.g. `sensors -> controller`.
+        hop: Option<&'static str>,
+    },
 }
 
-impl<S> Clone for Shared<S> {
-    fn clone(&self) -> Self {
-        Self(Rc::clone(&self.0))
-    }
-}
-
-impl<T: Copy, S: Subscriber<T>> Subscriber<T> for Shared<S> {
-    fn latest(&mut self) -> Option<T> {
-        self.0.borrow_mut().latest()
-    }
-
-    fn drain(&mut self, older: &mut dyn FnMut(T)) -> Option<T> {
-        self.0.borrow_mut().drain(older)
-    }
-}
-
-/// Everything a node's loop shares, whatever the kind.
-struct Ctx {
+/// One node's process: its config, its ports, the executor of its loop
+/// and, when the launch injects faults, the plan.
+struct Proc {
     kind: NodeKind,
     cfg: Config,
-    clock: RunClock,
-    now: Rc<Cell<u64>>,
-    probe: Probe,
-    stop: Arc<AtomicBool>,
     ipc: IpcNode,
-    control: IpcSubscriber<LaunchControl>,
-    last_control: LaunchControl,
-    health: IpcPublisher<NodeHealth>,
-    steps: u64,
-    misses: u64,
+    exec: Executor,
     /// The run's fault plan, when injection is on.
-    faults: Option<Rc<std::cell::RefCell<SimInjector>>>,
+    faults: Option<Rc<RefCell<SimInjector>>>,
     /// The plant tick as this node knows it (from truth, or from the
     /// launcher's control samples), for the plan's onsets.
     plant_tick: Rc<Cell<u64>>,
-    /// Where sensors and actuators read plant time (their truth).
-    time_source: Option<IpcSubscriber<PlantTruth>>,
+    /// Where the node writes its reports.
+    nodes: PathBuf,
     /// The I/O link's counters at the end (UDP backends).
     link: Option<iolink::Counters>,
 }
 
-/// A node's faults, as the 1 kHz loop applies them.
-enum NodeFault {
-    /// Run normally.
-    None,
-    /// Run, but publish nothing: skip the step.
-    Silent,
-    /// Take this long more per step.
-    Late(Duration),
-}
-
-impl Ctx {
-    /// What the fault plan does to this node now. Killing and freezing
-    /// are the launcher's (signals); silence and lateness the node's own.
-    fn node_fault(&self) -> NodeFault {
-        let Some(inj) = &self.faults else {
-            return NodeFault::None;
-        };
-        let mut inj = inj.borrow_mut();
-        let tick = self.plant_tick.get();
-        let pos = self.last_control.position_m;
-        inj.advance(tick, pos);
-        let mut out = NodeFault::None;
-        for f in inj.acting_now(tick) {
-            if f.target != crate::faults::Target::Node(self.kind) {
-                continue;
-            }
-            match f.kind {
-                FaultKind::StopsPublishing => return NodeFault::Silent,
-                FaultKind::Late => out = NodeFault::Late(Duration::from_secs_f64(f.value * 1e-3)),
-                _ => {}
-            }
-        }
-        out
-    }
-
-    /// The launcher's newest word; `Exit` also when a signal asked to stop.
-    fn phase(&mut self) -> Phase {
-        if let Some(c) = self.control.latest() {
-            self.last_control = c;
-            if !self.truth_timed() {
-                let tick_ns = self.cfg.run.tick_us * 1000;
-                self.plant_tick.set(c.plant_time_ns / tick_ns);
-            }
-        }
-        if let Some(t) = self.time_source.as_mut().and_then(|s| s.latest()) {
-            let tick_ns = self.cfg.run.tick_us * 1000;
-            self.plant_tick.set(t.sim_time_ns / tick_ns);
-        }
-        if self.stop.load(Ordering::Relaxed) {
-            return Phase::Exit;
-        }
-        Phase::from_u8(self.last_control.phase)
-    }
-
-    /// Whether this node knows plant time from the truth it reads.
-    fn truth_timed(&self) -> bool {
-        truth_timed(self.kind, &self.cfg)
-    }
-
-    /// Runs `step` unless the plan silences the node; sleeps after it when
-    /// the plan makes it late. Returns whether it ran.
-    fn faulty_step(&mut self, step: impl FnOnce(&mut Ctx)) -> bool {
-        match self.node_fault() {
-            NodeFault::Silent => false,
-            NodeFault::None => {
-                step(self);
-                true
-            }
-            NodeFault::Late(d) => {
-                step(self);
-                // An injected compute delay: the one sleep the loop makes.
-                let until = self.clock.now() + d.as_nanos() as u64;
-                self.clock.sleep_until(until);
-                true
-            }
-        }
-    }
-
-    /// A subscriber of `t` that measures its hop and end-to-end times,
-    /// shared by the loop (for its lost-sample count) and the node.
-    fn timed<T>(&self, t: &str, hop: bool, end_to_end: bool) -> anyhow::Result<Shared<Timed<T>>>
+impl Proc {
+    /// A subscriber of `t` that measures what `measure` says, shared by
+    /// the loop (for its lost-sample count) and the node.
+    fn timed<T>(&self, t: &str, measure: Measure) -> anyhow::Result<Shared<Timed<T>>>
     where
         T: std::fmt::Debug + rt_core::ipc::ZeroCopySend + Copy + 'static,
     {
-        Ok(Shared(Rc::new(std::cell::RefCell::new(Timed {
-            inner: self.ipc.subscriber(t)?,
-            now: Rc::clone(&self.now),
-            probe: self.probe.clone(),
-            hop,
-            end_to_end,
-        }))))
+        Ok(Shared::new(Timed::new(
+            self.ipc.subscriber(t)?,
+            self.exec.now_cell(),
+            self.exec.probe().clone(),
+            measure,
+        )))
     }
 
-    /// Counts a step and, ten times a second, publishes the counters.
-    fn count_step(&mut self, lost: u64) {
-        self.steps += 1;
-        if self.steps.is_multiple_of(100) {
-            let h = NodeHealth {
-                header: rt_core::msg::Header {
-                    seq: self.steps / 100,
-                    stamp_ns: self.now.get(),
-                    origin_ns: 0,
-                },
-                steps: self.steps,
-                deadline_misses: self.misses,
-                lost_samples: lost,
-            };
-            let _ = self.health.send(&h);
+    /// The real-time set-up, after the ports exist, with its attestation
+    /// written out; `Err(Outcome::RtRefused)` when it was refused and the
+    /// config requires it (the node then exits without running).
+    fn set_up_rt(&self) -> anyhow::Result<Result<Attestation, Outcome>> {
+        let l = &self.cfg.launch;
+        let name = self.kind.name();
+        let a = self.exec.set_up_rt(name, l.rt(self.kind), l.dma_latency);
+        write_json(&self.nodes.join(format!("{name}.attestation.json")), &a)?;
+        if !a.complete() {
+            tracing::warn!(node = name, refused = ?a.refused, "real-time set-up refused");
+            if l.require_rt {
+                return Ok(Err(Outcome::RtRefused));
+            }
+        }
+        Ok(Ok(a))
+    }
+
+    /// The node's periodic schedule, at `phase_ns` into each tick.
+    fn periodic(&self, phase_ns: u64) -> Schedule<'static> {
+        Schedule::Periodic {
+            period_ns: self.cfg.run.tick_us * 1000,
+            phase_ns,
         }
     }
 
-    /// Runs `body` on an absolute period of one tick, offset by `phase_ns`,
-    /// until the launcher says exit. `body` gets the wake-up time and how
-    /// many whole periods late it is (a late wake-up skips the missed
-    /// releases, counted as deadline misses, rather than bunching steps).
-    fn periodic(&mut self, phase_ns: u64, mut body: impl FnMut(&mut Ctx, Phase, u64, u64) -> u64) {
-        let period = self.cfg.run.tick_us * 1000;
-        let now = self.clock.now();
-        let mut k = now.saturating_sub(phase_ns) / period + 1;
-        let mut counted = None;
-        loop {
-            let release = k * period + phase_ns;
-            self.clock.sleep_until(release);
-            let woke = self.clock.now();
-            let phase = self.phase();
-            if phase == Phase::Exit {
-                return;
-            }
-            count_allocations(&mut counted, phase);
-            let late = woke.saturating_sub(release);
-            self.probe.record(Metric::Lateness, late);
-            let behind = late / period;
-            self.misses += behind;
-            self.now.set(woke);
-            let mut lost = 0;
-            self.faulty_step(|c| lost = body(c, phase, woke, behind));
-            let done = self.clock.now();
-            self.probe.record(Metric::Step, done.saturating_sub(woke));
-            k += behind + 1;
-            if done > k * period + phase_ns {
-                // The step ran past the next release.
-                self.misses += 1;
-            }
-            self.count_step(lost);
+    /// The faults' wrapper around the sensors' publisher.
+    fn faulty_frames<P>(&self, inner: P) -> FaultyFrames<P> {
+        FaultyFrames {
+            inner,
+            faults: self.faults.clone(),
+            plant_tick: Rc::clone(&self.plant_tick),
         }
     }
 
-    /// Runs `body` whenever `listener` is woken, or when `deadline` has
-    /// passed without a wake-up (`body` is told which), until the launcher
-    /// says exit.
-    fn on_event(
-        &mut self,
-        listener: &rt_core::ipc::IpcListener,
-        deadline: Duration,
-        mut body: impl FnMut(&mut Ctx, Phase, u64, bool) -> u64,
-    ) {
-        let mut counted = None;
-        loop {
-            let woken = listener.wait(deadline);
-            let woke = self.clock.now();
-            let phase = self.phase();
-            if phase == Phase::Exit {
-                return;
-            }
-            count_allocations(&mut counted, phase);
-            self.now.set(woke);
-            let mut lost = 0;
-            self.faulty_step(|c| lost = body(c, phase, woke, woken));
-            let done = self.clock.now();
-            self.probe.record(Metric::Step, done.saturating_sub(woke));
-            self.count_step(lost);
+    /// The faults' wrapper around the actuators' publisher.
+    fn faulty_states<P>(&self, inner: P) -> FaultyStates<P> {
+        FaultyStates {
+            inner,
+            faults: self.faults.clone(),
+            plant_tick: Rc::clone(&self.plant_tick),
         }
     }
 }
@@ -462,14 +273,42 @@ fn truth_timed(kind: NodeKind, cfg: &Config) -> bool {
     }
 }
 
-/// Counts the loop's allocations from the end of the start-up on: while
-/// the set comes up (the hold), iceoryx2 connects each publisher to the
-/// subscribers of every node that starts, which allocates.
-fn count_allocations(guard: &mut Option<super::alloc::LoopGuard>, phase: Phase) {
-    if phase == Phase::Hold {
-        *guard = None;
-    } else if guard.is_none() {
-        *guard = Some(super::alloc::LoopGuard::enter());
+/// The executor's gate for a fault plan: before each step it brings the
+/// node's plant tick up to date (from the truth the node reads, or from
+/// the launcher's control sample) and says whether the plan silences the
+/// node now (it publishes nothing) or makes it late. Killing and freezing
+/// are the launcher's (signals).
+fn fault_gate(
+    kind: NodeKind,
+    cfg: &Config,
+    inj: Rc<RefCell<SimInjector>>,
+    plant_tick: Rc<Cell<u64>>,
+    mut time_source: Option<IpcSubscriber<PlantTruth>>,
+) -> impl FnMut(&LaunchControl) -> Gate + 'static {
+    let tick_ns = cfg.run.tick_us * 1000;
+    let from_control = !truth_timed(kind, cfg);
+    move |control| {
+        if from_control {
+            plant_tick.set(control.plant_time_ns / tick_ns);
+        }
+        if let Some(t) = time_source.as_mut().and_then(|s| s.latest()) {
+            plant_tick.set(t.sim_time_ns / tick_ns);
+        }
+        let mut inj = inj.borrow_mut();
+        let tick = plant_tick.get();
+        inj.advance(tick, control.position_m);
+        let mut gate = Gate::Run;
+        for f in inj.acting_now(tick) {
+            if f.target != Target::Node(kind) {
+                continue;
+            }
+            match f.kind {
+                FaultKind::StopsPublishing => return Gate::Skip,
+                FaultKind::Late => gate = Gate::Late((f.value * 1e6) as u64),
+                _ => {}
+            }
+        }
+        gate
     }
 }
 
@@ -483,8 +322,8 @@ pub fn run(args: &NodeArgs) -> anyhow::Result<i32> {
     if nix::unistd::getppid().as_raw() as u32 != args.launcher_pid {
         bail!("the launcher (pid {}) is gone", args.launcher_pid);
     }
-    let stop = super::stop_flag()?;
-    let lease = super::domain::DomainLease::join(&args.dir, &args.prefix)?;
+    let stop = rt_core::exec::stop_flag()?;
+    let lease = rt_core::exec::domain::DomainLease::join(&args.dir, &args.prefix)?;
     let result = run_inner(args, stop);
     // Every port and the node are dropped by now.
     lease.leave();
@@ -494,12 +333,11 @@ pub fn run(args: &NodeArgs) -> anyhow::Result<i32> {
 fn run_inner(args: &NodeArgs, stop: Arc<AtomicBool>) -> anyhow::Result<i32> {
     let cfg = Config::load(&args.config)?;
     let kind = args.kind;
-    let recorder = timing::Recorder::start().context("starting the timing thread")?;
     let ipc = IpcNode::new(kind.name(), &args.prefix)?;
     let faults = match &args.faults {
         Some(path) if !cfg.launch.forbid_fault_injection => {
             let plan = crate::faults::FaultPlan::load(path)?;
-            Some(Rc::new(std::cell::RefCell::new(SimInjector::new(
+            Some(Rc::new(RefCell::new(SimInjector::new(
                 &plan,
                 cfg.run.tick_us as f64 * 1e-6,
                 cfg.run.seed,
@@ -511,66 +349,75 @@ fn run_inner(args: &NodeArgs, stop: Arc<AtomicBool>) -> anyhow::Result<i32> {
         }
         None => None,
     };
-    let mut ctx = Ctx {
-        time_source: match (kind, &faults) {
-            (NodeKind::Sensors | NodeKind::Actuators, Some(_)) if truth_timed(kind, &cfg) => {
+    let plant_tick = Rc::new(Cell::new(0));
+    let mut exec = Executor::new(kind, &ipc, RunClock::new(args.epoch_ns), stop)?;
+    if let Some(inj) = &faults {
+        let time_source = match kind {
+            NodeKind::Sensors | NodeKind::Actuators if truth_timed(kind, &cfg) => {
                 Some(ipc.subscriber(topic::TRUTH)?)
             }
             _ => None,
-        },
-        link: None,
-        faults,
-        plant_tick: Rc::new(Cell::new(0)),
-        kind,
-        clock: RunClock::new(args.epoch_ns),
-        now: Rc::new(Cell::new(0)),
-        probe: recorder.probe(),
-        stop,
-        control: ipc.subscriber(topic::CONTROL)?,
-        last_control: LaunchControl::default(),
-        health: ipc.publisher(&topic::health(kind))?,
-        ipc,
-        steps: 0,
-        misses: 0,
-        cfg,
-    };
+        };
+        let gate = fault_gate(
+            kind,
+            &cfg,
+            Rc::clone(inj),
+            Rc::clone(&plant_tick),
+            time_source,
+        );
+        exec = exec.with_gate(gate);
+    }
     let nodes = args.dir.join("nodes");
     let timing_dir = args.dir.join("timing");
     std::fs::create_dir_all(&nodes).with_context(|| format!("creating {}", nodes.display()))?;
     std::fs::create_dir_all(&timing_dir)
         .with_context(|| format!("creating {}", timing_dir.display()))?;
-    let (lost, hop, attestation) = match kind {
-        NodeKind::Plant => run_plant(&mut ctx, &nodes)?,
-        NodeKind::Sensors => run_sensors(&mut ctx, &nodes)?,
-        NodeKind::Supervisor => run_supervisor(&mut ctx, &nodes)?,
-        NodeKind::Actuators => run_actuators(&mut ctx, &nodes)?,
-        NodeKind::Controller => run_controller(&mut ctx, &nodes)?,
+    let mut proc = Proc {
+        kind,
+        cfg,
+        ipc,
+        exec,
+        faults,
+        plant_tick,
+        nodes: nodes.clone(),
+        link: None,
     };
-    let Some(attestation) = attestation else {
+    let outcome = match kind {
+        NodeKind::Plant => run_plant(&mut proc)?,
+        NodeKind::Sensors => run_sensors(&mut proc)?,
+        NodeKind::Supervisor => run_supervisor(&mut proc)?,
+        NodeKind::Actuators => run_actuators(&mut proc)?,
+        NodeKind::Controller => run_controller(&mut proc)?,
+    };
+    let Outcome::Ran {
+        attestation,
+        lost_samples,
+        hop,
+    } = outcome
+    else {
         return Ok(EXIT_RT_REFUSED);
     };
-    let (hist, dropped) = recorder.finish();
+    let link = proc.link;
+    let done = proc.exec.finish();
     let mut timing_pc = BTreeMap::new();
-    for (name, h) in &hist {
+    for (name, h) in &done.histograms {
         timing::write_both(&timing_dir, &format!("{}.{name}", kind.name()), h)?;
         timing_pc.insert(name.to_string(), timing::percentiles(h));
     }
-    let usage = nix::sys::resource::getrusage(nix::sys::resource::UsageWho::RUSAGE_SELF).ok();
-    let secs = |t: nix::sys::time::TimeVal| t.tv_sec() as f64 + t.tv_usec() as f64 * 1e-6;
     let report = NodeReport {
         node: kind.name().into(),
         attestation,
-        steps: ctx.steps,
-        deadline_misses: ctx.misses,
-        lost_samples: lost,
-        timing_dropped: dropped,
+        steps: done.steps,
+        deadline_misses: done.deadline_misses,
+        lost_samples,
+        timing_dropped: done.timing_dropped,
         hop: hop.map(String::from),
         timing: timing_pc,
-        loop_allocations: super::alloc::loop_allocations(),
-        loop_loans: super::alloc::loop_loans(),
-        cpu_s: usage.map_or(0.0, |u| secs(u.user_time()) + secs(u.system_time())),
-        rss_mib: usage.map_or(0.0, |u| u.max_rss() as f64 / 1024.0),
-        link: ctx.link,
+        loop_allocations: done.loop_allocations,
+        loop_loans: done.loop_loans,
+        cpu_s: done.cpu_s,
+        rss_mib: done.rss_mib,
+        link,
     };
     write_json(&nodes.join(format!("{}.json", kind.name())), &report)?;
     Ok(0)
@@ -581,45 +428,32 @@ fn write_json<T: Serialize>(path: &Path, v: &T) -> anyhow::Result<()> {
     std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
 }
 
-/// The real-time set-up, after the ports exist; `None` when it was refused
-/// and the config requires it (the node then exits without running).
-fn setup_rt(ctx: &Ctx, nodes: &Path) -> anyhow::Result<Option<Attestation>> {
-    let l = &ctx.cfg.launch;
-    let (a, hold) = rt::apply(ctx.kind.name(), l.rt(ctx.kind), l.dma_latency);
-    // The hold must outlive the loop: leak it into the process's lifetime.
-    std::mem::forget(hold);
-    write_json(
-        &nodes.join(format!("{}.attestation.json", ctx.kind.name())),
-        &a,
-    )?;
-    if !a.complete() {
-        tracing::warn!(node = ctx.kind.name(), refused = ?a.refused, "real-time set-up refused");
-        if l.require_rt {
-            return Ok(None);
-        }
-    }
-    Ok(Some(a))
-}
+/// The hop and end-to-end measurements of a node's main input.
+const HOP: Measure = Measure {
+    hop: true,
+    end_to_end: false,
+};
 
-type Ran = (u64, Option<&'static str>, Option<Attestation>);
-
-fn run_plant(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
-    let cfg = ctx.cfg.clone();
+fn run_plant(proc: &mut Proc) -> anyhow::Result<Outcome> {
+    let cfg = proc.cfg.clone();
     let tick_ns = cfg.run.tick_us * 1000;
     let ticks = (cfg.run.duration_s * 1e9 / tick_ns as f64).round() as u64;
     let every = cfg.run.record_interval_ms * 1_000_000 / tick_ns;
     let plant = build_plant(&cfg, plant::Variant::Active);
     let outer_is_left = plant.track().dominant_curvature_1pm() >= 0.0;
     let linkage = Linkage::new(cfg.actuators.linkage.clone());
-    let state = ctx.timed::<ActuatorState>(topic::STATE, true, false)?;
-    let truth = ctx.ipc.publisher::<PlantTruth>(topic::TRUTH)?;
-    let mut permits = ctx.ipc.subscriber::<Permit>(topic::PERMIT)?;
-    let mut commands = ctx.ipc.subscriber::<ControlCommand>(topic::COMMAND)?;
+    let state = proc.timed::<ActuatorState>(topic::STATE, HOP)?;
+    let truth = proc.ipc.publisher::<PlantTruth>(topic::TRUTH)?;
+    let mut permits = proc.ipc.subscriber::<Permit>(topic::PERMIT)?;
+    let mut commands = proc.ipc.subscriber::<ControlCommand>(topic::COMMAND)?;
     let mut node = PlantNode::new(plant, truth, Some((linkage, state.clone())))
         .with_actuator_timeout((cfg.actuators.permit_timeout_ms * 1e6) as u64);
     let mut recorder = Recorder::new(outer_is_left, (ticks / every + 2) as usize);
-    let Some(att) = setup_rt(ctx, nodes)? else {
-        return Ok((0, None, None));
+    // A second view of the actuators' state, for the record only.
+    let mut seen_state = proc.ipc.subscriber::<ActuatorState>(topic::STATE)?;
+    let attestation = match proc.set_up_rt()? {
+        Ok(a) => a,
+        Err(refused) => return Ok(refused),
     };
     let mut tick = 0u64;
     let mut run_start_ns = None;
@@ -644,9 +478,9 @@ fn run_plant(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
         )
     };
     observe(&mut recorder, &node, &actuation, &permit, &command);
-    // A second view of the actuators' state, for the record only.
-    let mut seen_state = ctx.ipc.subscriber::<ActuatorState>(topic::STATE)?;
-    ctx.periodic(0, |ctx, phase, now, behind| {
+    let (faults, plant_tick) = (proc.faults.clone(), Rc::clone(&proc.plant_tick));
+    proc.exec.run(proc.periodic(0), |w: &Wake| {
+        let now = w.now_ns;
         if let Some(p) = permits.latest() {
             permit = p;
         }
@@ -656,13 +490,12 @@ fn run_plant(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
         if let Some(a) = seen_state.latest() {
             actuation = a;
         }
-        if phase == Phase::Hold {
+        if w.phase == Phase::Hold {
             node.hold(now - now % tick_ns);
         } else {
             run_start_ns.get_or_insert(now);
-            if let Some(inj) = &ctx.faults {
+            if let Some(inj) = &faults {
                 // A jammed mechanism lives in the plant's equations.
-
                 inj.borrow_mut().before_tick(tick, node.plant_mut());
             }
             // The world does not wait: a late wake-up catches up the
@@ -671,18 +504,17 @@ fn run_plant(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
             // Each caught-up tick's truth carries that tick's own instant
             // (its release on the period grid), so the sensors stamp each
             // sample with the instant the state it read belongs to.
-            let steps = behind.min(20) + 1;
+            let steps = w.behind.min(20) + 1;
             let last_release = now - now % tick_ns;
             for k in 0..steps {
                 node.step(last_release - (steps - 1 - k) * tick_ns);
                 tick += 1;
-                ctx.plant_tick.set(tick);
+                plant_tick.set(tick);
                 if tick <= ticks && tick.is_multiple_of(every) {
                     observe(&mut recorder, &node, &actuation, &permit, &command);
                 }
             }
         }
-        let _ = ctx;
         state.lost_samples()
     });
     // The time series ends with the state at the stop, whatever the
@@ -696,9 +528,8 @@ fn run_plant(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
     if !tick.is_multiple_of(every) || tick > ticks {
         observe(&mut recorder, &node, &actuation, &permit, &command);
     }
-    let lost = state.lost_samples();
     write_json(
-        &nodes.join("plant-rows.json"),
+        &proc.nodes.join("plant-rows.json"),
         &PlantReport {
             rows: recorder.into_rows(),
             outer_is_left,
@@ -706,20 +537,20 @@ fn run_plant(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
             run_start_ns: run_start_ns.unwrap_or(0),
         },
     )?;
-    Ok((lost, Some("actuators -> plant"), Some(att)))
+    Ok(Outcome::Ran {
+        attestation,
+        lost_samples: state.lost_samples(),
+        hop: Some("actuators -> plant"),
+    })
 }
 
-fn run_sensors(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
+fn run_sensors(proc: &mut Proc) -> anyhow::Result<Outcome> {
     use crate::config::IoBackend;
-    let cfg = ctx.cfg.clone();
-    let frames = FaultyFrames {
-        inner: ctx.ipc.notifying_publisher::<SensorFrame>(topic::FRAME)?,
-        faults: ctx.faults.clone(),
-        plant_tick: Rc::clone(&ctx.plant_tick),
-    };
+    let cfg = proc.cfg.clone();
+    let frames = proc.faulty_frames(proc.ipc.notifying_publisher::<SensorFrame>(topic::FRAME)?);
     match cfg.io.backend {
         IoBackend::Sim => {
-            let truth = ctx.timed::<PlantTruth>(topic::TRUTH, true, false)?;
+            let truth = proc.timed::<PlantTruth>(topic::TRUTH, HOP)?;
             let backend = SimBackend::new(
                 SimSensors::new(cfg.sensors.clone(), cfg.run.seed),
                 truth.clone(),
@@ -727,7 +558,7 @@ fn run_sensors(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
             .with_truth_timeout((cfg.launch.sensors_truth_timeout_ms * 1e6) as u64);
             let lost = move || truth.lost_samples();
             let hop = Some("plant -> sensors");
-            drive_sensors(ctx, nodes, backend, frames, lost, hop, |_| {})
+            drive_sensors(proc, backend, frames, lost, hop, |_| {})
         }
         IoBackend::Udp => {
             let io = &cfg.io;
@@ -737,9 +568,9 @@ fn run_sensors(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
                 io.box_sensors_addr,
                 io.max_age_ns(),
             )?;
-            let clock = super::io::link_clock(io, ctx.clock.epoch_ns());
+            let clock = super::io::link_clock(io, proc.exec.clock().epoch_ns());
             let backend = sensors::udp::UdpBackend::new(link, clock);
-            drive_sensors(ctx, nodes, backend, frames, || 0, None, |_| {})
+            drive_sensors(proc, backend, frames, || 0, None, |_| {})
         }
         IoBackend::Replay => {
             let tape = crate::recording::read(&cfg.io.replay)
@@ -752,8 +583,7 @@ fn run_sensors(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
             }
             let backend = sensors::replay::ReplayBackend::new(tape.frames);
             drive_sensors(
-                ctx,
-                nodes,
+                proc,
                 backend,
                 frames,
                 || 0,
@@ -771,134 +601,140 @@ fn run_sensors(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
 /// (simulated sensors) or the link's (a backend behind one); `at_end` sees
 /// the backend once the loop is over.
 fn drive_sensors<B: sensors::Backend>(
-    ctx: &mut Ctx,
-    nodes: &Path,
+    proc: &mut Proc,
     backend: B,
     frames: impl Publisher<SensorFrame>,
     truth_lost: impl Fn() -> u64,
     hop: Option<&'static str>,
     at_end: impl FnOnce(&B),
-) -> anyhow::Result<Ran> {
+) -> anyhow::Result<Outcome> {
     let mut node = SensorsNode::new(backend, frames);
-    let Some(att) = setup_rt(ctx, nodes)? else {
-        return Ok((0, None, None));
+    let attestation = match proc.set_up_rt()? {
+        Ok(a) => a,
+        Err(refused) => return Ok(refused),
     };
     let lost = |b: &B| b.link_counters().map_or_else(&truth_lost, |c| c.lost);
-    ctx.periodic(ctx.cfg.launch.sensors_phase_us * 1000, |_, _, now, _| {
-        node.step(now);
+    let schedule = proc.periodic(proc.cfg.launch.sensors_phase_us * 1000);
+    proc.exec.run(schedule, |w: &Wake| {
+        node.step(w.now_ns);
         lost(node.backend())
     });
-    ctx.link = node.backend().link_counters();
+    proc.link = node.backend().link_counters();
     at_end(node.backend());
-    Ok((lost(node.backend()), hop, Some(att)))
+    Ok(Outcome::Ran {
+        attestation,
+        lost_samples: lost(node.backend()),
+        hop,
+    })
 }
 
-fn run_supervisor(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
-    let cfg = ctx.cfg.clone();
-    let frames = ctx.timed::<SensorFrame>(topic::FRAME, true, false)?;
+fn run_supervisor(proc: &mut Proc) -> anyhow::Result<Outcome> {
+    let cfg = proc.cfg.clone();
+    let frames = proc.timed::<SensorFrame>(topic::FRAME, HOP)?;
     let mut node = SupervisorNode::new(
         Supervisor::with_period(cfg.supervisor.clone(), cfg.run.tick_us * 1000),
         frames.clone(),
-        ctx.ipc.subscriber::<ActuatorState>(topic::STATE)?,
-        ctx.ipc.subscriber::<ControlCommand>(topic::COMMAND)?,
-        ctx.ipc.publisher::<Permit>(topic::PERMIT)?,
+        proc.ipc.subscriber::<ActuatorState>(topic::STATE)?,
+        proc.ipc.subscriber::<ControlCommand>(topic::COMMAND)?,
+        proc.ipc.publisher::<Permit>(topic::PERMIT)?,
     );
-    let Some(att) = setup_rt(ctx, nodes)? else {
-        return Ok((0, None, None));
-    };
-    let mut resets = 0u64;
-    let mut reset_requests = ctx
+    let mut reset_requests = proc
         .ipc
         .subscriber::<rt_core::msg::ResetRequest>(topic::RESET)?;
+    let attestation = match proc.set_up_rt()? {
+        Ok(a) => a,
+        Err(refused) => return Ok(refused),
+    };
+    let mut resets = 0u64;
     let mut mode_before_stop = Mode::Passive;
-    ctx.periodic(
-        cfg.launch.supervisor_phase_us * 1000,
-        |ctx, phase, now, _| {
-            let c = ctx.last_control;
-            if c.reset_count > resets {
-                resets = c.reset_count;
-                node.reset();
-            }
-            if reset_requests.latest().is_some() {
-                // `railsteer reset`: latched faults clear, and the permit
-                // comes back only after a healthy interval.
-                node.reset();
-            }
-            let withdraw = phase >= Phase::Withdraw;
-            if !withdraw {
-                mode_before_stop = node.supervisor().mode();
-            }
-            node.set_launch_state(c.ended, withdraw);
-            if phase == Phase::Hold {
-                node.idle(now);
-            } else {
-                node.step(now);
-            }
-            frames.lost_samples()
-        },
-    );
+    let schedule = proc.periodic(cfg.launch.supervisor_phase_us * 1000);
+    proc.exec.run(schedule, |w: &Wake| {
+        let c = w.control;
+        if c.reset_count > resets {
+            resets = c.reset_count;
+            node.reset();
+        }
+        if reset_requests.latest().is_some() {
+            // `railsteer reset`: latched faults clear, and the permit
+            // comes back only after a healthy interval.
+            node.reset();
+        }
+        let withdraw = w.phase >= Phase::Withdraw;
+        if !withdraw {
+            mode_before_stop = node.supervisor().mode();
+        }
+        node.set_launch_state(c.ended, withdraw);
+        if w.phase == Phase::Hold {
+            node.idle(w.now_ns);
+        } else {
+            node.step(w.now_ns);
+        }
+        frames.lost_samples()
+    });
     // Leaving, for whatever reason: a last permit that withdraws everything
     // (the actuators' own timeout would do it too, later).
-    node.set_launch_state(ctx.last_control.ended, true);
-    node.step(ctx.clock.now());
+    node.set_launch_state(proc.exec.control().ended, true);
+    node.step(proc.exec.clock().now());
     write_json(
-        &nodes.join("supervisor-faults.json"),
+        &proc.nodes.join("supervisor-faults.json"),
         &SupervisorReport {
             mode_before_stop: mode_before_stop.name().into(),
             faults: node.supervisor().faults().copied().collect(),
         },
     )?;
-    let lost = frames.lost_samples();
-    Ok((lost, Some("sensors -> supervisor"), Some(att)))
+    Ok(Outcome::Ran {
+        attestation,
+        lost_samples: frames.lost_samples(),
+        hop: Some("sensors -> supervisor"),
+    })
 }
 
-fn run_controller(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
-    let cfg = ctx.cfg.clone();
+fn run_controller(proc: &mut Proc) -> anyhow::Result<Outcome> {
+    let cfg = proc.cfg.clone();
     let dt_s = cfg.run.tick_us as f64 * 1e-6;
-    let frames = ctx.timed::<SensorFrame>(topic::FRAME, true, true)?;
-    let listener = ctx.ipc.listener(topic::FRAME)?;
+    let measure = Measure {
+        hop: true,
+        end_to_end: true,
+    };
+    let frames = proc.timed::<SensorFrame>(topic::FRAME, measure)?;
+    let listener = proc.ipc.listener(topic::FRAME)?;
     let law = crate::simrun::steering_law(&cfg, dt_s);
     let mut node = ControllerNode::new(
         law,
         Linkage::new(cfg.actuators.linkage.clone()),
         frames.clone(),
-        ctx.ipc.subscriber::<Permit>(topic::PERMIT)?,
-        ctx.ipc.subscriber::<ActuatorState>(topic::STATE)?,
-        ctx.ipc
+        proc.ipc.subscriber::<Permit>(topic::PERMIT)?,
+        proc.ipc.subscriber::<ActuatorState>(topic::STATE)?,
+        proc.ipc
             .notifying_publisher::<ControlCommand>(topic::COMMAND)?,
     );
-    let Some(att) = setup_rt(ctx, nodes)? else {
-        return Ok((0, None, None));
+    let attestation = match proc.set_up_rt()? {
+        Ok(a) => a,
+        Err(refused) => return Ok(refused),
     };
-    let deadline = Duration::from_secs_f64(cfg.launch.controller_deadline_ms * 1e-3);
-    let mut started = false;
-    ctx.on_event(&listener, deadline, |ctx, _, now, woken| {
-        if woken {
-            started = true;
-        } else if started {
-            // No frame within the deadline.
-            ctx.misses += 1;
-        }
-        node.step(now);
+    let schedule = Schedule::OnEvent {
+        listener: &listener,
+        deadline_ns: (cfg.launch.controller_deadline_ms * 1e6) as u64,
+    };
+    proc.exec.run(schedule, |w: &Wake| {
+        node.step(w.now_ns);
         frames.lost_samples()
     });
-    let lost = frames.lost_samples();
-    Ok((lost, Some("sensors -> controller"), Some(att)))
+    Ok(Outcome::Ran {
+        attestation,
+        lost_samples: frames.lost_samples(),
+        hop: Some("sensors -> controller"),
+    })
 }
 
-fn run_actuators(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
-    let cfg = ctx.cfg.clone();
+fn run_actuators(proc: &mut Proc) -> anyhow::Result<Outcome> {
+    let cfg = proc.cfg.clone();
     let dt_s = cfg.run.tick_us as f64 * 1e-6;
     // End to end is measured after the step, when the force derived from
     // the sample has been applied (or, over UDP, demanded).
-    let commands = ctx.timed::<ControlCommand>(topic::COMMAND, true, false)?;
-    let listener = ctx.ipc.listener(topic::COMMAND)?;
-    let permits = ctx.ipc.subscriber::<Permit>(topic::PERMIT)?;
-    let states = FaultyStates {
-        inner: ctx.ipc.publisher::<ActuatorState>(topic::STATE)?,
-        faults: ctx.faults.clone(),
-        plant_tick: Rc::clone(&ctx.plant_tick),
-    };
+    let commands = proc.timed::<ControlCommand>(topic::COMMAND, HOP)?;
+    let permits = proc.ipc.subscriber::<Permit>(topic::PERMIT)?;
+    let states = proc.faulty_states(proc.ipc.publisher::<ActuatorState>(topic::STATE)?);
     let timeout_ms = cfg.actuators.permit_timeout_ms;
     if cfg.io.backend == crate::config::IoBackend::Udp {
         let io = &cfg.io;
@@ -908,19 +744,19 @@ fn run_actuators(ctx: &mut Ctx, nodes: &Path) -> anyhow::Result<Ran> {
             io.box_actuators_addr,
             io.max_age_ns(),
         )?;
-        let clock = super::io::link_clock(io, ctx.clock.epoch_ns());
+        let clock = super::io::link_clock(io, proc.exec.clock().epoch_ns());
         let backend = actuators::udp::UdpBackend::new(link, clock, cfg.actuators.force_limit_n);
         let node = ActuatorsNode::new(backend, commands.clone(), permits, timeout_ms, states);
-        return drive_actuators(ctx, nodes, node, &listener, &commands);
+        return drive_actuators(proc, node, &commands);
     }
     let backend = actuators::SimBackend::new(
         &cfg.actuators,
         Linkage::new(cfg.actuators.linkage.clone()),
         dt_s,
-        ctx.ipc.subscriber::<PlantTruth>(topic::TRUTH)?,
+        proc.ipc.subscriber::<PlantTruth>(topic::TRUTH)?,
     );
     let node = ActuatorsNode::new(backend, commands.clone(), permits, timeout_ms, states);
-    drive_actuators(ctx, nodes, node, &listener, &commands)
+    drive_actuators(proc, node, &commands)
 }
 
 /// The actuators node on its process's ports, over backend `B`.
@@ -931,63 +767,42 @@ type ProcessActuators<B> = ActuatorsNode<
     FaultyStates<IpcPublisher<ActuatorState>>,
 >;
 
-/// The actuators' loop: woken by each command, and stepping at least every
-/// `launch.actuators-deadline-ms` without one.
+/// The actuators' loop, whatever the backend: woken by each command, and
+/// stepping at least every `launch.actuators-deadline-ms` without one, so
+/// their ramp to zero and their permit watchdog run on time.
 fn drive_actuators<B: actuators::Backend>(
-    ctx: &mut Ctx,
-    nodes: &Path,
+    proc: &mut Proc,
     mut node: ProcessActuators<B>,
-    listener: &rt_core::ipc::IpcListener,
     commands: &Shared<Timed<ControlCommand>>,
-) -> anyhow::Result<Ran> {
-    let Some(att) = setup_rt(ctx, nodes)? else {
-        return Ok((0, None, None));
+) -> anyhow::Result<Outcome> {
+    let listener = proc.ipc.listener(topic::COMMAND)?;
+    let attestation = match proc.set_up_rt()? {
+        Ok(a) => a,
+        Err(refused) => return Ok(refused),
     };
-    let deadline_ns = (ctx.cfg.launch.actuators_deadline_ms * 1e6) as u64;
-    let mut last_step = ctx.clock.now();
+    let schedule = Schedule::OnEvent {
+        listener: &listener,
+        deadline_ns: (proc.cfg.launch.actuators_deadline_ms * 1e6) as u64,
+    };
+    let (clock, probe) = (proc.exec.clock(), proc.exec.probe().clone());
     let mut last_origin = 0;
-    let mut started = false;
-    let mut counted = None;
-    loop {
-        // Wait for a command, but no longer than the deadline after the
-        // last step: without commands the drivers still step, so their
-        // ramp to zero and their permit watchdog run on time.
-        let left = (last_step + deadline_ns).saturating_sub(ctx.clock.now());
-        let woken = listener.wait(Duration::from_nanos(left));
-        let now = ctx.clock.now();
-        let phase = ctx.phase();
-        if phase == Phase::Exit {
-            break;
-        }
-        count_allocations(&mut counted, phase);
-        if !woken && now < last_step + deadline_ns {
-            continue;
-        }
-        if woken {
-            started = true;
-        } else if started {
-            ctx.misses += 1;
-        }
-        ctx.now.set(now);
-        node.backend_mut().set_running(phase != Phase::Hold);
-        ctx.faulty_step(|_| node.step(now));
-        last_step = now;
-        let done = ctx.clock.now();
-        ctx.probe.record(Metric::Step, done.saturating_sub(now));
+    proc.exec.run(schedule, |w: &Wake| {
+        node.backend_mut().set_running(w.phase != Phase::Hold);
+        node.step(w.now_ns);
         // Once per command (each carries its own sensor origin).
         let origin = node.command_origin_ns();
         if origin != 0 && origin != last_origin {
             last_origin = origin;
-            ctx.probe
-                .record(Metric::EndToEnd, done.saturating_sub(origin));
+            probe.record(Metric::EndToEnd, clock.now().saturating_sub(origin));
         }
-        let lost = commands.lost_samples();
-        ctx.count_step(lost);
-    }
-    drop(counted);
-    ctx.link = node.backend().link_counters();
-    let lost = commands.lost_samples();
-    Ok((lost, Some("controller -> actuators"), Some(att)))
+        commands.lost_samples()
+    });
+    proc.link = node.backend().link_counters();
+    Ok(Outcome::Ran {
+        attestation,
+        lost_samples: commands.lost_samples(),
+        hop: Some("controller -> actuators"),
+    })
 }
 
 /// Reads a node's report from a run folder.
@@ -1000,39 +815,4 @@ pub fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> anyhow::Result<T>
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The supervisor must see every frame, so the wrappers around its
-    /// subscriber pass the whole drain on, not only the newest sample.
-    #[test]
-    fn the_timing_and_sharing_wrappers_hand_over_every_sample() {
-        let prefix = format!("rswrap{}_", std::process::id());
-        {
-            let ipc = IpcNode::new("wrap", &prefix).unwrap();
-            let mut tx = ipc.publisher::<SensorFrame>(topic::FRAME).unwrap();
-            let recorder = timing::Recorder::start().unwrap();
-            let timed = Timed {
-                inner: ipc.subscriber::<SensorFrame>(topic::FRAME).unwrap(),
-                now: Rc::new(Cell::new(0)),
-                probe: recorder.probe(),
-                hop: true,
-                end_to_end: false,
-            };
-            let mut rx = Shared(Rc::new(std::cell::RefCell::new(timed)));
-            for seq in 1..=3 {
-                let mut f = SensorFrame::default();
-                f.header.seq = seq;
-                tx.send(&f).unwrap();
-            }
-            let mut older = Vec::new();
-            let newest = rx.drain(&mut |f| older.push(f.header.seq));
-            assert_eq!((older, newest.map(|f| f.header.seq)), (vec![1, 2], Some(3)));
-            let _ = recorder.finish();
-        }
-        rt_core::ipc::remove_domain_leftovers(&prefix).unwrap();
-    }
 }

@@ -63,7 +63,7 @@ impl LoopGuard {
     pub fn enter() -> Self {
         MARKED.with(|m| m.set(true));
         Self {
-            loans_at_entry: rt_core::ipc::loans(),
+            loans_at_entry: crate::ipc::loans(),
         }
     }
 }
@@ -71,15 +71,12 @@ impl LoopGuard {
 impl Drop for LoopGuard {
     fn drop(&mut self) {
         MARKED.with(|m| m.set(false));
-        LOOP_LOANS.fetch_add(
-            rt_core::ipc::loans() - self.loans_at_entry,
-            Ordering::Relaxed,
-        );
+        LOOP_LOANS.fetch_add(crate::ipc::loans() - self.loans_at_entry, Ordering::Relaxed);
     }
 }
 
 /// iceoryx2 sample loans made while a thread was marked: each costs one
-/// allocation inside iceoryx2 0.10 (see [`rt_core::ipc::loans`]).
+/// allocation inside iceoryx2 0.10 (see [`crate::ipc::loans`]).
 pub fn loop_loans() -> u64 {
     LOOP_LOANS.load(Ordering::Relaxed)
 }

@@ -50,7 +50,7 @@ impl DomainLease {
         };
         match Flock::lock(file, FlockArg::LockExclusiveNonblock) {
             Ok(exclusive) => {
-                if let Err(e) = rt_core::ipc::remove_domain_leftovers(&self.prefix) {
+                if let Err(e) = crate::ipc::remove_domain_leftovers(&self.prefix) {
                     tracing::warn!("cleaning iceoryx2 prefix `{}`: {e}", self.prefix);
                 }
                 let _ = std::fs::remove_file(&self.path);

@@ -47,9 +47,9 @@ impl Default for RtParams {
 
 impl RtParams {
     /// Checks the values; `prefix` is the TOML key of the table.
-    pub fn validate(&self, prefix: &str) -> Result<(), rt_core::param::ParamError> {
+    pub fn validate(&self, prefix: &str) -> Result<(), crate::param::ParamError> {
         if self.policy != Policy::Other && !(1..=99).contains(&self.priority) {
-            return Err(rt_core::param::ParamError {
+            return Err(crate::param::ParamError {
                 key: format!("{prefix}.priority"),
                 value: self.priority.to_string(),
                 expected: "1..=99 for policy fifo or rr".into(),
@@ -57,14 +57,14 @@ impl RtParams {
         }
         let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
         if let Some(c) = self.cpus.iter().find(|&&c| c >= 1024) {
-            return Err(rt_core::param::ParamError {
+            return Err(crate::param::ParamError {
                 key: format!("{prefix}.cpus"),
                 value: c.to_string(),
                 expected: format!("CPU numbers of this machine (0..{cpus})"),
             });
         }
         if self.prefault_stack_kib > 4096 {
-            return Err(rt_core::param::ParamError {
+            return Err(crate::param::ParamError {
                 key: format!("{prefix}.prefault-stack-kib"),
                 value: self.prefault_stack_kib.to_string(),
                 expected: "at most 4096 (the main thread's stack is 8 MiB)".into(),
