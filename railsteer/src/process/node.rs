@@ -493,11 +493,6 @@ fn run_plant(proc: &mut Proc) -> anyhow::Result<Outcome> {
         if w.phase == Phase::Hold {
             node.hold(now - now % tick_ns);
         } else {
-            run_start_ns.get_or_insert(now);
-            if let Some(inj) = &faults {
-                // A jammed mechanism lives in the plant's equations.
-                inj.borrow_mut().before_tick(tick, node.plant_mut());
-            }
             // The world does not wait: a late wake-up catches up the
             // periods it missed (bounded, so a long stall cannot make the
             // next period late as well), all with the forces last received.
@@ -506,6 +501,14 @@ fn run_plant(proc: &mut Proc) -> anyhow::Result<Outcome> {
             // sample with the instant the state it read belongs to.
             let steps = w.behind.min(20) + 1;
             let last_release = now - now % tick_ns;
+            // Plant time zero is the first tick's own instant, not the
+            // wake-up that stepped it: a first wake-up 2 ms late steps
+            // three ticks, the first of them 2 ms before the wake-up.
+            run_start_ns.get_or_insert(last_release - (steps - 1) * tick_ns);
+            if let Some(inj) = &faults {
+                // A jammed mechanism lives in the plant's equations.
+                inj.borrow_mut().before_tick(tick, node.plant_mut());
+            }
             for k in 0..steps {
                 node.step(last_release - (steps - 1 - k) * tick_ns);
                 tick += 1;
