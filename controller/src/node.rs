@@ -73,6 +73,11 @@ where
         }
     }
 
+    /// The steering law the node runs.
+    pub fn law(&self) -> &SteeringLaw {
+        &self.law
+    }
+
     /// Advances the law to the sample `inputs` taken at `origin_ns`, by the
     /// time that really passed since the last fresh sample: one period per
     /// period of sample time, the measurements interpolated linearly in

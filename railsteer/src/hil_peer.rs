@@ -26,10 +26,10 @@
 //! and `peer.json` with the link's counters.
 
 use crate::config::Config;
+use crate::graph::{self, LocalTransport, Transport};
 use crate::process::node::PlantReport;
-use crate::record::{ActiveRow, ActuationRow, Recorder};
+use crate::record::{ActiveRow, Recorder};
 use crate::simrun::build_plant;
-use actuators::{ActuatorsNode, Linkage};
 use anyhow::Context;
 use iolink::{Counters, Demand, Feedback, Link, Measurement};
 use plant::node::PlantNode;
@@ -37,8 +37,8 @@ use rt_core::exec::clock::{monotonic_ns, RunClock};
 use rt_core::exec::rt::{self, Attestation};
 use rt_core::msg::{ActuatorState, ControlCommand, Header, Mode, Permit, SensorFrame};
 use rt_core::node::Node;
-use rt_core::port::{local_topic, Publisher, SendError, Subscriber};
-use sensors::{SensorsNode, SimSensors};
+use rt_core::port::{Publisher, SendError, Subscriber};
+use sensors::SensorsNode;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -113,7 +113,6 @@ pub fn run(opts: PeerOptions) -> anyhow::Result<PeerReport> {
     let io = &cfg.io;
     let clock = RunClock::new(opts.epoch_ns);
     let tick_ns = cfg.run.tick_us * 1000;
-    let dt_s = tick_ns as f64 * 1e-9;
     let ticks_planned = (cfg.run.duration_s * 1e9 / tick_ns as f64).round() as u64;
     let every = cfg.run.record_interval_ms * 1_000_000 / tick_ns;
 
@@ -130,24 +129,20 @@ pub fn run(opts: PeerOptions) -> anyhow::Result<PeerReport> {
         io.max_age_ns(),
     )?;
 
-    let plant = build_plant(cfg, plant::Variant::Active);
-    let outer_is_left = plant.track().dominant_curvature_1pm() >= 0.0;
-    let (truth_tx, truth_rx) = local_topic();
-    let (state_tx, state_rx) = local_topic::<ActuatorState>();
-    let (mut command_tx, command_rx) = local_topic::<ControlCommand>();
-    let (mut permit_tx, permit_rx) = local_topic::<Permit>();
-    let mut feedback_rx = state_rx.clone();
-    let linkage = Linkage::new(cfg.actuators.linkage.clone());
-    let mut plant = PlantNode::new(plant, truth_tx, Some((linkage.clone(), state_rx)));
-    let mut servos = ActuatorsNode::new(
-        actuators::SimBackend::new(&cfg.actuators, linkage, dt_s, truth_rx.clone()),
-        command_rx,
-        permit_rx,
-        cfg.actuators.permit_timeout_ms,
-        state_tx,
-    );
+    // The box's side of the graph: the plant, its sensors (sending
+    // measurement datagrams instead of frames) and the actuators' servos,
+    // fed by the demand link, on in-process topics.
+    let mut x = LocalTransport::new(None);
+    let wired = "the peer's graph has one publisher per topic";
+    let mut plant = graph::plant(cfg, &mut x, plant::Variant::Active)?;
+    let outer_is_left = plant.plant().track().dominant_curvature_1pm() >= 0.0;
+    let backend = graph::sim_actuators(cfg, &mut x)?;
+    let mut servos = graph::actuators(cfg, &mut x, backend)?;
+    let mut command_tx = x.publisher::<ControlCommand>().expect(wired);
+    let mut permit_tx = x.publisher::<Permit>().expect(wired);
+    let mut feedback_rx = x.observer::<ActuatorState>();
     let mut sensors = SensorsNode::new(
-        sensors::SimBackend::new(SimSensors::new(cfg.sensors.clone(), cfg.run.seed), truth_rx),
+        graph::sim_sensors(cfg, &mut x)?,
         MeasurementOut {
             link: measurement_link,
             epoch_ns: opts.epoch_ns,
@@ -168,24 +163,16 @@ pub fn run(opts: PeerOptions) -> anyhow::Result<PeerReport> {
     let (mut tick, mut held, mut misses, mut watchdog_ticks) = (0u64, 0u64, 0u64, 0u64);
     let mut feedback = ActuatorState::default();
     let observe = |recorder: &mut Recorder, plant: &PlantNode<_, _>, a: &ActuatorState| {
-        let permitted = a.enabled.iter().any(|&e| e != 0);
+        // The box knows permits, not the supervisor's mode, nor the
+        // controller's references (a launch fills both in).
+        let mode = if a.enabled.iter().any(|&e| e != 0) {
+            Mode::Active
+        } else {
+            Mode::Passive
+        };
         recorder.record(
             plant.plant(),
-            Some(ActiveRow {
-                // The box knows permits, not the supervisor's mode, nor
-                // the controller's references (a launch fills both in).
-                mode: if permitted {
-                    Mode::Active
-                } else {
-                    Mode::Passive
-                } as u8,
-                wheelsets: std::array::from_fn(|w| ActuationRow {
-                    reference_m: 0.0,
-                    stroke_m: a.stroke_m[w],
-                    force_n: a.force_n[w],
-                    enabled: a.enabled[w] != 0,
-                }),
-            }),
+            Some(ActiveRow::of(mode as u8, None, Some(a))),
         )
     };
     observe(&mut recorder, &plant, &feedback);
@@ -314,9 +301,7 @@ pub fn run(opts: PeerOptions) -> anyhow::Result<PeerReport> {
     Ok(report)
 }
 
-fn sensors_counters<S: Subscriber<rt_core::msg::PlantTruth>>(
-    s: &SensorsNode<sensors::SimBackend<S>, MeasurementOut>,
-) -> Counters {
+fn sensors_counters<B: sensors::Backend>(s: &SensorsNode<B, MeasurementOut>) -> Counters {
     s.publisher().link.counters()
 }
 

@@ -10,6 +10,7 @@ pub mod control_analysis;
 pub mod design;
 pub mod envelope;
 pub mod faults;
+pub mod graph;
 pub mod hil_peer;
 pub mod plot;
 pub mod process;

@@ -76,6 +76,27 @@ pub struct ActiveRow {
     pub wheelsets: [ActuationRow; WHEELSETS],
 }
 
+impl ActiveRow {
+    /// The row of what the nodes last said: the supervisor's mode, each
+    /// wheelset's reference from `command`, and the actuators' stroke,
+    /// force and energising from `state` (zero before the first of each).
+    pub fn of(
+        mode: u8,
+        command: Option<&rt_core::msg::ControlCommand>,
+        state: Option<&rt_core::msg::ActuatorState>,
+    ) -> Self {
+        Self {
+            mode,
+            wheelsets: std::array::from_fn(|w| ActuationRow {
+                reference_m: command.map_or(0.0, |c| c.reference_m[w]),
+                stroke_m: state.map_or(0.0, |s| s.stroke_m[w]),
+                force_n: state.map_or(0.0, |s| s.force_n[w]),
+                enabled: state.is_some_and(|s| s.enabled[w] != 0),
+            }),
+        }
+    }
+}
+
 /// One row of the time series.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Row {

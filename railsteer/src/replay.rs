@@ -13,12 +13,11 @@
 //! step, and its faults are set against the recorded permits'.
 
 use crate::config::Config;
+use crate::graph::{self, LocalTransport, Transport};
 use crate::recording::Tape;
-use actuators::Linkage;
-use controller::ControllerNode;
 use rt_core::msg::{ActuatorState, ControlCommand, Mode, Permit, SensorFrame, WHEELSETS};
 use rt_core::node::Node;
-use rt_core::port::{local_topic, Publisher, Subscriber};
+use rt_core::port::{Publisher, Subscriber};
 use serde::Serialize;
 use std::collections::HashMap;
 use supervisor::{Inputs, Supervisor};
@@ -82,31 +81,21 @@ impl ReplayReport {
 
 /// Reruns the controller and supervisor of `cfg` on `tape`.
 pub fn replay(cfg: &Config, tape: &Tape) -> ReplayReport {
-    let tick_ns = cfg.run.tick_us * 1000;
-    let dt_s = tick_ns as f64 * 1e-9;
     let frames: HashMap<u64, &SensorFrame> =
         tape.frames.iter().map(|f| (f.header.seq, f)).collect();
     let permits: HashMap<u64, &Permit> = tape.permits.iter().map(|p| (p.header.seq, p)).collect();
     let states: HashMap<u64, &ActuatorState> =
         tape.states.iter().map(|s| (s.header.seq, s)).collect();
 
-    // The controller, on exactly the inputs each recorded command names.
-    let (frame_tx, frame_rx) = local_topic::<SensorFrame>();
-    let (permit_tx, permit_rx) = local_topic::<Permit>();
-    let (state_tx, state_rx) = local_topic::<ActuatorState>();
-    let (command_tx, command_rx) = local_topic::<ControlCommand>();
-    let mut frame_tx = frame_tx;
-    let mut permit_tx = permit_tx;
-    let mut state_tx = state_tx;
-    let mut command_rx = command_rx;
-    let mut controller = ControllerNode::new(
-        crate::simrun::steering_law(cfg, dt_s),
-        Linkage::new(cfg.actuators.linkage.clone()),
-        frame_rx,
-        permit_rx,
-        state_rx,
-        command_tx,
-    );
+    // The controller, on exactly the inputs each recorded command names:
+    // the graph's controller, on in-process topics this replay feeds.
+    let mut x = LocalTransport::new(None);
+    let wired = "the replay's graph has one publisher per topic";
+    let mut controller = graph::controller(cfg, &mut x).expect(wired);
+    let mut frame_tx = x.publisher::<SensorFrame>().expect(wired);
+    let mut permit_tx = x.publisher::<Permit>().expect(wired);
+    let mut state_tx = x.publisher::<ActuatorState>().expect(wired);
+    let mut command_rx = x.subscriber::<ControlCommand>().expect(wired);
     let mut report = ReplayReport {
         commands_recorded: tape.commands.len(),
         commands_replayed: 0,

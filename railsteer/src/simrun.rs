@@ -1,28 +1,28 @@
 //! A run in simulation mode: every node in one thread on the simulated
 //! clock, recorded, summarised.
 //!
-//! Stepping order each tick: plant (publishes the state at the tick, then
-//! integrates with the forces it last received), sensors, the frame relay
-//! (hooks: fault injection), supervisor, controller, actuators, the state
-//! relay. A force computed from the sample of tick k is
+//! The nodes are [`crate::graph`]'s, on in-process topics with the hooks'
+//! fault tap on what they publish. Stepping order each tick: plant
+//! (publishes the state at the tick, then integrates with the forces it
+//! last received), sensors, supervisor, controller, actuators. A force
+//! computed from the sample of tick k is
 //! applied from tick k+1: one sample of computation delay, as on the
 //! vehicle.
 
 use crate::config::Config;
-use crate::record::{ActiveRow, ActuationRow, Recorder, Row};
-use actuators::{ActuatorsNode, Linkage};
-use controller::{ControllerKind, ControllerNode, SteeringLaw, VehicleDesign};
+use crate::graph::{self, Faults, LocalTransport};
+use crate::record::{ActiveRow, Recorder, Row};
+use actuators::Linkage;
+use controller::{ControllerKind, SteeringLaw, VehicleDesign};
 use plant::model::{wheelset_dof, State};
-use plant::node::PlantNode;
 use plant::{Plant, Variant, Vehicle};
 use rt_core::msg::{
     ActuatorState, ControlCommand, Mode, Permit, PlantTruth, SensorFrame, WHEELSETS,
 };
-use rt_core::node::Node;
-use rt_core::port::{local_topic, LocalPublisher, LocalSubscriber, Publisher, Subscriber};
 use rt_core::SimRuntime;
-use sensors::{SensorsNode, SimSensors};
-use supervisor::{Fault, Supervisor, SupervisorNode};
+use std::cell::{Cell, RefCell};
+use std::rc::Rc;
+use supervisor::Fault;
 
 /// What a simulation run produced.
 #[derive(Debug)]
@@ -50,58 +50,7 @@ pub struct SimOutcome {
     pub final_stroke_held: [bool; WHEELSETS],
 }
 
-/// Something a test or a fault plan does to the run as it goes.
-pub trait Hooks {
-    /// Called with every sensor frame before the supervisor and the
-    /// controller see it, at tick `tick`; may change it.
-    fn on_frame(&mut self, _tick: u64, _frame: &mut SensorFrame) {}
-    /// Whether the frame of tick `tick` is delivered at all (a dropout).
-    fn keep_frame(&mut self, _tick: u64) -> bool {
-        true
-    }
-    /// Whether node `kind` runs in tick `tick` (killed, frozen, late or
-    /// silent nodes do not).
-    fn runs(&self, _tick: u64, _kind: rt_core::NodeKind) -> bool {
-        true
-    }
-    /// Called with every actuator state before anyone sees it; may change
-    /// it (a force lost between the drive and the linkage).
-    fn on_actuator_state(&mut self, _tick: u64, _state: &mut ActuatorState) {}
-    /// Called before each tick with the plant (a jammed mechanism).
-    fn before_tick(&mut self, _tick: u64, _plant: &mut Plant) {}
-    /// Called after each tick with the actuator forces the plant applied.
-    fn applied(&mut self, _tick: u64, _forces_n: &[f64; WHEELSETS]) {}
-    /// Called after each tick with the newest sample of every topic (a
-    /// recording keeps the ones it has not seen).
-    fn observe(&mut self, _tick: u64, _s: &Samples) {}
-    /// Called after each tick with the supervisor's latest permit.
-    fn after_tick(
-        &mut self,
-        _tick: u64,
-        _permit: Option<&Permit>,
-        _actuators: Option<&ActuatorState>,
-    ) {
-    }
-}
-
-/// The newest sample of every topic after a tick (none yet: `None`).
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Samples {
-    /// `plant/truth`.
-    pub truth: Option<PlantTruth>,
-    /// `sensors/frame`, as the supervisor and controller received it.
-    pub frame: Option<SensorFrame>,
-    /// `controller/command`.
-    pub command: Option<ControlCommand>,
-    /// `supervisor/permit`.
-    pub permit: Option<Permit>,
-    /// `actuators/state`, as the others received it.
-    pub state: Option<ActuatorState>,
-}
-
-/// No hooks: the run as configured.
-pub struct NoHooks;
-impl Hooks for NoHooks {}
+pub use crate::graph::{Hooks, NoHooks, Samples};
 
 /// Builds the plant of a config for a variant.
 pub fn build_plant(cfg: &Config, variant: Variant) -> Plant {
@@ -170,51 +119,6 @@ pub fn steering_law(cfg: &Config, dt_s: f64) -> SteeringLaw {
     SteeringLaw::new(cfg.controller.clone(), vehicle_design(cfg), dt_s).with_map(track_map(cfg))
 }
 
-/// Passes sensor frames on, through the hooks.
-struct FrameRelay<'h, H> {
-    input: LocalSubscriber<SensorFrame>,
-    output: LocalPublisher<SensorFrame>,
-    hooks: &'h std::cell::RefCell<&'h mut H>,
-    tick: u64,
-}
-
-impl<H: Hooks> Node for FrameRelay<'_, H> {
-    fn name(&self) -> &'static str {
-        "frame-relay"
-    }
-    fn step(&mut self, _now_ns: u64) {
-        if let Some(mut f) = self.input.latest() {
-            let mut hooks = self.hooks.borrow_mut();
-            if hooks.keep_frame(self.tick) {
-                hooks.on_frame(self.tick, &mut f);
-                let _ = self.output.send(&f);
-            }
-        }
-        self.tick += 1;
-    }
-}
-
-/// Passes actuator states on, through the hooks.
-struct StateRelay<'h, H> {
-    input: LocalSubscriber<ActuatorState>,
-    output: LocalPublisher<ActuatorState>,
-    hooks: &'h std::cell::RefCell<&'h mut H>,
-    tick: u64,
-}
-
-impl<H: Hooks> Node for StateRelay<'_, H> {
-    fn name(&self) -> &'static str {
-        "state-relay"
-    }
-    fn step(&mut self, _now_ns: u64) {
-        if let Some(mut a) = self.input.latest() {
-            self.hooks.borrow_mut().on_actuator_state(self.tick, &mut a);
-            let _ = self.output.send(&a);
-        }
-        self.tick += 1;
-    }
-}
-
 /// Runs the scenario of `cfg` with the given bogie variant. The config must
 /// have been validated.
 pub fn run(cfg: &Config, variant: Variant) -> SimOutcome {
@@ -225,44 +129,36 @@ pub fn run(cfg: &Config, variant: Variant) -> SimOutcome {
 /// keeps the hooks and what they recorded.
 pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimOutcome {
     let tick_ns = cfg.run.tick_us * 1000;
-    let dt_s = tick_ns as f64 * 1e-9;
     let ticks = (cfg.run.duration_s * 1e9 / tick_ns as f64).round() as u64;
     let every = cfg.run.record_interval_ms * 1_000_000 / tick_ns;
-    let plant = build_plant(cfg, variant);
-    let outer_is_left = plant.track().dominant_curvature_1pm() >= 0.0;
-    let vehicle = plant.vehicle().clone();
-    let linkage = Linkage::new(cfg.actuators.linkage.clone());
-    let hooks = std::cell::RefCell::new(hooks);
-
-    let (truth_tx, truth_rx) = local_topic::<PlantTruth>();
-    let (state_tx, state_rx) = local_topic::<ActuatorState>();
-    let active = variant == Variant::Active;
-    // A driver that falls silent de-energises: its force is gone after the
-    // same timeout after which it would drop its own permit.
-    let plant_node = PlantNode::new(
-        plant,
-        truth_tx,
-        active.then(|| (linkage.clone(), state_rx.clone())),
-    )
-    .with_actuator_timeout((cfg.actuators.permit_timeout_ms * 1e6) as u64);
+    let hooks = Rc::new(RefCell::new(hooks));
+    let tick = Rc::new(Cell::new(0u64));
+    let tap: Rc<RefCell<dyn Hooks + '_>> = hooks.clone();
+    let mut x = LocalTransport::new(Some(Faults::new(tap, Rc::clone(&tick))));
+    let truth_seen = x.observer::<PlantTruth>();
+    let wired = "the simulation's graph has one publisher per topic";
+    let plant_node = graph::plant(cfg, &mut x, variant).expect(wired);
     let mut plant_node = if cfg.run.same_tick_actuation {
         plant_node.with_same_tick_actuation()
     } else {
         plant_node
     };
+    let outer_is_left = plant_node.plant().track().dominant_curvature_1pm() >= 0.0;
+    let vehicle = plant_node.plant().vehicle().clone();
     let mut recorder = Recorder::new(outer_is_left, (ticks / every + 2) as usize);
     let mut rt = SimRuntime::new(tick_ns);
 
-    if !active {
+    if variant != Variant::Active {
         recorder.record(plant_node.plant(), None);
         while rt.tick() < ticks {
-            let tick = rt.tick();
+            let t = rt.tick();
+            tick.set(t);
             rt.step(&mut [&mut plant_node]);
             plant_node.finish_tick();
             hooks.borrow_mut().observe(
-                tick,
+                t,
                 &Samples {
-                    truth: truth_rx.peek(),
+                    truth: truth_seen.peek(),
                     ..Samples::default()
                 },
             );
@@ -286,108 +182,56 @@ pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimO
         };
     }
 
-    let (raw_tx, raw_rx) = local_topic::<SensorFrame>();
-    let (frame_tx, frame_rx) = local_topic::<SensorFrame>();
-    let (permit_tx, permit_rx) = local_topic::<Permit>();
-    let (command_tx, command_rx) = local_topic::<ControlCommand>();
-    let truth_seen = truth_rx.clone();
-    let frames_seen = frame_rx.clone();
-    let mut sensors_node = SensorsNode::new(
-        sensors::SimBackend::new(
-            SimSensors::new(cfg.sensors.clone(), cfg.run.seed),
-            truth_rx.clone(),
-        ),
-        raw_tx,
-    );
-    let mut relay = FrameRelay {
-        input: raw_rx,
-        output: frame_tx,
-        hooks: &hooks,
-        tick: 0,
-    };
-    let mut supervisor_node = SupervisorNode::new(
-        Supervisor::with_period(cfg.supervisor.clone(), tick_ns),
-        frame_rx.clone(),
-        state_rx.clone(),
-        command_rx.clone(),
-        permit_tx,
-    );
-    let law = steering_law(cfg, dt_s);
-    let kind = law.kind();
-    let mut controller_node = ControllerNode::new(
-        law,
-        linkage.clone(),
-        frame_rx,
-        permit_rx.clone(),
-        state_rx.clone(),
-        command_tx,
-    );
-    let (raw_state_tx, raw_state_rx) = local_topic::<ActuatorState>();
-    let mut actuators_node = ActuatorsNode::new(
-        actuators::SimBackend::new(&cfg.actuators, linkage, dt_s, truth_rx),
-        command_rx.clone(),
-        permit_rx.clone(),
-        cfg.actuators.permit_timeout_ms,
-        raw_state_tx,
-    );
-    let mut state_relay = StateRelay {
-        input: raw_state_rx,
-        output: state_tx,
-        hooks: &hooks,
-        tick: 0,
-    };
+    let backend = graph::sim_sensors(cfg, &mut x).expect(wired);
+    let mut sensors_node = graph::sensors(&mut x, backend).expect(wired);
+    let mut supervisor_node = graph::supervisor(cfg, &mut x).expect(wired);
+    let mut controller_node = graph::controller(cfg, &mut x).expect(wired);
+    let kind = controller_node.law().kind();
+    let backend = graph::sim_actuators(cfg, &mut x).expect(wired);
+    let mut actuators_node = graph::actuators(cfg, &mut x, backend).expect(wired);
+    let frames_seen = x.observer::<SensorFrame>();
+    let permit_rx = x.observer::<Permit>();
+    let command_rx = x.observer::<ControlCommand>();
+    let state_rx = x.observer::<ActuatorState>();
     let observe = |recorder: &mut Recorder, plant: &Plant| {
-        let permit = permit_rx.peek();
-        let state = state_rx.peek();
-        let command = command_rx.peek();
-        let active = ActiveRow {
-            mode: permit.map_or(Mode::Passive as u8, |p| p.mode),
-            wheelsets: std::array::from_fn(|w| ActuationRow {
-                reference_m: command.map_or(0.0, |c| c.reference_m[w]),
-                stroke_m: state.map_or(0.0, |s| s.stroke_m[w]),
-                force_n: state.map_or(0.0, |s| s.force_n[w]),
-                enabled: state.is_some_and(|s| s.enabled[w] != 0),
-            }),
-        };
-        recorder.record(plant, Some(active));
+        let mode = permit_rx.peek().map_or(Mode::Passive as u8, |p| p.mode);
+        let row = ActiveRow::of(mode, command_rx.peek().as_ref(), state_rx.peek().as_ref());
+        recorder.record(plant, Some(row));
     };
     observe(&mut recorder, plant_node.plant());
     while rt.tick() < ticks {
-        let tick = rt.tick();
-        hooks.borrow_mut().before_tick(tick, plant_node.plant_mut());
-        // The order of the nodes below; the relays always run.
+        let t = rt.tick();
+        tick.set(t);
+        hooks.borrow_mut().before_tick(t, plant_node.plant_mut());
+        // The order of the nodes below.
         use rt_core::NodeKind as K;
-        const KINDS: [Option<K>; 7] = [
-            Some(K::Plant),
-            Some(K::Sensors),
-            None,
-            Some(K::Supervisor),
-            Some(K::Controller),
-            Some(K::Actuators),
-            None,
+        const KINDS: [K; 5] = [
+            K::Plant,
+            K::Sensors,
+            K::Supervisor,
+            K::Controller,
+            K::Actuators,
         ];
-        let runs: [bool; 7] = {
+        let runs: [bool; 5] = {
             let h = hooks.borrow();
-            KINDS.map(|k| k.is_none_or(|k| h.runs(tick, k)))
+            KINDS.map(|k| h.runs(t, k))
         };
         rt.step_some(
             &mut [
                 &mut plant_node,
                 &mut sensors_node,
-                &mut relay,
                 &mut supervisor_node,
                 &mut controller_node,
                 &mut actuators_node,
-                &mut state_relay,
             ],
             |i| runs[i],
         );
         plant_node.finish_tick();
         let mut h = hooks.borrow_mut();
-        h.applied(tick, &plant_node.forces_n());
-        h.after_tick(tick, permit_rx.peek().as_ref(), state_rx.peek().as_ref());
+        h.applied(t, &plant_node.forces_n());
+        h.after_tick(t, permit_rx.peek().as_ref(), state_rx.peek().as_ref());
         h.observe(
-            tick,
+            t,
             &Samples {
                 truth: truth_seen.peek(),
                 frame: frames_seen.peek(),

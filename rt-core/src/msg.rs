@@ -417,6 +417,18 @@ pub trait Topic {
     const TOPIC: &'static str;
 }
 
+/// What crosses between nodes: a stamped, fixed-size sample with a topic
+/// of its own, which iceoryx2 can send without copying.
+pub trait Message:
+    Topic + Stamped + Copy + std::fmt::Debug + crate::ipc::ZeroCopySend + 'static
+{
+}
+
+impl<T: Topic + Stamped + Copy + std::fmt::Debug + crate::ipc::ZeroCopySend + 'static> Message
+    for T
+{
+}
+
 impl Topic for PlantTruth {
     const TOPIC: &'static str = "plant/truth";
 }

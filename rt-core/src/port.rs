@@ -56,6 +56,22 @@ pub trait Subscriber<T: Copy> {
     }
 }
 
+impl<T: Copy, P: Publisher<T> + ?Sized> Publisher<T> for Box<P> {
+    fn send(&mut self, sample: &T) -> Result<(), SendError> {
+        (**self).send(sample)
+    }
+}
+
+impl<T: Copy, S: Subscriber<T> + ?Sized> Subscriber<T> for Box<S> {
+    fn latest(&mut self) -> Option<T> {
+        (**self).latest()
+    }
+
+    fn drain(&mut self, older: &mut dyn FnMut(T)) -> Option<T> {
+        (**self).drain(older)
+    }
+}
+
 #[derive(Debug)]
 struct Slot<T> {
     sample: Option<T>,

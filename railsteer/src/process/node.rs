@@ -14,24 +14,22 @@
 
 use crate::config::Config;
 use crate::faults::{FaultKind, SimInjector, Target};
-use crate::record::{ActiveRow, ActuationRow, Recorder, Row};
-use crate::simrun::{build_plant, Hooks};
-use actuators::{ActuatorsNode, Linkage};
+use crate::graph::{self, Faults, Hooks, IpcTransport, Pub, Sub, Transport};
+use crate::record::{ActiveRow, Recorder, Row};
+use actuators::ActuatorsNode;
 use anyhow::{bail, Context};
-use controller::ControllerNode;
 use plant::node::PlantNode;
-use rt_core::exec::ports::{Measure, Shared, Timed};
 use rt_core::exec::rt::Attestation;
 use rt_core::exec::timing::{self, Metric, Percentiles};
 use rt_core::exec::{Executor, Gate, RunClock, Schedule, Wake};
-use rt_core::ipc::{IpcNode, IpcPublisher, IpcSubscriber};
+use rt_core::ipc::{IpcNode, IpcSubscriber};
 use rt_core::msg::{
     topic, ActuatorState, ControlCommand, LaunchControl, Mode, Permit, Phase, PlantTruth,
     SensorFrame,
 };
-use rt_core::port::{Publisher, Subscriber};
+use rt_core::port::Subscriber;
 use rt_core::{Node, NodeKind};
-use sensors::{SensorsNode, SimBackend, SimSensors};
+use sensors::SensorsNode;
 use serde::{Deserialize, Serialize};
 use std::cell::{Cell, RefCell};
 use std::collections::BTreeMap;
@@ -39,7 +37,7 @@ use std::path::{Path, PathBuf};
 use std::rc::Rc;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
-use supervisor::{Fault, Supervisor, SupervisorNode};
+use supervisor::Fault;
 
 /// Exit code of a node whose real-time set-up was refused while the config
 /// says `launch.require-rt = true`.
@@ -123,50 +121,6 @@ pub struct SupervisorReport {
     pub faults: Vec<Fault>,
 }
 
-/// The sensors' publisher with the plan's data faults applied to every
-/// frame on its way out (a dropout sends nothing).
-struct FaultyFrames<P> {
-    inner: P,
-    faults: Option<Rc<RefCell<SimInjector>>>,
-    plant_tick: Rc<Cell<u64>>,
-}
-
-impl<P: Publisher<SensorFrame>> Publisher<SensorFrame> for FaultyFrames<P> {
-    fn send(&mut self, sample: &SensorFrame) -> Result<(), rt_core::port::SendError> {
-        let Some(inj) = &self.faults else {
-            return self.inner.send(sample);
-        };
-        let tick = self.plant_tick.get();
-        let mut inj = inj.borrow_mut();
-        if !inj.keep_frame(tick) {
-            return Ok(());
-        }
-        let mut f = *sample;
-        inj.on_frame(tick, &mut f);
-        self.inner.send(&f)
-    }
-}
-
-/// The actuators' publisher with a lost force applied (the load cell reads
-/// what the lost force leaves: nothing).
-struct FaultyStates<P> {
-    inner: P,
-    faults: Option<Rc<RefCell<SimInjector>>>,
-    plant_tick: Rc<Cell<u64>>,
-}
-
-impl<P: Publisher<ActuatorState>> Publisher<ActuatorState> for FaultyStates<P> {
-    fn send(&mut self, sample: &ActuatorState) -> Result<(), rt_core::port::SendError> {
-        let Some(inj) = &self.faults else {
-            return self.inner.send(sample);
-        };
-        let mut a = *sample;
-        inj.borrow_mut()
-            .on_actuator_state(self.plant_tick.get(), &mut a);
-        self.inner.send(&a)
-    }
-}
-
 /// How a node's process ended its loop.
 enum Outcome {
     /// The real-time set-up was refused and the config requires it: the
@@ -202,18 +156,15 @@ struct Proc {
 }
 
 impl Proc {
-    /// A subscriber of `t` that measures what `measure` says, shared by
-    /// the loop (for its lost-sample count) and the node.
-    fn timed<T>(&self, t: &str, measure: Measure) -> anyhow::Result<Shared<Timed<T>>>
-    where
-        T: std::fmt::Debug + rt_core::ipc::ZeroCopySend + Copy + 'static,
-    {
-        Ok(Shared::new(Timed::new(
-            self.ipc.subscriber(t)?,
-            self.exec.now_cell(),
-            self.exec.probe().clone(),
-            measure,
-        )))
+    /// The node's iceoryx2 ports, measured against the executor's step
+    /// time, with the fault plan's tap on what it publishes.
+    fn transport(&self) -> IpcTransport<'_> {
+        let faults = self.faults.as_ref().map(|inj| {
+            let hooks: Rc<RefCell<dyn Hooks>> = inj.clone();
+            Faults::new(hooks, Rc::clone(&self.plant_tick))
+        });
+        let timing = (self.exec.now_cell(), self.exec.probe().clone());
+        IpcTransport::new(&self.ipc, self.kind, timing, faults)
     }
 
     /// The real-time set-up, after the ports exist, with its attestation
@@ -238,24 +189,6 @@ impl Proc {
         Schedule::Periodic {
             period_ns: self.cfg.run.tick_us * 1000,
             phase_ns,
-        }
-    }
-
-    /// The faults' wrapper around the sensors' publisher.
-    fn faulty_frames<P>(&self, inner: P) -> FaultyFrames<P> {
-        FaultyFrames {
-            inner,
-            faults: self.faults.clone(),
-            plant_tick: Rc::clone(&self.plant_tick),
-        }
-    }
-
-    /// The faults' wrapper around the actuators' publisher.
-    fn faulty_states<P>(&self, inner: P) -> FaultyStates<P> {
-        FaultyStates {
-            inner,
-            faults: self.faults.clone(),
-            plant_tick: Rc::clone(&self.plant_tick),
         }
     }
 }
@@ -428,29 +361,20 @@ fn write_json<T: Serialize>(path: &Path, v: &T) -> anyhow::Result<()> {
     std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
 }
 
-/// The hop and end-to-end measurements of a node's main input.
-const HOP: Measure = Measure {
-    hop: true,
-    end_to_end: false,
-};
-
 fn run_plant(proc: &mut Proc) -> anyhow::Result<Outcome> {
     let cfg = proc.cfg.clone();
     let tick_ns = cfg.run.tick_us * 1000;
     let ticks = (cfg.run.duration_s * 1e9 / tick_ns as f64).round() as u64;
     let every = cfg.run.record_interval_ms * 1_000_000 / tick_ns;
-    let plant = build_plant(&cfg, plant::Variant::Active);
-    let outer_is_left = plant.track().dominant_curvature_1pm() >= 0.0;
-    let linkage = Linkage::new(cfg.actuators.linkage.clone());
-    let state = proc.timed::<ActuatorState>(topic::STATE, HOP)?;
-    let truth = proc.ipc.publisher::<PlantTruth>(topic::TRUTH)?;
-    let mut permits = proc.ipc.subscriber::<Permit>(topic::PERMIT)?;
-    let mut commands = proc.ipc.subscriber::<ControlCommand>(topic::COMMAND)?;
-    let mut node = PlantNode::new(plant, truth, Some((linkage, state.clone())))
-        .with_actuator_timeout((cfg.actuators.permit_timeout_ms * 1e6) as u64);
-    let mut recorder = Recorder::new(outer_is_left, (ticks / every + 2) as usize);
+    let mut x = proc.transport();
+    let mut node = graph::plant(&cfg, &mut x, plant::Variant::Active)?;
+    let lost = x.input_lost();
+    let outer_is_left = node.plant().track().dominant_curvature_1pm() >= 0.0;
+    let mut permits = x.subscriber::<Permit>()?;
+    let mut commands = x.subscriber::<ControlCommand>()?;
     // A second view of the actuators' state, for the record only.
-    let mut seen_state = proc.ipc.subscriber::<ActuatorState>(topic::STATE)?;
+    let mut seen_state = x.subscriber::<ActuatorState>()?;
+    let mut recorder = Recorder::new(outer_is_left, (ticks / every + 2) as usize);
     let attestation = match proc.set_up_rt()? {
         Ok(a) => a,
         Err(refused) => return Ok(refused),
@@ -460,22 +384,12 @@ fn run_plant(proc: &mut Proc) -> anyhow::Result<Outcome> {
     let (mut permit, mut command) = (Permit::default(), ControlCommand::default());
     let mut actuation = ActuatorState::default();
     let observe = |recorder: &mut Recorder,
-                   node: &PlantNode<_, _>,
+                   node: &PlantNode<Pub<'_, PlantTruth>, Sub<'_, ActuatorState>>,
                    actuation: &ActuatorState,
                    permit: &Permit,
                    command: &ControlCommand| {
-        recorder.record(
-            node.plant(),
-            Some(ActiveRow {
-                mode: permit.mode,
-                wheelsets: std::array::from_fn(|w| ActuationRow {
-                    reference_m: command.reference_m[w],
-                    stroke_m: actuation.stroke_m[w],
-                    force_n: actuation.force_n[w],
-                    enabled: actuation.enabled[w] != 0,
-                }),
-            }),
-        )
+        let row = ActiveRow::of(permit.mode, Some(command), Some(actuation));
+        recorder.record(node.plant(), Some(row))
     };
     observe(&mut recorder, &node, &actuation, &permit, &command);
     let (faults, plant_tick) = (proc.faults.clone(), Rc::clone(&proc.plant_tick));
@@ -518,7 +432,7 @@ fn run_plant(proc: &mut Proc) -> anyhow::Result<Outcome> {
                 }
             }
         }
-        state.lost_samples()
+        lost()
     });
     // The time series ends with the state at the stop, whatever the
     // recording interval: after an orderly stop, nothing pushes.
@@ -542,7 +456,7 @@ fn run_plant(proc: &mut Proc) -> anyhow::Result<Outcome> {
     )?;
     Ok(Outcome::Ran {
         attestation,
-        lost_samples: state.lost_samples(),
+        lost_samples: lost(),
         hop: Some("actuators -> plant"),
     })
 }
@@ -550,18 +464,14 @@ fn run_plant(proc: &mut Proc) -> anyhow::Result<Outcome> {
 fn run_sensors(proc: &mut Proc) -> anyhow::Result<Outcome> {
     use crate::config::IoBackend;
     let cfg = proc.cfg.clone();
-    let frames = proc.faulty_frames(proc.ipc.notifying_publisher::<SensorFrame>(topic::FRAME)?);
+    let mut x = proc.transport();
     match cfg.io.backend {
         IoBackend::Sim => {
-            let truth = proc.timed::<PlantTruth>(topic::TRUTH, HOP)?;
-            let backend = SimBackend::new(
-                SimSensors::new(cfg.sensors.clone(), cfg.run.seed),
-                truth.clone(),
-            )
-            .with_truth_timeout((cfg.launch.sensors_truth_timeout_ms * 1e6) as u64);
-            let lost = move || truth.lost_samples();
-            let hop = Some("plant -> sensors");
-            drive_sensors(proc, backend, frames, lost, hop, |_| {})
+            let backend = graph::sim_sensors(&cfg, &mut x)?
+                .with_truth_timeout((cfg.launch.sensors_truth_timeout_ms * 1e6) as u64);
+            let node = graph::sensors(&mut x, backend)?;
+            let lost = x.input_lost();
+            drive_sensors(proc, node, lost, Some("plant -> sensors"), |_| {})
         }
         IoBackend::Udp => {
             let io = &cfg.io;
@@ -572,8 +482,8 @@ fn run_sensors(proc: &mut Proc) -> anyhow::Result<Outcome> {
                 io.max_age_ns(),
             )?;
             let clock = super::io::link_clock(io, proc.exec.clock().epoch_ns());
-            let backend = sensors::udp::UdpBackend::new(link, clock);
-            drive_sensors(proc, backend, frames, || 0, None, |_| {})
+            let node = graph::sensors(&mut x, sensors::udp::UdpBackend::new(link, clock))?;
+            drive_sensors(proc, node, || 0, None, |_| {})
         }
         IoBackend::Replay => {
             let tape = crate::recording::read(&cfg.io.replay)
@@ -584,11 +494,10 @@ fn run_sensors(proc: &mut Proc) -> anyhow::Result<Outcome> {
                     cfg.io.replay.display()
                 );
             }
-            let backend = sensors::replay::ReplayBackend::new(tape.frames);
+            let node = graph::sensors(&mut x, sensors::replay::ReplayBackend::new(tape.frames))?;
             drive_sensors(
                 proc,
-                backend,
-                frames,
+                node,
                 || 0,
                 None,
                 |b| {
@@ -605,13 +514,11 @@ fn run_sensors(proc: &mut Proc) -> anyhow::Result<Outcome> {
 /// the backend once the loop is over.
 fn drive_sensors<B: sensors::Backend>(
     proc: &mut Proc,
-    backend: B,
-    frames: impl Publisher<SensorFrame>,
+    mut node: SensorsNode<B, Pub<'static, SensorFrame>>,
     truth_lost: impl Fn() -> u64,
     hop: Option<&'static str>,
     at_end: impl FnOnce(&B),
 ) -> anyhow::Result<Outcome> {
-    let mut node = SensorsNode::new(backend, frames);
     let attestation = match proc.set_up_rt()? {
         Ok(a) => a,
         Err(refused) => return Ok(refused),
@@ -633,14 +540,9 @@ fn drive_sensors<B: sensors::Backend>(
 
 fn run_supervisor(proc: &mut Proc) -> anyhow::Result<Outcome> {
     let cfg = proc.cfg.clone();
-    let frames = proc.timed::<SensorFrame>(topic::FRAME, HOP)?;
-    let mut node = SupervisorNode::new(
-        Supervisor::with_period(cfg.supervisor.clone(), cfg.run.tick_us * 1000),
-        frames.clone(),
-        proc.ipc.subscriber::<ActuatorState>(topic::STATE)?,
-        proc.ipc.subscriber::<ControlCommand>(topic::COMMAND)?,
-        proc.ipc.publisher::<Permit>(topic::PERMIT)?,
-    );
+    let mut x = proc.transport();
+    let mut node = graph::supervisor(&cfg, &mut x)?;
+    let lost = x.input_lost();
     let mut reset_requests = proc
         .ipc
         .subscriber::<rt_core::msg::ResetRequest>(topic::RESET)?;
@@ -672,7 +574,7 @@ fn run_supervisor(proc: &mut Proc) -> anyhow::Result<Outcome> {
         } else {
             node.step(w.now_ns);
         }
-        frames.lost_samples()
+        lost()
     });
     // Leaving, for whatever reason: a last permit that withdraws everything
     // (the actuators' own timeout would do it too, later).
@@ -687,30 +589,17 @@ fn run_supervisor(proc: &mut Proc) -> anyhow::Result<Outcome> {
     )?;
     Ok(Outcome::Ran {
         attestation,
-        lost_samples: frames.lost_samples(),
+        lost_samples: lost(),
         hop: Some("sensors -> supervisor"),
     })
 }
 
 fn run_controller(proc: &mut Proc) -> anyhow::Result<Outcome> {
     let cfg = proc.cfg.clone();
-    let dt_s = cfg.run.tick_us as f64 * 1e-6;
-    let measure = Measure {
-        hop: true,
-        end_to_end: true,
-    };
-    let frames = proc.timed::<SensorFrame>(topic::FRAME, measure)?;
+    let mut x = proc.transport();
+    let mut node = graph::controller(&cfg, &mut x)?;
+    let lost = x.input_lost();
     let listener = proc.ipc.listener(topic::FRAME)?;
-    let law = crate::simrun::steering_law(&cfg, dt_s);
-    let mut node = ControllerNode::new(
-        law,
-        Linkage::new(cfg.actuators.linkage.clone()),
-        frames.clone(),
-        proc.ipc.subscriber::<Permit>(topic::PERMIT)?,
-        proc.ipc.subscriber::<ActuatorState>(topic::STATE)?,
-        proc.ipc
-            .notifying_publisher::<ControlCommand>(topic::COMMAND)?,
-    );
     let attestation = match proc.set_up_rt()? {
         Ok(a) => a,
         Err(refused) => return Ok(refused),
@@ -721,24 +610,18 @@ fn run_controller(proc: &mut Proc) -> anyhow::Result<Outcome> {
     };
     proc.exec.run(schedule, |w: &Wake| {
         node.step(w.now_ns);
-        frames.lost_samples()
+        lost()
     });
     Ok(Outcome::Ran {
         attestation,
-        lost_samples: frames.lost_samples(),
+        lost_samples: lost(),
         hop: Some("sensors -> controller"),
     })
 }
 
 fn run_actuators(proc: &mut Proc) -> anyhow::Result<Outcome> {
     let cfg = proc.cfg.clone();
-    let dt_s = cfg.run.tick_us as f64 * 1e-6;
-    // End to end is measured after the step, when the force derived from
-    // the sample has been applied (or, over UDP, demanded).
-    let commands = proc.timed::<ControlCommand>(topic::COMMAND, HOP)?;
-    let permits = proc.ipc.subscriber::<Permit>(topic::PERMIT)?;
-    let states = proc.faulty_states(proc.ipc.publisher::<ActuatorState>(topic::STATE)?);
-    let timeout_ms = cfg.actuators.permit_timeout_ms;
+    let mut x = proc.transport();
     if cfg.io.backend == crate::config::IoBackend::Udp {
         let io = &cfg.io;
         let link = super::io::bind(
@@ -749,34 +632,33 @@ fn run_actuators(proc: &mut Proc) -> anyhow::Result<Outcome> {
         )?;
         let clock = super::io::link_clock(io, proc.exec.clock().epoch_ns());
         let backend = actuators::udp::UdpBackend::new(link, clock, cfg.actuators.force_limit_n);
-        let node = ActuatorsNode::new(backend, commands.clone(), permits, timeout_ms, states);
-        return drive_actuators(proc, node, &commands);
+        let node = graph::actuators(&cfg, &mut x, backend)?;
+        let lost = x.input_lost();
+        return drive_actuators(proc, node, lost);
     }
-    let backend = actuators::SimBackend::new(
-        &cfg.actuators,
-        Linkage::new(cfg.actuators.linkage.clone()),
-        dt_s,
-        proc.ipc.subscriber::<PlantTruth>(topic::TRUTH)?,
-    );
-    let node = ActuatorsNode::new(backend, commands.clone(), permits, timeout_ms, states);
-    drive_actuators(proc, node, &commands)
+    let backend = graph::sim_actuators(&cfg, &mut x)?;
+    let node = graph::actuators(&cfg, &mut x, backend)?;
+    let lost = x.input_lost();
+    drive_actuators(proc, node, lost)
 }
 
 /// The actuators node on its process's ports, over backend `B`.
 type ProcessActuators<B> = ActuatorsNode<
-    Shared<Timed<ControlCommand>>,
-    IpcSubscriber<Permit>,
+    Sub<'static, ControlCommand>,
+    Sub<'static, Permit>,
     B,
-    FaultyStates<IpcPublisher<ActuatorState>>,
+    Pub<'static, ActuatorState>,
 >;
 
 /// The actuators' loop, whatever the backend: woken by each command, and
 /// stepping at least every `launch.actuators-deadline-ms` without one, so
-/// their ramp to zero and their permit watchdog run on time.
+/// their ramp to zero and their permit watchdog run on time. End to end
+/// is measured after the step, when the force derived from the sample has
+/// been applied (or, over UDP, demanded).
 fn drive_actuators<B: actuators::Backend>(
     proc: &mut Proc,
     mut node: ProcessActuators<B>,
-    commands: &Shared<Timed<ControlCommand>>,
+    lost: impl Fn() -> u64,
 ) -> anyhow::Result<Outcome> {
     let listener = proc.ipc.listener(topic::COMMAND)?;
     let attestation = match proc.set_up_rt()? {
@@ -798,12 +680,12 @@ fn drive_actuators<B: actuators::Backend>(
             last_origin = origin;
             probe.record(Metric::EndToEnd, clock.now().saturating_sub(origin));
         }
-        commands.lost_samples()
+        lost()
     });
     proc.link = node.backend().link_counters();
     Ok(Outcome::Ran {
         attestation,
-        lost_samples: commands.lost_samples(),
+        lost_samples: lost(),
         hop: Some("controller -> actuators"),
     })
 }
