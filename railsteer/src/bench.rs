@@ -18,7 +18,7 @@ use crate::config::Config;
 use crate::control_analysis::{self, Crossover};
 use crate::process::chain::Role;
 use crate::process::launch::{launch, LaunchOptions};
-use crate::process::node::NodeReport;
+use crate::process::report::NodeReport;
 use anyhow::{bail, Context};
 use hdrhistogram::Histogram;
 use rt_core::exec::clock::monotonic_ns;

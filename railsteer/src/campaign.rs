@@ -590,7 +590,7 @@ pub fn table(r: &CampaignReport) -> String {
 /// signal (it looks at plant time every 5 ms).
 pub fn run_launch(cfg: &Config, out: &std::path::Path) -> anyhow::Result<CampaignReport> {
     use crate::process::launch::{launch, LaunchOptions};
-    use crate::process::node::{read_json, PlantReport};
+    use crate::process::report::{read_json, PlantReport};
     if cfg.io.backend != crate::config::IoBackend::Sim {
         return Err(crate::config::ConfigError::Range {
             path: "--mode launch".into(),

@@ -27,7 +27,7 @@
 
 use crate::config::Config;
 use crate::graph::{self, LocalTransport, Transport};
-use crate::process::node::PlantReport;
+use crate::process::report::PlantReport;
 use crate::record::{ActiveRow, Recorder};
 use crate::simrun::build_plant;
 use anyhow::Context;

@@ -4,6 +4,7 @@
 //!
 //! - [`node`]: `railsteer node <kind>`, one node's process: its ports and
 //!   backend, its schedule, its reports.
+//! - [`report`]: what the nodes write into the run folder, read back.
 //! - [`io`]: the `[io]` config's UDP link ends.
 //! - [`launch`]: `railsteer launch`, the launcher.
 //! - [`chain`]: the benchmark's baselines (a bare iceoryx2 chain, a bare
@@ -13,3 +14,5 @@ pub mod chain;
 pub mod io;
 pub mod launch;
 pub mod node;
+mod plan;
+pub mod report;

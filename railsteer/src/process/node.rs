@@ -12,32 +12,32 @@
 //! writes its report, its histograms and, for the plant and the
 //! supervisor, what the run folder needs.
 
+use super::plan::{fault_gate, truth_timed};
+use super::report::{NodeReport, PlantReport, SupervisorReport};
 use crate::config::Config;
-use crate::faults::{FaultKind, SimInjector, Target};
+use crate::faults::SimInjector;
 use crate::graph::{self, Faults, Hooks, IpcTransport, Pub, Sub, Transport};
-use crate::record::{ActiveRow, Recorder, Row};
+use crate::record::{ActiveRow, Recorder};
 use actuators::ActuatorsNode;
 use anyhow::{bail, Context};
 use plant::node::PlantNode;
 use rt_core::exec::rt::Attestation;
-use rt_core::exec::timing::{self, Metric, Percentiles};
-use rt_core::exec::{Executor, Gate, RunClock, Schedule, Wake};
-use rt_core::ipc::{IpcNode, IpcSubscriber};
+use rt_core::exec::timing::{self, Metric};
+use rt_core::exec::{Executor, RunClock, Schedule, Wake};
+use rt_core::ipc::IpcNode;
 use rt_core::msg::{
-    topic, ActuatorState, ControlCommand, LaunchControl, Mode, Permit, Phase, PlantTruth,
-    SensorFrame,
+    topic, ActuatorState, ControlCommand, Mode, Permit, Phase, PlantTruth, SensorFrame,
 };
 use rt_core::port::Subscriber;
 use rt_core::{Node, NodeKind};
 use sensors::SensorsNode;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use std::cell::{Cell, RefCell};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::rc::Rc;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
-use supervisor::Fault;
 
 /// Exit code of a node whose real-time set-up was refused while the config
 /// says `launch.require-rt = true`.
@@ -60,65 +60,6 @@ pub struct NodeArgs {
     pub launcher_pid: u32,
     /// A fault plan to apply (only when the launch was started with one).
     pub faults: Option<PathBuf>,
-}
-
-/// What every node reports at its end (`nodes/<kind>.json`).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-pub struct NodeReport {
-    /// The node kind.
-    pub node: String,
-    /// What the real-time set-up got.
-    pub attestation: Attestation,
-    /// Steps run.
-    pub steps: u64,
-    /// Deadlines missed (see [`NodeHealth::deadline_misses`]).
-    pub deadline_misses: u64,
-    /// Input samples lost (sequence gaps).
-    pub lost_samples: u64,
-    /// Timing samples the background thread could not take (0 normally).
-    pub timing_dropped: u64,
-    /// The hop this node measures, e.g. `sensors -> controller`.
-    pub hop: Option<String>,
-    /// Percentiles per metric (`lateness`, `step`, `hop`, `end-to-end`).
-    pub timing: BTreeMap<String, Percentiles>,
-    /// Allocations the 1 kHz loop made.
-    pub loop_allocations: u64,
-    /// iceoryx2 sample loans the loop made: iceoryx2 0.10 allocates once
-    /// per loan, so `loop_allocations - loop_loans` is what railsteer's own
-    /// code allocated (the rule: zero).
-    pub loop_loans: u64,
-    /// CPU time used (user + system).
-    pub cpu_s: f64,
-    /// Peak resident set size.
-    pub rss_mib: f64,
-    /// The UDP I/O link's counters (`io.backend = "udp"`, sensors and
-    /// actuators only): what was received, accepted, dropped and why.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub link: Option<iolink::Counters>,
-}
-
-/// What the plant hands the run folder (`nodes/plant-rows.json`).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct PlantReport {
-    /// The recorded time series.
-    pub rows: Vec<Row>,
-    /// Whether the outer wheel is the left one.
-    pub outer_is_left: bool,
-    /// Ticks simulated.
-    pub ticks: u64,
-    /// Run-clock time of the first simulated tick: plant time zero (the
-    /// plant holds while the set comes up). Other nodes' times minus this
-    /// are plant times, the time axis of the rows.
-    pub run_start_ns: u64,
-}
-
-/// What the supervisor hands the run folder (`nodes/supervisor-faults.json`).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct SupervisorReport {
-    /// The mode before the orderly stop withdrew the permits.
-    pub mode_before_stop: String,
-    /// Every fault latched.
-    pub faults: Vec<Fault>,
 }
 
 /// How a node's process ended its loop.
@@ -190,58 +131,6 @@ impl Proc {
             period_ns: self.cfg.run.tick_us * 1000,
             phase_ns,
         }
-    }
-}
-
-/// Whether node `kind` reads the plant's truth, and so knows plant time
-/// from it: the plant, and the simulated sensors and actuators. Behind an
-/// I/O link (or replaying) they learn it from the launcher.
-fn truth_timed(kind: NodeKind, cfg: &Config) -> bool {
-    use crate::config::IoBackend;
-    match kind {
-        NodeKind::Plant => true,
-        NodeKind::Sensors => cfg.io.backend == IoBackend::Sim,
-        NodeKind::Actuators => cfg.io.backend != IoBackend::Udp,
-        _ => false,
-    }
-}
-
-/// The executor's gate for a fault plan: before each step it brings the
-/// node's plant tick up to date (from the truth the node reads, or from
-/// the launcher's control sample) and says whether the plan silences the
-/// node now (it publishes nothing) or makes it late. Killing and freezing
-/// are the launcher's (signals).
-fn fault_gate(
-    kind: NodeKind,
-    cfg: &Config,
-    inj: Rc<RefCell<SimInjector>>,
-    plant_tick: Rc<Cell<u64>>,
-    mut time_source: Option<IpcSubscriber<PlantTruth>>,
-) -> impl FnMut(&LaunchControl) -> Gate + 'static {
-    let tick_ns = cfg.run.tick_us * 1000;
-    let from_control = !truth_timed(kind, cfg);
-    move |control| {
-        if from_control {
-            plant_tick.set(control.plant_time_ns / tick_ns);
-        }
-        if let Some(t) = time_source.as_mut().and_then(|s| s.latest()) {
-            plant_tick.set(t.sim_time_ns / tick_ns);
-        }
-        let mut inj = inj.borrow_mut();
-        let tick = plant_tick.get();
-        inj.advance(tick, control.position_m);
-        let mut gate = Gate::Run;
-        for f in inj.acting_now(tick) {
-            if f.target != Target::Node(kind) {
-                continue;
-            }
-            match f.kind {
-                FaultKind::StopsPublishing => return Gate::Skip,
-                FaultKind::Late => gate = Gate::Late((f.value * 1e6) as u64),
-                _ => {}
-            }
-        }
-        gate
     }
 }
 
@@ -688,16 +577,4 @@ fn drive_actuators<B: actuators::Backend>(
         lost_samples: lost(),
         hop: Some("controller -> actuators"),
     })
-}
-
-/// Reads a node's report from a run folder.
-pub fn read_report(dir: &Path, kind: NodeKind) -> anyhow::Result<NodeReport> {
-    read_json(&dir.join("nodes").join(format!("{}.json", kind.name())))
-}
-
-/// Reads a JSON file a node wrote.
-pub fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> anyhow::Result<T> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
 }

@@ -1,0 +1,581 @@
+//! `railsteer launch`: the five nodes as child processes, started in
+//! dependency order and each gated on readiness, run on the real clock,
+//! watched, stopped in order, and their results gathered into a run
+//! folder like a simulation run's.
+//!
+//! Stop sequence (end of the scenario, Ctrl-C, SIGTERM): the launcher
+//! tells the supervisor to withdraw every permit, waits until the
+//! actuators report zero force and no permit, then tells every node to
+//! exit, and kills what has not exited after `launch.stop-timeout-s`.
+//! Children run in their own process group (a Ctrl-C at the terminal
+//! reaches only the launcher, which then stops them in order) and carry a
+//! parent-death signal, so none survives a launcher killed with SIGKILL.
+
+use super::node::EXIT_RT_REFUSED;
+use super::report::{read_json, read_report, NodeReport, PlantReport, SupervisorReport};
+use crate::config::{Config, IoBackend, IoPeer};
+use crate::runfolder::{new_run_dir, write_launch_run};
+use crate::simrun::SimOutcome;
+use crate::summary::{LaunchSummary, NodeExit, Summary};
+use anyhow::{bail, Context};
+use rt_core::exec::clock::{monotonic_ns, sleep_until};
+use rt_core::exec::domain::DomainLease;
+use rt_core::exec::rt::{self, Attestation};
+use rt_core::ipc::{IpcNode, IpcPublisher, IpcSubscriber};
+use rt_core::msg::{
+    topic, ActuatorState, ControlCommand, Header, LaunchControl, Mode, NodeHealth, Permit, Phase,
+    PlantTruth, SensorFrame, WHEELSETS,
+};
+use rt_core::port::{Publisher, Subscriber};
+use rt_core::NodeKind;
+use std::io::{IsTerminal, Write as _};
+use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::Ordering;
+
+mod children;
+mod folder;
+mod observer;
+mod signals;
+mod stale;
+
+use children::{describe_status, ready_topic, shut_down, spawn_peer, stop_peer, NodeChild};
+use folder::gather;
+use observer::Observer;
+use signals::SignalFaults;
+use stale::remove_stale_runs;
+
+/// What the user asked for.
+#[derive(Debug, Clone)]
+pub struct LaunchOptions {
+    /// The config (already loaded and validated).
+    pub cfg: Config,
+    /// Overrides `run.duration-s`.
+    pub duration_s: Option<f64>,
+    /// Parent folder of the run folder.
+    pub out: PathBuf,
+    /// Show the live status line (on a terminal).
+    pub status: bool,
+    /// A fault plan to apply (signals by the launcher, data faults by the
+    /// nodes).
+    pub faults: Option<PathBuf>,
+}
+
+/// What a launch produced.
+#[derive(Debug)]
+pub struct LaunchOutcome {
+    /// The run folder.
+    pub dir: PathBuf,
+    /// Its summary.
+    pub summary: Summary,
+    /// Whether every node ran to the end and exited cleanly.
+    pub clean: bool,
+}
+
+/// Sleeps `ms` milliseconds on the monotonic clock (the launcher is not on
+/// the 1 kHz path).
+fn nap(ms: u64) {
+    sleep_until(monotonic_ns() + ms * 1_000_000);
+}
+
+/// The wall-clock time (Unix ns) at the monotonic instant `mono_ns`: what
+/// a recording's `log_time` counts from, so viewers show real dates.
+fn wall_ns_at(mono_ns: u64) -> u64 {
+    crate::recording::wall_clock_ns().saturating_sub(monotonic_ns().saturating_sub(mono_ns))
+}
+
+/// A prefix of the generated form, unique to this process and moment.
+pub(crate) fn generated_prefix() -> String {
+    format!(
+        "rs{}_{}_",
+        std::process::id(),
+        (monotonic_ns() / 1_000_000) % 1_000_000
+    )
+}
+
+/// Runs a launch to its end and writes its run folder.
+pub fn launch(opts: LaunchOptions) -> anyhow::Result<LaunchOutcome> {
+    let mut cfg = opts.cfg.clone();
+    if cfg.run.vehicle != plant::Variant::Active {
+        return Err(crate::config::ConfigError::Range {
+            path: "<launch>".into(),
+            error: rt_core::param::ParamError {
+                key: "run.vehicle".into(),
+                value: cfg.run.vehicle.name().into(),
+                expected: "`active`: a launch runs the active bogie's process set \
+                           (`railsteer sim --vehicle conventional` runs the passive one)"
+                    .into(),
+            },
+        }
+        .into());
+    }
+    if cfg.run.same_tick_actuation {
+        return Err(crate::config::ConfigError::Range {
+            path: "<launch>".into(),
+            error: rt_core::param::ParamError {
+                key: "run.same-tick-actuation".into(),
+                value: "true".into(),
+                expected: "false in process mode (a real loop has its sample of delay; \
+                           the idealised one is for `sim` and `compare`)"
+                    .into(),
+            },
+        }
+        .into());
+    }
+    if let Some(d) = opts.duration_s {
+        cfg.run.duration_s = d;
+        // A shorter run keeps as much of the analysis window as fits.
+        let w = &mut cfg.run.window_s;
+        if w[1] > d {
+            w[1] = d;
+            if w[0] >= w[1] {
+                w[0] = 0.5 * d;
+            }
+            tracing::info!("analysis window shortened to [{}, {}] s", w[0], w[1]);
+        }
+        cfg.validate(Path::new("--duration"))?;
+    }
+    let prefix = if cfg.launch.prefix.is_empty() {
+        generated_prefix()
+    } else {
+        cfg.launch.prefix.clone()
+    };
+    // A configured prefix may be in use by another launch: never clean
+    // under a live run; otherwise remove what a dead one left.
+    let alive = rt_core::ipc::alive_nodes(&prefix)?;
+    if alive > 0 {
+        bail!(
+            "iceoryx2 prefix `{prefix}` is in use by {alive} running node(s) of another launch; \
+             choose another `launch.prefix` or leave it empty"
+        );
+    }
+    if rt_core::ipc::remove_domain_leftovers(&prefix)? {
+        tracing::info!("removed stale iceoryx2 resources of prefix `{prefix}`");
+    }
+    remove_stale_runs();
+    let plan = match &opts.faults {
+        Some(_) if cfg.launch.forbid_fault_injection => {
+            return Err(crate::config::ConfigError::Range {
+                path: "--faults".into(),
+                error: rt_core::param::ParamError {
+                    key: "launch.forbid-fault-injection".into(),
+                    value: "true".into(),
+                    expected: "false for a run with --faults (this config is a production one)"
+                        .into(),
+                },
+            }
+            .into());
+        }
+        Some(p) => {
+            let plan = crate::faults::FaultPlan::load(p)?;
+            behind_the_link(&cfg, &plan, p)?;
+            Some((plan, std::fs::read_to_string(p)?))
+        }
+        None => None,
+    };
+    if cfg.io.backend == IoBackend::Replay {
+        // Read it here, so a wrong file is refused before anything starts
+        // (the sensors node reads it again).
+        let problem = match crate::recording::read(&cfg.io.replay) {
+            Err(e) => Some(format!("{e:#}")),
+            Ok(t) if t.frames.is_empty() => Some("it has no sensor frames".into()),
+            Ok(_) => None,
+        };
+        if let Some(problem) = problem {
+            return Err(crate::config::ConfigError::Range {
+                path: "<launch>".into(),
+                error: rt_core::param::ParamError {
+                    key: "io.replay".into(),
+                    value: cfg.io.replay.display().to_string(),
+                    expected: format!(
+                        "a recording with sensor frames (a run folder's recording.mcap): {problem}"
+                    ),
+                },
+            }
+            .into());
+        }
+    }
+    let stem = match cfg.io.backend {
+        IoBackend::Sim => "launch-active",
+        IoBackend::Udp => "launch-udp",
+        IoBackend::Replay => "launch-replay",
+    };
+    let dir = new_run_dir(&opts.out, stem)?;
+    let config_path = dir.join("config.toml");
+    std::fs::write(&config_path, cfg.to_toml())
+        .with_context(|| format!("writing {}", config_path.display()))?;
+    // `railsteer reset --run DIR` finds the run's services by this.
+    std::fs::write(dir.join("prefix"), &prefix)
+        .with_context(|| format!("writing {}", dir.display()))?;
+    let plan_path = match &plan {
+        Some((_, text)) => {
+            let p = dir.join("faults.toml");
+            std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))?;
+            Some(p)
+        }
+        None => None,
+    };
+    let plan = plan.map(|(faults, _)| faults).unwrap_or_default();
+    let lease = DomainLease::join(&dir, &prefix)?;
+    let result = run_launch(
+        &cfg,
+        &opts,
+        &dir,
+        &config_path,
+        &prefix,
+        (&plan, plan_path.as_deref()),
+    );
+    lease.leave();
+    let Ended {
+        clean,
+        exits,
+        stop_note,
+        run_start_ns,
+    } = result?;
+    let outcome = gather(&cfg, &dir, exits, stop_note, run_start_ns)?;
+    Ok(LaunchOutcome {
+        dir,
+        summary: outcome,
+        clean,
+    })
+}
+
+/// Refuses, behind a UDP link, the faults that act where the launch cannot
+/// reach: in the vehicle's mechanism (a jam) or on the plant node (there
+/// is none; the box is another process, or another machine).
+fn behind_the_link(
+    cfg: &Config,
+    plan: &[crate::faults::Fault],
+    path: &Path,
+) -> Result<(), crate::config::ConfigError> {
+    use crate::faults::{FaultKind, Target};
+    if cfg.io.backend != IoBackend::Udp {
+        return Ok(());
+    }
+    for (i, f) in plan.iter().enumerate() {
+        let (key, value) = if f.kind == FaultKind::ActuatorJammed {
+            ("kind", f.kind.name().to_string())
+        } else if f.target == Target::Node(NodeKind::Plant) {
+            ("target", f.target.name())
+        } else {
+            continue;
+        };
+        return Err(crate::config::ConfigError::Range {
+            path: path.to_path_buf(),
+            error: rt_core::param::ParamError {
+                key: format!("fault[{i}].{key}"),
+                value,
+                expected: "a fault of the vehicle side: with `io.backend = \"udp\"` the \
+                           mechanism and the plant are behind the I/O link"
+                    .into(),
+            },
+        });
+    }
+    Ok(())
+}
+
+/// How the process set's run ended.
+struct Ended {
+    /// Whether every node ran to the end and exited cleanly.
+    clean: bool,
+    /// How each node ended.
+    exits: Vec<NodeExit>,
+    /// Why and how it stopped.
+    stop_note: String,
+    /// The run clock's time when the run phase began.
+    run_start_ns: u64,
+}
+
+/// The nodes a launch starts: all five, or, behind a UDP link, all but the
+/// plant (the vehicle is at the link's other end).
+fn started_kinds(cfg: &Config) -> Vec<NodeKind> {
+    NodeKind::ALL
+        .into_iter()
+        .filter(|&k| !(k == NodeKind::Plant && cfg.io.backend == IoBackend::Udp))
+        .collect()
+}
+
+fn run_launch(
+    cfg: &Config,
+    opts: &LaunchOptions,
+    dir: &Path,
+    config_path: &Path,
+    prefix: &str,
+    (plan, plan_path): (&[crate::faults::Fault], Option<&Path>),
+) -> anyhow::Result<Ended> {
+    let stop = rt_core::exec::stop_flag()?;
+    let ipc = IpcNode::new("launcher", prefix)?;
+    let mut obs = Observer::new(&ipc)?;
+    let epoch = monotonic_ns();
+    let now = || monotonic_ns().saturating_sub(epoch);
+    // The recorder subscribes before any node publishes.
+    let recorder = if cfg.recording.enabled {
+        Some(crate::recording::LaunchRecorder::start(
+            &dir.join(crate::recording::FILE),
+            &cfg.to_toml(),
+            prefix,
+            wall_ns_at(epoch),
+        )?)
+    } else {
+        None
+    };
+    let exe = std::env::current_exe().context("finding the railsteer binary")?;
+    let mut children: Vec<NodeChild> = Vec::new();
+    let ready_timeout_ns = (cfg.launch.ready_timeout_s * 1e9) as u64;
+    let hil = cfg.io.backend == IoBackend::Udp;
+    let mut peer = if hil && cfg.io.peer == IoPeer::HilPeer {
+        Some(spawn_peer(&exe, config_path, dir, epoch)?)
+    } else {
+        None
+    };
+
+    // Start in dependency order, each once the one before is up.
+    let mut started_ok = Ok(());
+    for kind in started_kinds(cfg) {
+        let mut cmd = Command::new(&exe);
+        cmd.arg("node").arg(kind.name());
+        if let Some(p) = plan_path {
+            cmd.arg("--faults").arg(p);
+        }
+        let spawned = cmd
+            .arg("--config")
+            .arg(config_path)
+            .arg("--prefix")
+            .arg(prefix)
+            .arg("--epoch-ns")
+            .arg(epoch.to_string())
+            .arg("--dir")
+            .arg(dir)
+            .arg("--launcher-pid")
+            .arg(std::process::id().to_string())
+            .stdin(Stdio::null())
+            .process_group(0)
+            .spawn();
+        let child = match spawned {
+            Ok(c) => c,
+            Err(e) => {
+                started_ok = Err(anyhow::anyhow!("cannot start node `{}`: {e}", kind.name()));
+                break;
+            }
+        };
+        tracing::debug!(node = kind.name(), pid = child.id(), "started");
+        children.push(NodeChild {
+            kind,
+            child,
+            exit: None,
+        });
+        let since = now();
+        let up = loop {
+            obs.publish(Phase::Hold, 0, now());
+            obs.poll();
+            if obs.ready[kind as usize] {
+                break Ok(());
+            }
+            let c = children.last_mut().expect("just pushed");
+            if let Ok(Some(status)) = c.child.try_wait() {
+                let (what, _) = describe_status(status);
+                break Err(anyhow::anyhow!(
+                    "node `{}` ended while coming up: {what}",
+                    kind.name()
+                ));
+            }
+            if let Some(Ok(Some(status))) = peer.as_mut().map(|p| p.try_wait()) {
+                let (what, _) = describe_status(status);
+                break Err(anyhow::anyhow!(
+                    "`railsteer hil-peer` ended while the set came up: {what} (see its log above)"
+                ));
+            }
+            if now() - since > ready_timeout_ns {
+                let hint = match (hil, kind) {
+                    (true, NodeKind::Sensors) => format!(
+                        "; is the I/O box sending measurements from {} to {}?",
+                        cfg.io.box_sensors_addr, cfg.io.sensors_addr
+                    ),
+                    (true, NodeKind::Actuators) => format!(
+                        "; is the I/O box sending feedback from {} to {}?",
+                        cfg.io.box_actuators_addr, cfg.io.actuators_addr
+                    ),
+                    _ => String::new(),
+                };
+                break Err(anyhow::anyhow!(
+                    "node `{}` did not come up within {} s (no sample on `{}`){hint}",
+                    kind.name(),
+                    cfg.launch.ready_timeout_s,
+                    ready_topic(kind)
+                ));
+            }
+            if stop.load(Ordering::Relaxed) {
+                break Err(anyhow::anyhow!(
+                    "interrupted while starting `{}`",
+                    kind.name()
+                ));
+            }
+            nap(2);
+        };
+        if let Err(e) = up {
+            started_ok = Err(e);
+            break;
+        }
+    }
+    if let Err(e) = started_ok {
+        shut_down(&mut obs, &mut children, cfg, &now, 0);
+        if let Some(p) = &mut peer {
+            stop_peer(p, cfg);
+        }
+        if let Some(r) = recorder {
+            let _ = r.finish();
+        }
+        drop(obs);
+        drop(ipc);
+        return Err(e);
+    }
+
+    // Attestation: what each node really got.
+    let attestations: Vec<Attestation> = started_kinds(cfg)
+        .iter()
+        .filter_map(|k| {
+            read_json(
+                &dir.join("nodes")
+                    .join(format!("{}.attestation.json", k.name())),
+            )
+            .ok()
+        })
+        .collect();
+    let table = rt::table(&attestations);
+    let _ = std::fs::write(dir.join("attestation.txt"), &table);
+    eprintln!("real-time set-up, as the kernel reports it:\n{table}");
+    for a in attestations.iter().filter(|a| !a.complete()) {
+        tracing::warn!(
+            "node `{}` runs without part of its real-time set-up: {}",
+            a.node,
+            a.refused.join("; ")
+        );
+    }
+
+    // Run.
+    let duration_ns = (cfg.run.duration_s * 1e9) as u64;
+    let run_start = now();
+    let mut ended: u8 = 0;
+    let mut exits = Vec::new();
+    let show_status = opts.status && std::io::stderr().is_terminal();
+    let mut last_status = 0u64;
+    let mut next = monotonic_ns();
+    let tick_ns = cfg.run.tick_us * 1000;
+    let mut signals = SignalFaults::new(plan, cfg);
+    let mut peer_exit = None;
+    let reason = loop {
+        if hil {
+            obs.clock_time_ns = Some(now() - run_start);
+        }
+        obs.publish(Phase::Run, ended, now());
+        obs.poll();
+        if let Some(t) = obs.clock_time_ns {
+            signals.apply(t / tick_ns, 0.0, &mut children);
+        } else if let Some(t) = obs.last_truth {
+            signals.apply(t.sim_time_ns / tick_ns, t.position_m, &mut children);
+        }
+        for c in children.iter_mut().filter(|c| c.exit.is_none()) {
+            if let Ok(Some(status)) = c.child.try_wait() {
+                let (what, ok) = describe_status(status);
+                let e = NodeExit {
+                    node: c.kind.name().into(),
+                    how: what.clone(),
+                    clean: ok,
+                    // Run-clock seconds here; plant time once gathered.
+                    at_s: Some(now() as f64 * 1e-9),
+                };
+                if show_status {
+                    eprint!("\r\x1b[2K");
+                }
+                tracing::warn!("node `{}` ended during the run: {what}", c.kind.name());
+                ended |= c.kind.bit();
+                c.exit = Some(e.clone());
+                exits.push(e);
+            }
+        }
+        let sim_ns = obs
+            .clock_time_ns
+            .unwrap_or(obs.last_truth.map_or(0, |t| t.sim_time_ns));
+        if sim_ns >= duration_ns {
+            break "end of the scenario".to_string();
+        }
+        if let Some(Ok(Some(status))) = peer.as_mut().map(|p| p.try_wait()) {
+            // Ending before the launch told it to is never clean.
+            let (how, _) = describe_status(status);
+            peer_exit = Some(NodeExit {
+                node: "hil-peer".into(),
+                how: how.clone(),
+                clean: false,
+                at_s: Some(now() as f64 * 1e-9),
+            });
+            break format!("the hil-peer ended: {how}");
+        }
+        if stop.load(Ordering::Relaxed) {
+            break "stop requested (signal)".to_string();
+        }
+        if ended & NodeKind::Plant.bit() != 0 {
+            break "the plant ended".to_string();
+        }
+        if now() - run_start > duration_ns + 10_000_000_000 {
+            break "the scenario did not end within 10 s of its duration".to_string();
+        }
+        if show_status && now() - last_status >= 100_000_000 {
+            last_status = now();
+            let line = obs.status_line((now() - run_start) as f64 * 1e-9);
+            eprint!("\r\x1b[2K{line}");
+            let _ = std::io::stderr().flush();
+        }
+        next += 5_000_000;
+        sleep_until(next);
+    };
+    if show_status {
+        eprintln!();
+    }
+    tracing::info!("stopping: {reason}");
+    signals.release(&mut children);
+    if !plan.is_empty() {
+        // When each signal went out, in plant time (a campaign measures
+        // detection from there).
+        let sent = serde_json::to_string(&signals.sent_s).unwrap_or_default();
+        let _ = std::fs::write(dir.join("nodes").join("signals.json"), sent);
+    }
+    let note = shut_down(&mut obs, &mut children, cfg, &now, ended);
+    for c in &children {
+        if let Some(e) = &c.exit {
+            if !exits.iter().any(|x: &NodeExit| x.node == e.node) {
+                exits.push(e.clone());
+            }
+        }
+    }
+    if let Some(p) = &mut peer {
+        // After the nodes: the box's watchdog has seen the demands stop.
+        exits.push(peer_exit.unwrap_or_else(|| stop_peer(p, cfg)));
+    }
+    let clean = exits.iter().all(|e| e.clean);
+    if let Some(r) = recorder {
+        match r.finish() {
+            Ok(stats) => {
+                tracing::info!(
+                    "recorded {} messages to {} ({} missed)",
+                    stats.messages,
+                    crate::recording::FILE,
+                    stats.lost
+                );
+                let _ = std::fs::write(
+                    dir.join("nodes").join("recorder.json"),
+                    serde_json::to_string_pretty(&stats).unwrap_or_default(),
+                );
+            }
+            Err(e) => tracing::warn!("the recording is incomplete: {e:#}"),
+        }
+    }
+    drop(obs);
+    drop(ipc);
+    Ok(Ended {
+        clean,
+        exits,
+        stop_note: format!("{reason}; {note}"),
+        run_start_ns: run_start,
+    })
+}
