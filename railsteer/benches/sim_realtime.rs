@@ -8,12 +8,17 @@
 //! figure to quote, the spread says how noisy the minute was.
 
 use railsteer::config::Config;
-use railsteer::record::to_csv;
-use railsteer::simrun;
+use stack::record::to_csv;
+use stack::simrun;
 
 #[allow(clippy::disallowed_methods)] // A benchmark measures wall time.
 fn now() -> std::time::Instant {
     std::time::Instant::now()
+}
+
+#[allow(clippy::disallowed_methods)] // A benchmark measures wall time.
+fn seconds_since(t0: std::time::Instant) -> f64 {
+    t0.elapsed().as_secs_f64()
 }
 
 fn main() {
@@ -33,12 +38,12 @@ fn main() {
         for _ in 0..reps {
             let t0 = now();
             let out = simrun::run(&cfg, variant);
-            let dt = t0.elapsed().as_secs_f64();
+            let dt = seconds_since(t0);
             factors.push(cfg.run.duration_s / dt);
             let t1 = now();
             let csv = to_csv(&out.rows);
             let digest = railsteer::runfolder::sha256_hex(csv.as_bytes());
-            post_ms += t1.elapsed().as_secs_f64() * 1e3;
+            post_ms += seconds_since(t1) * 1e3;
             std::hint::black_box(digest);
         }
         factors.sort_by(f64::total_cmp);

@@ -1,11 +1,11 @@
 //! `railsteer compare`: both vehicles on one scenario, side by side.
 
-use crate::config::Config;
 use crate::runfolder::{write_plots, write_sim_run, RunFolderError};
-use crate::simrun;
 use crate::summary::Summary;
 use plant::Variant;
 use serde::Serialize;
+use stack::config::Config;
+use stack::simrun;
 use std::path::Path;
 
 /// The wear index reduction of one wheelset's wheels.

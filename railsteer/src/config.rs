@@ -1,466 +1,68 @@
-//! The one configuration file: every field has the project's baseline as
-//! its default, unknown keys are errors, and values are checked against
-//! their physical range after parsing.
+//! The one configuration file as the app reads it: the stack's sections
+//! ([`stack::config::Config`]) and the jobs' own (`[campaign]`, `[bench]`,
+//! `[envelope]`, whose types live with those jobs). Every field has the
+//! project's baseline as its default, unknown keys are errors, and values
+//! are checked against their physical range after parsing.
+//!
+//! [`Config`] dereferences to the stack's part, so a job hands `&cfg`
+//! straight to the stack.
 
-use plant::track::{baseline_segments, SegmentSpec, Track};
-use plant::{ContactParams, Variant, VehicleParams};
-use rt_core::param::{check_range, ParamError};
+use crate::bench::config::BenchConfig;
+use crate::campaign::config::CampaignConfig;
+use crate::envelope::config::EnvelopeConfig;
+use rt_core::param::ParamError;
 use serde::{Deserialize, Serialize};
-use std::path::{Path, PathBuf};
+use stack::config::{document, from_document, SECTIONS};
+use std::ops::{Deref, DerefMut};
+use std::path::Path;
 
-/// The most rows a run records.
-pub const MAX_ROWS: f64 = 500_000.0;
+pub use stack::config::{
+    ConfigError, IoBackend, IoConfig, IoPeer, LaunchConfig, RecordingConfig, RunConfig,
+    TrackConfig, MAX_ROWS,
+};
 
-/// Everything a run needs.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
+/// The stack's part of the file.
+pub type StackConfig = stack::config::Config;
+
+/// The jobs' sections, as they are spelled in the file.
+const JOB_SECTIONS: [&str; 3] = ["campaign", "bench", "envelope"];
+
+/// Everything a run and the jobs around it need.
+#[derive(Debug, Clone, PartialEq, Default, Serialize)]
 pub struct Config {
-    /// The scenario: speed, duration, recording.
-    pub run: RunConfig,
-    /// The car.
-    pub vehicle: VehicleParams,
-    /// Wheel-rail contact.
-    pub contact: ContactParams,
-    /// The track.
-    pub track: TrackConfig,
-    /// The sensors' error model (active vehicle).
-    pub sensors: sensors::SensorParams,
-    /// The steering controller (active vehicle).
-    pub controller: controller::ControllerParams,
-    /// The actuators and their linkage (active vehicle).
-    pub actuators: actuators::ActuatorParams,
-    /// The fail-safe supervisor (active vehicle).
-    pub supervisor: supervisor::SupervisorParams,
-    /// Process mode: the launcher and each node's real-time set-up.
-    pub launch: LaunchConfig,
+    /// The stack: scenario, vehicle, nodes, process mode, recording, I/O.
+    #[serde(flatten)]
+    pub stack: StackConfig,
+    /// The jobs' own sections.
+    #[serde(flatten)]
+    pub jobs: Jobs,
+}
+
+/// `[campaign]`, `[bench]` and `[envelope]`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
+pub struct Jobs {
     /// Fault campaigns: budgets and onsets.
-    pub campaign: crate::campaign::CampaignConfig,
+    pub campaign: CampaignConfig,
     /// Latency benchmark (`railsteer bench`): its verdict.
-    pub bench: crate::bench::BenchConfig,
+    pub bench: BenchConfig,
     /// The operating envelope `railsteer analyze envelope` judges the loop
     /// over.
-    pub envelope: crate::envelope::EnvelopeConfig,
-    /// Recording every topic of a run to `recording.mcap`.
-    pub recording: RecordingConfig,
-    /// Process mode: where the sensors and actuators nodes get their
-    /// measurements and send their demands (simulated, a UDP I/O link, or a
-    /// recording).
-    pub io: IoConfig,
+    pub envelope: EnvelopeConfig,
 }
 
-/// Where process mode's sensors and actuators nodes meet the vehicle.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum IoBackend {
-    /// The plant node's truth, measured by the simulated sensors; the
-    /// actuator drivers simulated in the actuators node.
-    Sim,
-    /// A UDP I/O link (`docs/io-datagram.md`) to a real-time I/O box or to
-    /// `railsteer hil-peer`: measurements in, demands out, feedback in.
-    Udp,
-    /// The sensor frames of a recording, played at their original timing;
-    /// plant and actuators simulated as with `sim`.
-    Replay,
-}
+impl Deref for Config {
+    type Target = StackConfig;
 
-impl IoBackend {
-    /// The name used in the config.
-    pub fn name(self) -> &'static str {
-        match self {
-            IoBackend::Sim => "sim",
-            IoBackend::Udp => "udp",
-            IoBackend::Replay => "replay",
-        }
+    fn deref(&self) -> &StackConfig {
+        &self.stack
     }
 }
 
-/// What is at the other end of a UDP I/O link.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum IoPeer {
-    /// `railsteer launch` starts `railsteer hil-peer` itself, outside the
-    /// iceoryx2 set, and takes the physics of the run from it.
-    HilPeer,
-    /// A real I/O box, or a `railsteer hil-peer` started by hand: the launch
-    /// has no plant rows of its own.
-    External,
-}
-
-/// `[io]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
-pub struct IoConfig {
-    /// `sim`, `udp` or `replay`.
-    pub backend: IoBackend,
-    /// With `udp`: `hil-peer` or `external`.
-    pub peer: IoPeer,
-    /// The sensors node's socket: measurements arrive here.
-    pub sensors_addr: std::net::SocketAddr,
-    /// The actuators node's socket: demands leave from here, feedback
-    /// arrives here.
-    pub actuators_addr: std::net::SocketAddr,
-    /// The box's socket that sends measurements (the only sender the
-    /// sensors node accepts).
-    pub box_sensors_addr: std::net::SocketAddr,
-    /// The box's socket that receives demands and sends feedback (the only
-    /// sender the actuators node accepts).
-    pub box_actuators_addr: std::net::SocketAddr,
-    /// Both ends read the same `CLOCK_MONOTONIC` (one machine): the
-    /// datagrams' sample times are then sensor origins, and their age is
-    /// checked. `false` for a box with its own clock.
-    pub shared_clock: bool,
-    /// A datagram sent longer ago than this is dropped (0: no age check;
-    /// only with `shared-clock`).
-    pub max_age_ms: f64,
-    /// `hil-peer` run by hand ends when no demand has come for this long
-    /// after demands had started.
-    pub peer_quiet_s: f64,
-    /// With `replay`: the recording whose sensor frames are played.
-    pub replay: PathBuf,
-}
-
-impl Default for IoConfig {
-    fn default() -> Self {
-        let local = |port| std::net::SocketAddr::from(([127, 0, 0, 1], port));
-        Self {
-            backend: IoBackend::Sim,
-            peer: IoPeer::HilPeer,
-            sensors_addr: local(47101),
-            actuators_addr: local(47102),
-            box_sensors_addr: local(47201),
-            box_actuators_addr: local(47202),
-            shared_clock: true,
-            // The supervisor's `frame-timeout-ms`: a measurement older than
-            // the supervisor accepts as fresh is as good as none.
-            max_age_ms: 15.0,
-            peer_quiet_s: 2.0,
-            replay: PathBuf::new(),
-        }
+impl DerefMut for Config {
+    fn deref_mut(&mut self) -> &mut StackConfig {
+        &mut self.stack
     }
-}
-
-impl IoConfig {
-    /// The age limit, ns (0: none).
-    pub fn max_age_ns(&self) -> u64 {
-        (self.max_age_ms * 1e6) as u64
-    }
-
-    fn validate(&self) -> Result<(), ParamError> {
-        check_range("io.max-age-ms", self.max_age_ms, 0.0, 1000.0)?;
-        check_range("io.peer-quiet-s", self.peer_quiet_s, 0.1, 3600.0)?;
-        if !self.shared_clock && self.max_age_ms > 0.0 {
-            return Err(ParamError {
-                key: "io.max-age-ms".into(),
-                value: self.max_age_ms.to_string(),
-                expected: "0 with `io.shared-clock = false`: another clock's send times                            cannot be aged"
-                    .into(),
-            });
-        }
-        let addrs = [
-            ("io.sensors-addr", self.sensors_addr),
-            ("io.actuators-addr", self.actuators_addr),
-            ("io.box-sensors-addr", self.box_sensors_addr),
-            ("io.box-actuators-addr", self.box_actuators_addr),
-        ];
-        for (i, (key, a)) in addrs.iter().enumerate() {
-            if a.port() == 0 {
-                return Err(ParamError {
-                    key: (*key).into(),
-                    value: a.to_string(),
-                    expected: "a fixed port (the other end must know it)".into(),
-                });
-            }
-            if let Some((other, _)) = addrs[..i].iter().find(|(_, b)| b == a) {
-                return Err(ParamError {
-                    key: (*key).into(),
-                    value: a.to_string(),
-                    expected: format!("another address than `{other}`"),
-                });
-            }
-        }
-        if self.backend == IoBackend::Replay && self.replay.as_os_str().is_empty() {
-            return Err(ParamError {
-                key: "io.replay".into(),
-                value: "\"\"".into(),
-                expected: "the recording to play (`io.backend = \"replay\"`)".into(),
-            });
-        }
-        Ok(())
-    }
-}
-
-/// `[recording]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
-pub struct RecordingConfig {
-    /// Record `sim` and `launch` runs (every topic, every sample) to
-    /// `recording.mcap` in the run folder.
-    pub enabled: bool,
-}
-
-impl Default for RecordingConfig {
-    fn default() -> Self {
-        Self { enabled: true }
-    }
-}
-
-/// Process mode (`railsteer launch`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
-pub struct LaunchConfig {
-    /// Prefix of the run's iceoryx2 services (letters, digits, `_`, `-`);
-    /// empty: one is generated per launch, so launches never meet.
-    pub prefix: String,
-    /// Fail instead of warning when a node's real-time set-up is refused.
-    pub require_rt: bool,
-    /// Refuse `--faults`: set it in every production config, so no node of
-    /// such a run ever applies injected faults.
-    pub forbid_fault_injection: bool,
-    /// Each node holds `/dev/cpu_dma_latency` at 0 while it runs.
-    pub dma_latency: bool,
-    /// How long each node may take to come up.
-    pub ready_timeout_s: f64,
-    /// How long the orderly stop may take before stragglers are killed.
-    pub stop_timeout_s: f64,
-    /// The controller's deadline: no sensor frame for this long is a missed
-    /// deadline (and it checks its other inputs).
-    pub controller_deadline_ms: f64,
-    /// The actuators step at least this often without a command, so their
-    /// ramp-down and permit watchdog run when the controller is silent.
-    pub actuators_deadline_ms: f64,
-    /// The simulated sensors stop measuring when the plant's truth is older
-    /// than this (a dead plant is no world to measure).
-    pub sensors_truth_timeout_ms: f64,
-    /// Offset of the sensors' period against the plant's.
-    pub sensors_phase_us: u64,
-    /// Offset of the supervisor's period against the plant's.
-    pub supervisor_phase_us: u64,
-    /// The plant node.
-    pub plant: rt_core::exec::rt::RtParams,
-    /// The sensors node.
-    pub sensors: rt_core::exec::rt::RtParams,
-    /// The supervisor node.
-    pub supervisor: rt_core::exec::rt::RtParams,
-    /// The actuators node.
-    pub actuators: rt_core::exec::rt::RtParams,
-    /// The controller node.
-    pub controller: rt_core::exec::rt::RtParams,
-}
-
-impl Default for LaunchConfig {
-    fn default() -> Self {
-        use rt_core::exec::rt::RtParams;
-        let rt = |priority: u8, cpu: usize| RtParams {
-            priority,
-            cpus: vec![cpu],
-            ..RtParams::default()
-        };
-        Self {
-            prefix: String::new(),
-            require_rt: false,
-            forbid_fault_injection: false,
-            dma_latency: true,
-            ready_timeout_s: 20.0,
-            stop_timeout_s: 5.0,
-            controller_deadline_ms: 5.0,
-            actuators_deadline_ms: 1.5,
-            sensors_truth_timeout_ms: 20.0,
-            sensors_phase_us: 200,
-            supervisor_phase_us: 600,
-            // The plant (which a vehicle does not have) runs alone on CPU
-            // 0; the control nodes share CPU 1, so a stall of one vCPU
-            // stops the supervisor together with what it watches (its
-            // timeouts count its own steps: such a stall is not silence),
-            // and the chain never waits behind a plant step. The
-            // supervisor has the highest priority: it is the safety layer.
-            plant: rt(70, 0),
-            supervisor: rt(85, 1),
-            sensors: rt(80, 1),
-            controller: rt(80, 1),
-            actuators: rt(80, 1),
-        }
-    }
-}
-
-impl LaunchConfig {
-    /// The real-time set-up of node `kind`.
-    pub fn rt(&self, kind: rt_core::NodeKind) -> &rt_core::exec::rt::RtParams {
-        use rt_core::NodeKind::*;
-        match kind {
-            Plant => &self.plant,
-            Sensors => &self.sensors,
-            Supervisor => &self.supervisor,
-            Actuators => &self.actuators,
-            Controller => &self.controller,
-        }
-    }
-
-    fn validate(&self) -> Result<(), ParamError> {
-        if !self
-            .prefix
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
-            || self.prefix.len() > 40
-        {
-            return Err(ParamError {
-                key: "launch.prefix".into(),
-                value: format!("{:?}", self.prefix),
-                expected: "at most 40 letters, digits, `_` or `-` (it names files in /dev/shm)"
-                    .into(),
-            });
-        }
-        check_range("launch.ready-timeout-s", self.ready_timeout_s, 0.1, 600.0)?;
-        check_range("launch.stop-timeout-s", self.stop_timeout_s, 0.1, 600.0)?;
-        check_range(
-            "launch.controller-deadline-ms",
-            self.controller_deadline_ms,
-            0.1,
-            1000.0,
-        )?;
-        check_range(
-            "launch.actuators-deadline-ms",
-            self.actuators_deadline_ms,
-            0.1,
-            100.0,
-        )?;
-        check_range(
-            "launch.sensors-truth-timeout-ms",
-            self.sensors_truth_timeout_ms,
-            1.0,
-            1000.0,
-        )?;
-        check_range(
-            "launch.sensors-phase-us",
-            self.sensors_phase_us as f64,
-            0.0,
-            999.0,
-        )?;
-        check_range(
-            "launch.supervisor-phase-us",
-            self.supervisor_phase_us as f64,
-            0.0,
-            999.0,
-        )?;
-        for k in rt_core::NodeKind::ALL {
-            self.rt(k).validate(&format!("launch.{}", k.name()))?;
-        }
-        Ok(())
-    }
-}
-
-/// The scenario and how it is recorded.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
-pub struct RunConfig {
-    /// Which bogie the car runs on (the `--vehicle` flag overrides it).
-    pub vehicle: Variant,
-    /// Constant running speed.
-    pub speed_kmh: f64,
-    /// Simulated duration.
-    pub duration_s: f64,
-    /// Track position of the car body centre at time zero.
-    pub start_position_m: f64,
-    /// The analysis window [start, end] of the summary's means; the default
-    /// has every wheelset of the baseline run in the circular curve.
-    pub window_s: [f64; 2],
-    /// The control period (one tick).
-    pub tick_us: u64,
-    /// RK4 steps per tick (one step of 1 ms stays within 0.1 µm of a 40
-    /// times finer step on the baseline run; lower speeds need more, and the
-    /// config check says how many).
-    pub substeps: u32,
-    /// Interval between recorded rows of the time series.
-    pub record_interval_ms: u64,
-    /// Seed of the pseudo-random generators (sensor noise and faults).
-    pub seed: u64,
-    /// Initial lateral offset of each wheelset, front to rear (a disturbance
-    /// for stability runs).
-    pub initial_lateral_offset_mm: [f64; 4],
-    /// The paper's idealised loop (simulation mode only): the actuators'
-    /// forces act in the tick whose sample they were computed from, so the
-    /// loop has no sample of delay (only the zero-order hold of the tick).
-    pub same_tick_actuation: bool,
-}
-
-impl Default for RunConfig {
-    fn default() -> Self {
-        Self {
-            vehicle: Variant::Active,
-            speed_kmh: 75.0,
-            duration_s: 50.0,
-            start_position_m: 0.0,
-            window_s: [15.0, 40.0],
-            tick_us: 1000,
-            substeps: 1,
-            record_interval_ms: 10,
-            seed: 1,
-            initial_lateral_offset_mm: [0.0; 4],
-            same_tick_actuation: false,
-        }
-    }
-}
-
-/// The track as a list of segments, `[[track.segment]]` in TOML.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
-pub struct TrackConfig {
-    /// The segments in running order.
-    pub segment: Vec<SegmentSpec>,
-}
-
-impl Default for TrackConfig {
-    fn default() -> Self {
-        Self {
-            segment: baseline_segments(),
-        }
-    }
-}
-
-/// Why a configuration could not be used.
-#[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
-    /// The file could not be read.
-    #[error("cannot read config file {path}: {error}")]
-    Read {
-        /// The file.
-        path: PathBuf,
-        /// What the OS said.
-        error: std::io::Error,
-    },
-    /// The file is not valid TOML.
-    #[error("{path}: {message}")]
-    Syntax {
-        /// The file.
-        path: PathBuf,
-        /// What was wrong, with the line.
-        message: String,
-    },
-    /// A key is unknown or its value of the wrong type.
-    #[error("{path}: `{key}`: {message}")]
-    Parse {
-        /// The file.
-        path: PathBuf,
-        /// The dotted key where parsing failed.
-        key: String,
-        /// What was wrong.
-        message: String,
-    },
-    /// A value is outside its physical range.
-    #[error("{path}: {error}")]
-    Range {
-        /// The file (or `<defaults>`).
-        path: PathBuf,
-        /// The key, the value and the range.
-        error: ParamError,
-    },
-    /// The track segments do not form a track.
-    #[error("{path}: {message}")]
-    Track {
-        /// The file (or `<defaults>`).
-        path: PathBuf,
-        /// What was wrong.
-        message: String,
-    },
 }
 
 impl Config {
@@ -474,27 +76,20 @@ impl Config {
     }
 
     /// Parses and validates config text; `path` only names it in errors.
+    /// The jobs' sections are taken out of the document and the rest is
+    /// the stack's, each part deserialised with its own unknown-key check.
     pub fn parse(text: &str, path: &Path) -> Result<Self, ConfigError> {
-        let parse_err = |key: String, message: String| ConfigError::Parse {
-            path: path.to_path_buf(),
-            key,
-            message,
-        };
-        let de = toml::Deserializer::parse(text).map_err(|e| ConfigError::Syntax {
-            path: path.to_path_buf(),
-            message: e.to_string().trim().to_string(),
-        })?;
-        let cfg: Config = serde_path_to_error::deserialize(de).map_err(|e| {
-            let key = e.path().to_string();
-            parse_err(
-                if key == "." {
-                    "(top level)".into()
-                } else {
-                    key
-                },
-                e.into_inner().to_string().trim().to_string(),
-            )
-        })?;
+        let doc = document(text, path)?;
+        let span = doc.span();
+        let (jobs, rest): (Vec<_>, Vec<_>) = doc
+            .into_inner()
+            .into_iter()
+            .partition(|(k, _)| JOB_SECTIONS.contains(&k.get_ref().as_ref()));
+        let part =
+            |entries: Vec<_>| toml::Spanned::new(span.clone(), entries.into_iter().collect());
+        let stack = from_document(part(rest), text, path).map_err(name_every_section)?;
+        let jobs = from_document(part(jobs), text, path)?;
+        let cfg = Config { stack, jobs };
         cfg.validate(path)?;
         Ok(cfg)
     }
@@ -509,146 +104,42 @@ impl Config {
 
     /// Checks every value against its range.
     pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
-        let range = |error| ConfigError::Range {
+        self.stack.validate(path)?;
+        let range = |error: ParamError| ConfigError::Range {
             path: path.to_path_buf(),
             error,
         };
-        self.vehicle.validate("vehicle").map_err(range)?;
-        self.contact.validate("contact").map_err(range)?;
-        self.sensors.validate("sensors").map_err(range)?;
-        self.controller.validate("controller").map_err(range)?;
-        self.actuators.validate("actuators").map_err(range)?;
-        self.supervisor.validate("supervisor").map_err(range)?;
-        self.launch.validate().map_err(range)?;
-        self.campaign.validate("campaign").map_err(range)?;
-        self.bench.validate("bench").map_err(range)?;
-        self.envelope.validate("envelope").map_err(range)?;
-        self.io.validate().map_err(range)?;
-        if self.supervisor.end_stop_stroke_m >= self.actuators.linkage.stroke_limit_m {
-            return Err(range(ParamError {
-                key: "supervisor.end-stop-stroke-m".into(),
-                value: self.supervisor.end_stop_stroke_m.to_string(),
-                expected: format!(
-                    "less than `actuators.linkage.stroke-limit-m` ({}): the actuator stops there",
-                    self.actuators.linkage.stroke_limit_m
-                ),
-            }));
-        }
-        let r = &self.run;
-        check_range("run.speed-kmh", r.speed_kmh, 1.0, 500.0).map_err(range)?;
-        check_range("run.duration-s", r.duration_s, 0.01, 86_400.0).map_err(range)?;
-        check_range("run.start-position-m", r.start_position_m, -1e6, 1e6).map_err(range)?;
-        check_range("run.window-s[0]", r.window_s[0], 0.0, r.duration_s).map_err(range)?;
-        check_range(
-            "run.window-s[1]",
-            r.window_s[1],
-            r.window_s[0],
-            r.duration_s,
-        )
-        .map_err(range)?;
-        check_range("run.tick-us", r.tick_us as f64, 100.0, 10_000.0).map_err(range)?;
-        check_range("run.substeps", r.substeps as f64, 1.0, 1000.0).map_err(range)?;
-        check_range(
-            "run.record-interval-ms",
-            r.record_interval_ms as f64,
-            1.0,
-            10_000.0,
-        )
-        .map_err(range)?;
-        if !(r.record_interval_ms * 1000).is_multiple_of(r.tick_us) {
-            return Err(range(ParamError {
-                key: "run.record-interval-ms".into(),
-                value: r.record_interval_ms.to_string(),
-                expected: format!("a whole number of ticks of {} us", r.tick_us),
-            }));
-        }
-        // The time series lives in memory until the run ends (about 0.6 kB
-        // a row, twice that as CSV text): bound it.
-        let rows = r.duration_s * 1e3 / r.record_interval_ms as f64;
-        if rows > MAX_ROWS {
-            let need_ms = (r.duration_s * 1e3 / MAX_ROWS).ceil();
-            return Err(range(ParamError {
-                key: "run.record-interval-ms".into(),
-                value: r.record_interval_ms.to_string(),
-                expected: format!(
-                    "at least {need_ms} for a {} s run: at most {MAX_ROWS} rows are recorded",
-                    r.duration_s
-                ),
-            }));
-        }
-        for (i, y) in r.initial_lateral_offset_mm.iter().enumerate() {
-            check_range(
-                &format!("run.initial-lateral-offset-mm[{i}]"),
-                *y,
-                -20.0,
-                20.0,
-            )
-            .map_err(range)?;
-        }
-        if self.track.segment.is_empty() {
-            return Err(ConfigError::Track {
-                path: path.to_path_buf(),
-                message: "`track.segment` is empty: give at least one segment".into(),
-            });
-        }
-        Track::new(&self.track.segment).map_err(|e| ConfigError::Track {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
-        // RK4 is stable for |λ h| below about 2.8. The stiffest motion is the
-        // lateral creep damping of a wheelset, 2 f22 / (m V); keep a margin.
-        let creep = plant::contact::creep_coefficients(&self.vehicle, &self.contact);
-        let v = r.speed_kmh / 3.6;
-        let h = r.tick_us as f64 * 1e-6 / r.substeps as f64;
-        let lambda = 2.0 * creep.f22_n / (self.vehicle.wheelset_mass_kg * v);
-        if lambda * h > 2.0 {
-            let need = (lambda * r.tick_us as f64 * 1e-6 / 2.0).ceil();
-            return Err(range(ParamError {
-                key: "run.substeps".into(),
-                value: r.substeps.to_string(),
-                expected: format!(
-                    "at least {need} at {} km/h: the integrator would be unstable",
-                    r.speed_kmh
-                ),
-            }));
-        }
-        // The same for the stiffest spring on a wheelset's yaw: an end
-        // stop, or the locked mechanism of a jam.
-        let l = &self.actuators.linkage;
-        for (key, k) in [
-            (
-                "actuators.linkage.end-stop-yaw-stiffness-n-m-per-rad",
-                l.end_stop_yaw_stiffness_n_m_per_rad,
-            ),
-            (
-                "actuators.linkage.locked-yaw-stiffness-n-m-per-rad",
-                l.locked_yaw_stiffness_n_m_per_rad,
-            ),
-        ] {
-            let max = (2.0 / h).powi(2) * self.vehicle.wheelset_yaw_inertia_kg_m2;
-            if k > max {
-                return Err(range(ParamError {
-                    key: key.into(),
-                    value: format!("{k:e}"),
-                    expected: format!(
-                        "at most {max:.3e} at a step of {} µs (more `run.substeps` allow more): \
-                         the integrator would be unstable",
-                        h * 1e6
-                    ),
-                }));
-            }
-        }
+        self.jobs.campaign.validate("campaign").map_err(range)?;
+        self.jobs.bench.validate("bench").map_err(range)?;
+        self.jobs.envelope.validate("envelope").map_err(range)?;
         Ok(())
     }
 
-    /// The configuration as TOML, loadable with `--config`.
+    /// The whole configuration as TOML, loadable with `--config`.
     pub fn to_toml(&self) -> String {
         toml::to_string(self).expect("a config always serialises")
     }
+}
 
-    /// The track the segments describe.
-    pub fn build_track(&self) -> Track {
-        Track::new(&self.track.segment).expect("validated")
+/// An unknown top-level key, found in the stack's part, is offered every
+/// section of the file, the jobs' too.
+fn name_every_section(e: ConfigError) -> ConfigError {
+    match e {
+        ConfigError::Parse { path, key, message } if !key.contains('.') => {
+            let message = match message.rfind(", expected one of ") {
+                Some(at) if message[..at].contains("unknown field") => {
+                    let all: Vec<String> = SECTIONS
+                        .iter()
+                        .chain(&JOB_SECTIONS)
+                        .map(|s| format!("`{s}`"))
+                        .collect();
+                    format!("{}, expected one of {}", &message[..at], all.join(", "))
+                }
+                _ => message,
+            };
+            ConfigError::Parse { path, key, message }
+        }
+        e => e,
     }
 }
 
@@ -661,99 +152,51 @@ mod tests {
     }
 
     #[test]
-    fn empty_file_is_the_baseline_and_round_trips() {
+    fn empty_file_is_the_baseline_and_the_whole_file_round_trips() {
         let cfg = parse("").unwrap();
         assert_eq!(cfg, Config::baseline());
-        assert_eq!(parse(&cfg.to_toml()).unwrap(), cfg);
+        let mut changed = cfg.clone();
+        changed.jobs.bench.percentile = 99.0;
+        changed.stack.run.speed_kmh = 40.0;
+        assert_eq!(parse(&changed.to_toml()).unwrap(), changed);
     }
 
-    /// Regression: a partial `[controller.feedforward]` table used to take
-    /// the keys it left out from the paper's gains, so setting only `i`
-    /// silently gave the feed-forward law the paper's D of 4.3e6 (and an
-    /// unstable loop).
     #[test]
-    fn a_partial_feedforward_table_keeps_that_laws_own_defaults() {
-        let cfg = parse(
-            "[controller.feedforward]
-i = 1e7
-",
-        )
-        .unwrap();
-        let g = &cfg.controller.feedforward;
-        assert_eq!((g.p, g.i, g.d), (1e7, 1e7, 0.0));
-        assert_eq!(cfg.controller.paper, controller::PidGains::default());
-        let e = parse(
-            "[controller.feedforward]
-q = 1
-",
-        )
-        .unwrap_err();
-        let msg = e.to_string();
+    fn a_jobs_section_and_the_stacks_are_read_from_one_file() {
+        let cfg = parse("[run]\nspeed-kmh = 40.0\n[bench]\npercentile = 99.0\n").unwrap();
+        assert_eq!(cfg.run.speed_kmh, 40.0);
+        assert_eq!(cfg.jobs.bench.percentile, 99.0);
+    }
+
+    #[test]
+    fn an_unknown_key_in_a_jobs_section_is_named_with_its_line() {
+        let msg = parse("[bench]\nfoo = 1\n").unwrap_err().to_string();
+        assert!(msg.contains("`bench.foo`"), "{msg}");
+        assert!(msg.contains("line 2"), "{msg}");
+    }
+
+    #[test]
+    fn an_unknown_section_is_offered_every_section_of_the_file() {
+        let msg = parse("[controler]\nkind = \"paper\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("unknown field `controler`"), "{msg}");
+        assert!(msg.contains("line 1"), "{msg}");
+        for s in SECTIONS.iter().chain(&JOB_SECTIONS) {
+            assert!(msg.contains(&format!("`{s}`")), "{s}: {msg}");
+        }
+    }
+
+    #[test]
+    fn a_stack_key_keeps_its_line_and_a_jobs_range_is_checked() {
+        let msg = parse("[run]\nspeed-kmh = \"x\"\n").unwrap_err().to_string();
         assert!(
-            msg.contains("controller.feedforward") && msg.contains("q"),
+            msg.contains("`run.speed-kmh`") && msg.contains("line 2"),
             "{msg}"
         );
-    }
-
-    #[test]
-    fn unknown_key_is_named_with_its_table() {
-        let e = parse("[vehicle.primary]\nlateral-stiffnes-n-per-m = 1\n").unwrap_err();
-        let msg = e.to_string();
-        assert!(msg.contains("vehicle.primary"), "{msg}");
-        assert!(msg.contains("lateral-stiffnes-n-per-m"), "{msg}");
-    }
-
-    #[test]
-    fn wrong_type_is_named_with_its_key() {
-        let e = parse("[run]\nspeed-kmh = \"fast\"\n").unwrap_err();
-        assert!(e.to_string().contains("run.speed-kmh"), "{e}");
-    }
-
-    #[test]
-    fn out_of_range_is_named_with_its_key() {
-        let e = parse("[contact]\nfriction-coefficient = 3.0\n").unwrap_err();
-        assert!(
-            e.to_string().contains("contact.friction-coefficient"),
-            "{e}"
-        );
-        let e = parse("[run]\nwindow-s = [10.0, 60.0]\n").unwrap_err();
-        assert!(e.to_string().contains("run.window-s[1]"), "{e}");
-    }
-
-    #[test]
-    fn a_bad_segment_is_named_by_index() {
-        let e = parse("[[track.segment]]\nkind = \"curve\"\nlength-m = 10\nradius-m = 2\ncant-mm = 0\ndirection = \"left\"\n")
-            .unwrap_err();
-        assert!(e.to_string().contains("track.segment[0].radius-m"), "{e}");
-    }
-
-    #[test]
-    fn a_run_too_long_for_its_record_interval_is_refused_before_it_allocates() {
-        let e = parse("[run]\nduration-s = 86400.0\nrecord-interval-ms = 1\n").unwrap_err();
-        let msg = e.to_string();
-        assert!(
-            msg.contains("run.record-interval-ms") && msg.contains("at least 173"),
-            "{msg}"
-        );
-    }
-
-    #[test]
-    fn a_jam_stiffer_than_the_step_can_integrate_is_refused() {
-        let e = parse("[actuators.linkage]\nlocked-yaw-stiffness-n-m-per-rad = 9e9\n").unwrap_err();
-        let m = e.to_string();
-        assert!(
-            m.contains("actuators.linkage.locked-yaw-stiffness-n-m-per-rad"),
-            "{m}"
-        );
-        assert!(m.contains("run.substeps"), "{m}");
-        // More substeps make it fine.
-        parse("[run]\nsubsteps = 4\n[actuators.linkage]\nlocked-yaw-stiffness-n-m-per-rad = 9e9\n")
-            .unwrap();
-    }
-
-    #[test]
-    fn too_few_substeps_for_the_speed_are_refused() {
-        let e = parse("[run]\nspeed-kmh = 2.0\nsubsteps = 1\n").unwrap_err();
-        assert!(e.to_string().contains("run.substeps"), "{e}");
+        let msg = parse("[bench]\npercentile = 120.0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("bench.percentile"), "{msg}");
     }
 }

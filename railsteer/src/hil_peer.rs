@@ -25,11 +25,6 @@
 //! its own run folder: the time series, plots and summary of the physics,
 //! and `peer.json` with the link's counters.
 
-use crate::config::Config;
-use crate::graph::{self, LocalTransport, Transport};
-use crate::process::report::PlantReport;
-use crate::record::{ActiveRow, Recorder};
-use crate::simrun::build_plant;
 use anyhow::Context;
 use iolink::{Counters, Demand, Feedback, Link, Measurement};
 use plant::node::PlantNode;
@@ -40,6 +35,11 @@ use rt_core::node::Node;
 use rt_core::port::{Publisher, SendError, Subscriber};
 use sensors::SensorsNode;
 use serde::{Deserialize, Serialize};
+use stack::config::Config;
+use stack::graph::{self, LocalTransport, Transport};
+use stack::node::report::PlantReport;
+use stack::parts::build_plant;
+use stack::record::{ActiveRow, TimeSeries};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -116,13 +116,13 @@ pub fn run(opts: PeerOptions) -> anyhow::Result<PeerReport> {
     let ticks_planned = (cfg.run.duration_s * 1e9 / tick_ns as f64).round() as u64;
     let every = cfg.run.record_interval_ms * 1_000_000 / tick_ns;
 
-    let measurement_link: Link<(), Measurement> = crate::process::io::bind(
+    let measurement_link: Link<(), Measurement> = stack::node::io::bind(
         "io.box-sensors-addr",
         io.box_sensors_addr,
         io.sensors_addr,
         0,
     )?;
-    let mut demand_link: Link<Demand, Feedback> = crate::process::io::bind(
+    let mut demand_link: Link<Demand, Feedback> = stack::node::io::bind(
         "io.box-actuators-addr",
         io.box_actuators_addr,
         io.actuators_addr,
@@ -148,7 +148,7 @@ pub fn run(opts: PeerOptions) -> anyhow::Result<PeerReport> {
             epoch_ns: opts.epoch_ns,
         },
     );
-    let mut recorder = Recorder::new(outer_is_left, (ticks_planned / every + 2) as usize);
+    let mut recorder = TimeSeries::new(outer_is_left, (ticks_planned / every + 2) as usize);
 
     let (attestation, hold) = rt::apply("hil-peer", &cfg.launch.plant, cfg.launch.dma_latency);
     if !attestation.complete() {
@@ -162,7 +162,7 @@ pub fn run(opts: PeerOptions) -> anyhow::Result<PeerReport> {
     let mut run_start_ns = None;
     let (mut tick, mut held, mut misses, mut watchdog_ticks) = (0u64, 0u64, 0u64, 0u64);
     let mut feedback = ActuatorState::default();
-    let observe = |recorder: &mut Recorder, plant: &PlantNode<_, _>, a: &ActuatorState| {
+    let observe = |recorder: &mut TimeSeries, plant: &PlantNode<_, _>, a: &ActuatorState| {
         // The box knows permits, not the supervisor's mode, nor the
         // controller's references (a launch fills both in).
         let mode = if a.enabled.iter().any(|&e| e != 0) {
@@ -311,7 +311,7 @@ fn write_folder(
     dir: &Path,
     cfg: &Config,
     report: &PeerReport,
-    rows: Vec<crate::record::Row>,
+    rows: Vec<stack::record::Row>,
     outer_is_left: bool,
     ticks: u64,
 ) -> anyhow::Result<()> {
@@ -327,7 +327,7 @@ fn write_folder(
         run_start_ns: report.run_start_ns,
     };
     write("plant-rows.json", serde_json::to_string(&plant_report)?)?;
-    let outcome = crate::simrun::SimOutcome {
+    let outcome = stack::simrun::SimOutcome {
         variant: plant::Variant::Active,
         rows: plant_report.rows,
         outer_is_left,

@@ -12,13 +12,13 @@
 //! up, on the frames, commands and actuator states stamped since its last
 //! step, and its faults are set against the recorded permits'.
 
-use crate::config::Config;
-use crate::graph::{self, LocalTransport, Transport};
-use crate::recording::Tape;
 use rt_core::msg::{ActuatorState, ControlCommand, Mode, Permit, SensorFrame, WHEELSETS};
 use rt_core::node::Node;
 use rt_core::port::{Publisher, Subscriber};
 use serde::Serialize;
+use stack::config::Config;
+use stack::graph::{self, LocalTransport, Transport};
+use stack::recording::Tape;
 use std::collections::HashMap;
 use supervisor::{Inputs, Supervisor};
 

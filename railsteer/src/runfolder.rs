@@ -1,12 +1,12 @@
 //! The run folder: one new directory per run, holding the effective config,
 //! the time series, the plots and the summary.
 
-use crate::config::Config;
 use crate::plot::{line_chart, Panel, Series};
-use crate::record::{to_csv, Row, WheelsetRow};
-use crate::simrun::SimOutcome;
 use crate::summary::{summarise, Summary};
 use sha2::{Digest, Sha256};
+use stack::config::Config;
+use stack::record::{to_csv, Row, WheelsetRow};
+use stack::simrun::SimOutcome;
 use std::path::{Path, PathBuf};
 
 /// Why a run folder could not be written.
@@ -207,7 +207,7 @@ pub fn write_plots(dir: &Path, runs: &[(&str, &[Row])]) -> Result<(), RunFolderE
         .iter()
         .find(|(_, r)| r.first().is_some_and(|x| x.active.is_some()))
     {
-        let series = |pick: fn(&crate::record::ActuationRow) -> f64| -> Vec<Series> {
+        let series = |pick: fn(&stack::record::ActuationRow) -> f64| -> Vec<Series> {
             (0..4)
                 .map(|i| Series {
                     label: format!("actuator {}", i + 1),

@@ -1,9 +1,9 @@
 //! `summary.json`: the figures of a run, computed from its time series.
 
-use crate::config::Config;
-use crate::record::Row;
-use crate::simrun::SimOutcome;
 use serde::Serialize;
+use stack::config::Config;
+use stack::record::Row;
+use stack::simrun::SimOutcome;
 
 /// Per-wheelset figures.
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -226,8 +226,8 @@ impl ReplayComparison {
     /// Compares `run`'s commands with `recorded`'s, frame by frame.
     pub fn new(
         recording: &std::path::Path,
-        recorded: &crate::recording::Tape,
-        run: &crate::recording::Tape,
+        recorded: &stack::recording::Tape,
+        run: &stack::recording::Tape,
     ) -> Self {
         let by_frame: std::collections::HashMap<u64, &rt_core::msg::ControlCommand> =
             recorded.commands.iter().map(|c| (c.frame_seq, c)).collect();
@@ -265,7 +265,7 @@ fn in_window(rows: &[Row], w: [f64; 2]) -> impl Iterator<Item = &Row> {
         .filter(move |r| r.t_s >= w[0] - 1e-9 && r.t_s <= w[1] + 1e-9)
 }
 
-fn active_max(rows: &[Row], pick: impl Fn(&crate::record::ActiveRow) -> f64) -> Option<f64> {
+fn active_max(rows: &[Row], pick: impl Fn(&stack::record::ActiveRow) -> f64) -> Option<f64> {
     rows.first()?.active?;
     Some(
         rows.iter()

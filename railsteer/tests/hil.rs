@@ -153,7 +153,7 @@ fn the_loop_through_the_hil_peer_over_udp_has_the_simulations_physics() {
 
     // The physics, row by row against the simulation runtime.
     let cfg = railsteer::config::Config::load(&cfg_path).unwrap();
-    let sim = railsteer::simrun::run(&cfg, plant::Variant::Active);
+    let sim = stack::simrun::run(&cfg, plant::Variant::Active);
     same_physics(&cfg, &sim, &d.join("timeseries.csv"), "over UDP");
     // The references came back from the recording into the rows.
     let sim_summary = railsteer::summary::summarise(&cfg, &sim, "", 1.0);
@@ -395,7 +395,7 @@ fn a_damaged_link_is_counted_nothing_bad_is_applied_and_its_loss_ends_passive() 
 
     // None applied: the frames the controller and supervisor saw.
     let d = tmp.path().join("runs").join("launch-udp-001");
-    let tape = railsteer::recording::read(&d.join("recording.mcap")).unwrap();
+    let tape = stack::recording::read(&d.join("recording.mcap")).unwrap();
     let seqs: Vec<u64> = tape.frames.iter().map(|f| f.header.seq).collect();
     assert!(seqs.windows(2).all(|w| w[0] < w[1]), "in order, once each");
     for bad in [m.corrupted, m.overtaken, m.truncated]

@@ -125,7 +125,7 @@ fn assert_passive(header: &[String], row: &[String]) {
 /// actuators' CPU is an old one (a test run once found a row 50 ms after
 /// the detection showing the actuators' last state from before it).
 fn assert_passive_from(dir: &Path, detected_s: f64, wheelsets: std::ops::Range<usize>) {
-    let tape = railsteer::recording::read(&run_dir(dir).join("recording.mcap")).unwrap();
+    let tape = stack::recording::read(&run_dir(dir).join("recording.mcap")).unwrap();
     let from = tape
         .truth
         .iter()
@@ -205,7 +205,7 @@ fn an_orderly_launch_matches_the_simulation_and_leaves_nothing_behind() {
     // code, only the timing differs (a late wake-up of the plant catches up
     // with the forces it last had).
     let cfg = railsteer::config::Config::load(&cfg_path).unwrap();
-    let sim_run = railsteer::simrun::run(&cfg, plant::Variant::Active);
+    let sim_run = stack::simrun::run(&cfg, plant::Variant::Active);
     let sim = railsteer::summary::summarise(&cfg, &sim_run, "", 1.0);
     for (w, ws) in sim.wheelsets.iter().enumerate() {
         let l = &s["wheelsets"][w];
@@ -229,7 +229,7 @@ fn an_orderly_launch_matches_the_simulation_and_leaves_nothing_behind() {
     same_physics(&cfg, &sim_run, &d.join("timeseries.csv"), "in process mode");
     // Every topic was recorded, and the recording replays in simulation
     // mode to exactly the recorded commands.
-    let tape = railsteer::recording::read(&d.join("recording.mcap")).unwrap();
+    let tape = stack::recording::read(&d.join("recording.mcap")).unwrap();
     assert!(tape.truncated.is_none(), "{:?}", tape.truncated);
     assert!(tape.frames.len() > 7000 && tape.truth.len() > 7000);
     assert!(tape.commands.len() > 7000 && tape.permits.len() > 7000);
@@ -270,7 +270,7 @@ fn an_orderly_launch_matches_the_simulation_and_leaves_nothing_behind() {
         Some(tape.frames.len() as u64)
     );
     assert!(rp["commands_compared"].as_u64().unwrap() > 2000, "{rp}");
-    let again = railsteer::recording::read(
+    let again = stack::recording::read(
         &tmp.path()
             .join("runs")
             .join("launch-replay-001")
@@ -375,7 +375,7 @@ fn a_launcher_killed_with_sigkill_leaves_no_process_and_no_shared_memory() {
     assert_eq!(processes(&p), Vec::<String>::new());
     assert_eq!(leftovers(&p), Vec::<String>::new());
     // The recording of the killed run reads up to its last complete chunk.
-    let tape = railsteer::recording::read(&run_dir(tmp.path()).join("recording.mcap")).unwrap();
+    let tape = stack::recording::read(&run_dir(tmp.path()).join("recording.mcap")).unwrap();
     assert!(tape.truncated.is_some());
     assert!(!tape.frames.is_empty() && !tape.commands.is_empty());
 }

@@ -5,8 +5,8 @@
 
 use plant::Variant;
 use railsteer::config::Config;
-use railsteer::simrun::{self, Hooks};
 use rt_core::msg::{ActuatorState, Permit};
+use stack::simrun::{self, Hooks};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicU64, Ordering};
 

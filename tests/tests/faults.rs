@@ -5,12 +5,12 @@ use plant::track::SegmentSpec;
 use plant::Variant;
 use railsteer::campaign;
 use railsteer::config::Config;
-use railsteer::simrun;
+use stack::simrun;
 
 #[test]
 fn every_case_of_the_campaign_is_detected_in_budget_and_ends_passive() {
     let cfg = Config::baseline();
-    let r = campaign::run(&cfg);
+    let r = campaign::run(&cfg, &cfg.jobs.campaign);
     assert_eq!(r.failed, 0, "\n{}", campaign::table(&r));
     assert!(
         r.cases.len() >= 80,
@@ -35,7 +35,10 @@ fn every_case_of_the_campaign_is_detected_in_budget_and_ends_passive() {
         }
         assert!(c.detected, "{what}");
         assert!(c.detection_ms.unwrap() <= c.budget_ms, "{what}");
-        assert!(c.passive_ms.unwrap() <= cfg.campaign.passive_ms, "{what}");
+        assert!(
+            c.passive_ms.unwrap() <= cfg.jobs.campaign.passive_ms,
+            "{what}"
+        );
         assert!(!c.actuation_while_latched, "{what}");
         assert!(!c.flange_by_reaction, "{what}");
         // The supervisor latched, or (dead) the actuators' watchdog acted.

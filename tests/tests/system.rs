@@ -3,10 +3,10 @@
 use plant::stability::critical_speed;
 use plant::{Variant, Vehicle};
 use railsteer::config::Config;
-use railsteer::record::to_csv;
 use railsteer::runfolder::sha256_hex;
-use railsteer::simrun;
 use railsteer::summary::summarise;
+use stack::record::to_csv;
+use stack::simrun;
 
 fn baseline_summary(variant: Variant) -> railsteer::summary::Summary {
     let cfg = Config::baseline();
@@ -412,12 +412,12 @@ fn after_a_re_arm_the_default_law_takes_over_from_where_the_wheelsets_are() {
     ))
     .unwrap();
     let cfg = tests::config(&format!("{text}\n[supervisor]\nauto-rearm-s = 1.5\n"));
-    let plan = railsteer::faults::FaultPlan::parse(
+    let plan = stack::faults::FaultPlan::parse(
         "[[fault]]\nkind = \"nan\"\ntarget = \"ws2-a\"\nat-s = 1.5\nduration-s = 0.5\n",
         std::path::Path::new("plan.toml"),
     )
     .unwrap();
-    let mut h = railsteer::faults::SimInjector::new(&plan, 1e-3, 1, 0.0);
+    let mut h = stack::faults::Injector::new(&plan, 1e-3, 1, 0.0);
     let out = simrun::run_with(&cfg, Variant::Active, &mut h);
     assert_eq!(out.faults.len(), 1, "{:?}", out.faults);
     assert_eq!(out.faults[0].code, supervisor::FaultCode::NonFinite);
@@ -560,7 +560,7 @@ fn lock_in(out: &simrun::SimOutcome, freq: f64, t0: f64, t1: f64) -> f64 {
 #[test]
 fn a_frequency_sweep_of_the_nonlinear_loop_matches_the_linear_prediction() {
     use plant::model::{wheelset_dof, State};
-    use railsteer::control_analysis::{closed_loop, reference_gain, Estimator, LinearLaw};
+    use stack::control_analysis::{closed_loop, reference_gain, Estimator, LinearLaw};
     let cfg = sweep_config(8.0, 1000.0);
     let v = Vehicle::new(
         &cfg.vehicle,
@@ -599,7 +599,7 @@ fn a_frequency_sweep_of_the_nonlinear_loop_matches_the_linear_prediction() {
 /// sweep above.
 #[test]
 fn the_reported_bandwidth_is_where_the_nonlinear_loop_is_3_db_down() {
-    use railsteer::control_analysis::reference_response;
+    use stack::control_analysis::reference_response;
     let cfg = sweep_config(20.0, 5000.0);
     let (dc, bw, roll) = reference_response(&cfg, "straight", 20.0, 1.5e-3, &[1e-4]);
     let (bw, roll) = (bw.unwrap(), roll.unwrap());
@@ -632,7 +632,7 @@ fn the_reported_bandwidth_is_where_the_nonlinear_loop_is_3_db_down() {
 #[test]
 fn a_reference_sweep_of_the_default_law_confirms_its_bandwidth() {
     use plant::model::{wheelset_dof, State};
-    use railsteer::control_analysis::{bandwidth_of, closed_loop, reference_gain, LinearLaw};
+    use stack::control_analysis::{bandwidth_of, closed_loop, reference_gain, LinearLaw};
     let base = sweep_config_of("kind = \"two-dof\"", 1.0, 2000.0);
     let v = Vehicle::new(
         &base.vehicle,
@@ -793,7 +793,7 @@ fn settling_time_is_where_the_offset_stays_within_its_band() {
             .filter(|r| (start..end).contains(&(r.position_m + ahead)))
             .collect();
         let entered = body[0].t_s;
-        let err = |r: &railsteer::record::Row| {
+        let err = |r: &stack::record::Row| {
             (r.wheelsets[i].lateral_m - r.active.unwrap().wheelsets[i].reference_m).abs()
         };
         let k = body

@@ -78,9 +78,9 @@ fn parse_kind(s: &str) -> Result<controller::ControllerKind, String> {
 #[derive(Serialize)]
 struct ControlOut {
     controller: String,
-    loops: Vec<railsteer::control_analysis::LoopReport>,
+    loops: Vec<stack::control_analysis::LoopReport>,
     #[serde(flatten)]
-    margins: railsteer::control_analysis::TimingMargins,
+    margins: stack::control_analysis::TimingMargins,
 }
 
 #[derive(Serialize)]
@@ -126,7 +126,7 @@ fn envelope(
     if let Some(k) = kind {
         cfg.controller.kind = k;
     }
-    let report = railsteer::envelope::run(&cfg);
+    let report = railsteer::envelope::run(&cfg, &cfg.jobs.envelope);
     let dir = railsteer::runfolder::new_run_dir(&out, "envelope")?;
     let table = railsteer::envelope::table(&report);
     std::fs::write(dir.join("envelope.txt"), &table)?;
@@ -259,10 +259,10 @@ fn control(
 ) -> anyhow::Result<()> {
     let cfg = super::load_config(config.as_deref())?;
     rt_core::param::check_range("--at-s", at_s, 1.0, cfg.run.duration_s)?;
-    let mut reports = railsteer::control_analysis::analyse(&cfg, at_s);
+    let mut reports = stack::control_analysis::analyse(&cfg, at_s);
     let margins = kind.map(|k| {
         reports.retain(|r| r.controller == k.name());
-        railsteer::control_analysis::timing_margins(&cfg, k, at_s)
+        stack::control_analysis::timing_margins(&cfg, k, at_s)
     });
     if json {
         match margins {

@@ -26,7 +26,8 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<u8> {
     let cfg = super::load_config(args.config.as_deref())?;
     let (dir, s) = bench::run(BenchOptions {
-        cfg,
+        bench: cfg.jobs.bench.clone(),
+        cfg: cfg.stack,
         duration_s: args.duration,
         out: args.out,
     })?;
@@ -77,7 +78,7 @@ pub fn run_node(args: NodeArgs) -> anyhow::Result<u8> {
     let rt_of = args.rt_of.kind();
     let code = chain::run(&ChainArgs {
         role: args.role,
-        cfg,
+        cfg: cfg.stack,
         rt_of,
         prefix: args.prefix,
         dir: args.dir,

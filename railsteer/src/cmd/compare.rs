@@ -17,7 +17,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let cfg = args.load()?;
     let dir = new_run_dir(&args.out, "compare")?;
     let start = super::wall_now();
-    let clock = move || start.elapsed().as_secs_f64();
+    let clock = move || super::wall_seconds_since(start);
     let cmp = compare(&cfg, &dir, &clock)
         .with_context(|| format!("writing comparison folder {}", dir.display()))?;
     if args.json {

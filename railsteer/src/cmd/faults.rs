@@ -49,10 +49,13 @@ pub fn run(c: FaultsCommand) -> anyhow::Result<u8> {
     let FaultsCommand::Campaign(args) = c;
     let cfg = super::load_config(args.config.as_deref())?;
     let (report, dir) = match args.mode {
-        ModeArg::Sim => (campaign::run(&cfg), new_run_dir(&args.out, "campaign-sim")?),
+        ModeArg::Sim => (
+            campaign::run(&cfg, &cfg.jobs.campaign),
+            new_run_dir(&args.out, "campaign-sim")?,
+        ),
         ModeArg::Launch => {
             let dir = new_run_dir(&args.out, "campaign-launch")?;
-            (campaign::run_launch(&cfg, &dir)?, dir)
+            (campaign::run_launch(&cfg, &cfg.jobs.campaign, &dir)?, dir)
         }
     };
     let json = serde_json::to_string_pretty(&report)?;

@@ -53,7 +53,7 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
         io.box_sensors_addr, io.sensors_addr, io.box_actuators_addr, io.actuators_addr
     );
     let report = hil_peer::run(PeerOptions {
-        cfg,
+        cfg: cfg.stack,
         dir: dir.clone(),
         epoch_ns: args.epoch_ns.unwrap_or_else(monotonic_ns),
         stop,

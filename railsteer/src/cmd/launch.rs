@@ -62,7 +62,7 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
         }
     }
     let out = launch(LaunchOptions {
-        cfg,
+        cfg: cfg.stack,
         duration_s: args.duration,
         out: args.out,
         status: !args.quiet,

@@ -69,3 +69,9 @@ pub fn load_config(path: Option<&Path>) -> Result<Config, ConfigError> {
 pub fn wall_now() -> std::time::Instant {
     std::time::Instant::now()
 }
+
+/// Wall seconds since `t0` (from [`wall_now`]).
+#[allow(clippy::disallowed_methods)]
+pub fn wall_seconds_since(t0: std::time::Instant) -> f64 {
+    t0.elapsed().as_secs_f64()
+}

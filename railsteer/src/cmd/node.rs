@@ -1,8 +1,9 @@
 //! `railsteer node <kind>`: one node of a launch (started by the launcher,
 //! not by hand).
 
-use railsteer::process::node::{run as run_node, NodeArgs};
+use railsteer::config::Config;
 use rt_core::NodeKind;
+use stack::node::{run as run_node, NodeArgs};
 
 /// The node kinds, as typed.
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -63,7 +64,7 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
     let kind = args.kind.kind();
     let code = run_node(&NodeArgs {
         kind,
-        config: args.config,
+        cfg: Config::load(&args.config)?.stack,
         prefix: args.prefix,
         epoch_ns: args.epoch_ns,
         dir: args.dir,

@@ -22,11 +22,11 @@ pub struct Args {
 /// Runs the replay; exit code 3 when a recomputed command differs.
 pub fn run(args: Args) -> anyhow::Result<u8> {
     let path = if args.recording.is_dir() {
-        args.recording.join(railsteer::recording::FILE)
+        args.recording.join(stack::recording::FILE)
     } else {
         args.recording.clone()
     };
-    let tape = railsteer::recording::read(&path)?;
+    let tape = stack::recording::read(&path)?;
     let cfg = match &args.config {
         Some(p) => Config::load(p)?,
         None => {

@@ -3,8 +3,8 @@
 use anyhow::Context;
 use plant::Variant;
 use railsteer::runfolder::{new_run_dir, write_sim_run};
-use railsteer::simrun;
 use railsteer::summary::Summary;
+use stack::simrun;
 
 /// Options of `railsteer sim`.
 #[derive(clap::Args)]
@@ -47,32 +47,32 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let json = args.run.json;
     let variant = cfg.run.vehicle;
     let plan = match &args.faults {
-        Some(p) => railsteer::faults::FaultPlan::load(p)?,
+        Some(p) => stack::faults::FaultPlan::load(p)?,
         None => Vec::new(),
     };
     if !plan.is_empty() && variant != Variant::Active {
         anyhow::bail!("a fault plan needs the active vehicle (`--vehicle active`)");
     }
     let t0 = super::wall_now();
-    let mut injector = railsteer::faults::SimInjector::new(
+    let mut injector = stack::faults::Injector::new(
         &plan,
         cfg.run.tick_us as f64 * 1e-6,
         cfg.run.seed,
         cfg.actuators.linkage.locked_yaw_stiffness_n_m_per_rad,
     );
-    let wall_zero = railsteer::recording::wall_clock_ns();
-    let mut tap = railsteer::recording::SimTap::new(&mut injector);
+    let wall_zero = stack::recording::wall_clock_ns();
+    let mut tap = stack::recording::SimTap::new(&mut injector);
     let out = if cfg.recording.enabled {
         simrun::run_with(&cfg, variant, &mut tap)
     } else {
         simrun::run_with(&cfg, variant, tap.inner_mut())
     };
-    let wall_s = t0.elapsed().as_secs_f64();
+    let wall_s = super::wall_seconds_since(t0);
     let dir = new_run_dir(args_out, &format!("sim-{}", variant.name()))?;
     let summary = write_sim_run(&dir, &cfg, &out, cfg.run.duration_s / wall_s.max(1e-9))
         .with_context(|| format!("writing run folder {}", dir.display()))?;
     if cfg.recording.enabled {
-        let path = dir.join(railsteer::recording::FILE);
+        let path = dir.join(stack::recording::FILE);
         tap.write(&path, &cfg.to_toml(), wall_zero)?;
     }
     if json {

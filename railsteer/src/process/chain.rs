@@ -14,13 +14,13 @@
 //! (not `rt_core::ipc`), so what they measure is iceoryx2 and the kernel,
 //! and they record into the same off-path timing queue as the nodes.
 
-use crate::config::Config;
 use anyhow::{bail, Context};
 use iceoryx2::prelude::*;
 use rt_core::exec::alloc::LoopGuard;
 use rt_core::exec::clock::monotonic_ns;
 use rt_core::exec::timing::{self, Metric};
 use rt_core::msg::{ControlCommand, Header, SensorFrame};
+use stack::config::Config;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
 use std::time::Duration;
@@ -111,7 +111,7 @@ pub fn run(args: &ChainArgs) -> anyhow::Result<i32> {
 
 fn run_inner(args: &ChainArgs) -> anyhow::Result<i32> {
     let stop = rt_core::exec::stop_flag()?;
-    let recorder = timing::Recorder::start().context("starting the timing thread")?;
+    let recorder = timing::Histograms::start().context("starting the timing thread")?;
     let probe = recorder.probe();
     let l = &args.cfg.launch;
     match args.role {

@@ -114,12 +114,12 @@ fn csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
 /// and the forces by 7 kN for about 100 ms, 2 % of the window.
 pub fn same_physics(
     cfg: &railsteer::config::Config,
-    sim: &railsteer::simrun::SimOutcome,
+    sim: &stack::simrun::SimOutcome,
     run_csv: &Path,
     how: &str,
 ) {
     let sim_path = run_csv.with_file_name("simulated.csv");
-    std::fs::write(&sim_path, railsteer::record::to_csv(&sim.rows)).unwrap();
+    std::fs::write(&sim_path, stack::record::to_csv(&sim.rows)).unwrap();
     let (h, rows) = csv(run_csv);
     let (h_sim, sim_rows) = csv(&sim_path);
     assert_eq!(h, h_sim);

@@ -6,6 +6,7 @@ use nix::sys::time::TimeSpec;
 use nix::time::{clock_gettime, clock_nanosleep, ClockId, ClockNanosleepFlags};
 
 /// Nanoseconds of `CLOCK_MONOTONIC`.
+#[allow(clippy::disallowed_methods)] // The real clock itself.
 pub fn monotonic_ns() -> u64 {
     // clock_gettime on CLOCK_MONOTONIC cannot fail on Linux (the clock
     // always exists and the pointer is valid); 0 is never returned in
@@ -18,6 +19,7 @@ pub fn monotonic_ns() -> u64 {
 /// Sleeps until the absolute monotonic time `at_ns` (`TIMER_ABSTIME`, so a
 /// late wake-up never shifts the next one). A signal ends the sleep early;
 /// the caller's loop checks its stop flag and sleeps again.
+#[allow(clippy::disallowed_methods)] // The real clock itself.
 pub fn sleep_until(at_ns: u64) {
     let t = TimeSpec::new(
         (at_ns / 1_000_000_000) as i64,

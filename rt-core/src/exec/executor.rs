@@ -102,7 +102,7 @@ pub struct Finished {
 pub struct Executor {
     clock: RunClock,
     now: Rc<Cell<u64>>,
-    recorder: timing::Recorder,
+    recorder: timing::Histograms,
     probe: Probe,
     stop: Arc<AtomicBool>,
     control: IpcSubscriber<LaunchControl>,
@@ -125,7 +125,7 @@ impl Executor {
         stop: Arc<AtomicBool>,
     ) -> anyhow::Result<Self> {
         use anyhow::Context;
-        let recorder = timing::Recorder::start().context("starting the timing thread")?;
+        let recorder = timing::Histograms::start().context("starting the timing thread")?;
         Ok(Self {
             clock,
             now: Rc::new(Cell::new(0)),

@@ -123,7 +123,7 @@ mod tests {
         {
             let ipc = IpcNode::new("wrap", &prefix).unwrap();
             let mut tx = ipc.publisher::<SensorFrame>("sensors/frame").unwrap();
-            let recorder = super::super::timing::Recorder::start().unwrap();
+            let recorder = super::super::timing::Histograms::start().unwrap();
             let timed = Timed::new(
                 ipc.subscriber::<SensorFrame>("sensors/frame").unwrap(),
                 Rc::new(Cell::new(0)),

@@ -115,7 +115,7 @@ pub fn percentiles(h: &Histogram<u64>) -> Percentiles {
 }
 
 /// The histograms, filled by the background thread.
-pub struct Recorder {
+pub struct Histograms {
     probe: Probe,
     stop: Arc<AtomicBool>,
     thread: Option<std::thread::JoinHandle<Vec<Histogram<u64>>>>,
@@ -126,7 +126,7 @@ fn new_histogram() -> Histogram<u64> {
     Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("constant, valid bounds")
 }
 
-impl Recorder {
+impl Histograms {
     /// Starts the background thread. Call it before the real-time set-up,
     /// so the thread keeps the ordinary policy.
     pub fn start() -> std::io::Result<Self> {
@@ -304,7 +304,7 @@ mod tests {
 
     #[test]
     fn the_background_thread_histograms_what_the_probe_records() {
-        let r = Recorder::start().unwrap();
+        let r = Histograms::start().unwrap();
         let p = r.probe();
         for i in 1..=1000u64 {
             p.record(Metric::Lateness, i * 1000);

@@ -15,7 +15,7 @@ pub(super) fn gather(
         (IoBackend::Udp, IoPeer::External) => PlantReport {
             // The vehicle is behind the link: its time series is the box's.
             rows: Vec::new(),
-            outer_is_left: crate::simrun::build_plant(cfg, plant::Variant::Active)
+            outer_is_left: stack::parts::build_plant(cfg, plant::Variant::Active)
                 .track()
                 .dominant_curvature_1pm()
                 >= 0.0,
@@ -49,7 +49,7 @@ pub(super) fn gather(
     if let Ok(p) = read_json::<crate::hil_peer::PeerReport>(&dir.join("peer").join("peer.json")) {
         links.insert("hil-peer".into(), p.demands);
     }
-    let vehicle = crate::simrun::build_plant(cfg, plant::Variant::Active)
+    let vehicle = stack::parts::build_plant(cfg, plant::Variant::Active)
         .vehicle()
         .clone();
     let final_mode = sup.as_ref().map(|s| match s.mode_before_stop.as_str() {
@@ -128,7 +128,7 @@ pub(super) fn gather(
 /// row's time). Without a recording the references stay unknown and the
 /// summary gives no tracking error.
 pub(super) fn fill_in_from_recording(dir: &Path, p: &mut PlantReport) {
-    let Ok(tape) = crate::recording::read(&dir.join(crate::recording::FILE)) else {
+    let Ok(tape) = stack::recording::read(&dir.join(stack::recording::FILE)) else {
         for r in &mut p.rows {
             if let Some(a) = &mut r.active {
                 for w in &mut a.wheelsets {
@@ -169,12 +169,12 @@ pub(super) fn replay_comparison(
         return None;
     }
     let read = |p: &Path| {
-        crate::recording::read(p)
+        stack::recording::read(p)
             .map_err(|e| tracing::warn!("no replay comparison: {e:#}"))
             .ok()
     };
     let recorded = read(&cfg.io.replay)?;
-    let run = read(&dir.join(crate::recording::FILE))?;
+    let run = read(&dir.join(stack::recording::FILE))?;
     Some(crate::summary::ReplayComparison::new(
         &cfg.io.replay,
         &recorded,

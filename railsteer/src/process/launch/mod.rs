@@ -11,11 +11,7 @@
 //! reaches only the launcher, which then stops them in order) and carry a
 //! parent-death signal, so none survives a launcher killed with SIGKILL.
 
-use super::node::EXIT_RT_REFUSED;
-use super::report::{read_json, read_report, NodeReport, PlantReport, SupervisorReport};
-use crate::config::{Config, IoBackend, IoPeer};
 use crate::runfolder::{new_run_dir, write_launch_run};
-use crate::simrun::SimOutcome;
 use crate::summary::{LaunchSummary, NodeExit, Summary};
 use anyhow::{bail, Context};
 use rt_core::exec::clock::{monotonic_ns, sleep_until};
@@ -28,21 +24,25 @@ use rt_core::msg::{
 };
 use rt_core::port::{Publisher, Subscriber};
 use rt_core::NodeKind;
-use std::io::{IsTerminal, Write as _};
+use stack::config::{Config, IoBackend, IoPeer};
+use stack::node::report::{read_json, read_report, NodeReport, PlantReport, SupervisorReport};
+use stack::node::EXIT_RT_REFUSED;
+use stack::simrun::SimOutcome;
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::atomic::Ordering;
 
 mod children;
 mod folder;
 mod observer;
+mod set;
 mod signals;
 mod stale;
 
-use children::{describe_status, ready_topic, shut_down, spawn_peer, stop_peer, NodeChild};
+use children::{spawn_peer, NodeChild};
 use folder::gather;
 use observer::Observer;
+use set::{NodeCommand, ProcessSet};
 use signals::SignalFaults;
 use stale::remove_stale_runs;
 
@@ -82,7 +82,7 @@ fn nap(ms: u64) {
 /// The wall-clock time (Unix ns) at the monotonic instant `mono_ns`: what
 /// a recording's `log_time` counts from, so viewers show real dates.
 fn wall_ns_at(mono_ns: u64) -> u64 {
-    crate::recording::wall_clock_ns().saturating_sub(monotonic_ns().saturating_sub(mono_ns))
+    stack::recording::wall_clock_ns().saturating_sub(monotonic_ns().saturating_sub(mono_ns))
 }
 
 /// A prefix of the generated form, unique to this process and moment.
@@ -98,7 +98,7 @@ pub(crate) fn generated_prefix() -> String {
 pub fn launch(opts: LaunchOptions) -> anyhow::Result<LaunchOutcome> {
     let mut cfg = opts.cfg.clone();
     if cfg.run.vehicle != plant::Variant::Active {
-        return Err(crate::config::ConfigError::Range {
+        return Err(stack::config::ConfigError::Range {
             path: "<launch>".into(),
             error: rt_core::param::ParamError {
                 key: "run.vehicle".into(),
@@ -111,7 +111,7 @@ pub fn launch(opts: LaunchOptions) -> anyhow::Result<LaunchOutcome> {
         .into());
     }
     if cfg.run.same_tick_actuation {
-        return Err(crate::config::ConfigError::Range {
+        return Err(stack::config::ConfigError::Range {
             path: "<launch>".into(),
             error: rt_core::param::ParamError {
                 key: "run.same-tick-actuation".into(),
@@ -156,7 +156,7 @@ pub fn launch(opts: LaunchOptions) -> anyhow::Result<LaunchOutcome> {
     remove_stale_runs();
     let plan = match &opts.faults {
         Some(_) if cfg.launch.forbid_fault_injection => {
-            return Err(crate::config::ConfigError::Range {
+            return Err(stack::config::ConfigError::Range {
                 path: "--faults".into(),
                 error: rt_core::param::ParamError {
                     key: "launch.forbid-fault-injection".into(),
@@ -168,7 +168,7 @@ pub fn launch(opts: LaunchOptions) -> anyhow::Result<LaunchOutcome> {
             .into());
         }
         Some(p) => {
-            let plan = crate::faults::FaultPlan::load(p)?;
+            let plan = stack::faults::FaultPlan::load(p)?;
             behind_the_link(&cfg, &plan, p)?;
             Some((plan, std::fs::read_to_string(p)?))
         }
@@ -177,13 +177,13 @@ pub fn launch(opts: LaunchOptions) -> anyhow::Result<LaunchOutcome> {
     if cfg.io.backend == IoBackend::Replay {
         // Read it here, so a wrong file is refused before anything starts
         // (the sensors node reads it again).
-        let problem = match crate::recording::read(&cfg.io.replay) {
+        let problem = match stack::recording::read(&cfg.io.replay) {
             Err(e) => Some(format!("{e:#}")),
             Ok(t) if t.frames.is_empty() => Some("it has no sensor frames".into()),
             Ok(_) => None,
         };
         if let Some(problem) = problem {
-            return Err(crate::config::ConfigError::Range {
+            return Err(stack::config::ConfigError::Range {
                 path: "<launch>".into(),
                 error: rt_core::param::ParamError {
                     key: "io.replay".into(),
@@ -246,10 +246,10 @@ pub fn launch(opts: LaunchOptions) -> anyhow::Result<LaunchOutcome> {
 /// is none; the box is another process, or another machine).
 fn behind_the_link(
     cfg: &Config,
-    plan: &[crate::faults::Fault],
+    plan: &[stack::faults::Fault],
     path: &Path,
-) -> Result<(), crate::config::ConfigError> {
-    use crate::faults::{FaultKind, Target};
+) -> Result<(), stack::config::ConfigError> {
+    use stack::faults::{FaultKind, Target};
     if cfg.io.backend != IoBackend::Udp {
         return Ok(());
     }
@@ -261,7 +261,7 @@ fn behind_the_link(
         } else {
             continue;
         };
-        return Err(crate::config::ConfigError::Range {
+        return Err(stack::config::ConfigError::Range {
             path: path.to_path_buf(),
             error: rt_core::param::ParamError {
                 key: format!("fault[{i}].{key}"),
@@ -296,23 +296,24 @@ fn started_kinds(cfg: &Config) -> Vec<NodeKind> {
         .collect()
 }
 
+/// Starts the process set, runs it and stops it in order; the recording,
+/// if any, runs beside it.
 fn run_launch(
     cfg: &Config,
     opts: &LaunchOptions,
     dir: &Path,
     config_path: &Path,
     prefix: &str,
-    (plan, plan_path): (&[crate::faults::Fault], Option<&Path>),
+    (plan, plan_path): (&[stack::faults::Fault], Option<&Path>),
 ) -> anyhow::Result<Ended> {
     let stop = rt_core::exec::stop_flag()?;
     let ipc = IpcNode::new("launcher", prefix)?;
-    let mut obs = Observer::new(&ipc)?;
+    let obs = Observer::new(&ipc)?;
     let epoch = monotonic_ns();
-    let now = || monotonic_ns().saturating_sub(epoch);
     // The recorder subscribes before any node publishes.
     let recorder = if cfg.recording.enabled {
-        Some(crate::recording::LaunchRecorder::start(
-            &dir.join(crate::recording::FILE),
+        Some(stack::recording::LaunchRecorder::start(
+            &dir.join(stack::recording::FILE),
             &cfg.to_toml(),
             prefix,
             wall_ns_at(epoch),
@@ -321,117 +322,70 @@ fn run_launch(
         None
     };
     let exe = std::env::current_exe().context("finding the railsteer binary")?;
-    let mut children: Vec<NodeChild> = Vec::new();
-    let ready_timeout_ns = (cfg.launch.ready_timeout_s * 1e9) as u64;
-    let hil = cfg.io.backend == IoBackend::Udp;
-    let mut peer = if hil && cfg.io.peer == IoPeer::HilPeer {
+    let peer = if cfg.io.backend == IoBackend::Udp && cfg.io.peer == IoPeer::HilPeer {
         Some(spawn_peer(&exe, config_path, dir, epoch)?)
     } else {
         None
     };
+    let mut set = ProcessSet {
+        cfg,
+        command: NodeCommand {
+            exe,
+            config_path,
+            prefix,
+            dir,
+            plan_path,
+        },
+        epoch,
+        stop,
+        obs,
+        children: Vec::new(),
+        peer,
+    };
 
     // Start in dependency order, each once the one before is up.
-    let mut started_ok = Ok(());
-    for kind in started_kinds(cfg) {
-        let mut cmd = Command::new(&exe);
-        cmd.arg("node").arg(kind.name());
-        if let Some(p) = plan_path {
-            cmd.arg("--faults").arg(p);
-        }
-        let spawned = cmd
-            .arg("--config")
-            .arg(config_path)
-            .arg("--prefix")
-            .arg(prefix)
-            .arg("--epoch-ns")
-            .arg(epoch.to_string())
-            .arg("--dir")
-            .arg(dir)
-            .arg("--launcher-pid")
-            .arg(std::process::id().to_string())
-            .stdin(Stdio::null())
-            .process_group(0)
-            .spawn();
-        let child = match spawned {
-            Ok(c) => c,
-            Err(e) => {
-                started_ok = Err(anyhow::anyhow!("cannot start node `{}`: {e}", kind.name()));
-                break;
-            }
-        };
-        tracing::debug!(node = kind.name(), pid = child.id(), "started");
-        children.push(NodeChild {
-            kind,
-            child,
-            exit: None,
-        });
-        let since = now();
-        let up = loop {
-            obs.publish(Phase::Hold, 0, now());
-            obs.poll();
-            if obs.ready[kind as usize] {
-                break Ok(());
-            }
-            let c = children.last_mut().expect("just pushed");
-            if let Ok(Some(status)) = c.child.try_wait() {
-                let (what, _) = describe_status(status);
-                break Err(anyhow::anyhow!(
-                    "node `{}` ended while coming up: {what}",
-                    kind.name()
-                ));
-            }
-            if let Some(Ok(Some(status))) = peer.as_mut().map(|p| p.try_wait()) {
-                let (what, _) = describe_status(status);
-                break Err(anyhow::anyhow!(
-                    "`railsteer hil-peer` ended while the set came up: {what} (see its log above)"
-                ));
-            }
-            if now() - since > ready_timeout_ns {
-                let hint = match (hil, kind) {
-                    (true, NodeKind::Sensors) => format!(
-                        "; is the I/O box sending measurements from {} to {}?",
-                        cfg.io.box_sensors_addr, cfg.io.sensors_addr
-                    ),
-                    (true, NodeKind::Actuators) => format!(
-                        "; is the I/O box sending feedback from {} to {}?",
-                        cfg.io.box_actuators_addr, cfg.io.actuators_addr
-                    ),
-                    _ => String::new(),
-                };
-                break Err(anyhow::anyhow!(
-                    "node `{}` did not come up within {} s (no sample on `{}`){hint}",
-                    kind.name(),
-                    cfg.launch.ready_timeout_s,
-                    ready_topic(kind)
-                ));
-            }
-            if stop.load(Ordering::Relaxed) {
-                break Err(anyhow::anyhow!(
-                    "interrupted while starting `{}`",
-                    kind.name()
-                ));
-            }
-            nap(2);
-        };
-        if let Err(e) = up {
-            started_ok = Err(e);
-            break;
-        }
-    }
-    if let Err(e) = started_ok {
-        shut_down(&mut obs, &mut children, cfg, &now, 0);
-        if let Some(p) = &mut peer {
-            stop_peer(p, cfg);
-        }
+    if let Err(e) = started_kinds(cfg)
+        .into_iter()
+        .try_for_each(|k| set.start(k))
+    {
+        set.abort();
         if let Some(r) = recorder {
             let _ = r.finish();
         }
-        drop(obs);
+        drop(set);
         drop(ipc);
         return Err(e);
     }
+    report_attestations(cfg, dir);
 
-    // Attestation: what each node really got.
+    let mut signals = SignalFaults::new(plan, cfg);
+    let mut run = set.watch(&mut signals, opts.status);
+    tracing::info!("stopping: {}", run.reason);
+    signals.release(&mut set.children);
+    if !plan.is_empty() {
+        // When each signal went out, in plant time (a campaign measures
+        // detection from there).
+        let sent = serde_json::to_string(&signals.sent_s).unwrap_or_default();
+        let _ = std::fs::write(dir.join("nodes").join("signals.json"), sent);
+    }
+    let note = set.stop(&mut run);
+    let clean = run.exits.iter().all(|e| e.clean);
+    if let Some(r) = recorder {
+        finish_recording(r, dir);
+    }
+    drop(set);
+    drop(ipc);
+    Ok(Ended {
+        clean,
+        exits: run.exits,
+        stop_note: format!("{}; {note}", run.reason),
+        run_start_ns: run.run_start_ns,
+    })
+}
+
+/// Reads back what each node's real-time set-up got, writes the table to
+/// `attestation.txt` and shows it; warns of every part refused.
+fn report_attestations(cfg: &Config, dir: &Path) {
     let attestations: Vec<Attestation> = started_kinds(cfg)
         .iter()
         .filter_map(|k| {
@@ -452,130 +406,23 @@ fn run_launch(
             a.refused.join("; ")
         );
     }
+}
 
-    // Run.
-    let duration_ns = (cfg.run.duration_s * 1e9) as u64;
-    let run_start = now();
-    let mut ended: u8 = 0;
-    let mut exits = Vec::new();
-    let show_status = opts.status && std::io::stderr().is_terminal();
-    let mut last_status = 0u64;
-    let mut next = monotonic_ns();
-    let tick_ns = cfg.run.tick_us * 1000;
-    let mut signals = SignalFaults::new(plan, cfg);
-    let mut peer_exit = None;
-    let reason = loop {
-        if hil {
-            obs.clock_time_ns = Some(now() - run_start);
+/// Ends the recording and writes its counts to `nodes/recorder.json`.
+fn finish_recording(recorder: stack::recording::LaunchRecorder, dir: &Path) {
+    match recorder.finish() {
+        Ok(stats) => {
+            tracing::info!(
+                "recorded {} messages to {} ({} missed)",
+                stats.messages,
+                stack::recording::FILE,
+                stats.lost
+            );
+            let _ = std::fs::write(
+                dir.join("nodes").join("recorder.json"),
+                serde_json::to_string_pretty(&stats).unwrap_or_default(),
+            );
         }
-        obs.publish(Phase::Run, ended, now());
-        obs.poll();
-        if let Some(t) = obs.clock_time_ns {
-            signals.apply(t / tick_ns, 0.0, &mut children);
-        } else if let Some(t) = obs.last_truth {
-            signals.apply(t.sim_time_ns / tick_ns, t.position_m, &mut children);
-        }
-        for c in children.iter_mut().filter(|c| c.exit.is_none()) {
-            if let Ok(Some(status)) = c.child.try_wait() {
-                let (what, ok) = describe_status(status);
-                let e = NodeExit {
-                    node: c.kind.name().into(),
-                    how: what.clone(),
-                    clean: ok,
-                    // Run-clock seconds here; plant time once gathered.
-                    at_s: Some(now() as f64 * 1e-9),
-                };
-                if show_status {
-                    eprint!("\r\x1b[2K");
-                }
-                tracing::warn!("node `{}` ended during the run: {what}", c.kind.name());
-                ended |= c.kind.bit();
-                c.exit = Some(e.clone());
-                exits.push(e);
-            }
-        }
-        let sim_ns = obs
-            .clock_time_ns
-            .unwrap_or(obs.last_truth.map_or(0, |t| t.sim_time_ns));
-        if sim_ns >= duration_ns {
-            break "end of the scenario".to_string();
-        }
-        if let Some(Ok(Some(status))) = peer.as_mut().map(|p| p.try_wait()) {
-            // Ending before the launch told it to is never clean.
-            let (how, _) = describe_status(status);
-            peer_exit = Some(NodeExit {
-                node: "hil-peer".into(),
-                how: how.clone(),
-                clean: false,
-                at_s: Some(now() as f64 * 1e-9),
-            });
-            break format!("the hil-peer ended: {how}");
-        }
-        if stop.load(Ordering::Relaxed) {
-            break "stop requested (signal)".to_string();
-        }
-        if ended & NodeKind::Plant.bit() != 0 {
-            break "the plant ended".to_string();
-        }
-        if now() - run_start > duration_ns + 10_000_000_000 {
-            break "the scenario did not end within 10 s of its duration".to_string();
-        }
-        if show_status && now() - last_status >= 100_000_000 {
-            last_status = now();
-            let line = obs.status_line((now() - run_start) as f64 * 1e-9);
-            eprint!("\r\x1b[2K{line}");
-            let _ = std::io::stderr().flush();
-        }
-        next += 5_000_000;
-        sleep_until(next);
-    };
-    if show_status {
-        eprintln!();
+        Err(e) => tracing::warn!("the recording is incomplete: {e:#}"),
     }
-    tracing::info!("stopping: {reason}");
-    signals.release(&mut children);
-    if !plan.is_empty() {
-        // When each signal went out, in plant time (a campaign measures
-        // detection from there).
-        let sent = serde_json::to_string(&signals.sent_s).unwrap_or_default();
-        let _ = std::fs::write(dir.join("nodes").join("signals.json"), sent);
-    }
-    let note = shut_down(&mut obs, &mut children, cfg, &now, ended);
-    for c in &children {
-        if let Some(e) = &c.exit {
-            if !exits.iter().any(|x: &NodeExit| x.node == e.node) {
-                exits.push(e.clone());
-            }
-        }
-    }
-    if let Some(p) = &mut peer {
-        // After the nodes: the box's watchdog has seen the demands stop.
-        exits.push(peer_exit.unwrap_or_else(|| stop_peer(p, cfg)));
-    }
-    let clean = exits.iter().all(|e| e.clean);
-    if let Some(r) = recorder {
-        match r.finish() {
-            Ok(stats) => {
-                tracing::info!(
-                    "recorded {} messages to {} ({} missed)",
-                    stats.messages,
-                    crate::recording::FILE,
-                    stats.lost
-                );
-                let _ = std::fs::write(
-                    dir.join("nodes").join("recorder.json"),
-                    serde_json::to_string_pretty(&stats).unwrap_or_default(),
-                );
-            }
-            Err(e) => tracing::warn!("the recording is incomplete: {e:#}"),
-        }
-    }
-    drop(obs);
-    drop(ipc);
-    Ok(Ended {
-        clean,
-        exits,
-        stop_note: format!("{reason}; {note}"),
-        run_start_ns: run_start,
-    })
 }

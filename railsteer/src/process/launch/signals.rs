@@ -8,9 +8,9 @@ use super::*;
 /// (SIGKILL), frozen (SIGSTOP, then SIGCONT after its duration), the
 /// supervisor killed.
 pub(super) struct SignalFaults {
-    pub(super) injector: crate::faults::SimInjector,
+    pub(super) injector: stack::faults::Injector,
     pub(super) injector_tick_s: f64,
-    pub(super) faults: Vec<crate::faults::Fault>,
+    pub(super) faults: Vec<stack::faults::Fault>,
     pub(super) done: Vec<bool>,
     /// Frozen nodes and the monotonic time to thaw them.
     pub(super) frozen: Vec<(NodeKind, u64)>,
@@ -19,9 +19,9 @@ pub(super) struct SignalFaults {
 }
 
 impl SignalFaults {
-    pub(super) fn new(plan: &[crate::faults::Fault], cfg: &Config) -> Self {
+    pub(super) fn new(plan: &[stack::faults::Fault], cfg: &Config) -> Self {
         Self {
-            injector: crate::faults::SimInjector::new(plan, cfg.run.tick_us as f64 * 1e-6, 0, 0.0),
+            injector: stack::faults::Injector::new(plan, cfg.run.tick_us as f64 * 1e-6, 0, 0.0),
             injector_tick_s: cfg.run.tick_us as f64 * 1e-6,
             faults: plan.to_vec(),
             done: vec![false; plan.len()],
@@ -43,8 +43,8 @@ impl SignalFaults {
 
     pub(super) fn apply(&mut self, tick: u64, position_m: f64, children: &mut [NodeChild]) {
         let tick_s = self.injector_tick_s;
-        use crate::faults::{FaultKind, Target};
         use nix::sys::signal::Signal;
+        use stack::faults::{FaultKind, Target};
         self.injector.advance(tick, position_m);
         for (i, f) in self.faults.iter().enumerate() {
             if self.done[i] || self.injector.started[i].is_none() {

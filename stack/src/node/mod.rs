@@ -1,5 +1,5 @@
-//! `railsteer node <kind>`: one node of the process set, as the launcher
-//! starts it.
+//! One node of the process set as its own OS process (`railsteer node
+//! <kind>`, as the launcher starts it).
 //!
 //! Start-up (allocation allowed): parent-death signal, signal flags, the
 //! executor (`rt_core::exec`) with its timing thread, the node's iceoryx2
@@ -12,15 +12,19 @@
 //! writes its report, its histograms and, for the plant and the
 //! supervisor, what the run folder needs.
 
-use super::plan::{fault_gate, truth_timed};
-use super::report::{NodeReport, PlantReport, SupervisorReport};
+pub mod io;
+mod plan;
+pub mod report;
+
 use crate::config::Config;
-use crate::faults::SimInjector;
+use crate::faults::Injector;
 use crate::graph::{self, Faults, Hooks, IpcTransport, Pub, Sub, Transport};
-use crate::record::{ActiveRow, Recorder};
+use crate::record::{ActiveRow, TimeSeries};
 use actuators::ActuatorsNode;
 use anyhow::{bail, Context};
+use plan::{fault_gate, truth_timed};
 use plant::node::PlantNode;
+use report::{NodeReport, PlantReport, SupervisorReport};
 use rt_core::exec::rt::Attestation;
 use rt_core::exec::timing::{self, Metric};
 use rt_core::exec::{Executor, RunClock, Schedule, Wake};
@@ -48,8 +52,9 @@ pub const EXIT_RT_REFUSED: i32 = 4;
 pub struct NodeArgs {
     /// Which node.
     pub kind: NodeKind,
-    /// The run's effective config.
-    pub config: PathBuf,
+    /// The run's effective config (the stack's part of the file the
+    /// launcher wrote).
+    pub cfg: Config,
     /// The run's iceoryx2 prefix.
     pub prefix: String,
     /// The run's zero, in `CLOCK_MONOTONIC` nanoseconds.
@@ -86,7 +91,7 @@ struct Proc {
     ipc: IpcNode,
     exec: Executor,
     /// The run's fault plan, when injection is on.
-    faults: Option<Rc<RefCell<SimInjector>>>,
+    faults: Option<Rc<RefCell<Injector>>>,
     /// The plant tick as this node knows it (from truth, or from the
     /// launcher's control samples), for the plan's onsets.
     plant_tick: Rc<Cell<u64>>,
@@ -153,13 +158,13 @@ pub fn run(args: &NodeArgs) -> anyhow::Result<i32> {
 }
 
 fn run_inner(args: &NodeArgs, stop: Arc<AtomicBool>) -> anyhow::Result<i32> {
-    let cfg = Config::load(&args.config)?;
+    let cfg = args.cfg.clone();
     let kind = args.kind;
     let ipc = IpcNode::new(kind.name(), &args.prefix)?;
     let faults = match &args.faults {
         Some(path) if !cfg.launch.forbid_fault_injection => {
             let plan = crate::faults::FaultPlan::load(path)?;
-            Some(Rc::new(RefCell::new(SimInjector::new(
+            Some(Rc::new(RefCell::new(Injector::new(
                 &plan,
                 cfg.run.tick_us as f64 * 1e-6,
                 cfg.run.seed,
@@ -263,7 +268,7 @@ fn run_plant(proc: &mut Proc) -> anyhow::Result<Outcome> {
     let mut commands = x.subscriber::<ControlCommand>()?;
     // A second view of the actuators' state, for the record only.
     let mut seen_state = x.subscriber::<ActuatorState>()?;
-    let mut recorder = Recorder::new(outer_is_left, (ticks / every + 2) as usize);
+    let mut recorder = TimeSeries::new(outer_is_left, (ticks / every + 2) as usize);
     let attestation = match proc.set_up_rt()? {
         Ok(a) => a,
         Err(refused) => return Ok(refused),
@@ -272,7 +277,7 @@ fn run_plant(proc: &mut Proc) -> anyhow::Result<Outcome> {
     let mut run_start_ns = None;
     let (mut permit, mut command) = (Permit::default(), ControlCommand::default());
     let mut actuation = ActuatorState::default();
-    let observe = |recorder: &mut Recorder,
+    let observe = |recorder: &mut TimeSeries,
                    node: &PlantNode<Pub<'_, PlantTruth>, Sub<'_, ActuatorState>>,
                    actuation: &ActuatorState,
                    permit: &Permit,
@@ -364,13 +369,13 @@ fn run_sensors(proc: &mut Proc) -> anyhow::Result<Outcome> {
         }
         IoBackend::Udp => {
             let io = &cfg.io;
-            let link = super::io::bind(
+            let link = io::bind(
                 "io.sensors-addr",
                 io.sensors_addr,
                 io.box_sensors_addr,
                 io.max_age_ns(),
             )?;
-            let clock = super::io::link_clock(io, proc.exec.clock().epoch_ns());
+            let clock = io::link_clock(io, proc.exec.clock().epoch_ns());
             let node = graph::sensors(&mut x, sensors::udp::UdpBackend::new(link, clock))?;
             drive_sensors(proc, node, || 0, None, |_| {})
         }
@@ -513,13 +518,13 @@ fn run_actuators(proc: &mut Proc) -> anyhow::Result<Outcome> {
     let mut x = proc.transport();
     if cfg.io.backend == crate::config::IoBackend::Udp {
         let io = &cfg.io;
-        let link = super::io::bind(
+        let link = io::bind(
             "io.actuators-addr",
             io.actuators_addr,
             io.box_actuators_addr,
             io.max_age_ns(),
         )?;
-        let clock = super::io::link_clock(io, proc.exec.clock().epoch_ns());
+        let clock = io::link_clock(io, proc.exec.clock().epoch_ns());
         let backend = actuators::udp::UdpBackend::new(link, clock, cfg.actuators.force_limit_n);
         let node = graph::actuators(&cfg, &mut x, backend)?;
         let lost = x.input_lost();

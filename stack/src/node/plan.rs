@@ -4,7 +4,7 @@
 //! publishes; killing and freezing are the launcher's signals.
 
 use crate::config::Config;
-use crate::faults::{FaultKind, SimInjector, Target};
+use crate::faults::{FaultKind, Injector, Target};
 use rt_core::exec::Gate;
 use rt_core::ipc::IpcSubscriber;
 use rt_core::msg::{LaunchControl, PlantTruth};
@@ -34,7 +34,7 @@ pub(crate) fn truth_timed(kind: NodeKind, cfg: &Config) -> bool {
 pub(crate) fn fault_gate(
     kind: NodeKind,
     cfg: &Config,
-    inj: Rc<RefCell<SimInjector>>,
+    inj: Rc<RefCell<Injector>>,
     plant_tick: Rc<Cell<u64>>,
     mut time_source: Option<IpcSubscriber<PlantTruth>>,
 ) -> impl FnMut(&LaunchControl) -> Gate + 'static {

@@ -8,119 +8,27 @@
 //! conicity (the controller configured for it: its Eq. 7 reference uses the
 //! conicity); in a curve the operating point is the state the nonlinear
 //! simulation of the law holds in that curve's body. About it the loop is
-//! linearised (see [`crate::control_analysis`]) with the nominal loop delay
+//! linearised (see [`stack::control_analysis`]) with the nominal loop delay
 //! (one sample plus half a sample of hold) and the actuator's lag, and
 //! judged: stable, gain and phase margin at every crossover of every
 //! wheelset's loop, the delay margin left, the reference-to-offset
 //! bandwidth and its peak.
 
-use crate::config::Config;
-use crate::control_analysis::{
-    bandwidth_of, closed_loop, estimator_for, margins, peak_db, BrokenLoop, LinearLaw,
-};
+pub mod config;
+mod report;
+
+pub use config::EnvelopeConfig;
 use plant::model::State;
 use plant::stability::{eigenvalues, linearise_at};
 use plant::track::{Direction, SegmentSpec};
 use plant::{Variant, Vehicle};
+pub use report::{plot, table};
 use rt_core::msg::WHEELSETS;
-use serde::{Deserialize, Serialize};
-
-/// The grid and what each point must meet (`[envelope]`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
-pub struct EnvelopeConfig {
-    /// Running speeds.
-    pub speeds_kmh: Vec<f64>,
-    /// Curve radii (straight track is always a point too).
-    pub radii_m: Vec<f64>,
-    /// Cant of every curve.
-    pub cant_mm: f64,
-    /// Points above this uncompensated lateral acceleration are left out.
-    pub max_uncompensated_mps2: f64,
-    /// Friction coefficients.
-    pub friction: Vec<f64>,
-    /// Conicities of the active bogie's wheels.
-    pub conicities: Vec<f64>,
-    /// Least gain margin at any phase crossover.
-    pub min_gain_margin_db: f64,
-    /// Least phase margin at any gain crossover.
-    pub min_phase_margin_deg: f64,
-    /// Least extra loop delay every crossover must stand.
-    pub min_delay_margin_ms: f64,
-    /// Least reference bandwidth (-3 dB of DC, strict).
-    pub min_bandwidth_hz: f64,
-    /// Highest resonance peak of the reference response.
-    pub max_peak_db: f64,
-    /// A wheel whose creep force uses more of its friction limit than this
-    /// at the operating point leaves its actuator no authority.
-    pub authority_utilisation: f64,
-}
-
-impl Default for EnvelopeConfig {
-    fn default() -> Self {
-        Self {
-            speeds_kmh: vec![20.0, 40.0, 60.0, 75.0, 90.0],
-            radii_m: vec![150.0, 300.0, 600.0],
-            cant_mm: 150.0,
-            max_uncompensated_mps2: 1.0,
-            friction: vec![0.15, 0.3, 0.45],
-            conicities: vec![0.1, 0.2, 0.3],
-            min_gain_margin_db: 6.0,
-            min_phase_margin_deg: 45.0,
-            min_delay_margin_ms: 5.0,
-            min_bandwidth_hz: 3.0,
-            max_peak_db: 3.0,
-            authority_utilisation: 0.95,
-        }
-    }
-}
-
-impl EnvelopeConfig {
-    /// Checks every field.
-    pub fn validate(&self, prefix: &str) -> Result<(), rt_core::param::ParamError> {
-        use rt_core::param::check_range;
-        let k = |n: &str| format!("{prefix}.{n}");
-        for (name, list, lo, hi) in [
-            ("speeds-kmh", &self.speeds_kmh, 5.0, 200.0),
-            ("radii-m", &self.radii_m, 50.0, 1e5),
-            ("friction", &self.friction, 0.02, 1.0),
-            ("conicities", &self.conicities, 0.01, 0.6),
-        ] {
-            for (i, v) in list.iter().enumerate() {
-                check_range(&format!("{prefix}.{name}[{i}]"), *v, lo, hi)?;
-            }
-        }
-        check_range(&k("cant-mm"), self.cant_mm, 0.0, 200.0)?;
-        check_range(
-            &k("max-uncompensated-mps2"),
-            self.max_uncompensated_mps2,
-            0.0,
-            5.0,
-        )?;
-        check_range(&k("min-gain-margin-db"), self.min_gain_margin_db, 0.0, 40.0)?;
-        check_range(
-            &k("min-phase-margin-deg"),
-            self.min_phase_margin_deg,
-            0.0,
-            90.0,
-        )?;
-        check_range(
-            &k("min-delay-margin-ms"),
-            self.min_delay_margin_ms,
-            0.0,
-            1000.0,
-        )?;
-        check_range(&k("min-bandwidth-hz"), self.min_bandwidth_hz, 0.0, 100.0)?;
-        check_range(&k("max-peak-db"), self.max_peak_db, 0.0, 40.0)?;
-        check_range(
-            &k("authority-utilisation"),
-            self.authority_utilisation,
-            0.1,
-            1.0,
-        )?;
-        Ok(())
-    }
-}
+use serde::Serialize;
+use stack::config::Config;
+use stack::control_analysis::{
+    bandwidth_of, closed_loop, estimator_for, margins, peak_db, BrokenLoop, LinearLaw,
+};
 
 /// One point of the envelope and how the loop does there.
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -195,6 +103,7 @@ pub struct EnvelopeReport {
 /// straight, transition and the curve's body (long enough to settle).
 fn point_config(
     cfg: &Config,
+    e: &EnvelopeConfig,
     speed_kmh: f64,
     radius_m: Option<f64>,
     mu: f64,
@@ -213,7 +122,7 @@ fn point_config(
             SegmentSpec::Curve {
                 length_m: v * (settle_s + 5.0) + 50.0,
                 radius_m: r,
-                cant_mm: cfg.envelope.cant_mm,
+                cant_mm: e.cant_mm,
                 direction: Direction::Right,
             },
         ];
@@ -233,7 +142,7 @@ fn point_config(
 }
 
 /// Each wheelset's wear index over the run, outer and inner wheel.
-fn wheelset_wear(cfg: &Config, out: &crate::simrun::SimOutcome) -> [f64; WHEELSETS] {
+fn wheelset_wear(cfg: &Config, out: &stack::simrun::SimOutcome) -> [f64; WHEELSETS] {
     let s = crate::summary::summarise(cfg, out, "", 0.0);
     std::array::from_fn(|i| {
         s.wheelsets
@@ -245,13 +154,13 @@ fn wheelset_wear(cfg: &Config, out: &crate::simrun::SimOutcome) -> [f64; WHEELSE
 /// Analyses one point.
 fn analyse_point(
     cfg: &Config,
+    e: &EnvelopeConfig,
     speed_kmh: f64,
     radius_m: Option<f64>,
     mu: f64,
     lambda: f64,
 ) -> EnvelopePoint {
-    let e = &cfg.envelope;
-    let c = point_config(cfg, speed_kmh, radius_m, mu, lambda);
+    let c = point_config(cfg, e, speed_kmh, radius_m, mu, lambda);
     let v = speed_kmh / 3.6;
     let gauge_contact_m = 2.0 * cfg.vehicle.contact_half_spacing_m;
     let uncompensated_mps2 = radius_m.map_or(0.0, |r| {
@@ -273,7 +182,7 @@ fn analyse_point(
             )
         }
         Some(_) => {
-            let out = crate::simrun::run(&c, Variant::Active);
+            let out = stack::simrun::run(&c, Variant::Active);
             let (x, g, t) = out.final_point.expect("the run records its final point");
             let fault = out.faults.first().map(|f| f.code.name().to_string());
             let wear = wheelset_wear(&c, &out);
@@ -337,7 +246,7 @@ fn analyse_point(
         Some(active) if !authority => {
             let mut off = c.clone();
             off.controller.min_curvature_1pm = 0.05;
-            let passive = wheelset_wear(&off, &crate::simrun::run(&off, Variant::Active));
+            let passive = wheelset_wear(&off, &stack::simrun::run(&off, Variant::Active));
             Some(
                 active
                     .iter()
@@ -399,8 +308,7 @@ fn analyse_point(
 
 /// Every point of `cfg`'s envelope (`[envelope]`), in grid order: speed,
 /// then straight track and each radius, then friction, then conicity.
-pub fn run(cfg: &Config) -> EnvelopeReport {
-    let e = &cfg.envelope;
+pub fn run(cfg: &Config, e: &EnvelopeConfig) -> EnvelopeReport {
     let mut points = Vec::new();
     for &speed in &e.speeds_kmh {
         let v = speed / 3.6;
@@ -416,7 +324,7 @@ pub fn run(cfg: &Config) -> EnvelopeReport {
             }
             for &mu in &e.friction {
                 for &lambda in &e.conicities {
-                    points.push(analyse_point(cfg, speed, radius, mu, lambda));
+                    points.push(analyse_point(cfg, e, speed, radius, mu, lambda));
                 }
             }
         }
@@ -429,209 +337,6 @@ pub fn run(cfg: &Config) -> EnvelopeReport {
         points,
         pass,
     }
-}
-
-/// The report as a table: one row a point, then the worst of each figure.
-pub fn table(r: &EnvelopeReport) -> String {
-    use std::fmt::Write as _;
-    let mut s = String::new();
-    let opt = |x: Option<f64>, d: usize| x.map_or("-".to_string(), |v| format!("{v:.d$}"));
-    let _ = writeln!(
-        s,
-        "operating envelope of the `{}` law (curvature from {}): {} points, {}",
-        r.controller,
-        r.curvature_source,
-        r.points.len(),
-        if r.pass { "PASS" } else { "FAIL" }
-    );
-    let c = &r.criteria;
-    let _ = writeln!(
-        s,
-        "criteria: GM >= {} dB, PM >= {}°, delay margin >= {} ms, bandwidth >= {} Hz, peak <= {} dB \
-         (no authority: creep using >= {:.0} % of friction or an actuator held short of its end stop (held: which), then stable and wear/p, each wheelset's \
-         wear over that with the loop off, <= 1.02); a fault the supervisor latches fails a point",
-        c.min_gain_margin_db,
-        c.min_phase_margin_deg,
-        c.min_delay_margin_ms,
-        c.min_bandwidth_hz,
-        c.max_peak_db,
-        c.authority_utilisation * 100.0
-    );
-    let _ = writeln!(
-        s,
-        "{:>6} {:>7} {:>5} {:>5} {:>6} {:>5} {:>4} {:>4} {:>6} {:>7} {:>7} {:>7} {:>6} {:>6} {:>4}  failed",
-        "km/h",
-        "R m",
-        "mu",
-        "lam",
-        "a m/s2",
-        "creep",
-        "held",
-        "auth",
-        "GM dB",
-        "PM deg",
-        "DM ms",
-        "bw Hz",
-        "pk dB",
-        "wear/p",
-        "pass"
-    );
-    for p in &r.points {
-        let _ = writeln!(
-            s,
-            "{:>6.0} {:>7} {:>5.2} {:>5.2} {:>6.2} {:>5.2} {:>4} {:>4} {:>6} {:>7} {:>7} {:>7} {:>6} {:>6} {:>4}  {}",
-            p.speed_kmh,
-            p.radius_m.map_or("-".into(), |x| format!("{x:.0}")),
-            p.mu,
-            p.conicity,
-            p.uncompensated_mps2,
-            p.creep_utilisation_max,
-            if p.stroke_held.is_empty() {
-                "-".to_string()
-            } else {
-                p.stroke_held.iter().map(|w| w.to_string()).collect::<String>()
-            },
-            if p.authority { "yes" } else { "no" },
-            opt(p.gain_margin_db, 1),
-            opt(p.phase_margin_deg, 1),
-            opt(p.delay_margin_ms, 2),
-            opt(p.bandwidth_hz, 2),
-            opt(p.peak_db, 2),
-            opt(p.wear_ratio_to_passive, 2),
-            if p.pass { "ok" } else { "FAIL" },
-            p.failed.join(", ")
-        );
-    }
-    let with = || r.points.iter().filter(|p| p.authority);
-    let worst = |f: &dyn Fn(&EnvelopePoint) -> Option<f64>, low: bool| {
-        with()
-            .filter_map(|p| f(p).map(|v| (v, p)))
-            .min_by(|a, b| {
-                if low {
-                    a.0.total_cmp(&b.0)
-                } else {
-                    b.0.total_cmp(&a.0)
-                }
-            })
-            .map_or("-".to_string(), |(v, p)| {
-                format!(
-                    "{v:.2} at {} km/h, {}, mu {}, conicity {}",
-                    p.speed_kmh,
-                    p.radius_m
-                        .map_or("straight".into(), |x| format!("R {x:.0} m")),
-                    p.mu,
-                    p.conicity
-                )
-            })
-    };
-    let _ = writeln!(
-        s,
-        "worst gain margin (dB):   {}",
-        worst(&|p| p.gain_margin_db, true)
-    );
-    let _ = writeln!(
-        s,
-        "worst phase margin (deg): {}",
-        worst(&|p| p.phase_margin_deg, true)
-    );
-    let _ = writeln!(
-        s,
-        "worst delay margin (ms):  {}",
-        worst(&|p| p.delay_margin_ms, true)
-    );
-    let _ = writeln!(
-        s,
-        "lowest bandwidth (Hz):    {}",
-        worst(&|p| p.bandwidth_hz, true)
-    );
-    let _ = writeln!(
-        s,
-        "highest peak (dB):        {}",
-        worst(&|p| p.peak_db, false)
-    );
-    s
-}
-
-/// A figure of the envelope: bandwidth and phase margin against speed, for
-/// straight track and each radius the worst (solid) and the best (dashed)
-/// over friction and conicity at each speed, points with authority only;
-/// the criterion as a black dashed line.
-pub fn plot(r: &EnvelopeReport, path: &std::path::Path) -> Result<(), String> {
-    use crate::plot::{line_chart, Panel, Series};
-    let mut radii: Vec<Option<f64>> = Vec::new();
-    let mut speeds: Vec<f64> = Vec::new();
-    for p in &r.points {
-        if !radii.contains(&p.radius_m) {
-            radii.push(p.radius_m);
-        }
-        if !speeds.contains(&p.speed_kmh) {
-            speeds.push(p.speed_kmh);
-        }
-    }
-    let (lo, hi) = speeds
-        .iter()
-        .fold((f64::MAX, f64::MIN), |(a, b), &v| (a.min(v), b.max(v)));
-    let panel = |title: &str, unit: &str, f: &dyn Fn(&EnvelopePoint) -> Option<f64>, limit: f64| {
-        let mut series = Vec::new();
-        for (k, rad) in radii.iter().enumerate() {
-            let name = rad.map_or("straight".to_string(), |x| format!("R {x:.0} m"));
-            let spread: Vec<(f64, f64, f64)> = speeds
-                .iter()
-                .filter_map(|&v| {
-                    let vals: Vec<f64> = r
-                        .points
-                        .iter()
-                        .filter(|p| p.radius_m == *rad && p.speed_kmh == v && p.authority)
-                        .filter_map(f)
-                        .collect();
-                    let min = vals.iter().copied().fold(f64::INFINITY, f64::min);
-                    let max = vals.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                    (!vals.is_empty()).then_some((v, min, max))
-                })
-                .collect();
-            series.push(Series {
-                label: format!("{name}, worst"),
-                points: spread.iter().map(|&(v, min, _)| (v, min)).collect(),
-                dashed: false,
-                colour: k,
-            });
-            series.push(Series {
-                label: format!("{name}, best"),
-                points: spread.iter().map(|&(v, _, max)| (v, max)).collect(),
-                dashed: true,
-                colour: k,
-            });
-        }
-        series.push(Series {
-            label: format!("criterion {limit} {unit}"),
-            points: vec![(lo, limit), (hi, limit)],
-            dashed: true,
-            colour: 6,
-        });
-        Panel {
-            title: title.into(),
-            y_label: unit.into(),
-            series,
-        }
-    };
-    line_chart(
-        path,
-        "speed (km/h)",
-        &[
-            panel(
-                "reference bandwidth (-3 dB of DC)",
-                "Hz",
-                &|p| p.bandwidth_hz,
-                r.criteria.min_bandwidth_hz,
-            ),
-            panel(
-                "phase margin with the loop delay",
-                "deg",
-                &|p| p.phase_margin_deg,
-                r.criteria.min_phase_margin_deg,
-            ),
-        ],
-    )
 }
 
 #[cfg(test)]
@@ -649,7 +354,8 @@ mod tests {
     #[test]
     fn a_point_without_authority_states_the_evidence_the_latch_and_the_wear_against_passive() {
         let cfg = Config::baseline();
-        let p = analyse_point(&cfg, 40.0, Some(150.0), 0.3, 0.2);
+        let e = EnvelopeConfig::default();
+        let p = analyse_point(&cfg, &e, 40.0, Some(150.0), 0.3, 0.2);
         assert!(!p.authority, "{p:?}");
         assert_eq!(p.stroke_held, vec![1, 2, 3, 4], "{p:?}");
         assert!(p.stable && p.fault_on_the_way.is_none(), "{p:?}");
@@ -658,7 +364,7 @@ mod tests {
         assert!(p.pass, "{p:?}");
         let mut unheld = cfg.clone();
         unheld.controller.stroke_hold.enabled = false;
-        let p = analyse_point(&unheld, 40.0, Some(150.0), 0.3, 0.2);
+        let p = analyse_point(&unheld, &e, 40.0, Some(150.0), 0.3, 0.2);
         assert!(!p.authority, "{p:?}");
         let code = p.fault_on_the_way.clone().expect("a latch on the way");
         assert!(
@@ -667,7 +373,7 @@ mod tests {
         );
         assert!(!p.pass);
         // On straight track there is nothing to compare or latch.
-        let s = analyse_point(&cfg, 40.0, None, 0.3, 0.2);
+        let s = analyse_point(&cfg, &e, 40.0, None, 0.3, 0.2);
         assert!(
             s.authority && s.pass && s.fault_on_the_way.is_none(),
             "{s:?}"

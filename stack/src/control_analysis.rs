@@ -270,7 +270,7 @@ impl LinearLaw {
     /// Law `kind` of `cfg` at `speed_mps` (the two-dof law's gains and
     /// model are scheduled on speed).
     pub fn of(cfg: &Config, kind: ControllerKind, speed_mps: f64) -> Self {
-        let d = simrun::vehicle_design(cfg);
+        let d = crate::parts::vehicle_design(cfg);
         let c = &cfg.controller;
         // The radial-steering torque per curvature on wheelset w: negative
         // on the leading wheelsets (see `SteeringLaw::update`).

@@ -354,7 +354,7 @@ pub fn plant<'a>(
     x: &mut impl Transport<'a>,
     variant: Variant,
 ) -> anyhow::Result<PlantNode<Pub<'a, PlantTruth>, Sub<'a, ActuatorState>>> {
-    let plant = crate::simrun::build_plant(cfg, variant);
+    let plant = crate::parts::build_plant(cfg, variant);
     let truth = x.publisher::<PlantTruth>()?;
     let actuation = match variant {
         Variant::Active => Some((Linkage::new(cfg.actuators.linkage.clone()), x.input()?)),
@@ -424,7 +424,7 @@ pub fn controller<'a>(
     >,
 > {
     Ok(ControllerNode::new(
-        crate::simrun::steering_law(cfg, tick_s(cfg)),
+        crate::parts::steering_law(cfg, tick_s(cfg)),
         Linkage::new(cfg.actuators.linkage.clone()),
         x.input()?,
         x.subscriber()?,

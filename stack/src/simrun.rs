@@ -11,10 +11,9 @@
 
 use crate::config::Config;
 use crate::graph::{self, Faults, LocalTransport};
-use crate::record::{ActiveRow, Recorder, Row};
-use actuators::Linkage;
-use controller::{ControllerKind, SteeringLaw, VehicleDesign};
-use plant::model::{wheelset_dof, State};
+use crate::record::{ActiveRow, Row, TimeSeries};
+use controller::ControllerKind;
+use plant::model::State;
 use plant::{Plant, Variant, Vehicle};
 use rt_core::msg::{
     ActuatorState, ControlCommand, Mode, Permit, PlantTruth, SensorFrame, WHEELSETS,
@@ -52,73 +51,6 @@ pub struct SimOutcome {
 
 pub use crate::graph::{Hooks, NoHooks, Samples};
 
-/// Builds the plant of a config for a variant.
-pub fn build_plant(cfg: &Config, variant: Variant) -> Plant {
-    let mut vehicle = Vehicle::new(&cfg.vehicle, &cfg.contact, variant, cfg.run.speed_kmh / 3.6);
-    if variant == Variant::Active {
-        // The active bogie carries the steering mechanism, end stops and all,
-        // whether its actuators push or not.
-        let linkage = Linkage::new(cfg.actuators.linkage.clone());
-        let (a, b) = linkage.steering_at_stroke_limits();
-        vehicle = vehicle.with_steering_stops(
-            a.min(b),
-            a.max(b),
-            cfg.actuators.linkage.end_stop_yaw_stiffness_n_m_per_rad,
-        );
-    }
-    let mut x0 = State::zeros();
-    for (i, y_mm) in cfg.run.initial_lateral_offset_mm.iter().enumerate() {
-        x0[wheelset_dof(i)] = y_mm * 1e-3;
-    }
-    Plant::new(
-        vehicle,
-        cfg.build_track(),
-        cfg.run.start_position_m,
-        x0,
-        cfg.run.tick_us * 1000,
-        cfg.run.substeps,
-    )
-}
-
-/// The design data the controller is given (not simulator state).
-pub fn vehicle_design(cfg: &Config) -> VehicleDesign {
-    let b1 = cfg.vehicle.primary.axle_box_half_spacing_m;
-    VehicleDesign {
-        half_gauge_m: cfg.vehicle.half_gauge_m,
-        wheel_radius_m: cfg.vehicle.wheel_radius_m,
-        conicity: cfg.vehicle.conicity_active,
-        primary_yaw_n_m_per_rad: 2.0 * cfg.vehicle.primary.longitudinal_stiffness_n_per_m * b1 * b1,
-        semi_wheelbase_m: cfg.vehicle.semi_wheelbase_m,
-        bogie_half_distance_m: cfg.vehicle.bogie_half_distance_m,
-        flange_clearance_m: cfg.contact.flange_clearance_m,
-        actuator_force_limit_n: cfg.actuators.force_limit_n,
-        stroke_limit_m: cfg.actuators.linkage.stroke_limit_m,
-        steering: crate::design::steering_model(cfg),
-    }
-}
-
-/// The line's track map, as the controller is given it: the curvature of
-/// the configured track's segments.
-pub fn track_map(cfg: &Config) -> controller::TrackMap {
-    controller::TrackMap::new(
-        cfg.build_track()
-            .curvature_pieces()
-            .map(|(start_m, length_m, k0, k1)| controller::MapPiece {
-                start_m,
-                length_m,
-                curvature_start_1pm: k0,
-                curvature_end_1pm: k1,
-            })
-            .collect(),
-    )
-}
-
-/// The steering law of `cfg` sampled every `dt_s`, with its design data and
-/// the line's track map: the one way every runtime builds it.
-pub fn steering_law(cfg: &Config, dt_s: f64) -> SteeringLaw {
-    SteeringLaw::new(cfg.controller.clone(), vehicle_design(cfg), dt_s).with_map(track_map(cfg))
-}
-
 /// Runs the scenario of `cfg` with the given bogie variant. The config must
 /// have been validated.
 pub fn run(cfg: &Config, variant: Variant) -> SimOutcome {
@@ -145,7 +77,7 @@ pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimO
     };
     let outer_is_left = plant_node.plant().track().dominant_curvature_1pm() >= 0.0;
     let vehicle = plant_node.plant().vehicle().clone();
-    let mut recorder = Recorder::new(outer_is_left, (ticks / every + 2) as usize);
+    let mut recorder = TimeSeries::new(outer_is_left, (ticks / every + 2) as usize);
     let mut rt = SimRuntime::new(tick_ns);
 
     if variant != Variant::Active {
@@ -193,7 +125,7 @@ pub fn run_with<H: Hooks>(cfg: &Config, variant: Variant, hooks: &mut H) -> SimO
     let permit_rx = x.observer::<Permit>();
     let command_rx = x.observer::<ControlCommand>();
     let state_rx = x.observer::<ActuatorState>();
-    let observe = |recorder: &mut Recorder, plant: &Plant| {
+    let observe = |recorder: &mut TimeSeries, plant: &Plant| {
         let mode = permit_rx.peek().map_or(Mode::Passive as u8, |p| p.mode);
         let row = ActiveRow::of(mode, command_rx.peek().as_ref(), state_rx.peek().as_ref());
         recorder.record(plant, Some(row));

@@ -13,7 +13,7 @@
 //! ```
 
 use crate::config::ConfigError;
-use crate::simrun::Hooks;
+use crate::graph::Hooks;
 use plant::Plant;
 use rt_core::msg::{ActuatorState, SensorFrame, BOGIES, WHEELSETS};
 use rt_core::param::ParamError;
@@ -425,7 +425,7 @@ struct Active {
 }
 
 /// Applies a plan to a simulation run, in ticks.
-pub struct SimInjector {
+pub struct Injector {
     faults: Vec<Active>,
     tick_s: f64,
     /// A small, seeded generator for noise bursts (xorshift64*).
@@ -435,7 +435,7 @@ pub struct SimInjector {
     jam_stiffness: f64,
 }
 
-impl SimInjector {
+impl Injector {
     /// An injector for `faults` at ticks of `tick_s`; `seed` feeds the
     /// noise bursts; a jammed mechanism holds with `jam_stiffness` N m/rad.
     pub fn new(faults: &[Fault], tick_s: f64, seed: u64, jam_stiffness: f64) -> Self {
@@ -505,7 +505,7 @@ impl SimInjector {
     }
 }
 
-impl Hooks for SimInjector {
+impl Hooks for Injector {
     fn before_tick(&mut self, tick: u64, plant: &mut Plant) {
         self.advance(tick, plant.position_m());
         // Jams: the mechanism locks where it stands at the onset.

@@ -114,15 +114,15 @@ pub struct Row {
     pub active: Option<ActiveRow>,
 }
 
-/// Collects rows into memory allocated up front.
+/// The run's time series: rows collected into memory allocated up front.
 #[derive(Debug)]
-pub struct Recorder {
+pub struct TimeSeries {
     outer_is_left: bool,
     rows: Vec<Row>,
 }
 
-impl Recorder {
-    /// A recorder for about `capacity` rows.
+impl TimeSeries {
+    /// A time series with room for about `capacity` rows.
     pub fn new(outer_is_left: bool, capacity: usize) -> Self {
         Self {
             outer_is_left,

@@ -1,0 +1,313 @@
+//! The simulation campaign: every case run in the simulation runtime,
+//! with a probe on the published samples that times detection, the
+//! passive state and the actuators' force against the plan's onset.
+
+use super::{matrix_kinds, report, targets, CampaignConfig, CampaignReport, CaseReport};
+use plant::{Plant, Variant};
+use rt_core::msg::{bogie_of, ActuatorState, Mode, Permit, SensorFrame, BOGIES, WHEELSETS};
+use rt_core::NodeKind;
+use stack::config::Config;
+use stack::faults::{Fault, FaultKind, Injector, Onset, Target};
+use stack::simrun::{self, Hooks};
+
+/// Watches a case tick by tick around the injector.
+struct Probe {
+    inner: Injector,
+    onset_tick: u64,
+    watchdog_tick: Option<u64>,
+    /// Per wheelset: the first tick its force was below the floor after
+    /// its permit was withdrawn, and whether it pushed again after that.
+    passive_tick: [Option<u64>; WHEELSETS],
+    withdrawn_tick: [Option<u64>; WHEELSETS],
+    pushed_again: bool,
+    demanded: bool,
+    /// For a jam: the force change that would have moved a free stroke
+    /// (the supervisor's `jam-force-change-n`), and the force at onset.
+    jam_threshold_n: Option<f64>,
+    onset_force_n: Option<f64>,
+    floor_n: f64,
+    max_offset_m: f64,
+    flange: bool,
+    target: Target,
+    applied_n: [f64; WHEELSETS],
+    /// The track's curvature at each bogie centre this tick, and the
+    /// largest difference from the one the controller steered by after the
+    /// onset (what a map offset did to the steering).
+    true_curvature_1pm: [f64; BOGIES],
+    bogie_half_distance_m: f64,
+    max_curvature_error_1pm: f64,
+    /// The first tick the steering curvature was off by more than the
+    /// supervisor's tolerance: when a map offset starts to matter.
+    curvature_tolerance_1pm: f64,
+    effect_tick: Option<u64>,
+}
+
+impl Hooks for Probe {
+    fn observe(&mut self, tick: u64, s: &stack::simrun::Samples) {
+        if let (true, Some(c)) = (tick >= self.onset_tick, &s.command) {
+            for b in 0..BOGIES {
+                let e = (c.curvature_1pm[b] - self.true_curvature_1pm[b]).abs();
+                self.max_curvature_error_1pm = self.max_curvature_error_1pm.max(e);
+                if e > self.curvature_tolerance_1pm && self.effect_tick.is_none() {
+                    self.effect_tick = Some(tick);
+                }
+            }
+        }
+    }
+
+    fn before_tick(&mut self, tick: u64, plant: &mut Plant) {
+        self.inner.before_tick(tick, plant);
+        let s = plant.position_m();
+        for b in 0..BOGIES {
+            let ahead = if b == 0 { 1.0 } else { -1.0 } * self.bogie_half_distance_m;
+            self.true_curvature_1pm[b] = plant.track().at(s + ahead).curvature_1pm;
+        }
+        if tick >= self.onset_tick {
+            for w in 0..WHEELSETS {
+                let y = plant.state()[plant::model::wheelset_dof(w)];
+                self.max_offset_m = self.max_offset_m.max(y.abs());
+                if plant.contacts()[w].flange_n != 0.0 {
+                    self.flange = true;
+                }
+            }
+        }
+    }
+    fn keep_frame(&mut self, tick: u64) -> bool {
+        self.inner.keep_frame(tick)
+    }
+    fn on_frame(&mut self, tick: u64, f: &mut SensorFrame) {
+        self.inner.on_frame(tick, f);
+    }
+    fn runs(&self, tick: u64, kind: NodeKind) -> bool {
+        self.inner.runs(tick, kind)
+    }
+    fn on_actuator_state(&mut self, tick: u64, s: &mut ActuatorState) {
+        if tick >= self.onset_tick {
+            if let Target::Actuator(w) = self.target {
+                let f = s.force_n[w];
+                match self.jam_threshold_n {
+                    // A jam matters once the force has to change.
+                    Some(dn) => {
+                        let f0 = *self.onset_force_n.get_or_insert(f);
+                        if (f - f0).abs() > dn {
+                            self.demanded = true;
+                        }
+                    }
+                    // What the actuator pushes, before the fault takes it
+                    // away.
+                    None if f.abs() > self.floor_n => self.demanded = true,
+                    None => {}
+                }
+            }
+        }
+        self.inner.on_actuator_state(tick, s);
+    }
+    fn applied(&mut self, _tick: u64, forces_n: &[f64; WHEELSETS]) {
+        self.applied_n = *forces_n;
+    }
+    fn after_tick(&mut self, tick: u64, permit: Option<&Permit>, a: Option<&ActuatorState>) {
+        let Some(a) = a else {
+            return;
+        };
+        if tick < self.onset_tick {
+            return;
+        }
+        if self.watchdog_tick.is_none() && a.enabled.iter().all(|&e| e == 0) {
+            self.watchdog_tick = Some(tick);
+        }
+        for w in 0..WHEELSETS {
+            let withdrawn = permit.is_some_and(|p| p.permit[w] == 0) || a.enabled[w] == 0;
+            if withdrawn && self.withdrawn_tick[w].is_none() {
+                self.withdrawn_tick[w] = Some(tick);
+            }
+            if self.withdrawn_tick[w].is_some() {
+                // The force the plant applies: what reaches the wheelset,
+                // whatever a dead driver last reported.
+                let quiet = self.applied_n[w].abs() < self.floor_n;
+                match self.passive_tick[w] {
+                    None if quiet => self.passive_tick[w] = Some(tick),
+                    Some(_) if !quiet => self.pushed_again = true,
+                    _ => {}
+                }
+            }
+        }
+    }
+}
+
+/// The passive bogie over the same stretch: the controller never runs, so
+/// no actuator ever pushes. Returns the largest offset and whether a
+/// flange touched after `onset_s`.
+pub(super) fn passive_reference(base: &Config, c: &CampaignConfig, onset_s: f64) -> (f64, bool) {
+    let never = Fault {
+        kind: FaultKind::Killed,
+        target: Target::Node(NodeKind::Controller),
+        onset: Onset::Time(0.0),
+        duration_s: None,
+        value: 0.0,
+    };
+    let (_, probe, _) = probe_run(base, c, never, onset_s);
+    (probe.max_offset_m, probe.flange)
+}
+
+fn probe_run(
+    base: &Config,
+    c: &CampaignConfig,
+    fault: Fault,
+    onset_s: f64,
+) -> (Config, Probe, simrun::SimOutcome) {
+    let mut cfg = base.clone();
+    cfg.run.duration_s = onset_s + c.after_s;
+    cfg.run.window_s = [0.0, cfg.run.duration_s];
+    let tick_s = cfg.run.tick_us as f64 * 1e-6;
+    let onset_tick = (onset_s / tick_s).round() as u64;
+    let mut probe = Probe {
+        inner: Injector::new(
+            &[fault],
+            tick_s,
+            cfg.run.seed,
+            cfg.actuators.linkage.locked_yaw_stiffness_n_m_per_rad,
+        ),
+        onset_tick,
+        watchdog_tick: None,
+        passive_tick: [None; WHEELSETS],
+        withdrawn_tick: [None; WHEELSETS],
+        pushed_again: false,
+        demanded: false,
+        jam_threshold_n: (fault.kind == FaultKind::ActuatorJammed)
+            .then_some(cfg.supervisor.jam_force_change_n),
+        onset_force_n: None,
+        floor_n: 0.01 * cfg.actuators.force_limit_n,
+        max_offset_m: 0.0,
+        flange: false,
+        target: fault.target,
+        applied_n: [0.0; WHEELSETS],
+        true_curvature_1pm: [0.0; BOGIES],
+        bogie_half_distance_m: cfg.vehicle.bogie_half_distance_m,
+        max_curvature_error_1pm: 0.0,
+        curvature_tolerance_1pm: cfg.supervisor.curvature_disagreement_1pm,
+        effect_tick: None,
+    };
+    let out = simrun::run_with(&cfg, Variant::Active, &mut probe);
+    (cfg, probe, out)
+}
+
+/// Runs one case; `reference` is the passive bogie's largest offset and
+/// flange contact over the same stretch.
+fn run_case(
+    base: &Config,
+    c: &CampaignConfig,
+    kind: FaultKind,
+    target: Target,
+    (onset_label, onset_s): (&str, f64),
+    reference: (f64, bool),
+) -> CaseReport {
+    let fault = Fault {
+        kind,
+        target,
+        onset: Onset::Time(onset_s),
+        duration_s: match kind {
+            FaultKind::Frozen => Some(0.2),
+            _ => None,
+        },
+        value: kind.default_value(),
+    };
+    let (cfg, probe, out) = probe_run(base, c, fault, onset_s);
+    let tick_s = cfg.run.tick_us as f64 * 1e-6;
+    let onset_tick = probe.onset_tick;
+    let onset_ns = onset_tick * cfg.run.tick_us * 1000;
+    let fault_found = out.faults.iter().find(|f| f.detected_ns >= onset_ns);
+    let (detected_tick, code, wheelsets): (Option<u64>, Option<String>, Vec<usize>) =
+        match (fault_found, kind) {
+            (Some(f), _) => (
+                Some(f.detected_ns / (cfg.run.tick_us * 1000)),
+                Some(f.code.name().to_string()),
+                match supervisor::fault::source::bogie(f.source) {
+                    Some(b) => (0..WHEELSETS).filter(|&w| bogie_of(w) == b).collect(),
+                    None => (0..WHEELSETS).collect(),
+                },
+            ),
+            (None, FaultKind::SupervisorKilled) => (
+                probe.watchdog_tick,
+                probe.watchdog_tick.map(|_| "permit-timeout".to_string()),
+                (0..WHEELSETS).collect(),
+            ),
+            (None, _) => (None, None, Vec::new()),
+        };
+    // A map offset matters only where the map differs a few metres on: its
+    // detection counts from when the steering's curvature first went wrong.
+    let from_tick = match kind {
+        FaultKind::MapOffset => probe.effect_tick.unwrap_or(onset_tick),
+        _ => onset_tick,
+    };
+    let detection_ms = detected_tick.map(|t| (t.saturating_sub(from_tick)) as f64 * tick_s * 1e3);
+    let passive_ms = detected_tick.and_then(|d| {
+        wheelsets
+            .iter()
+            .map(|&w| probe.passive_tick[w].map(|p| p.saturating_sub(d) as f64 * tick_s * 1e3))
+            .try_fold(0.0f64, |acc, x| x.map(|x| acc.max(x)))
+    });
+    // Latent: a broken actuator nothing was asked of, or a map offset that
+    // moved the steering's curvature by less than the supervisor's check
+    // tolerates (on straight track or in the body of a curve the map is
+    // the same a few metres on).
+    let latent = detected_tick.is_none()
+        && match kind {
+            FaultKind::ActuatorForceLost | FaultKind::ActuatorJammed => !probe.demanded,
+            FaultKind::MapOffset => {
+                probe.max_curvature_error_1pm <= cfg.supervisor.curvature_disagreement_1pm
+            }
+            _ => false,
+        };
+    let budget_ms = c.budget_ms(kind);
+    // The passive bogie may touch a flange in this curve by itself; the
+    // reaction is to blame only for contact the passive bogie would not
+    // have, or for running half a millimetre further out than it.
+    let (ref_offset_m, ref_flange) = reference;
+    let flange_by_reaction =
+        probe.flange && (!ref_flange || probe.max_offset_m > ref_offset_m + 0.5e-3);
+    let pass = latent
+        || (detection_ms.is_some_and(|d| d <= budget_ms)
+            && passive_ms.is_some_and(|p| p <= c.passive_ms)
+            && !probe.pushed_again
+            && !flange_by_reaction);
+    CaseReport {
+        kind: kind.name().into(),
+        target: target.name(),
+        onset: onset_label.into(),
+        onset_s,
+        detected: detected_tick.is_some(),
+        code,
+        detection_ms,
+        budget_ms,
+        passive_ms,
+        actuation_while_latched: probe.pushed_again,
+        max_offset_mm: probe.max_offset_m * 1e3,
+        flange_contact: probe.flange,
+        passive_max_offset_mm: ref_offset_m * 1e3,
+        flange_by_reaction,
+        final_mode: out.final_mode.unwrap_or(Mode::Passive).name().into(),
+        latent,
+        pass,
+    }
+}
+
+/// Runs the whole matrix on `cfg`'s vehicle and track.
+pub fn run(cfg: &Config, c: &CampaignConfig) -> CampaignReport {
+    let labels = ["straight", "transition", "curve"];
+    let references: Vec<(f64, bool)> = c
+        .onsets_s
+        .iter()
+        .map(|&t| passive_reference(cfg, c, t))
+        .collect();
+    let mut cases = Vec::new();
+    for kind in matrix_kinds() {
+        for target in targets(kind) {
+            for ((label, &onset), &reference) in
+                labels.iter().zip(c.onsets_s.iter()).zip(references.iter())
+            {
+                cases.push(run_case(cfg, c, kind, target, (label, onset), reference));
+            }
+        }
+    }
+    report("sim", cases)
+}

@@ -1,0 +1,792 @@
+//! The stack's config sections: every field has the project's baseline as
+//! its default, unknown keys are errors, and values are checked against
+//! their physical range after parsing. The sections' types live with the
+//! crates they configure; this assembles them with the run's own.
+
+use plant::track::{baseline_segments, SegmentSpec, Track};
+use plant::{ContactParams, Variant, VehicleParams};
+use rt_core::param::{check_range, ParamError};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use toml::de::DeTable;
+use toml::Spanned;
+
+/// The most rows a run records.
+pub const MAX_ROWS: f64 = 500_000.0;
+
+/// The sections of [`Config`], as they are spelled in the file.
+pub const SECTIONS: [&str; 11] = [
+    "run",
+    "vehicle",
+    "contact",
+    "track",
+    "sensors",
+    "controller",
+    "actuators",
+    "supervisor",
+    "launch",
+    "recording",
+    "io",
+];
+
+/// A config file's text parsed into its tables (each value with its span
+/// in `text`), to be deserialised whole or in parts.
+pub fn document<'i>(text: &'i str, path: &Path) -> Result<Spanned<DeTable<'i>>, ConfigError> {
+    DeTable::parse(text).map_err(|e| ConfigError::Syntax {
+        path: path.to_path_buf(),
+        message: e.to_string().trim().to_string(),
+    })
+}
+
+/// The `T` that `doc` (a part of `text`, or all of it) holds; an error
+/// names the dotted key and shows the line in `text`.
+pub fn from_document<T: serde::de::DeserializeOwned>(
+    doc: Spanned<DeTable<'_>>,
+    text: &str,
+    path: &Path,
+) -> Result<T, ConfigError> {
+    serde_path_to_error::deserialize(toml::Deserializer::from(doc)).map_err(|e| {
+        let key = e.path().to_string();
+        let mut inner = e.into_inner();
+        inner.set_input(Some(text));
+        ConfigError::Parse {
+            path: path.to_path_buf(),
+            key: if key == "." {
+                "(top level)".into()
+            } else {
+                key
+            },
+            message: inner.to_string().trim().to_string(),
+        }
+    })
+}
+
+/// The stack's part of the one config file: everything a run of the
+/// nodes needs. The app's config (`railsteer::config::Config`) adds the
+/// jobs' own sections.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
+pub struct Config {
+    /// The scenario: speed, duration, recording.
+    pub run: RunConfig,
+    /// The car.
+    pub vehicle: VehicleParams,
+    /// Wheel-rail contact.
+    pub contact: ContactParams,
+    /// The track.
+    pub track: TrackConfig,
+    /// The sensors' error model (active vehicle).
+    pub sensors: sensors::SensorParams,
+    /// The steering controller (active vehicle).
+    pub controller: controller::ControllerParams,
+    /// The actuators and their linkage (active vehicle).
+    pub actuators: actuators::ActuatorParams,
+    /// The fail-safe supervisor (active vehicle).
+    pub supervisor: supervisor::SupervisorParams,
+    /// Process mode: the launcher and each node's real-time set-up.
+    pub launch: LaunchConfig,
+    /// Recording every topic of a run to `recording.mcap`.
+    pub recording: RecordingConfig,
+    /// Process mode: where the sensors and actuators nodes get their
+    /// measurements and send their demands (simulated, a UDP I/O link, or a
+    /// recording).
+    pub io: IoConfig,
+}
+
+/// Where process mode's sensors and actuators nodes meet the vehicle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum IoBackend {
+    /// The plant node's truth, measured by the simulated sensors; the
+    /// actuator drivers simulated in the actuators node.
+    Sim,
+    /// A UDP I/O link (`docs/io-datagram.md`) to a real-time I/O box or to
+    /// `railsteer hil-peer`: measurements in, demands out, feedback in.
+    Udp,
+    /// The sensor frames of a recording, played at their original timing;
+    /// plant and actuators simulated as with `sim`.
+    Replay,
+}
+
+impl IoBackend {
+    /// The name used in the config.
+    pub fn name(self) -> &'static str {
+        match self {
+            IoBackend::Sim => "sim",
+            IoBackend::Udp => "udp",
+            IoBackend::Replay => "replay",
+        }
+    }
+}
+
+/// What is at the other end of a UDP I/O link.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum IoPeer {
+    /// `railsteer launch` starts `railsteer hil-peer` itself, outside the
+    /// iceoryx2 set, and takes the physics of the run from it.
+    HilPeer,
+    /// A real I/O box, or a `railsteer hil-peer` started by hand: the launch
+    /// has no plant rows of its own.
+    External,
+}
+
+/// `[io]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
+pub struct IoConfig {
+    /// `sim`, `udp` or `replay`.
+    pub backend: IoBackend,
+    /// With `udp`: `hil-peer` or `external`.
+    pub peer: IoPeer,
+    /// The sensors node's socket: measurements arrive here.
+    pub sensors_addr: std::net::SocketAddr,
+    /// The actuators node's socket: demands leave from here, feedback
+    /// arrives here.
+    pub actuators_addr: std::net::SocketAddr,
+    /// The box's socket that sends measurements (the only sender the
+    /// sensors node accepts).
+    pub box_sensors_addr: std::net::SocketAddr,
+    /// The box's socket that receives demands and sends feedback (the only
+    /// sender the actuators node accepts).
+    pub box_actuators_addr: std::net::SocketAddr,
+    /// Both ends read the same `CLOCK_MONOTONIC` (one machine): the
+    /// datagrams' sample times are then sensor origins, and their age is
+    /// checked. `false` for a box with its own clock.
+    pub shared_clock: bool,
+    /// A datagram sent longer ago than this is dropped (0: no age check;
+    /// only with `shared-clock`).
+    pub max_age_ms: f64,
+    /// `hil-peer` run by hand ends when no demand has come for this long
+    /// after demands had started.
+    pub peer_quiet_s: f64,
+    /// With `replay`: the recording whose sensor frames are played.
+    pub replay: PathBuf,
+}
+
+impl Default for IoConfig {
+    fn default() -> Self {
+        let local = |port| std::net::SocketAddr::from(([127, 0, 0, 1], port));
+        Self {
+            backend: IoBackend::Sim,
+            peer: IoPeer::HilPeer,
+            sensors_addr: local(47101),
+            actuators_addr: local(47102),
+            box_sensors_addr: local(47201),
+            box_actuators_addr: local(47202),
+            shared_clock: true,
+            // The supervisor's `frame-timeout-ms`: a measurement older than
+            // the supervisor accepts as fresh is as good as none.
+            max_age_ms: 15.0,
+            peer_quiet_s: 2.0,
+            replay: PathBuf::new(),
+        }
+    }
+}
+
+impl IoConfig {
+    /// The age limit, ns (0: none).
+    pub fn max_age_ns(&self) -> u64 {
+        (self.max_age_ms * 1e6) as u64
+    }
+
+    fn validate(&self) -> Result<(), ParamError> {
+        check_range("io.max-age-ms", self.max_age_ms, 0.0, 1000.0)?;
+        check_range("io.peer-quiet-s", self.peer_quiet_s, 0.1, 3600.0)?;
+        if !self.shared_clock && self.max_age_ms > 0.0 {
+            return Err(ParamError {
+                key: "io.max-age-ms".into(),
+                value: self.max_age_ms.to_string(),
+                expected: "0 with `io.shared-clock = false`: another clock's send times                            cannot be aged"
+                    .into(),
+            });
+        }
+        let addrs = [
+            ("io.sensors-addr", self.sensors_addr),
+            ("io.actuators-addr", self.actuators_addr),
+            ("io.box-sensors-addr", self.box_sensors_addr),
+            ("io.box-actuators-addr", self.box_actuators_addr),
+        ];
+        for (i, (key, a)) in addrs.iter().enumerate() {
+            if a.port() == 0 {
+                return Err(ParamError {
+                    key: (*key).into(),
+                    value: a.to_string(),
+                    expected: "a fixed port (the other end must know it)".into(),
+                });
+            }
+            if let Some((other, _)) = addrs[..i].iter().find(|(_, b)| b == a) {
+                return Err(ParamError {
+                    key: (*key).into(),
+                    value: a.to_string(),
+                    expected: format!("another address than `{other}`"),
+                });
+            }
+        }
+        if self.backend == IoBackend::Replay && self.replay.as_os_str().is_empty() {
+            return Err(ParamError {
+                key: "io.replay".into(),
+                value: "\"\"".into(),
+                expected: "the recording to play (`io.backend = \"replay\"`)".into(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// `[recording]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
+pub struct RecordingConfig {
+    /// Record `sim` and `launch` runs (every topic, every sample) to
+    /// `recording.mcap` in the run folder.
+    pub enabled: bool,
+}
+
+impl Default for RecordingConfig {
+    fn default() -> Self {
+        Self { enabled: true }
+    }
+}
+
+/// Process mode (`railsteer launch`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
+pub struct LaunchConfig {
+    /// Prefix of the run's iceoryx2 services (letters, digits, `_`, `-`);
+    /// empty: one is generated per launch, so launches never meet.
+    pub prefix: String,
+    /// Fail instead of warning when a node's real-time set-up is refused.
+    pub require_rt: bool,
+    /// Refuse `--faults`: set it in every production config, so no node of
+    /// such a run ever applies injected faults.
+    pub forbid_fault_injection: bool,
+    /// Each node holds `/dev/cpu_dma_latency` at 0 while it runs.
+    pub dma_latency: bool,
+    /// How long each node may take to come up.
+    pub ready_timeout_s: f64,
+    /// How long the orderly stop may take before stragglers are killed.
+    pub stop_timeout_s: f64,
+    /// The controller's deadline: no sensor frame for this long is a missed
+    /// deadline (and it checks its other inputs).
+    pub controller_deadline_ms: f64,
+    /// The actuators step at least this often without a command, so their
+    /// ramp-down and permit watchdog run when the controller is silent.
+    pub actuators_deadline_ms: f64,
+    /// The simulated sensors stop measuring when the plant's truth is older
+    /// than this (a dead plant is no world to measure).
+    pub sensors_truth_timeout_ms: f64,
+    /// Offset of the sensors' period against the plant's.
+    pub sensors_phase_us: u64,
+    /// Offset of the supervisor's period against the plant's.
+    pub supervisor_phase_us: u64,
+    /// The plant node.
+    pub plant: rt_core::exec::rt::RtParams,
+    /// The sensors node.
+    pub sensors: rt_core::exec::rt::RtParams,
+    /// The supervisor node.
+    pub supervisor: rt_core::exec::rt::RtParams,
+    /// The actuators node.
+    pub actuators: rt_core::exec::rt::RtParams,
+    /// The controller node.
+    pub controller: rt_core::exec::rt::RtParams,
+}
+
+impl Default for LaunchConfig {
+    fn default() -> Self {
+        use rt_core::exec::rt::RtParams;
+        let rt = |priority: u8, cpu: usize| RtParams {
+            priority,
+            cpus: vec![cpu],
+            ..RtParams::default()
+        };
+        Self {
+            prefix: String::new(),
+            require_rt: false,
+            forbid_fault_injection: false,
+            dma_latency: true,
+            ready_timeout_s: 20.0,
+            stop_timeout_s: 5.0,
+            controller_deadline_ms: 5.0,
+            actuators_deadline_ms: 1.5,
+            sensors_truth_timeout_ms: 20.0,
+            sensors_phase_us: 200,
+            supervisor_phase_us: 600,
+            // The plant (which a vehicle does not have) runs alone on CPU
+            // 0; the control nodes share CPU 1, so a stall of one vCPU
+            // stops the supervisor together with what it watches (its
+            // timeouts count its own steps: such a stall is not silence),
+            // and the chain never waits behind a plant step. The
+            // supervisor has the highest priority: it is the safety layer.
+            plant: rt(70, 0),
+            supervisor: rt(85, 1),
+            sensors: rt(80, 1),
+            controller: rt(80, 1),
+            actuators: rt(80, 1),
+        }
+    }
+}
+
+impl LaunchConfig {
+    /// The real-time set-up of node `kind`.
+    pub fn rt(&self, kind: rt_core::NodeKind) -> &rt_core::exec::rt::RtParams {
+        use rt_core::NodeKind::*;
+        match kind {
+            Plant => &self.plant,
+            Sensors => &self.sensors,
+            Supervisor => &self.supervisor,
+            Actuators => &self.actuators,
+            Controller => &self.controller,
+        }
+    }
+
+    fn validate(&self) -> Result<(), ParamError> {
+        if !self
+            .prefix
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+            || self.prefix.len() > 40
+        {
+            return Err(ParamError {
+                key: "launch.prefix".into(),
+                value: format!("{:?}", self.prefix),
+                expected: "at most 40 letters, digits, `_` or `-` (it names files in /dev/shm)"
+                    .into(),
+            });
+        }
+        check_range("launch.ready-timeout-s", self.ready_timeout_s, 0.1, 600.0)?;
+        check_range("launch.stop-timeout-s", self.stop_timeout_s, 0.1, 600.0)?;
+        check_range(
+            "launch.controller-deadline-ms",
+            self.controller_deadline_ms,
+            0.1,
+            1000.0,
+        )?;
+        check_range(
+            "launch.actuators-deadline-ms",
+            self.actuators_deadline_ms,
+            0.1,
+            100.0,
+        )?;
+        check_range(
+            "launch.sensors-truth-timeout-ms",
+            self.sensors_truth_timeout_ms,
+            1.0,
+            1000.0,
+        )?;
+        check_range(
+            "launch.sensors-phase-us",
+            self.sensors_phase_us as f64,
+            0.0,
+            999.0,
+        )?;
+        check_range(
+            "launch.supervisor-phase-us",
+            self.supervisor_phase_us as f64,
+            0.0,
+            999.0,
+        )?;
+        for k in rt_core::NodeKind::ALL {
+            self.rt(k).validate(&format!("launch.{}", k.name()))?;
+        }
+        Ok(())
+    }
+}
+
+/// The scenario and how it is recorded.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
+pub struct RunConfig {
+    /// Which bogie the car runs on (the `--vehicle` flag overrides it).
+    pub vehicle: Variant,
+    /// Constant running speed.
+    pub speed_kmh: f64,
+    /// Simulated duration.
+    pub duration_s: f64,
+    /// Track position of the car body centre at time zero.
+    pub start_position_m: f64,
+    /// The analysis window [start, end] of the summary's means; the default
+    /// has every wheelset of the baseline run in the circular curve.
+    pub window_s: [f64; 2],
+    /// The control period (one tick).
+    pub tick_us: u64,
+    /// RK4 steps per tick (one step of 1 ms stays within 0.1 µm of a 40
+    /// times finer step on the baseline run; lower speeds need more, and the
+    /// config check says how many).
+    pub substeps: u32,
+    /// Interval between recorded rows of the time series.
+    pub record_interval_ms: u64,
+    /// Seed of the pseudo-random generators (sensor noise and faults).
+    pub seed: u64,
+    /// Initial lateral offset of each wheelset, front to rear (a disturbance
+    /// for stability runs).
+    pub initial_lateral_offset_mm: [f64; 4],
+    /// The paper's idealised loop (simulation mode only): the actuators'
+    /// forces act in the tick whose sample they were computed from, so the
+    /// loop has no sample of delay (only the zero-order hold of the tick).
+    pub same_tick_actuation: bool,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        Self {
+            vehicle: Variant::Active,
+            speed_kmh: 75.0,
+            duration_s: 50.0,
+            start_position_m: 0.0,
+            window_s: [15.0, 40.0],
+            tick_us: 1000,
+            substeps: 1,
+            record_interval_ms: 10,
+            seed: 1,
+            initial_lateral_offset_mm: [0.0; 4],
+            same_tick_actuation: false,
+        }
+    }
+}
+
+/// The track as a list of segments, `[[track.segment]]` in TOML.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
+pub struct TrackConfig {
+    /// The segments in running order.
+    pub segment: Vec<SegmentSpec>,
+}
+
+impl Default for TrackConfig {
+    fn default() -> Self {
+        Self {
+            segment: baseline_segments(),
+        }
+    }
+}
+
+/// Why a configuration could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read config file {path}: {error}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// What the OS said.
+        error: std::io::Error,
+    },
+    /// The file is not valid TOML.
+    #[error("{path}: {message}")]
+    Syntax {
+        /// The file.
+        path: PathBuf,
+        /// What was wrong, with the line.
+        message: String,
+    },
+    /// A key is unknown or its value of the wrong type.
+    #[error("{path}: `{key}`: {message}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// The dotted key where parsing failed.
+        key: String,
+        /// What was wrong.
+        message: String,
+    },
+    /// A value is outside its physical range.
+    #[error("{path}: {error}")]
+    Range {
+        /// The file (or `<defaults>`).
+        path: PathBuf,
+        /// The key, the value and the range.
+        error: ParamError,
+    },
+    /// The track segments do not form a track.
+    #[error("{path}: {message}")]
+    Track {
+        /// The file (or `<defaults>`).
+        path: PathBuf,
+        /// What was wrong.
+        message: String,
+    },
+}
+
+impl Config {
+    /// Reads, parses and validates a config file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
+            path: path.to_path_buf(),
+            error,
+        })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses and validates config text; `path` only names it in errors.
+    pub fn parse(text: &str, path: &Path) -> Result<Self, ConfigError> {
+        let cfg: Config = from_document(document(text, path)?, text, path)?;
+        cfg.validate(path)?;
+        Ok(cfg)
+    }
+
+    /// The built-in defaults (the baseline run), validated.
+    pub fn baseline() -> Self {
+        let cfg = Self::default();
+        cfg.validate(Path::new("<defaults>"))
+            .expect("the built-in defaults are valid");
+        cfg
+    }
+
+    /// Checks every value against its range.
+    pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
+        let range = |error| ConfigError::Range {
+            path: path.to_path_buf(),
+            error,
+        };
+        self.vehicle.validate("vehicle").map_err(range)?;
+        self.contact.validate("contact").map_err(range)?;
+        self.sensors.validate("sensors").map_err(range)?;
+        self.controller.validate("controller").map_err(range)?;
+        self.actuators.validate("actuators").map_err(range)?;
+        self.supervisor.validate("supervisor").map_err(range)?;
+        self.launch.validate().map_err(range)?;
+        self.io.validate().map_err(range)?;
+        if self.supervisor.end_stop_stroke_m >= self.actuators.linkage.stroke_limit_m {
+            return Err(range(ParamError {
+                key: "supervisor.end-stop-stroke-m".into(),
+                value: self.supervisor.end_stop_stroke_m.to_string(),
+                expected: format!(
+                    "less than `actuators.linkage.stroke-limit-m` ({}): the actuator stops there",
+                    self.actuators.linkage.stroke_limit_m
+                ),
+            }));
+        }
+        let r = &self.run;
+        check_range("run.speed-kmh", r.speed_kmh, 1.0, 500.0).map_err(range)?;
+        check_range("run.duration-s", r.duration_s, 0.01, 86_400.0).map_err(range)?;
+        check_range("run.start-position-m", r.start_position_m, -1e6, 1e6).map_err(range)?;
+        check_range("run.window-s[0]", r.window_s[0], 0.0, r.duration_s).map_err(range)?;
+        check_range(
+            "run.window-s[1]",
+            r.window_s[1],
+            r.window_s[0],
+            r.duration_s,
+        )
+        .map_err(range)?;
+        check_range("run.tick-us", r.tick_us as f64, 100.0, 10_000.0).map_err(range)?;
+        check_range("run.substeps", r.substeps as f64, 1.0, 1000.0).map_err(range)?;
+        check_range(
+            "run.record-interval-ms",
+            r.record_interval_ms as f64,
+            1.0,
+            10_000.0,
+        )
+        .map_err(range)?;
+        if !(r.record_interval_ms * 1000).is_multiple_of(r.tick_us) {
+            return Err(range(ParamError {
+                key: "run.record-interval-ms".into(),
+                value: r.record_interval_ms.to_string(),
+                expected: format!("a whole number of ticks of {} us", r.tick_us),
+            }));
+        }
+        // The time series lives in memory until the run ends (about 0.6 kB
+        // a row, twice that as CSV text): bound it.
+        let rows = r.duration_s * 1e3 / r.record_interval_ms as f64;
+        if rows > MAX_ROWS {
+            let need_ms = (r.duration_s * 1e3 / MAX_ROWS).ceil();
+            return Err(range(ParamError {
+                key: "run.record-interval-ms".into(),
+                value: r.record_interval_ms.to_string(),
+                expected: format!(
+                    "at least {need_ms} for a {} s run: at most {MAX_ROWS} rows are recorded",
+                    r.duration_s
+                ),
+            }));
+        }
+        for (i, y) in r.initial_lateral_offset_mm.iter().enumerate() {
+            check_range(
+                &format!("run.initial-lateral-offset-mm[{i}]"),
+                *y,
+                -20.0,
+                20.0,
+            )
+            .map_err(range)?;
+        }
+        if self.track.segment.is_empty() {
+            return Err(ConfigError::Track {
+                path: path.to_path_buf(),
+                message: "`track.segment` is empty: give at least one segment".into(),
+            });
+        }
+        Track::new(&self.track.segment).map_err(|e| ConfigError::Track {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        // RK4 is stable for |λ h| below about 2.8. The stiffest motion is the
+        // lateral creep damping of a wheelset, 2 f22 / (m V); keep a margin.
+        let creep = plant::contact::creep_coefficients(&self.vehicle, &self.contact);
+        let v = r.speed_kmh / 3.6;
+        let h = r.tick_us as f64 * 1e-6 / r.substeps as f64;
+        let lambda = 2.0 * creep.f22_n / (self.vehicle.wheelset_mass_kg * v);
+        if lambda * h > 2.0 {
+            let need = (lambda * r.tick_us as f64 * 1e-6 / 2.0).ceil();
+            return Err(range(ParamError {
+                key: "run.substeps".into(),
+                value: r.substeps.to_string(),
+                expected: format!(
+                    "at least {need} at {} km/h: the integrator would be unstable",
+                    r.speed_kmh
+                ),
+            }));
+        }
+        // The same for the stiffest spring on a wheelset's yaw: an end
+        // stop, or the locked mechanism of a jam.
+        let l = &self.actuators.linkage;
+        for (key, k) in [
+            (
+                "actuators.linkage.end-stop-yaw-stiffness-n-m-per-rad",
+                l.end_stop_yaw_stiffness_n_m_per_rad,
+            ),
+            (
+                "actuators.linkage.locked-yaw-stiffness-n-m-per-rad",
+                l.locked_yaw_stiffness_n_m_per_rad,
+            ),
+        ] {
+            let max = (2.0 / h).powi(2) * self.vehicle.wheelset_yaw_inertia_kg_m2;
+            if k > max {
+                return Err(range(ParamError {
+                    key: key.into(),
+                    value: format!("{k:e}"),
+                    expected: format!(
+                        "at most {max:.3e} at a step of {} µs (more `run.substeps` allow more): \
+                         the integrator would be unstable",
+                        h * 1e6
+                    ),
+                }));
+            }
+        }
+        Ok(())
+    }
+
+    /// The configuration as TOML, loadable with `--config`.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a config always serialises")
+    }
+
+    /// The track the segments describe.
+    pub fn build_track(&self) -> Track {
+        Track::new(&self.track.segment).expect("validated")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<Config, ConfigError> {
+        Config::parse(text, Path::new("test.toml"))
+    }
+
+    #[test]
+    fn the_sections_are_the_configs_fields() {
+        let table = toml::Table::try_from(Config::baseline()).unwrap();
+        let mut keys: Vec<&str> = table.keys().map(String::as_str).collect();
+        let mut sections = SECTIONS.to_vec();
+        keys.sort_unstable();
+        sections.sort_unstable();
+        assert_eq!(keys, sections);
+    }
+
+    #[test]
+    fn empty_file_is_the_baseline_and_round_trips() {
+        let cfg = parse("").unwrap();
+        assert_eq!(cfg, Config::baseline());
+        assert_eq!(parse(&cfg.to_toml()).unwrap(), cfg);
+    }
+
+    /// Regression: a partial `[controller.feedforward]` table used to take
+    /// the keys it left out from the paper's gains, so setting only `i`
+    /// silently gave the feed-forward law the paper's D of 4.3e6 (and an
+    /// unstable loop).
+    #[test]
+    fn a_partial_feedforward_table_keeps_that_laws_own_defaults() {
+        let cfg = parse(
+            "[controller.feedforward]
+i = 1e7
+",
+        )
+        .unwrap();
+        let g = &cfg.controller.feedforward;
+        assert_eq!((g.p, g.i, g.d), (1e7, 1e7, 0.0));
+        assert_eq!(cfg.controller.paper, controller::PidGains::default());
+        let e = parse(
+            "[controller.feedforward]
+q = 1
+",
+        )
+        .unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.contains("controller.feedforward") && msg.contains("q"),
+            "{msg}"
+        );
+    }
+
+    #[test]
+    fn unknown_key_is_named_with_its_table() {
+        let e = parse("[vehicle.primary]\nlateral-stiffnes-n-per-m = 1\n").unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("vehicle.primary"), "{msg}");
+        assert!(msg.contains("lateral-stiffnes-n-per-m"), "{msg}");
+    }
+
+    #[test]
+    fn wrong_type_is_named_with_its_key() {
+        let e = parse("[run]\nspeed-kmh = \"fast\"\n").unwrap_err();
+        assert!(e.to_string().contains("run.speed-kmh"), "{e}");
+    }
+
+    #[test]
+    fn out_of_range_is_named_with_its_key() {
+        let e = parse("[contact]\nfriction-coefficient = 3.0\n").unwrap_err();
+        assert!(
+            e.to_string().contains("contact.friction-coefficient"),
+            "{e}"
+        );
+        let e = parse("[run]\nwindow-s = [10.0, 60.0]\n").unwrap_err();
+        assert!(e.to_string().contains("run.window-s[1]"), "{e}");
+    }
+
+    #[test]
+    fn a_bad_segment_is_named_by_index() {
+        let e = parse("[[track.segment]]\nkind = \"curve\"\nlength-m = 10\nradius-m = 2\ncant-mm = 0\ndirection = \"left\"\n")
+            .unwrap_err();
+        assert!(e.to_string().contains("track.segment[0].radius-m"), "{e}");
+    }
+
+    #[test]
+    fn a_run_too_long_for_its_record_interval_is_refused_before_it_allocates() {
+        let e = parse("[run]\nduration-s = 86400.0\nrecord-interval-ms = 1\n").unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.contains("run.record-interval-ms") && msg.contains("at least 173"),
+            "{msg}"
+        );
+    }
+
+    #[test]
+    fn a_jam_stiffer_than_the_step_can_integrate_is_refused() {
+        let e = parse("[actuators.linkage]\nlocked-yaw-stiffness-n-m-per-rad = 9e9\n").unwrap_err();
+        let m = e.to_string();
+        assert!(
+            m.contains("actuators.linkage.locked-yaw-stiffness-n-m-per-rad"),
+            "{m}"
+        );
+        assert!(m.contains("run.substeps"), "{m}");
+        // More substeps make it fine.
+        parse("[run]\nsubsteps = 4\n[actuators.linkage]\nlocked-yaw-stiffness-n-m-per-rad = 9e9\n")
+            .unwrap();
+    }
+
+    #[test]
+    fn too_few_substeps_for_the_speed_are_refused() {
+        let e = parse("[run]\nspeed-kmh = 2.0\nsubsteps = 1\n").unwrap_err();
+        assert!(e.to_string().contains("run.substeps"), "{e}");
+    }
+}
