@@ -19,7 +19,7 @@ pub struct ActuatorParams {
     pub force_rate_limit_n_per_s: f64,
     /// Time constant of the force servo's first-order lag.
     pub lag_s: f64,
-    /// A permit older than this counts as withdrawn.
+    /// A permit not heard again for this long counts as withdrawn.
     pub permit_timeout_ms: f64,
     /// The steering linkage each actuator drives.
     pub linkage: LinkageParams,

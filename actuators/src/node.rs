@@ -31,7 +31,8 @@ impl<C: Subscriber<ControlCommand>, P: Subscriber<Permit>> DriverInputs<C, P> {
         }
     }
 
-    /// Takes what arrived; returns the permit still fresh at `now_ns`.
+    /// Takes what arrived; returns the permit still fresh at `now_ns`: one
+    /// heard less than the timeout ago (at the timeout it has expired).
     pub fn update(&mut self, now_ns: u64) -> Option<Permit> {
         if let Some(c) = self.commands.latest() {
             self.command = c;
@@ -40,7 +41,7 @@ impl<C: Subscriber<ControlCommand>, P: Subscriber<Permit>> DriverInputs<C, P> {
             self.permit = Some((p, now_ns));
         }
         self.permit
-            .filter(|(_, at)| now_ns.saturating_sub(*at) <= self.timeout_ns)
+            .filter(|(_, at)| now_ns.saturating_sub(*at) < self.timeout_ns)
             .map(|(p, _)| p)
     }
 
@@ -135,5 +136,61 @@ where
         if self.state.send(&out).is_err() {
             self.send_failures += 1;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rt_core::port::{local_topic, Publisher};
+
+    const MS: u64 = 1_000_000;
+
+    fn permit(mode: u8) -> Permit {
+        Permit {
+            mode,
+            permit: [1; rt_core::msg::WHEELSETS],
+            ..Permit::default()
+        }
+    }
+
+    /// The watchdog of the default 15 ms: a permit heard at 100 ms is still
+    /// good at 114 ms (and 1 ns before 115) and gone at 115 ms; a new one
+    /// restores it, and a repeat of the same permit restarts the timeout.
+    #[test]
+    fn a_permit_expires_at_its_timeout_unless_heard_again() {
+        let (_commands_tx, commands) = local_topic::<ControlCommand>();
+        let (mut permits_tx, permits) = local_topic::<Permit>();
+        let mut d = DriverInputs::new(commands, permits, 15.0);
+        assert_eq!(d.update(0), None, "no permit before the first");
+        permits_tx.send(&permit(2)).unwrap();
+        assert_eq!(d.update(100 * MS).map(|p| p.mode), Some(2));
+        assert!(d.update(114 * MS).is_some(), "14 ms old: still good");
+        assert!(d.update(115 * MS - 1).is_some());
+        assert_eq!(d.update(115 * MS), None, "15 ms old: withdrawn");
+        assert_eq!(d.update(200 * MS), None);
+        permits_tx.send(&permit(2)).unwrap();
+        assert!(d.update(201 * MS).is_some(), "heard again");
+        permits_tx.send(&permit(2)).unwrap();
+        assert!(d.update(210 * MS).is_some());
+        assert!(d.update(224 * MS).is_some(), "the repeat restarted it");
+        assert_eq!(d.update(225 * MS), None);
+    }
+
+    /// A command stays the newest one while no other comes, whatever the
+    /// permit does; before the first it is all zero.
+    #[test]
+    fn the_newest_command_is_held_and_starts_at_zero() {
+        let (mut commands_tx, commands) = local_topic::<ControlCommand>();
+        let (_permits_tx, permits) = local_topic::<Permit>();
+        let mut d = DriverInputs::new(commands, permits, 15.0);
+        d.update(0);
+        assert_eq!(*d.command(), ControlCommand::default());
+        let mut c = ControlCommand::default();
+        c.force_n[2] = 123.0;
+        commands_tx.send(&c).unwrap();
+        d.update(MS);
+        d.update(50 * MS);
+        assert_eq!(d.command().force_n[2], 123.0);
     }
 }

@@ -214,7 +214,7 @@ pub fn run(opts: PeerOptions) -> anyhow::Result<PeerReport> {
             if now.saturating_sub(at) > quiet_ns {
                 break Some(io.peer_quiet_s);
             }
-            if now.saturating_sub(at) > timeout_ns && demand.permit.iter().any(|&p| p != 0) {
+            if now.saturating_sub(at) >= timeout_ns && demand.permit.iter().any(|&p| p != 0) {
                 watchdog_ticks += 1;
             }
         }

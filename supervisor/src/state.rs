@@ -401,6 +401,10 @@ pub struct Supervisor {
     last_command: Option<ControlCommand>,
     /// Since when no check has failed while latched (auto re-arm).
     quiet_since_ns: Option<u64>,
+    /// A check failed since the last step's re-arm decision, whether or
+    /// not its fault was logged (a bogie already blocked logs nothing
+    /// new): a fault that persists keeps the supervisor latched.
+    check_failed: bool,
     log: [Option<Fault>; FAULT_LOG],
     faults: usize,
     seq: u64,
@@ -440,6 +444,7 @@ impl Supervisor {
             unchanged_ms: [0.0; 10],
             last_command: None,
             quiet_since_ns: None,
+            check_failed: false,
             log: [None; FAULT_LOG],
             faults: 0,
             seq: 0,
@@ -749,6 +754,7 @@ impl Supervisor {
     }
 
     fn latch(&mut self, code: FaultCode, src: u16, now_ns: u64, evidence_ns: u64) {
+        self.check_failed = true;
         match source::bogie(src) {
             Some(b) if self.blocked[b] => return,
             Some(b) => self.blocked[b] = true,
@@ -776,13 +782,16 @@ impl Supervisor {
     }
 
     /// The configured auto re-arm: latched, and no check has failed for
-    /// `auto-rearm-s` of healthy data, so the supervisor resets itself.
+    /// `auto-rearm-s` of healthy data, so the supervisor resets itself. A
+    /// check that keeps failing (a topic still stale, gyros still apart)
+    /// restarts the quiet interval every step, logged or not.
     fn auto_rearm(&mut self, now_ns: u64, faults_before: usize, healthy: bool) {
+        let failed = std::mem::take(&mut self.check_failed);
         if self.p.auto_rearm_s <= 0.0 || self.mode != Mode::Latched {
             self.quiet_since_ns = None;
             return;
         }
-        if self.faults != faults_before || !healthy {
+        if failed || self.faults != faults_before || !healthy {
             self.quiet_since_ns = None;
             return;
         }
@@ -1632,5 +1641,79 @@ mod tests {
         let q = run(&mut s, 2101, 2700, |t| Some(nan_between(t / MS)));
         assert_eq!((Mode::from_u8(q.mode), q.permit), (Mode::Active, [1; 4]));
         assert_eq!(s.faults().count(), 1);
+    }
+
+    /// Regression: a fault that persists (here the controller's commands
+    /// stop for good at 1 s) failed its check every step, but the latch
+    /// logged nothing new for a bogie already blocked, so the quiet timer
+    /// ran on the healthy frames and `auto-rearm-s` reset and re-latched
+    /// the supervisor every 1.0 s for as long as the fault lasted. It now
+    /// stays latched with one fault until the commands come back, then
+    /// re-arms after a quiet second and the healthy interval.
+    #[test]
+    fn auto_rearm_waits_while_a_fault_persists() {
+        use std::collections::BTreeSet;
+        let p = SupervisorParams {
+            auto_rearm_s: 1.0,
+            ..SupervisorParams::default()
+        };
+        let timeout_ms = p.command_timeout_ms;
+        let mut s = Supervisor::new(p);
+        let commands_until = |s: &mut Supervisor, from: u64, to: u64, stop_ms: u64| {
+            let mut q = Permit::default();
+            let mut modes = BTreeSet::new();
+            for t in from..to {
+                q = s.step(
+                    t * MS,
+                    &Inputs {
+                        frame: Some(live(t)),
+                        command: (t < stop_ms).then(ControlCommand::default),
+                        ..Inputs::default()
+                    },
+                );
+                modes.insert(q.mode);
+            }
+            (q, modes)
+        };
+        let (q, _) = commands_until(&mut s, 0, 1000, u64::MAX);
+        assert_eq!(Mode::from_u8(q.mode), Mode::Active);
+        // The commands stop at 1000 ms and stay away for 5 s.
+        let (q, modes) = commands_until(&mut s, 1000, 6000, 1000);
+        assert_eq!(Mode::from_u8(q.mode), Mode::Latched);
+        assert!(
+            !modes.contains(&(Mode::Passive as u8)) && !modes.contains(&(Mode::Arming as u8)),
+            "no reset while the fault persists: {modes:?}"
+        );
+        assert_eq!(
+            s.faults().count(),
+            1,
+            "{:?}",
+            s.faults().collect::<Vec<_>>()
+        );
+        let f = s.faults().next().unwrap();
+        assert_eq!(f.code, FaultCode::CommandStale);
+        assert!(f.detected_ns > 1000 * MS + (timeout_ms * 1e6) as u64 - MS);
+        // Back at 6000 ms: a quiet second, then the healthy interval.
+        let (q, _) = commands_until(&mut s, 6000, 6990, u64::MAX);
+        assert_eq!(Mode::from_u8(q.mode), Mode::Latched);
+        let (q, _) = commands_until(&mut s, 6990, 7700, u64::MAX);
+        assert_eq!((Mode::from_u8(q.mode), q.permit), (Mode::Active, [1; 4]));
+        assert_eq!(s.faults().count(), 1);
+    }
+
+    #[test]
+    fn a_reset_of_a_supervisor_that_is_not_latched_changes_nothing() {
+        let mut s = Supervisor::new(SupervisorParams::default());
+        let q = run(&mut s, 0, 200, |t| Some(live(t / MS)));
+        assert_eq!(Mode::from_u8(q.mode), Mode::Arming);
+        s.reset();
+        // The healthy interval it had begun still counts: active at 500 ms
+        // as without the reset.
+        let q = run(&mut s, 200, 501, |t| Some(live(t / MS)));
+        assert_eq!((Mode::from_u8(q.mode), q.permit), (Mode::Active, [1; 4]));
+        s.reset();
+        let q = run(&mut s, 501, 600, |t| Some(live(t / MS)));
+        assert_eq!((Mode::from_u8(q.mode), q.permit), (Mode::Active, [1; 4]));
+        assert_eq!(s.faults().count(), 0);
     }
 }

@@ -3,9 +3,11 @@
 
 use super::sim::passive_reference;
 use super::{matrix_kinds, report, targets, CampaignConfig, CampaignReport, CaseReport};
+use crate::process::launch::{launch, LaunchOptions, LaunchOutcome};
 use rt_core::msg::{bogie_of, WHEELSETS};
 use stack::config::Config;
 use stack::faults::{FaultKind, Target};
+use stack::node::report::{read_json, PlantReport};
 
 /// The process-mode campaign: each kind once, on its first target, with
 /// its onset in the entry transition, through the real process set (a
@@ -17,8 +19,6 @@ pub fn run_launch(
     c: &CampaignConfig,
     out: &std::path::Path,
 ) -> anyhow::Result<CampaignReport> {
-    use crate::process::launch::{launch, LaunchOptions};
-    use stack::node::report::{read_json, PlantReport};
     if cfg.io.backend != stack::config::IoBackend::Sim {
         return Err(stack::config::ConfigError::Range {
             path: "--mode launch".into(),
@@ -43,153 +43,181 @@ pub fn run_launch(
         case_cfg.run.window_s = [0.0, case_cfg.run.duration_s];
         case_cfg.run.record_interval_ms = 1;
         case_cfg.launch.prefix = String::new();
-        let plan = out.join(format!("{}-{}.toml", kind.name(), target.name()));
-        let duration = if kind == FaultKind::Frozen {
-            "duration-s = 0.2\n"
-        } else {
-            ""
-        };
-        std::fs::write(
-            &plan,
-            format!(
-                "[[fault]]\nkind = \"{}\"\ntarget = \"{}\"\nat-s = {onset_s}\n{duration}",
-                kind.name(),
-                target.name()
-            ),
-        )?;
+        let plan = write_plan(out, kind, target, onset_s)?;
         let run = launch(LaunchOptions {
-            cfg: case_cfg.clone(),
+            cfg: case_cfg,
             duration_s: None,
             out: out.join("cases"),
             status: false,
             faults: Some(plan),
         })?;
-        let rows: PlantReport = read_json(&run.dir.join("nodes").join("plant-rows.json"))?;
-        // A signal fault starts when the launcher sent the signal (it looks
-        // at plant time every 5 ms); a data fault at its plan time.
-        let sent: Vec<Option<f64>> =
-            read_json(&run.dir.join("nodes").join("signals.json")).unwrap_or_default();
-        let onset_s = sent.first().copied().flatten().unwrap_or(onset_s);
-        let s = &run.summary;
-        let floor_n = 0.01 * cfg.actuators.force_limit_n;
-        let first = s.faults.iter().find(|f| f.detected_s >= onset_s - 1e-3);
-        let after: Vec<&stack::record::Row> = rows
-            .rows
+        cases.push(judge(cfg, c, (kind, target), onset_s, reference, &run)?);
+    }
+    Ok(report("launch", cases))
+}
+
+/// Writes the one-fault plan of a case: `kind` on `target` at `onset_s`
+/// (a frozen node for 0.2 s).
+fn write_plan(
+    out: &std::path::Path,
+    kind: FaultKind,
+    target: Target,
+    onset_s: f64,
+) -> anyhow::Result<std::path::PathBuf> {
+    let plan = out.join(format!("{}-{}.toml", kind.name(), target.name()));
+    let duration = if kind == FaultKind::Frozen {
+        "duration-s = 0.2\n"
+    } else {
+        ""
+    };
+    std::fs::write(
+        &plan,
+        format!(
+            "[[fault]]\nkind = \"{}\"\ntarget = \"{}\"\nat-s = {onset_s}\n{duration}",
+            kind.name(),
+            target.name()
+        ),
+    )?;
+    Ok(plan)
+}
+
+/// Judges one case from its launch's run folder: detection from the first
+/// fault the supervisor reported at or after the onset (for a killed
+/// supervisor, the actuators' own watchdog), passive from the plant's
+/// rows, against the budgets and the passive bogie's own flange contact
+/// (`reference`: its largest offset, and whether it touched the flange).
+fn judge(
+    cfg: &Config,
+    c: &CampaignConfig,
+    (kind, target): (FaultKind, Target),
+    onset_s: f64,
+    reference: (f64, bool),
+    run: &LaunchOutcome,
+) -> anyhow::Result<CaseReport> {
+    let rows: PlantReport = read_json(&run.dir.join("nodes").join("plant-rows.json"))?;
+    // A signal fault starts when the launcher sent the signal (it looks
+    // at plant time every 5 ms); a data fault at its plan time.
+    let sent: Vec<Option<f64>> =
+        read_json(&run.dir.join("nodes").join("signals.json")).unwrap_or_default();
+    let onset_s = sent.first().copied().flatten().unwrap_or(onset_s);
+    let s = &run.summary;
+    let floor_n = 0.01 * cfg.actuators.force_limit_n;
+    let first = s.faults.iter().find(|f| f.detected_s >= onset_s - 1e-3);
+    let after: Vec<&stack::record::Row> = rows
+        .rows
+        .iter()
+        .filter(|r| r.t_s >= onset_s - 1e-9)
+        .collect();
+    let watchdog = after
+        .iter()
+        .find(|r| {
+            r.active
+                .is_some_and(|a| a.wheelsets.iter().all(|w| !w.enabled))
+        })
+        .map(|r| r.t_s);
+    let (detected_s, code, wheelsets): (Option<f64>, Option<String>, Vec<usize>) =
+        match (first, kind) {
+            (Some(f), _) => (
+                Some(f.detected_s),
+                Some(f.code.clone()),
+                if f.target.starts_with("wheelset") {
+                    let w: usize = f.target[9..10].parse().unwrap_or(1) - 1;
+                    (0..WHEELSETS)
+                        .filter(|&x| bogie_of(x) == bogie_of(w))
+                        .collect()
+                } else {
+                    (0..WHEELSETS).collect()
+                },
+            ),
+            (None, FaultKind::SupervisorKilled) => (
+                watchdog,
+                watchdog.map(|_| "permit-timeout".to_string()),
+                (0..WHEELSETS).collect(),
+            ),
+            (None, _) => (None, None, Vec::new()),
+        };
+    let passive_s = detected_s.and_then(|d| {
+        after
             .iter()
-            .filter(|r| r.t_s >= onset_s - 1e-9)
-            .collect();
-        let watchdog = after
-            .iter()
+            .filter(|r| r.t_s >= d - 1e-9)
             .find(|r| {
-                r.active
-                    .is_some_and(|a| a.wheelsets.iter().all(|w| !w.enabled))
-            })
-            .map(|r| r.t_s);
-        let (detected_s, code, wheelsets): (Option<f64>, Option<String>, Vec<usize>) =
-            match (first, kind) {
-                (Some(f), _) => (
-                    Some(f.detected_s),
-                    Some(f.code.clone()),
-                    if f.target.starts_with("wheelset") {
-                        let w: usize = f.target[9..10].parse().unwrap_or(1) - 1;
-                        (0..WHEELSETS)
-                            .filter(|&x| bogie_of(x) == bogie_of(w))
-                            .collect()
-                    } else {
-                        (0..WHEELSETS).collect()
-                    },
-                ),
-                (None, FaultKind::SupervisorKilled) => (
-                    watchdog,
-                    watchdog.map(|_| "permit-timeout".to_string()),
-                    (0..WHEELSETS).collect(),
-                ),
-                (None, _) => (None, None, Vec::new()),
-            };
-        let passive_s = detected_s.and_then(|d| {
-            after
-                .iter()
-                .filter(|r| r.t_s >= d - 1e-9)
-                .find(|r| {
-                    r.active.is_some_and(|a| {
-                        wheelsets
-                            .iter()
-                            .all(|&w| a.wheelsets[w].force_n.abs() < floor_n)
-                    })
-                })
-                .map(|r| r.t_s)
-        });
-        let pushed_again = passive_s.is_some_and(|p| {
-            after.iter().filter(|r| r.t_s > p).any(|r| {
                 r.active.is_some_and(|a| {
                     wheelsets
                         .iter()
-                        .any(|&w| a.wheelsets[w].force_n.abs() >= floor_n)
+                        .all(|&w| a.wheelsets[w].force_n.abs() < floor_n)
                 })
             })
-        });
-        let max_offset_m = after
-            .iter()
-            .flat_map(|r| r.wheelsets.iter().map(|w| w.lateral_m.abs()))
-            .fold(0.0, f64::max);
-        let flange = after
-            .iter()
-            .any(|r| r.wheelsets.iter().any(|w| w.flange_n != 0.0));
-        let demanded = match (target, kind) {
-            // A jam matters once the force has to change.
-            (Target::Actuator(w), FaultKind::ActuatorJammed) => {
-                let mut forces = after
+            .map(|r| r.t_s)
+    });
+    let pushed_again = passive_s.is_some_and(|p| {
+        after.iter().filter(|r| r.t_s > p).any(|r| {
+            r.active.is_some_and(|a| {
+                wheelsets
                     .iter()
-                    .filter_map(|r| r.active.map(|a| a.wheelsets[w].force_n));
-                let f0 = forces.next().unwrap_or(0.0);
-                forces.any(|f| (f - f0).abs() > cfg.supervisor.jam_force_change_n)
-            }
-            (Target::Actuator(w), _) => after.iter().any(|r| {
-                r.active
-                    .is_some_and(|a| a.wheelsets[w].reference_m.abs() > 0.0)
-            }),
-            _ => true,
-        };
-        let detection_ms = detected_s.map(|d| ((d - onset_s) * 1e3).max(0.0));
-        let passive_ms = match (passive_s, detected_s) {
-            (Some(p), Some(d)) => Some(((p - d) * 1e3).max(0.0)),
-            _ => None,
-        };
-        let latent = detected_s.is_none()
-            && matches!(
-                kind,
-                FaultKind::ActuatorForceLost | FaultKind::ActuatorJammed
-            )
-            && !demanded;
-        let budget_ms = c.budget_ms(kind);
-        let flange_by_reaction = flange && (!reference.1 || max_offset_m > reference.0 + 0.5e-3);
-        let pass = latent
-            || (detection_ms.is_some_and(|d| d <= budget_ms)
-                && passive_ms.is_some_and(|p| p <= c.passive_ms)
-                && !pushed_again
-                && !flange_by_reaction);
-        cases.push(CaseReport {
-            kind: kind.name().into(),
-            target: target.name(),
-            onset: "transition".into(),
-            onset_s,
-            detected: detected_s.is_some(),
-            code,
-            detection_ms,
-            budget_ms,
-            passive_ms,
-            actuation_while_latched: pushed_again,
-            max_offset_mm: max_offset_m * 1e3,
-            flange_contact: flange,
-            passive_max_offset_mm: reference.0 * 1e3,
-            flange_by_reaction,
-            final_mode: s
-                .supervisor_mode_final
-                .clone()
-                .unwrap_or_else(|| "-".into()),
-            latent,
-            pass,
-        });
-    }
-    Ok(report("launch", cases))
+                    .any(|&w| a.wheelsets[w].force_n.abs() >= floor_n)
+            })
+        })
+    });
+    let max_offset_m = after
+        .iter()
+        .flat_map(|r| r.wheelsets.iter().map(|w| w.lateral_m.abs()))
+        .fold(0.0, f64::max);
+    let flange = after
+        .iter()
+        .any(|r| r.wheelsets.iter().any(|w| w.flange_n != 0.0));
+    let demanded = match (target, kind) {
+        // A jam matters once the force has to change.
+        (Target::Actuator(w), FaultKind::ActuatorJammed) => {
+            let mut forces = after
+                .iter()
+                .filter_map(|r| r.active.map(|a| a.wheelsets[w].force_n));
+            let f0 = forces.next().unwrap_or(0.0);
+            forces.any(|f| (f - f0).abs() > cfg.supervisor.jam_force_change_n)
+        }
+        (Target::Actuator(w), _) => after.iter().any(|r| {
+            r.active
+                .is_some_and(|a| a.wheelsets[w].reference_m.abs() > 0.0)
+        }),
+        _ => true,
+    };
+    let detection_ms = detected_s.map(|d| ((d - onset_s) * 1e3).max(0.0));
+    let passive_ms = match (passive_s, detected_s) {
+        (Some(p), Some(d)) => Some(((p - d) * 1e3).max(0.0)),
+        _ => None,
+    };
+    let latent = detected_s.is_none()
+        && matches!(
+            kind,
+            FaultKind::ActuatorForceLost | FaultKind::ActuatorJammed
+        )
+        && !demanded;
+    let budget_ms = c.budget_ms(kind);
+    let flange_by_reaction = flange && (!reference.1 || max_offset_m > reference.0 + 0.5e-3);
+    let pass = latent
+        || (detection_ms.is_some_and(|d| d <= budget_ms)
+            && passive_ms.is_some_and(|p| p <= c.passive_ms)
+            && !pushed_again
+            && !flange_by_reaction);
+    Ok(CaseReport {
+        kind: kind.name().into(),
+        target: target.name(),
+        onset: "transition".into(),
+        onset_s,
+        detected: detected_s.is_some(),
+        code,
+        detection_ms,
+        budget_ms,
+        passive_ms,
+        actuation_while_latched: pushed_again,
+        max_offset_mm: max_offset_m * 1e3,
+        flange_contact: flange,
+        passive_max_offset_mm: reference.0 * 1e3,
+        flange_by_reaction,
+        final_mode: s
+            .supervisor_mode_final
+            .clone()
+            .unwrap_or_else(|| "-".into()),
+        latent,
+        pass,
+    })
 }
