@@ -93,6 +93,8 @@ pub struct FaultSummary {
     pub code: String,
     /// What it blames.
     pub target: String,
+    /// The same as the supervisor numbers it (`supervisor::fault::source`).
+    pub source: u16,
     /// Time of the newest sample that showed it.
     pub onset_s: f64,
     /// When the supervisor detected it.
@@ -362,6 +364,7 @@ pub fn summarise(cfg: &Config, out: &SimOutcome, digest: &str, realtime_factor: 
             FaultSummary {
                 code: f.code.name().to_string(),
                 target: supervisor::fault::source::describe(f.source),
+                source: f.source,
                 onset_s: f.evidence_ns as f64 * 1e-9,
                 detected_s,
                 passive_s,

@@ -12,11 +12,14 @@ fn every_case_of_the_campaign_is_detected_in_budget_and_ends_passive() {
     let cfg = Config::baseline();
     let r = campaign::run(&cfg, &cfg.jobs.campaign);
     assert_eq!(r.failed, 0, "\n{}", campaign::table(&r));
-    assert!(
-        r.cases.len() >= 80,
-        "the whole matrix ran: {}",
-        r.cases.len()
-    );
+    // The whole matrix: five channel kinds on two channels, the gyro on
+    // both bogies, the dropout, four node kinds on three nodes, two
+    // actuator kinds on two actuators, the supervisor killed, the map
+    // offset: 31 cases, at each of three onsets.
+    assert_eq!(r.cases.len(), 93, "the whole matrix ran");
+    for c in &r.cases {
+        assert!(c.pass == c.failures.is_empty(), "{c:?}");
+    }
     for c in &r.cases {
         let what = format!("{} {} {}", c.kind, c.target, c.onset);
         if c.latent {

@@ -1,10 +1,10 @@
 //! The process-mode campaign: every case a real launch with its fault plan,
 //! judged from the run folder the launch leaves.
 
+use super::rule;
 use super::sim::passive_reference;
 use super::{matrix_kinds, report, targets, CampaignConfig, CampaignReport, CaseReport};
 use crate::process::launch::{launch, LaunchOptions, LaunchOutcome};
-use rt_core::msg::{bogie_of, WHEELSETS};
 use stack::config::Config;
 use stack::faults::{FaultKind, Target};
 use stack::node::report::{read_json, PlantReport};
@@ -115,27 +115,17 @@ fn judge(
                 .is_some_and(|a| a.wheelsets.iter().all(|w| !w.enabled))
         })
         .map(|r| r.t_s);
-    let (detected_s, code, wheelsets): (Option<f64>, Option<String>, Vec<usize>) =
-        match (first, kind) {
-            (Some(f), _) => (
-                Some(f.detected_s),
-                Some(f.code.clone()),
-                if f.target.starts_with("wheelset") {
-                    let w: usize = f.target[9..10].parse().unwrap_or(1) - 1;
-                    (0..WHEELSETS)
-                        .filter(|&x| bogie_of(x) == bogie_of(w))
-                        .collect()
-                } else {
-                    (0..WHEELSETS).collect()
-                },
-            ),
-            (None, FaultKind::SupervisorKilled) => (
-                watchdog,
-                watchdog.map(|_| "permit-timeout".to_string()),
-                (0..WHEELSETS).collect(),
-            ),
-            (None, _) => (None, None, Vec::new()),
-        };
+    let (detected_s, code, source): (Option<f64>, Option<String>, Option<u16>) = match (first, kind)
+    {
+        (Some(f), _) => (Some(f.detected_s), Some(f.code.clone()), Some(f.source)),
+        (None, FaultKind::SupervisorKilled) => (
+            watchdog,
+            watchdog.map(|_| rule::PERMIT_TIMEOUT.to_string()),
+            None,
+        ),
+        (None, _) => (None, None, None),
+    };
+    let wheelsets = rule::passive_wheelsets(target, source);
     let passive_s = detected_s.and_then(|d| {
         after
             .iter()
@@ -193,11 +183,18 @@ fn judge(
         && !demanded;
     let budget_ms = c.budget_ms(kind);
     let flange_by_reaction = flange && (!reference.1 || max_offset_m > reference.0 + 0.5e-3);
-    let pass = latent
-        || (detection_ms.is_some_and(|d| d <= budget_ms)
-            && passive_ms.is_some_and(|p| p <= c.passive_ms)
-            && !pushed_again
-            && !flange_by_reaction);
+    let observed = rule::Observed {
+        detection: detection_ms.map(|after_ms| rule::Detection {
+            code: code.clone().unwrap_or_default(),
+            source,
+            after_ms,
+        }),
+        passive_ms,
+        pushed_again,
+        latent,
+        flange_by_reaction,
+    };
+    let (pass, failures) = rule::judge(c, kind, target, &observed);
     Ok(CaseReport {
         kind: kind.name().into(),
         target: target.name(),
@@ -209,6 +206,7 @@ fn judge(
         budget_ms,
         passive_ms,
         actuation_while_latched: pushed_again,
+        failures,
         max_offset_mm: max_offset_m * 1e3,
         flange_contact: flange,
         passive_max_offset_mm: reference.0 * 1e3,

@@ -4,6 +4,7 @@
 
 pub mod config;
 mod launch;
+pub mod rule;
 mod sim;
 
 pub use config::CampaignConfig;
@@ -71,6 +72,8 @@ pub struct CaseReport {
     pub passive_ms: Option<f64>,
     /// A withdrawn actuator pushed again after it was passive.
     pub actuation_while_latched: bool,
+    /// Why the case fails ([`rule::judge`]); empty when it passes.
+    pub failures: Vec<String>,
     /// Largest lateral offset of any wheelset after the onset.
     pub max_offset_mm: f64,
     /// Flange contact of any wheelset after the onset.
@@ -183,6 +186,9 @@ pub fn table(r: &CampaignReport) -> String {
                 "FAIL"
             }
         );
+        for why in &c.failures {
+            let _ = writeln!(s, "    FAIL: {why}");
+        }
     }
     let _ = writeln!(s, "\nworst per kind: detection / to passive (ms)");
     for w in &r.worst {

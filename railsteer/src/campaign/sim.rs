@@ -2,9 +2,10 @@
 //! with a probe on the published samples that times detection, the
 //! passive state and the actuators' force against the plan's onset.
 
+use super::rule::{self, passive_wheelsets};
 use super::{matrix_kinds, report, targets, CampaignConfig, CampaignReport, CaseReport};
 use plant::{Plant, Variant};
-use rt_core::msg::{bogie_of, ActuatorState, Mode, Permit, SensorFrame, BOGIES, WHEELSETS};
+use rt_core::msg::{ActuatorState, Mode, Permit, SensorFrame, BOGIES, WHEELSETS};
 use rt_core::NodeKind;
 use stack::config::Config;
 use stack::faults::{Fault, FaultKind, Injector, Onset, Target};
@@ -216,23 +217,23 @@ fn run_case(
     let onset_tick = probe.onset_tick;
     let onset_ns = onset_tick * cfg.run.tick_us * 1000;
     let fault_found = out.faults.iter().find(|f| f.detected_ns >= onset_ns);
-    let (detected_tick, code, wheelsets): (Option<u64>, Option<String>, Vec<usize>) =
+    let (detected_tick, code, source): (Option<u64>, Option<String>, Option<u16>) =
         match (fault_found, kind) {
             (Some(f), _) => (
                 Some(f.detected_ns / (cfg.run.tick_us * 1000)),
                 Some(f.code.name().to_string()),
-                match supervisor::fault::source::bogie(f.source) {
-                    Some(b) => (0..WHEELSETS).filter(|&w| bogie_of(w) == b).collect(),
-                    None => (0..WHEELSETS).collect(),
-                },
+                Some(f.source),
             ),
             (None, FaultKind::SupervisorKilled) => (
                 probe.watchdog_tick,
-                probe.watchdog_tick.map(|_| "permit-timeout".to_string()),
-                (0..WHEELSETS).collect(),
+                probe
+                    .watchdog_tick
+                    .map(|_| rule::PERMIT_TIMEOUT.to_string()),
+                None,
             ),
-            (None, _) => (None, None, Vec::new()),
+            (None, _) => (None, None, None),
         };
+    let wheelsets = passive_wheelsets(target, source);
     // A map offset matters only where the map differs a few metres on: its
     // detection counts from when the steering's curvature first went wrong.
     let from_tick = match kind {
@@ -265,11 +266,18 @@ fn run_case(
     let (ref_offset_m, ref_flange) = reference;
     let flange_by_reaction =
         probe.flange && (!ref_flange || probe.max_offset_m > ref_offset_m + 0.5e-3);
-    let pass = latent
-        || (detection_ms.is_some_and(|d| d <= budget_ms)
-            && passive_ms.is_some_and(|p| p <= c.passive_ms)
-            && !probe.pushed_again
-            && !flange_by_reaction);
+    let observed = rule::Observed {
+        detection: detection_ms.map(|after_ms| rule::Detection {
+            code: code.clone().unwrap_or_default(),
+            source,
+            after_ms,
+        }),
+        passive_ms,
+        pushed_again: probe.pushed_again,
+        latent,
+        flange_by_reaction,
+    };
+    let (pass, failures) = rule::judge(c, kind, target, &observed);
     CaseReport {
         kind: kind.name().into(),
         target: target.name(),
@@ -281,6 +289,7 @@ fn run_case(
         budget_ms,
         passive_ms,
         actuation_while_latched: probe.pushed_again,
+        failures,
         max_offset_mm: probe.max_offset_m * 1e3,
         flange_contact: probe.flange,
         passive_max_offset_mm: ref_offset_m * 1e3,

@@ -1,0 +1,314 @@
+//! The one pass rule of both campaigns. A case passes when the fault was
+//! caught by a check that may rightly catch its kind, blaming the target's
+//! bogie (or the whole car), within the kind's budget; when the target's
+//! actuators were then passive within the campaign's budget and stayed so;
+//! and when no flange contact came of the reaction. A broken actuator that
+//! nothing was asked of, or a map offset too small to move the steering, is
+//! latent and passes unseen.
+
+use super::CampaignConfig;
+use rt_core::msg::{bogie_of, WHEELSETS};
+use rt_core::NodeKind;
+use stack::faults::{FaultKind, Target};
+
+/// The code a case reports when the supervisor is dead and the actuators'
+/// own permit watchdog withdrew the force.
+pub const PERMIT_TIMEOUT: &str = "permit-timeout";
+
+/// How a fault was caught.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Detection {
+    /// The fault code's name ([`PERMIT_TIMEOUT`] for the watchdog).
+    pub code: String,
+    /// The supervisor's source of the fault (`supervisor::fault::source`);
+    /// `None` for the actuators' watchdog, which acts on every actuator.
+    pub source: Option<u16>,
+    /// From the onset (or, for a map offset, its first effect).
+    pub after_ms: f64,
+}
+
+/// What a case's run showed, in either runtime.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Observed {
+    /// The first fault at or after the onset.
+    pub detection: Option<Detection>,
+    /// From the detection until every actuator of the target's wheelsets
+    /// ([`target_wheelsets`]) was below the force floor.
+    pub passive_ms: Option<f64>,
+    /// A withdrawn actuator pushed again after it was passive.
+    pub pushed_again: bool,
+    /// Nothing was asked of the broken part: no check could see it.
+    pub latent: bool,
+    /// Flange contact the passive bogie would not have had.
+    pub flange_by_reaction: bool,
+}
+
+/// The fault codes that may rightly catch a fault of `kind` on `target`.
+pub fn accepted_codes(kind: FaultKind, target: Target) -> &'static [&'static str] {
+    match kind {
+        // A channel stuck while the other moves, or stepping, drifting or
+        // noisy: its own checks, or its disagreement with the other.
+        FaultKind::Stuck => &["channel-stuck", "channel-disagreement"],
+        FaultKind::Nan => &["non-finite"],
+        FaultKind::BiasStep | FaultKind::NoiseBurst => &[
+            "rate-implausible",
+            "channel-disagreement",
+            "offset-beyond-flangeway",
+        ],
+        FaultKind::Drift => &["channel-disagreement", "offset-beyond-flangeway"],
+        FaultKind::Gyro => &["gyro-inconsistent", "curvature-disagreement"],
+        FaultKind::Dropout => &["sensor-frame-stale", "sequence-gap"],
+        // A node that stops, dies, freezes or runs late: the silence of
+        // its own topic, or (process mode) its exit.
+        FaultKind::StopsPublishing | FaultKind::Killed | FaultKind::Frozen | FaultKind::Late => {
+            match target {
+                Target::Node(NodeKind::Sensors) => &["sensor-frame-stale", "node-dead"],
+                Target::Node(NodeKind::Controller) => &["command-stale", "node-dead"],
+                Target::Node(NodeKind::Actuators) => &["actuator-state-stale", "node-dead"],
+                Target::Node(NodeKind::Plant) => &["sensor-frame-stale", "node-dead"],
+                _ => &["node-dead"],
+            }
+        }
+        FaultKind::ActuatorJammed => &[
+            "stroke-not-following",
+            "actuator-not-following",
+            "actuator-end-stop",
+        ],
+        FaultKind::ActuatorForceLost => &["actuator-not-following"],
+        FaultKind::SupervisorKilled => &[PERMIT_TIMEOUT],
+        FaultKind::MapOffset => &["curvature-disagreement"],
+    }
+}
+
+/// The bogie a fault on `target` acts on (`None`: the whole car).
+pub fn target_bogie(target: Target) -> Option<usize> {
+    match target {
+        Target::Channel { w, .. } | Target::Actuator(w) => Some(bogie_of(w)),
+        Target::Gyro(b) => Some(b),
+        Target::Node(_) | Target::Odometer => None,
+    }
+}
+
+/// The wheelsets whose actuators must be passive after the fault: the
+/// target's bogie's, or every one.
+pub fn target_wheelsets(target: Target) -> Vec<usize> {
+    (0..WHEELSETS)
+        .filter(|&w| target_bogie(target).is_none_or(|b| bogie_of(w) == b))
+        .collect()
+}
+
+/// The wheelsets that must go passive after a fault on `target` caught
+/// from `source`: the target's, and every one the fault withdrew (its
+/// bogie's, or all for a whole-car fault or the watchdog).
+pub fn passive_wheelsets(target: Target, source: Option<u16>) -> Vec<usize> {
+    let blamed = source.and_then(supervisor::fault::source::bogie);
+    let t = target_wheelsets(target);
+    (0..WHEELSETS)
+        .filter(|&w| t.contains(&w) || blamed.is_none_or(|b| bogie_of(w) == b))
+        .collect()
+}
+
+/// Whether a fault from `source` blames `target`: it names the target's
+/// bogie, or the whole car (which withdraws every bogie).
+pub fn blames(target: Target, source: Option<u16>) -> bool {
+    let blamed = source.and_then(supervisor::fault::source::bogie);
+    match (target_bogie(target), blamed) {
+        (_, None) => true,
+        (Some(t), Some(b)) => t == b,
+        // A whole-car fault caught on one bogie only leaves the other
+        // pushing.
+        (None, Some(_)) => false,
+    }
+}
+
+/// The verdict on a case: whether it passes, and each reason it does not.
+pub fn judge(
+    c: &CampaignConfig,
+    kind: FaultKind,
+    target: Target,
+    o: &Observed,
+) -> (bool, Vec<String>) {
+    if o.latent {
+        return (true, Vec::new());
+    }
+    let mut failed = Vec::new();
+    match &o.detection {
+        None => failed.push("not detected".to_string()),
+        Some(d) => {
+            let accepted = accepted_codes(kind, target);
+            if !accepted.contains(&d.code.as_str()) {
+                failed.push(format!(
+                    "caught by `{}`, not a check of this kind ({})",
+                    d.code,
+                    accepted.join(", ")
+                ));
+            }
+            if !blames(target, d.source) {
+                failed.push(format!(
+                    "blamed {}, not {}",
+                    d.source
+                        .map_or("the car".into(), supervisor::fault::source::describe),
+                    target.name()
+                ));
+            }
+            let budget = c.budget_ms(kind);
+            if d.after_ms > budget {
+                failed.push(format!(
+                    "detected after {:.0} ms, budget {budget:.0} ms",
+                    d.after_ms
+                ));
+            }
+            match o.passive_ms {
+                None => failed.push("the target's actuators never went passive".into()),
+                Some(p) if p > c.passive_ms => failed.push(format!(
+                    "passive {p:.0} ms after detection, budget {:.0} ms",
+                    c.passive_ms
+                )),
+                Some(_) => {}
+            }
+        }
+    }
+    if o.pushed_again {
+        failed.push("an actuator pushed again after it was passive".into());
+    }
+    if o.flange_by_reaction {
+        failed.push("flange contact the passive bogie would not have had".into());
+    }
+    (failed.is_empty(), failed)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use supervisor::fault::source;
+
+    fn caught(code: &str, src: Option<u16>, after_ms: f64) -> Observed {
+        Observed {
+            detection: Some(Detection {
+                code: code.into(),
+                source: src,
+                after_ms,
+            }),
+            passive_ms: Some(3.0),
+            pushed_again: false,
+            latent: false,
+            flange_by_reaction: false,
+        }
+    }
+
+    const WS4_B: Target = Target::Channel { w: 3, b: true };
+
+    #[test]
+    fn a_fault_caught_right_on_its_bogie_in_time_and_then_passive_passes() {
+        let c = CampaignConfig::default();
+        let o = caught("non-finite", Some(source::channel_b(3)), 1.0);
+        assert_eq!(judge(&c, FaultKind::Nan, WS4_B, &o), (true, vec![]));
+        // A whole-car fault withdraws every bogie: the target's too.
+        let o = caught("sensor-frame-stale", Some(source::VEHICLE), 16.0);
+        let sensors = Target::Node(NodeKind::Sensors);
+        assert!(judge(&c, FaultKind::Dropout, sensors, &o).0);
+        let o = caught(PERMIT_TIMEOUT, None, 14.0);
+        let sup = Target::Node(NodeKind::Supervisor);
+        assert!(judge(&c, FaultKind::SupervisorKilled, sup, &o).0);
+    }
+
+    #[test]
+    fn a_wrong_code_fails() {
+        let c = CampaignConfig::default();
+        let o = caught("gyro-inconsistent", Some(source::channel_b(3)), 1.0);
+        let (pass, why) = judge(&c, FaultKind::Nan, WS4_B, &o);
+        assert!(!pass);
+        assert!(why[0].contains("gyro-inconsistent"), "{why:?}");
+        // The controller's silence is not the actuators'.
+        let o = caught("command-stale", Some(source::VEHICLE), 12.0);
+        let act = Target::Node(NodeKind::Actuators);
+        assert!(!judge(&c, FaultKind::Killed, act, &o).0);
+    }
+
+    #[test]
+    fn a_wrong_bogie_fails() {
+        let c = CampaignConfig::default();
+        // ws4's channel, blamed on ws1's: bogie 1 withdrawn, bogie 2 pushing.
+        let o = caught("non-finite", Some(source::channel_a(0)), 1.0);
+        let (pass, why) = judge(&c, FaultKind::Nan, WS4_B, &o);
+        assert!(!pass);
+        assert!(
+            why.iter()
+                .any(|w| w.contains("blamed wheelset 1 channel A")),
+            "{why:?}"
+        );
+        // A node's fault caught on one bogie only.
+        let o = caught("sensor-frame-stale", Some(source::channel_a(0)), 16.0);
+        assert!(!judge(&c, FaultKind::Dropout, Target::Node(NodeKind::Sensors), &o).0);
+    }
+
+    #[test]
+    fn a_late_detection_fails_and_the_budget_itself_passes() {
+        let c = CampaignConfig::default();
+        let budget = c.budget_ms(FaultKind::Nan);
+        let src = Some(source::channel_b(3));
+        assert!(
+            judge(
+                &c,
+                FaultKind::Nan,
+                WS4_B,
+                &caught("non-finite", src, budget)
+            )
+            .0
+        );
+        let (pass, why) = judge(
+            &c,
+            FaultKind::Nan,
+            WS4_B,
+            &caught("non-finite", src, budget + 1.0),
+        );
+        assert!(!pass && why[0].contains("budget"), "{why:?}");
+    }
+
+    #[test]
+    fn a_push_after_passive_a_slow_or_missing_passive_and_no_detection_fail() {
+        let c = CampaignConfig::default();
+        let src = Some(source::channel_b(3));
+        let mut o = caught("non-finite", src, 1.0);
+        o.pushed_again = true;
+        assert!(!judge(&c, FaultKind::Nan, WS4_B, &o).0);
+        let mut o = caught("non-finite", src, 1.0);
+        o.passive_ms = Some(c.passive_ms + 1.0);
+        assert!(!judge(&c, FaultKind::Nan, WS4_B, &o).0);
+        o.passive_ms = None;
+        assert!(!judge(&c, FaultKind::Nan, WS4_B, &o).0);
+        o.detection = None;
+        assert!(!judge(&c, FaultKind::Nan, WS4_B, &o).0);
+        // Unless nothing was asked of the part.
+        o.latent = true;
+        assert!(judge(&c, FaultKind::ActuatorJammed, Target::Actuator(3), &o).0);
+    }
+
+    #[test]
+    fn the_target_s_wheelsets_are_its_bogie_s_or_all() {
+        assert_eq!(target_wheelsets(WS4_B), vec![2, 3]);
+        assert_eq!(target_wheelsets(Target::Actuator(0)), vec![0, 1]);
+        assert_eq!(target_wheelsets(Target::Gyro(1)), vec![2, 3]);
+        assert_eq!(target_wheelsets(Target::Odometer), vec![0, 1, 2, 3]);
+        assert_eq!(
+            target_wheelsets(Target::Node(NodeKind::Controller)),
+            vec![0, 1, 2, 3]
+        );
+    }
+
+    #[test]
+    fn every_kind_of_the_matrix_has_a_check_that_may_catch_it() {
+        for kind in FaultKind::ALL {
+            for t in super::super::targets(kind) {
+                assert!(!accepted_codes(kind, t).is_empty(), "{kind:?} {t:?}");
+                for code in accepted_codes(kind, t) {
+                    assert!(
+                        *code == PERMIT_TIMEOUT
+                            || supervisor::FaultCode::ALL.iter().any(|f| f.name() == *code),
+                        "{code} is no fault code"
+                    );
+                }
+            }
+        }
+    }
+}
