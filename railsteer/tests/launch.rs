@@ -751,11 +751,30 @@ fn a_bench_reports_what_its_histogram_files_hold_and_judges_the_loop() {
         (lag - 360.0 * 3.0 * (p999 + 500.0) * 1e-6).abs() < 1e-9,
         "{lag}"
     );
+    // Each crossover's margin left is its margin less the phase of the
+    // verdict's delay, and the verdict is whether the worst keeps the
+    // margin asked.
     let margins = s["phase_margin_deg"].as_array().unwrap();
     assert!(!margins.is_empty());
+    let delay_s = s["delay_us"].as_f64().unwrap() * 1e-6;
+    assert!(delay_s > 0.0005, "{s}");
+    let mut worst = f64::INFINITY;
     for m in margins {
-        assert!(m["margin_left_deg"].as_f64() < m["phase_margin_deg"].as_f64());
+        let pm = m["phase_margin_deg"].as_f64().unwrap();
+        let f = m["frequency_hz"].as_f64().unwrap();
+        let left = m["margin_left_deg"].as_f64().unwrap();
+        assert!(
+            (left - (pm - 360.0 * f * delay_s)).abs() < 1e-6,
+            "{m} with {delay_s} s"
+        );
+        worst = worst.min(left);
     }
+    let asked = s["min_phase_margin_deg"].as_f64().unwrap();
+    assert_eq!(
+        verdict == "PASS",
+        worst >= asked,
+        "worst {worst}, asked {asked}: {s}"
+    );
     assert!(s["bandwidth_hz"].as_f64().unwrap() > 0.0);
     // Resources, and no allocation in any loop beyond iceoryx2's loans.
     for (node, u) in s["nodes"].as_object().unwrap() {
