@@ -182,7 +182,7 @@ fn judge(
         )
         && !demanded;
     let budget_ms = c.budget_ms(kind);
-    let flange_by_reaction = flange && (!reference.1 || max_offset_m > reference.0 + 0.5e-3);
+    let flange_by_reaction = rule::flange_by_reaction(flange, max_offset_m, reference);
     let observed = rule::Observed {
         detection: detection_ms.map(|after_ms| rule::Detection {
             code: code.clone().unwrap_or_default(),

@@ -97,6 +97,16 @@ pub fn target_wheelsets(target: Target) -> Vec<usize> {
         .collect()
 }
 
+/// Whether flange contact after the fault is the reaction's fault: the
+/// passive bogie may touch a flange in this curve by itself (`reference`:
+/// its largest offset over the same stretch, and whether it touched), so
+/// only contact it would not have had, or running half a millimetre
+/// further out than it, counts.
+pub fn flange_by_reaction(flange: bool, max_offset_m: f64, reference: (f64, bool)) -> bool {
+    let (ref_offset_m, ref_flange) = reference;
+    flange && (!ref_flange || max_offset_m > ref_offset_m + 0.5e-3)
+}
+
 /// The wheelsets that must go passive after a fault on `target` caught
 /// from `source`: the target's, and every one the fault withdrew (its
 /// bogie's, or all for a whole-car fault or the watchdog).

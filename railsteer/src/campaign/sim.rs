@@ -260,12 +260,7 @@ fn run_case(
             _ => false,
         };
     let budget_ms = c.budget_ms(kind);
-    // The passive bogie may touch a flange in this curve by itself; the
-    // reaction is to blame only for contact the passive bogie would not
-    // have, or for running half a millimetre further out than it.
-    let (ref_offset_m, ref_flange) = reference;
-    let flange_by_reaction =
-        probe.flange && (!ref_flange || probe.max_offset_m > ref_offset_m + 0.5e-3);
+    let flange_by_reaction = rule::flange_by_reaction(probe.flange, probe.max_offset_m, reference);
     let observed = rule::Observed {
         detection: detection_ms.map(|after_ms| rule::Detection {
             code: code.clone().unwrap_or_default(),
@@ -292,7 +287,7 @@ fn run_case(
         failures,
         max_offset_mm: probe.max_offset_m * 1e3,
         flange_contact: probe.flange,
-        passive_max_offset_mm: ref_offset_m * 1e3,
+        passive_max_offset_mm: reference.0 * 1e3,
         flange_by_reaction,
         final_mode: out.final_mode.unwrap_or(Mode::Passive).name().into(),
         latent,
