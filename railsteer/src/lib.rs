@@ -11,6 +11,7 @@ pub mod compare;
 pub mod config;
 pub mod envelope;
 pub mod hil_peer;
+pub mod host;
 pub mod plot;
 pub mod process;
 pub mod replay;

@@ -200,6 +200,9 @@ pub struct LaunchSummary {
     /// played recording's, matched by the frame they were computed from.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub replay: Option<ReplayComparison>,
+    /// The host's stalls and steal time, and which latched fault each
+    /// stall explains.
+    pub host: crate::host::HostReport,
 }
 
 /// A launch on played frames against the recording the frames came from.

@@ -13,7 +13,9 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 mod common;
-use common::{leftovers, processes, replay, same_physics, short_curve};
+use common::{
+    leftovers, processes, replay, same_physics, short_curve, spoiled_by_host, unless_spoiled,
+};
 
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
@@ -71,27 +73,35 @@ fn launch(dir: &Path, cfg: &Path) -> (std::process::Output, serde_json::Value) {
 #[test]
 fn the_loop_through_the_hil_peer_over_udp_has_the_simulations_physics() {
     let _turn = serial();
-    let tmp = tempfile::tempdir().unwrap();
-    let p = free_ports(4);
-    // Over a link a stall of the VM longer than the timeouts is a real
-    // outage (the next test shows the default reaction to one); here they
-    // are 100 ms, so that a stall does not end the comparison passive.
-    let io = format!(
-        "backend = \"udp\"\npeer = \"hil-peer\"\nsensors-addr = \"{}\"\nactuators-addr = \"{}\"\n\
-         box-sensors-addr = \"{}\"\nbox-actuators-addr = \"{}\"\nmax-age-ms = 100.0\n\
-         [supervisor]\nframe-timeout-ms = 100.0\nactuator-timeout-ms = 100.0\n\
-         [actuators]\npermit-timeout-ms = 100.0\n",
-        addr(p[0]),
-        addr(p[1]),
-        addr(p[2]),
-        addr(p[3])
-    );
-    let cfg_path = config(tmp.path(), "hil", 8.0, &io);
-    let (o, s) = launch(tmp.path(), &cfg_path);
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success(), "exit {:?}: {err}", o.status);
+    // At the safety defaults: a stall of the host longer than the 15 ms
+    // timeouts is a real outage over the link, and ends the run passive;
+    // such a run is spoiled (the host report ties its fault to the stall)
+    // and the test runs it again rather than widen the timeouts.
+    let (tmp, cfg_path, s, sim) = unless_spoiled("the loop over UDP", |i| {
+        let tmp = tempfile::tempdir().unwrap();
+        let p = free_ports(4);
+        let io = format!(
+            "backend = \"udp\"\npeer = \"hil-peer\"\nsensors-addr = \"{}\"\nactuators-addr = \"{}\"\n\
+             box-sensors-addr = \"{}\"\nbox-actuators-addr = \"{}\"\n",
+            addr(p[0]),
+            addr(p[1]),
+            addr(p[2]),
+            addr(p[3])
+        );
+        let cfg_path = config(tmp.path(), &format!("hil{i}"), 8.0, &io);
+        let (o, s) = launch(tmp.path(), &cfg_path);
+        spoiled_by_host(&s)?;
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "exit {:?}: {err}", o.status);
+        assert_eq!(s["faults"], serde_json::json!([]), "{err}");
+        // The physics, row by row against the simulation runtime.
+        let cfg = railsteer::config::Config::load(&cfg_path).unwrap();
+        let sim = stack::simrun::run(&cfg, plant::Variant::Active);
+        let d = tmp.path().join("runs").join("launch-udp-001");
+        same_physics(&cfg, &sim, &d.join("timeseries.csv"), &s, "over UDP")?;
+        Ok((tmp, cfg_path, s, sim))
+    });
     assert_eq!(s["io"], "udp");
-    assert_eq!(s["faults"], serde_json::json!([]), "{err}");
     assert_eq!(s["supervisor_mode_final"], "active");
     let exits: Vec<&str> = s["node_exits"]
         .as_array()
@@ -113,22 +123,32 @@ fn the_loop_through_the_hil_peer_over_udp_has_the_simulations_physics() {
         ],
         "no plant node: the vehicle is behind the link"
     );
+    let d = tmp.path().join("runs").join("launch-udp-001");
+    let peer: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("peer/peer.json")).unwrap()).unwrap();
+    assert_eq!(peer["ended"], "stopped by a signal");
+    assert!(peer["ticks"].as_u64().unwrap() >= 8000, "{peer}");
+    assert_eq!(peer["loop_allocations"], 0, "{peer}");
+    assert!(d.join("peer/summary.json").exists());
+    assert!(!d.join("nodes/plant.json").exists());
     // The UDP calls are the only system calls the loops add: nothing
     // allocated in them, and the end-to-end time counts from the box's
-    // sample instant to the demand sent.
+    // sample instant to the demand sent, for every demand. Counts are
+    // against the box's ticks (both ends run at 1 kHz, and a stall of the
+    // host slows both).
+    let ticks = peer["ticks"].as_u64().unwrap();
     for node in ["sensors", "supervisor", "actuators", "controller"] {
         assert_eq!(s["loop_allocations_own"][node], 0, "{node}");
     }
-    assert!(
-        s["timing"]["actuators"]["end-to-end"]["count"]
-            .as_u64()
-            .unwrap()
-            > 7000
-    );
+    let e2e = s["timing"]["actuators"]["end-to-end"]["count"]
+        .as_u64()
+        .unwrap();
+    assert!(2 * e2e >= ticks, "{e2e} end-to-end samples, {ticks} ticks");
     // Every datagram each way arrived intact and in order.
     for end in ["sensors", "actuators", "hil-peer"] {
         let c = &s["links"][end];
-        assert!(c["accepted"].as_u64().unwrap() > 7000, "{end}: {c}");
+        let accepted = c["accepted"].as_u64().unwrap();
+        assert!(2 * accepted >= ticks, "{end}: {c}, {ticks} ticks");
         for k in [
             "bad_length",
             "bad_magic",
@@ -142,19 +162,7 @@ fn the_loop_through_the_hil_peer_over_udp_has_the_simulations_physics() {
             assert_eq!(c[k], 0, "{end}: {k} in {c}");
         }
     }
-    let d = tmp.path().join("runs").join("launch-udp-001");
-    let peer: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(d.join("peer/peer.json")).unwrap()).unwrap();
-    assert_eq!(peer["ended"], "stopped by a signal");
-    assert!(peer["ticks"].as_u64().unwrap() >= 8000, "{peer}");
-    assert_eq!(peer["loop_allocations"], 0, "{peer}");
-    assert!(d.join("peer/summary.json").exists());
-    assert!(!d.join("nodes/plant.json").exists());
-
-    // The physics, row by row against the simulation runtime.
     let cfg = railsteer::config::Config::load(&cfg_path).unwrap();
-    let sim = stack::simrun::run(&cfg, plant::Variant::Active);
-    same_physics(&cfg, &sim, &d.join("timeseries.csv"), "over UDP");
     // The references came back from the recording into the rows.
     let sim_summary = railsteer::summary::summarise(&cfg, &sim, "", 1.0);
     for (w, ws) in sim_summary.wheelsets.iter().enumerate() {

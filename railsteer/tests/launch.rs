@@ -13,7 +13,10 @@ use std::sync::Mutex;
 use std::time::Duration;
 
 mod common;
-use common::{leftovers, pause, processes, replay, same_physics, short_curve};
+use common::{
+    every_sample_recorded, leftovers, pause, processes, replay, same_physics, short_curve,
+    spoiled_by_host, unless_spoiled,
+};
 
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
@@ -138,9 +141,16 @@ fn assert_passive_from(dir: &Path, detected_s: f64, wheelsets: std::ops::Range<u
         .iter()
         .filter(|a| a.header.stamp_ns >= from)
         .collect();
+    // Counted against the plant's ticks over the same stretch (both
+    // publish once a tick; a stall of the host slows both).
+    let ticks = tape
+        .truth
+        .iter()
+        .filter(|t| t.header.stamp_ns >= from)
+        .count();
     assert!(
-        after.len() > 100,
-        "{} states after the detection",
+        !after.is_empty() && 2 * after.len() >= ticks,
+        "{} states after the detection, {ticks} plant ticks",
         after.len()
     );
     for a in after {
@@ -154,20 +164,38 @@ fn assert_passive_from(dir: &Path, detected_s: f64, wheelsets: std::ops::Range<u
 #[test]
 fn an_orderly_launch_matches_the_simulation_and_leaves_nothing_behind() {
     let _turn = serial();
-    let tmp = tempfile::tempdir().unwrap();
-    let p = prefix("ok");
-    let cfg_path = config(tmp.path(), &p, 8.0);
-    let (o, s) = finish(start(tmp.path(), &cfg_path));
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(
-        o.status.success(),
-        "exit {:?}, faults {}, deadline misses {}: {err}",
-        o.status,
-        s["faults"],
-        s["deadline_misses"]
-    );
+    let (tmp, p, cfg_path, s) = unless_spoiled("an orderly launch", |i| {
+        let tmp = tempfile::tempdir().unwrap();
+        let p = prefix(&format!("ok{i}"));
+        let cfg_path = config(tmp.path(), &p, 8.0);
+        let (o, s) = finish(start(tmp.path(), &cfg_path));
+        spoiled_by_host(&s)?;
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            o.status.success(),
+            "exit {:?}, faults {}, deadline misses {}: {err}",
+            o.status,
+            s["faults"],
+            s["deadline_misses"]
+        );
+        assert_eq!(s["faults"], serde_json::json!([]), "{err}");
+        // The same physics as the simulation runtime, instant by instant,
+        // forces included: the plant is the same code, only the timing
+        // differs (a late wake-up of the plant catches up with the forces
+        // it last had).
+        let cfg = railsteer::config::Config::load(&cfg_path).unwrap();
+        let sim_run = stack::simrun::run(&cfg, plant::Variant::Active);
+        let d = run_dir(tmp.path());
+        same_physics(
+            &cfg,
+            &sim_run,
+            &d.join("timeseries.csv"),
+            &s,
+            "in process mode",
+        )?;
+        Ok((tmp, p, cfg_path, s))
+    });
     assert_eq!(s["mode"], "launch");
-    assert_eq!(s["faults"], serde_json::json!([]), "{err}");
     assert_eq!(s["supervisor_mode_final"], "active");
     for node in ["plant", "sensors", "supervisor", "actuators", "controller"] {
         assert!(s["deadline_misses"][node].is_u64(), "{node}");
@@ -188,6 +216,13 @@ fn an_orderly_launch_matches_the_simulation_and_leaves_nothing_behind() {
         .as_str()
         .unwrap()
         .contains("actuators confirmed zero force"));
+    // The host report watched every node.
+    assert_eq!(
+        s["host"]["nodes"].as_array().unwrap().len(),
+        5,
+        "{}",
+        s["host"]
+    );
     // The run folder has what a simulation run has, and the timing.
     let d = run_dir(tmp.path());
     for f in [
@@ -201,9 +236,6 @@ fn an_orderly_launch_matches_the_simulation_and_leaves_nothing_behind() {
     ] {
         assert!(d.join(f).exists(), "{f}");
     }
-    // The same physics as the simulation runtime: the plant is the same
-    // code, only the timing differs (a late wake-up of the plant catches up
-    // with the forces it last had).
     let cfg = railsteer::config::Config::load(&cfg_path).unwrap();
     let sim_run = stack::simrun::run(&cfg, plant::Variant::Active);
     let sim = railsteer::summary::summarise(&cfg, &sim_run, "", 1.0);
@@ -225,15 +257,11 @@ fn an_orderly_launch_matches_the_simulation_and_leaves_nothing_behind() {
         );
         close("wear_index_outer_mean", ws.wear_index_outer_mean, 0.002);
     }
-    // And instant by instant, forces included.
-    same_physics(&cfg, &sim_run, &d.join("timeseries.csv"), "in process mode");
     // Every topic was recorded, and the recording replays in simulation
     // mode to exactly the recorded commands.
     let tape = stack::recording::read(&d.join("recording.mcap")).unwrap();
     assert!(tape.truncated.is_none(), "{:?}", tape.truncated);
-    assert!(tape.frames.len() > 7000 && tape.truth.len() > 7000);
-    assert!(tape.commands.len() > 7000 && tape.permits.len() > 7000);
-    assert!(tape.states.len() > 7000);
+    every_sample_recorded(&tape, cfg.run.duration_s);
     let r = replay(&d);
     assert_eq!(
         r["commands_recorded"].as_u64(),
@@ -246,38 +274,71 @@ fn an_orderly_launch_matches_the_simulation_and_leaves_nothing_behind() {
     // original timing, into a live set: the controller and supervisor
     // get the recorded frames, in order, with their recorded sample
     // instants shifted by one offset.
-    let o = Command::new(env!("CARGO_BIN_EXE_railsteer"))
-        .args(["launch", "--json", "--quiet", "--duration", "3", "--config"])
-        .arg(&cfg_path)
-        .arg("--replay")
-        .arg(d.join("recording.mcap"))
-        .arg("--out")
-        .arg(tmp.path().join("runs"))
-        .output()
-        .unwrap();
-    assert!(
-        o.status.success(),
-        "{:?}\n{}\n{}",
-        o.status.code(),
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let played: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let (played, again) = unless_spoiled("a launch on the recorded frames", |i| {
+        let out = tmp.path().join(format!("replays{i}"));
+        let o = Command::new(env!("CARGO_BIN_EXE_railsteer"))
+            .args(["launch", "--json", "--quiet", "--duration", "3", "--config"])
+            .arg(&cfg_path)
+            .arg("--replay")
+            .arg(d.join("recording.mcap"))
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        let played: serde_json::Value = serde_json::from_slice(&o.stdout)
+            .unwrap_or_else(|e| panic!("no summary ({e}): {}", String::from_utf8_lossy(&o.stderr)));
+        spoiled_by_host(&played)?;
+        assert!(
+            o.status.success(),
+            "{:?}\n{}\n{}",
+            o.status.code(),
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let again =
+            stack::recording::read(&out.join("launch-replay-001").join("recording.mcap")).unwrap();
+        Ok((played, again))
+    });
     assert_eq!(played["io"], "replay");
     let rp = &played["replay"];
     assert_eq!(
         rp["frames_recorded"].as_u64(),
         Some(tape.frames.len() as u64)
     );
-    assert!(rp["commands_compared"].as_u64().unwrap() > 2000, "{rp}");
-    let again = stack::recording::read(
-        &tmp.path()
-            .join("runs")
-            .join("launch-replay-001")
-            .join("recording.mcap"),
-    )
-    .unwrap();
-    assert!(again.frames.len() > 2500, "{}", again.frames.len());
+    // The played frames are the recorded ones from the first on, none
+    // left out, over the 3 s of the run.
+    let seqs: Vec<u64> = again.frames.iter().map(|f| f.header.seq).collect();
+    assert_eq!(seqs[0], tape.frames[0].header.seq);
+    assert!(
+        seqs.windows(2).all(|w| w[1] == w[0] + 1),
+        "a frame left out"
+    );
+    let span_s = (again.frames.last().unwrap().header.origin_ns - again.frames[0].header.origin_ns)
+        as f64
+        * 1e-9;
+    assert!(
+        span_s >= 2.9,
+        "the frames played span {span_s} s of the 3 s run"
+    );
+    assert_eq!(
+        rp["frames_played"].as_u64(),
+        Some(again.frames.len() as u64)
+    );
+    // Every command of the run computed from a recorded frame that a
+    // recorded command was computed from is compared.
+    let recorded: std::collections::HashSet<u64> =
+        tape.commands.iter().map(|c| c.frame_seq).collect();
+    let comparable = again
+        .commands
+        .iter()
+        .filter(|c| recorded.contains(&c.frame_seq))
+        .count();
+    assert!(comparable > 0);
+    assert_eq!(
+        rp["commands_compared"].as_u64(),
+        Some(comparable as u64),
+        "{rp}"
+    );
     let shift = again.frames[0].header.origin_ns as i128 - tape.frames[0].header.origin_ns as i128;
     for (new, old) in again.frames.iter().zip(&tape.frames) {
         assert_eq!(new.header.seq, old.header.seq);
@@ -349,6 +410,73 @@ fn a_killed_supervisor_ends_passive_through_the_actuators_own_timeout() {
     assert!(!late.is_empty());
     for row in late {
         assert_passive(&r[0], row);
+    }
+    assert_eq!(leftovers(&p), Vec::<String>::new());
+}
+
+/// Stops `pids` with SIGSTOP, all at once, for `ms`, then continues them.
+fn freeze(pids: &[i32], ms: u64) {
+    use nix::sys::signal::{kill, Signal};
+    use nix::unistd::Pid;
+    for &p in pids {
+        kill(Pid::from_raw(p), Signal::SIGSTOP).unwrap();
+    }
+    pause(Duration::from_millis(ms));
+    for &p in pids {
+        kill(Pid::from_raw(p), Signal::SIGCONT).unwrap();
+    }
+}
+
+/// A stall of the whole machine, made by freezing every node at once, is
+/// reported as a host stall with each node's gap; freezing one node is
+/// not one, and the fault it causes is the vehicle's side's, not tied to
+/// the host.
+#[test]
+fn every_node_frozen_at_once_is_a_host_stall_and_one_frozen_node_is_not() {
+    let _turn = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let p = prefix("hs");
+    let child = start(tmp.path(), &config(tmp.path(), &p, 6.0));
+    pid_once_running(tmp.path(), "plant", Duration::from_secs(2));
+    let nodes = ["plant", "sensors", "supervisor", "actuators", "controller"];
+    let pids: Vec<i32> = nodes
+        .iter()
+        .map(|n| pid_once_running(tmp.path(), n, Duration::ZERO))
+        .collect();
+    freeze(&pids, 80);
+    pause(Duration::from_millis(1000));
+    // Then the sensors alone, long past the frame timeout.
+    freeze(&pids[1..2], 80);
+    let (_, s) = finish(child);
+    let h = &s["host"];
+    let stalls = h["stalls"].as_array().unwrap();
+    assert_eq!(stalls.len(), 1, "{h}");
+    let st = &stalls[0];
+    // Every node stopped together for most of the 80 ms (SIGSTOP and
+    // SIGCONT reach the five a few microseconds apart).
+    assert!(st["all_stopped_ms"].as_f64().unwrap() >= 60.0, "{st}");
+    for n in nodes {
+        assert!(st["gaps_ms"][n].as_f64().unwrap() >= 60.0, "{n}: {st}");
+    }
+    assert_eq!(st["outage"], true, "{st}");
+    // The sensors' freeze latched the stale-frame fault, and no host
+    // stall explains it.
+    let causes = h["faults"].as_array().unwrap();
+    let stale = causes
+        .iter()
+        .find(|c| c["code"] == "sensor-frame-stale")
+        .unwrap_or_else(|| panic!("{h}"));
+    assert!(stale["stall"].is_null(), "{stale}");
+    assert!(
+        stale["detected_s"].as_f64().unwrap() > st["to_s"].as_f64().unwrap() + 0.5,
+        "{h}"
+    );
+    // Any fault the machine-wide freeze latched is tied to it.
+    for c in causes
+        .iter()
+        .filter(|c| c["detected_s"].as_f64().unwrap() < st["to_s"].as_f64().unwrap() + 0.25)
+    {
+        assert_eq!(c["stall"], 0, "{c}");
     }
     assert_eq!(leftovers(&p), Vec::<String>::new());
 }

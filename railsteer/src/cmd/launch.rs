@@ -96,6 +96,7 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
                         .join(", ")
                 }
             );
+            print_host(&l.host);
             for (end, c) in &l.links {
                 println!(
                     "link {end}: {} received, {} accepted, {} lost; dropped: crc {}, length {}, \
@@ -130,6 +131,55 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
         }
     }
     Ok(exit_code(out.clean, s.faults.len()))
+}
+
+/// The host's stalls (the ten longest) and what each latched fault
+/// follows.
+fn print_host(h: &railsteer::host::HostReport) {
+    println!(
+        "host: {} stall(s) of every node at once for {:.0} ms or more, the worst {:.1} ms; \
+         the longest gap of one node {:.1} ms; steal time {}",
+        h.stalls.len(),
+        h.stall_min_ms,
+        h.worst_stall_ms,
+        h.worst_gap_ms,
+        h.steal_ms
+            .map_or("unknown".to_string(), |m| format!("{m:.0} ms"))
+    );
+    let mut longest: Vec<&railsteer::host::HostStall> = h.stalls.iter().collect();
+    longest.sort_by(|a, b| b.longest_gap_ms.total_cmp(&a.longest_gap_ms));
+    for s in longest.iter().take(10) {
+        println!(
+            "  stall at {:.3} s: all stopped {:.1} ms; {}{}{}",
+            s.from_s,
+            s.all_stopped_ms,
+            s.gaps_ms
+                .iter()
+                .map(|(n, ms)| format!("{n} {ms:.1}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            s.steal_ms
+                .map(|m| format!("; steal {m:.0} ms"))
+                .unwrap_or_default(),
+            if s.outage {
+                "; an outage of the loop"
+            } else {
+                ""
+            }
+        );
+    }
+    if h.stalls.len() > 10 {
+        println!("  and {} shorter ones (summary.json)", h.stalls.len() - 10);
+    }
+    if h.gaps_dropped > 0 {
+        println!(
+            "  {} gaps were not kept: stalls may be missing",
+            h.gaps_dropped
+        );
+    }
+    for f in &h.faults {
+        println!("fault {} at {:.3} s {}", f.code, f.detected_s, f.verdict);
+    }
 }
 
 /// The launch's exit code: a node that ended abnormally outranks a latched

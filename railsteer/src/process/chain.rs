@@ -136,7 +136,11 @@ fn run_inner(args: &ChainArgs) -> anyhow::Result<i32> {
             chain_role(&node, role, args, &probe, &stop)?;
         }
     }
-    let (hist, dropped) = recorder.finish();
+    let timing::Drained {
+        histograms: hist,
+        dropped,
+        ..
+    } = recorder.finish();
     let counts = serde_json::json!({
         "loop_allocations": rt_core::exec::alloc::loop_allocations(),
         "loop_loans": LOANS.load(Ordering::Relaxed),

@@ -97,6 +97,67 @@ fn csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
     (header, rows)
 }
 
+/// Runs `attempt` (numbered from 0) until one is not spoiled by the host,
+/// at most three times, and returns its result. An attempt is spoiled
+/// (`Err`, with the evidence) when a stall of the machine, which the run's
+/// host report shows, and not the stack, explains what it saw: the same
+/// rule as the process-mode campaign's. Three spoiled attempts fail the
+/// test with their evidence: the host could not run the test.
+pub fn unless_spoiled<T>(what: &str, mut attempt: impl FnMut(u32) -> Result<T, String>) -> T {
+    let mut spoiled = Vec::new();
+    for i in 0..3 {
+        match attempt(i) {
+            Ok(v) => {
+                if !spoiled.is_empty() {
+                    eprintln!("{what}: rerun after spoiled attempts: {spoiled:#?}");
+                }
+                return v;
+            }
+            Err(why) => spoiled.push(why),
+        }
+    }
+    panic!("{what}: every attempt was spoiled by a host stall: {spoiled:#?}");
+}
+
+/// `Err` (spoiled) when the run latched faults and its host report ties
+/// every one of them to a host stall; `Ok` when it latched none, or one
+/// that no stall explains (the test's own assertions then fail on it).
+pub fn spoiled_by_host(summary: &serde_json::Value) -> Result<(), String> {
+    let causes = summary["host"]["faults"]
+        .as_array()
+        .cloned()
+        .unwrap_or_default();
+    if !causes.is_empty() && causes.iter().all(|c| !c["stall"].is_null()) {
+        return Err(format!(
+            "faults tied to host stalls: {}",
+            causes
+                .iter()
+                .map(|c| format!("{} at {} s {}", c["code"], c["detected_s"], c["verdict"]))
+                .collect::<Vec<_>>()
+                .join("; ")
+        ));
+    }
+    Ok(())
+}
+
+/// The plant-time stretches a host stall disturbs: from the first node's
+/// stop to [`railsteer::host::TIE_WINDOW_S`] after the last one's restart.
+pub fn stall_shadows(summary: &serde_json::Value) -> Vec<[f64; 2]> {
+    summary["host"]["stalls"]
+        .as_array()
+        .map(|v| {
+            v.iter()
+                .map(|s| {
+                    [
+                        s["span_s"][0].as_f64().unwrap(),
+                        s["span_s"][1].as_f64().unwrap() + railsteer::host::TIE_WINDOW_S,
+                    ]
+                })
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
 /// A process-mode run's rows (`run_csv`) have the simulation's physics
 /// (`sim`, the same config in the simulation runtime), instant by instant.
 ///
@@ -106,18 +167,26 @@ fn csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
 /// 95 % of the instants with every offset within 0.05 mm and every
 /// actuator force within 0.5 kN. On this machine: about 0.25 mm over the
 /// run (the supervisor arms a few milliseconds differently from run to
-/// run) and 0.007 mm and 0.08 kN in the window, except around a stall of
-/// the VM: the plant catches up with the forces it last had, and behind a
-/// UDP link a stall of more than 15 ms is a real outage (measurements too
-/// old are dropped, the box's watchdog ramps the forces down). In the
-/// 50 s paper scenario over UDP one such stall moved the offsets by 0.5 mm
-/// and the forces by 7 kN for about 100 ms, 2 % of the window.
+/// run) and 0.007 mm and 0.08 kN in the window.
+///
+/// Except around a stall of the host (`summary`'s host report): the plant
+/// catches up with the forces it last had, and behind a UDP link a stall
+/// of more than 15 ms is a real outage (measurements too old are dropped,
+/// the box's watchdog ramps the forces down). In the 50 s paper scenario
+/// over UDP one such stall moved the offsets by 0.5 mm and the forces by
+/// 7 kN for about 100 ms. The instants a stall shadows
+/// ([`stall_shadows`]) are counted apart and not compared; a run whose
+/// window they cover by more than half is spoiled (`Err`), and the caller
+/// runs it again.
 pub fn same_physics(
     cfg: &railsteer::config::Config,
     sim: &stack::simrun::SimOutcome,
     run_csv: &Path,
+    summary: &serde_json::Value,
     how: &str,
-) {
+) -> Result<(), String> {
+    let shadows = stall_shadows(summary);
+    let shadowed = |t: f64| shadows.iter().any(|s| s[0] <= t && t <= s[1]);
     let sim_path = run_csv.with_file_name("simulated.csv");
     std::fs::write(&sim_path, stack::record::to_csv(&sim.rows)).unwrap();
     let (h, rows) = csv(run_csv);
@@ -131,10 +200,16 @@ pub fn same_physics(
             .unwrap_or_else(|| panic!("no simulated row at {t} s"))
     };
     let (mut compared, mut in_window, mut close) = (0, 0, 0);
+    let (mut in_shadow, mut window_shadowed) = (0usize, 0usize);
     let mut worst = (0.0f64, 0.0f64);
     for r in rows.iter().filter(|r| r[0] <= cfg.run.duration_s) {
         let s_row = at(r[0]);
         let window = r[0] >= cfg.run.window_s[0];
+        if shadowed(r[0]) {
+            in_shadow += 1;
+            window_shadowed += usize::from(window);
+            continue;
+        }
         let mut all_close = true;
         for w in 1..=4 {
             let y = col(&format!("ws{w}_lateral_mm"));
@@ -161,10 +236,18 @@ pub fn same_physics(
     let window_rows =
         (cfg.run.duration_s - cfg.run.window_s[0]) * 1e3 / cfg.run.record_interval_ms as f64;
     assert!(
-        in_window as f64 >= window_rows
-            && compared as f64 >= cfg.run.duration_s * 1e3 / cfg.run.record_interval_ms as f64,
-        "{compared} rows compared, {in_window} in the window"
+        (in_window + window_shadowed) as f64 >= window_rows
+            && (compared + in_shadow) as f64
+                >= cfg.run.duration_s * 1e3 / cfg.run.record_interval_ms as f64,
+        "{compared} rows compared and {in_shadow} shadowed, {in_window} in the window"
     );
+    if window_shadowed > in_window {
+        return Err(format!(
+            "{window_shadowed} of {} instants of the window follow a host stall {how}: {:?}",
+            window_shadowed + in_window,
+            summary["host"]["stalls"]
+        ));
+    }
     assert!(
         close as f64 >= 0.95 * in_window as f64,
         "{close} of {in_window} instants in the window within 0.05 mm and 0.5 kN {how} \
@@ -174,7 +257,71 @@ pub fn same_physics(
     );
     eprintln!(
         "{how}: {close} of {in_window} instants in the window within tolerance; \
-         worst {:.4} mm, {:.3} kN",
+         worst {:.4} mm, {:.3} kN; {in_shadow} instants after host stalls not compared",
         worst.0, worst.1
     );
+    Ok(())
+}
+
+/// The recording has every sample each node published, from the start of
+/// the run to its end (`duration_s` of plant time): no sequence number is
+/// missing on any topic, and each topic's samples span the run. Counted
+/// against the plant's clock, not against how many steps the machine
+/// managed to run.
+pub fn every_sample_recorded(tape: &stack::recording::Tape, duration_s: f64) {
+    fn contiguous(topic: &str, seqs: impl Iterator<Item = u64>) {
+        // Number 0 marks what a node sends while the set holds (the
+        // supervisor's passive permits), before its numbering starts.
+        let seqs: Vec<u64> = seqs.filter(|&q| q != 0).collect();
+        assert!(!seqs.is_empty(), "{topic}: nothing recorded");
+        for w in seqs.windows(2) {
+            assert_eq!(
+                w[1],
+                w[0] + 1,
+                "{topic}: a sample is missing after {}",
+                w[0]
+            );
+        }
+    }
+    contiguous("truth", tape.truth.iter().map(|m| m.header.seq));
+    contiguous("frames", tape.frames.iter().map(|m| m.header.seq));
+    contiguous("commands", tape.commands.iter().map(|m| m.header.seq));
+    contiguous("permits", tape.permits.iter().map(|m| m.header.seq));
+    contiguous("states", tape.states.iter().map(|m| m.header.seq));
+    let stamp_at = |t_s: f64| {
+        tape.truth
+            .iter()
+            .find(|t| t.sim_time_ns as f64 * 1e-9 >= t_s)
+            .unwrap_or_else(|| panic!("the plant's truth does not reach {t_s} s"))
+            .header
+            .stamp_ns
+    };
+    let (start, end) = (stamp_at(0.05), stamp_at(duration_s));
+    for (topic, first, last) in [
+        (
+            "frames",
+            tape.frames.first().map(|m| m.header.stamp_ns),
+            tape.frames.last().map(|m| m.header.stamp_ns),
+        ),
+        (
+            "commands",
+            tape.commands.first().map(|m| m.header.stamp_ns),
+            tape.commands.last().map(|m| m.header.stamp_ns),
+        ),
+        (
+            "permits",
+            tape.permits.first().map(|m| m.header.stamp_ns),
+            tape.permits.last().map(|m| m.header.stamp_ns),
+        ),
+        (
+            "states",
+            tape.states.first().map(|m| m.header.stamp_ns),
+            tape.states.last().map(|m| m.header.stamp_ns),
+        ),
+    ] {
+        assert!(
+            first.unwrap() <= start && last.unwrap() >= end,
+            "{topic}: recorded from {first:?} to {last:?}, the run from {start} to {end} ns"
+        );
+    }
 }

@@ -9,7 +9,7 @@
 use super::alloc::LoopGuard;
 use super::clock::RunClock;
 use super::rt::{self, Attestation, RtParams};
-use super::timing::{self, Metric, Probe};
+use super::timing::{self, Gap, Metric, Probe};
 use crate::ipc::{IpcListener, IpcNode, IpcPublisher, IpcSubscriber};
 use crate::msg::{topic, Header, LaunchControl, NodeHealth, Phase};
 use crate::node::NodeKind;
@@ -42,6 +42,9 @@ pub enum Schedule<'a> {
         listener: &'a IpcListener,
         /// The longest time between two steps.
         deadline_ns: u64,
+        /// How often the input normally comes: a longer stretch without a
+        /// step (plus [`GAP_SLACK_NS`]) is a [`Gap`].
+        period_ns: u64,
     },
 }
 
@@ -72,6 +75,10 @@ pub enum Gate {
     Late(u64),
 }
 
+/// A node whose next step comes this much later than its schedule's period
+/// (or its input's) records the stretch as a [`Gap`].
+pub const GAP_SLACK_NS: u64 = 1_000_000;
+
 /// The gate of a node no fault plan touches.
 fn always_run(_: &LaunchControl) -> Gate {
     Gate::Run
@@ -88,6 +95,12 @@ pub struct Finished {
     pub histograms: Vec<(&'static str, hdrhistogram::Histogram<u64>)>,
     /// Timing samples the background thread could not take.
     pub timing_dropped: u64,
+    /// Every stretch the node did not step for longer than its schedule
+    /// allows plus [`GAP_SLACK_NS`], in order (at most
+    /// [`timing::MAX_GAPS`]).
+    pub gaps: Vec<Gap>,
+    /// Gaps beyond those kept.
+    pub gaps_dropped: u64,
     /// Allocations the loop made once the run had begun.
     pub loop_allocations: u64,
     /// iceoryx2 sample loans among them (see [`crate::ipc::loans`]).
@@ -192,7 +205,8 @@ impl Executor {
             Schedule::OnEvent {
                 listener,
                 deadline_ns,
-            } => self.on_event(listener, deadline_ns, body),
+                period_ns,
+            } => self.on_event(listener, (deadline_ns, period_ns), body),
         }
         self.counting = None;
     }
@@ -200,6 +214,7 @@ impl Executor {
     fn periodic(&mut self, period: u64, phase_ns: u64, mut body: impl FnMut(&Wake) -> u64) {
         let now = self.clock.now();
         let mut k = now.saturating_sub(phase_ns) / period + 1;
+        let mut last_woke = None;
         loop {
             let release = k * period + phase_ns;
             self.clock.sleep_until(release);
@@ -207,6 +222,8 @@ impl Executor {
             let Some(phase) = self.phase() else {
                 return;
             };
+            self.note_gap(last_woke, woke, period);
+            last_woke = Some(woke);
             let late = woke.saturating_sub(release);
             self.probe.record(Metric::Lateness, late);
             let behind = late / period;
@@ -227,10 +244,11 @@ impl Executor {
     fn on_event(
         &mut self,
         listener: &IpcListener,
-        deadline_ns: u64,
+        (deadline_ns, period_ns): (u64, u64),
         mut body: impl FnMut(&Wake) -> u64,
     ) {
         let mut last_step = self.clock.now();
+        let mut last_woke = None;
         let mut started = false;
         loop {
             let left = (last_step + deadline_ns).saturating_sub(self.clock.now());
@@ -243,6 +261,8 @@ impl Executor {
                 // Woken early without an event (a signal): wait on.
                 continue;
             }
+            self.note_gap(last_woke, now, period_ns);
+            last_woke = Some(now);
             if woken {
                 started = true;
             } else if started {
@@ -255,6 +275,19 @@ impl Executor {
             let done = self.clock.now();
             self.probe.record(Metric::Step, done.saturating_sub(now));
             self.count_step(lost);
+        }
+    }
+
+    /// Records the stretch since the last wake-up when it is longer than
+    /// the schedule allows (`allowed_ns`) plus the slack.
+    fn note_gap(&self, last: Option<u64>, now: u64, allowed_ns: u64) {
+        if let Some(from_ns) = last {
+            if now.saturating_sub(from_ns) > allowed_ns + GAP_SLACK_NS {
+                self.probe.gap(Gap {
+                    from_ns,
+                    to_ns: now,
+                });
+            }
         }
     }
 
@@ -334,14 +367,16 @@ impl Executor {
 
     /// Ends the run: the timing thread's histograms and the counters.
     pub fn finish(self) -> Finished {
-        let (histograms, timing_dropped) = self.recorder.finish();
+        let drained = self.recorder.finish();
         let usage = nix::sys::resource::getrusage(nix::sys::resource::UsageWho::RUSAGE_SELF).ok();
         let secs = |t: nix::sys::time::TimeVal| t.tv_sec() as f64 + t.tv_usec() as f64 * 1e-6;
         Finished {
             steps: self.steps,
             deadline_misses: self.misses,
-            histograms,
-            timing_dropped,
+            histograms: drained.histograms,
+            timing_dropped: drained.dropped,
+            gaps: drained.gaps,
+            gaps_dropped: drained.gaps_dropped,
             loop_allocations: super::alloc::loop_allocations(),
             loop_loans: super::alloc::loop_loans(),
             cpu_s: usage.map_or(0.0, |u| secs(u.user_time()) + secs(u.system_time())),

@@ -22,7 +22,7 @@ pub mod rt;
 pub mod timing;
 
 pub use clock::RunClock;
-pub use executor::{Executor, Finished, Gate, Schedule, Wake};
+pub use executor::{Executor, Finished, Gate, Schedule, Wake, GAP_SLACK_NS};
 
 /// A flag raised by SIGTERM, SIGINT or SIGHUP: every process of a run
 /// handles these itself, to stop in order (iceoryx2 installs no handler

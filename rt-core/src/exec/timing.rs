@@ -2,7 +2,11 @@
 //! numbers into a bounded lock-free queue (no allocation, no lock, no system
 //! call); a background thread of ordinary priority drains it into
 //! HdrHistograms and writes them out at the end as `.hgrm` files
-//! (HdrHistogram's percentile-distribution text format).
+//! (HdrHistogram's percentile-distribution text format). The same thread
+//! keeps the node's gaps: every stretch in which the node did not step for
+//! longer than its schedule allows, with its run-clock times, so the
+//! launcher can tell a stall of the whole machine (every node's gap at
+//! once) from one node's.
 
 use crossbeam_queue::ArrayQueue;
 use hdrhistogram::Histogram;
@@ -27,7 +31,32 @@ pub enum Metric {
     EndToEnd = 3,
 }
 
+/// Histogrammed metrics.
 const METRICS: usize = 4;
+
+/// The queue's tag of a gap (not a histogram: kept with its times).
+const GAP: u8 = 255;
+
+/// Gaps kept per node: a run stalled more often than this reports the
+/// first ones and counts the rest.
+pub const MAX_GAPS: usize = 20_000;
+
+/// A stretch in which a node did not step: from the wake-up of one step to
+/// the wake-up of the next, run-clock nanoseconds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
+pub struct Gap {
+    /// The step before the gap woke.
+    pub from_ns: u64,
+    /// The step after it woke.
+    pub to_ns: u64,
+}
+
+impl Gap {
+    /// Its length.
+    pub fn len_ns(&self) -> u64 {
+        self.to_ns.saturating_sub(self.from_ns)
+    }
+}
 
 impl Metric {
     fn name(self) -> &'static str {
@@ -50,11 +79,13 @@ impl Metric {
     }
 }
 
-/// One measurement: metric and value in nanoseconds.
+/// One measurement: metric and value in nanoseconds (for a gap, its
+/// start and end).
 #[derive(Debug, Clone, Copy)]
 struct Sample {
     metric: u8,
     ns: u64,
+    at_ns: u64,
 }
 
 /// The loop's end of the timing channel. Cloning shares the queue.
@@ -68,17 +99,40 @@ impl Probe {
     /// Records `ns` for `metric`. Never blocks: if the background thread
     /// fell behind and the queue is full, the sample is counted as dropped.
     pub fn record(&self, metric: Metric, ns: u64) {
-        if self
-            .queue
-            .push(Sample {
-                metric: metric as u8,
-                ns,
-            })
-            .is_err()
-        {
+        self.push(Sample {
+            metric: metric as u8,
+            ns,
+            at_ns: 0,
+        });
+    }
+
+    /// Records a gap in the node's steps (see [`Gap`]).
+    pub fn gap(&self, gap: Gap) {
+        self.push(Sample {
+            metric: GAP,
+            ns: gap.to_ns,
+            at_ns: gap.from_ns,
+        });
+    }
+
+    fn push(&self, s: Sample) {
+        if self.queue.push(s).is_err() {
             self.dropped.fetch_add(1, Ordering::Relaxed);
         }
     }
+}
+
+/// What the background thread collected.
+#[derive(Debug)]
+pub struct Drained {
+    /// The histograms that hold values, by metric name.
+    pub histograms: Vec<(&'static str, Histogram<u64>)>,
+    /// Samples the queue could not take.
+    pub dropped: u64,
+    /// The node's gaps, in order, at most [`MAX_GAPS`].
+    pub gaps: Vec<Gap>,
+    /// Gaps beyond [`MAX_GAPS`], not kept.
+    pub gaps_dropped: u64,
 }
 
 /// Percentiles of one histogram, in microseconds.
@@ -118,8 +172,11 @@ pub fn percentiles(h: &Histogram<u64>) -> Percentiles {
 pub struct Histograms {
     probe: Probe,
     stop: Arc<AtomicBool>,
-    thread: Option<std::thread::JoinHandle<Vec<Histogram<u64>>>>,
+    thread: Option<std::thread::JoinHandle<Collected>>,
 }
+
+/// The background thread's result.
+type Collected = (Vec<Histogram<u64>>, Vec<Gap>, u64);
 
 fn new_histogram() -> Histogram<u64> {
     // 1 ns .. 60 s at 3 significant digits: a stall of any length fits.
@@ -137,15 +194,25 @@ impl Histograms {
             .name("timing".into())
             .spawn(move || {
                 let mut hist: Vec<Histogram<u64>> = (0..METRICS).map(|_| new_histogram()).collect();
+                let (mut gaps, mut gaps_dropped) = (Vec::new(), 0u64);
                 loop {
                     let done = s.load(Ordering::Acquire);
                     while let Some(x) = q.pop() {
-                        if let Some(m) = Metric::from_u8(x.metric) {
+                        if x.metric == GAP {
+                            if gaps.len() < MAX_GAPS {
+                                gaps.push(Gap {
+                                    from_ns: x.at_ns,
+                                    to_ns: x.ns,
+                                });
+                            } else {
+                                gaps_dropped += 1;
+                            }
+                        } else if let Some(m) = Metric::from_u8(x.metric) {
                             hist[m as usize].saturating_record(x.ns.max(1));
                         }
                     }
                     if done {
-                        return hist;
+                        return (hist, gaps, gaps_dropped);
                     }
                     // Off the 1 kHz path: this thread may sleep.
                     #[allow(clippy::disallowed_methods)]
@@ -167,22 +234,26 @@ impl Histograms {
         self.probe.clone()
     }
 
-    /// Stops the thread and returns the histograms that hold values, by
-    /// metric name, and the number of samples dropped.
-    pub fn finish(mut self) -> (Vec<(&'static str, Histogram<u64>)>, u64) {
+    /// Stops the thread and returns what it collected.
+    pub fn finish(mut self) -> Drained {
         self.stop.store(true, Ordering::Release);
-        let hist = self
+        let (hist, gaps, gaps_dropped) = self
             .thread
             .take()
             .and_then(|t| t.join().ok())
             .unwrap_or_default();
-        let named = hist
+        let histograms = hist
             .into_iter()
             .enumerate()
             .filter(|(_, h)| !h.is_empty())
             .filter_map(|(i, h)| Metric::from_u8(i as u8).map(|m| (m.name(), h)))
             .collect();
-        (named, self.probe.dropped.load(Ordering::Relaxed))
+        Drained {
+            histograms,
+            dropped: self.probe.dropped.load(Ordering::Relaxed),
+            gaps,
+            gaps_dropped,
+        }
     }
 }
 
@@ -310,8 +381,20 @@ mod tests {
             p.record(Metric::Lateness, i * 1000);
         }
         p.record(Metric::Hop, 5_000);
-        let (hist, dropped) = r.finish();
+        p.gap(Gap {
+            from_ns: 7_000_000,
+            to_ns: 49_000_000,
+        });
+        let Drained {
+            histograms: hist,
+            dropped,
+            gaps,
+            gaps_dropped,
+        } = r.finish();
         assert_eq!(dropped, 0);
+        assert_eq!(gaps_dropped, 0);
+        assert_eq!(gaps.len(), 1);
+        assert_eq!(gaps[0].len_ns(), 42_000_000);
         let lat = &hist.iter().find(|(n, _)| *n == "lateness").unwrap().1;
         let pc = percentiles(lat);
         assert_eq!(pc.count, 1000);

@@ -238,6 +238,8 @@ fn run_inner(args: &NodeArgs, stop: Arc<AtomicBool>) -> anyhow::Result<i32> {
         deadline_misses: done.deadline_misses,
         lost_samples,
         timing_dropped: done.timing_dropped,
+        gaps: done.gaps,
+        gaps_dropped: done.gaps_dropped,
         hop: hop.map(String::from),
         timing: timing_pc,
         loop_allocations: done.loop_allocations,
@@ -501,6 +503,7 @@ fn run_controller(proc: &mut Proc) -> anyhow::Result<Outcome> {
     let schedule = Schedule::OnEvent {
         listener: &listener,
         deadline_ns: (cfg.launch.controller_deadline_ms * 1e6) as u64,
+        period_ns: cfg.run.tick_us * 1000,
     };
     proc.exec.run(schedule, |w: &Wake| {
         node.step(w.now_ns);
@@ -562,6 +565,7 @@ fn drive_actuators<B: actuators::Backend>(
     let schedule = Schedule::OnEvent {
         listener: &listener,
         deadline_ns: (proc.cfg.launch.actuators_deadline_ms * 1e6) as u64,
+        period_ns: proc.cfg.run.tick_us * 1000,
     };
     let (clock, probe) = (proc.exec.clock(), proc.exec.probe().clone());
     let mut last_origin = 0;

@@ -26,6 +26,13 @@ pub struct NodeReport {
     pub lost_samples: u64,
     /// Timing samples the background thread could not take (0 normally).
     pub timing_dropped: u64,
+    /// Every stretch the node did not step for longer than its schedule
+    /// allows (see [`rt_core::exec::GAP_SLACK_NS`]), run-clock times.
+    #[serde(default)]
+    pub gaps: Vec<rt_core::exec::timing::Gap>,
+    /// Gaps beyond those kept ([`rt_core::exec::timing::MAX_GAPS`]).
+    #[serde(default)]
+    pub gaps_dropped: u64,
     /// The hop this node measures, e.g. `sensors -> controller`.
     pub hop: Option<String>,
     /// Percentiles per metric (`lateness`, `step`, `hop`, `end-to-end`).

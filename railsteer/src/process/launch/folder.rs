@@ -9,7 +9,7 @@ pub(super) fn gather(
     dir: &Path,
     mut exits: Vec<NodeExit>,
     stop: String,
-    run_start_ns: u64,
+    (run_start_ns, steal): (u64, &crate::host::Steal),
 ) -> anyhow::Result<Summary> {
     let plant: PlantReport = match (cfg.io.backend, cfg.io.peer) {
         (IoBackend::Udp, IoPeer::External) => PlantReport {
@@ -79,6 +79,22 @@ pub(super) fn gather(
         final_point: None,
         final_stroke_held: [false; rt_core::msg::WHEELSETS],
     };
+    let gaps: Vec<(String, &[rt_core::exec::timing::Gap], u64)> = reports
+        .iter()
+        .map(|r| (r.node.clone(), r.gaps.as_slice(), r.gaps_dropped))
+        .collect();
+    let latched: Vec<(String, f64)> = outcome
+        .faults
+        .iter()
+        .map(|f| (f.code.name().to_string(), f.detected_ns as f64 * 1e-9))
+        .collect();
+    let host = crate::host::report(
+        &gaps,
+        zero_ns,
+        steal,
+        &latched,
+        cfg.supervisor.frame_timeout_ms,
+    );
     let launch = LaunchSummary {
         deadline_misses: reports
             .iter()
@@ -118,6 +134,7 @@ pub(super) fn gather(
         io: cfg.io.backend.name().into(),
         links,
         replay: replay_comparison(cfg, dir),
+        host,
     };
     Ok(write_launch_run(dir, cfg, &outcome, launch)?)
 }

@@ -232,8 +232,9 @@ pub fn launch(opts: LaunchOptions) -> anyhow::Result<LaunchOutcome> {
         exits,
         stop_note,
         run_start_ns,
+        steal,
     } = result?;
-    let outcome = gather(&cfg, &dir, exits, stop_note, run_start_ns)?;
+    let outcome = gather(&cfg, &dir, exits, stop_note, (run_start_ns, &steal))?;
     Ok(LaunchOutcome {
         dir,
         summary: outcome,
@@ -285,6 +286,8 @@ struct Ended {
     stop_note: String,
     /// The run clock's time when the run phase began.
     run_start_ns: u64,
+    /// The kernel's steal time over the run.
+    steal: crate::host::Steal,
 }
 
 /// The nodes a launch starts: all five, or, behind a UDP link, all but the
@@ -380,6 +383,7 @@ fn run_launch(
         exits: run.exits,
         stop_note: format!("{}; {note}", run.reason),
         run_start_ns: run.run_start_ns,
+        steal: std::mem::take(&mut run.steal),
     })
 }
 

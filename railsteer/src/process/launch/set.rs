@@ -58,6 +58,8 @@ pub(super) struct Watched {
     pub(super) peer_exit: Option<NodeExit>,
     /// The run clock's time when the run phase began.
     pub(super) run_start_ns: u64,
+    /// The kernel's steal time over the run.
+    pub(super) steal: crate::host::Steal,
 }
 
 impl ProcessSet<'_> {
@@ -174,7 +176,13 @@ impl ProcessSet<'_> {
         let mut next = monotonic_ns();
         let tick_ns = cfg.run.tick_us * 1000;
         let mut peer_exit = None;
+        let mut steal = crate::host::Steal::default();
+        let mut last_steal = None;
         let reason = loop {
+            if last_steal.is_none_or(|t| self.now() - t >= 100_000_000) {
+                last_steal = Some(self.now());
+                steal.sample(self.now());
+            }
             if hil {
                 self.obs.clock_time_ns = Some(self.now() - run_start);
             }
@@ -245,12 +253,14 @@ impl ProcessSet<'_> {
         if show_status {
             eprintln!();
         }
+        steal.sample(self.now());
         Watched {
             reason,
             exits,
             ended,
             peer_exit,
             run_start_ns: run_start,
+            steal,
         }
     }
 

@@ -1,0 +1,379 @@
+//! Host stalls: when the machine, not the vehicle, stopped the loop.
+//!
+//! Every node records the stretches in which it did not step for longer
+//! than its schedule allows (its gaps, [`rt_core::exec::timing::Gap`]). A
+//! stretch in which *every* node of the run was in a gap at once is a
+//! stall of the host: no node of the loop could have caused it, since each
+//! runs at real-time priority on its own schedule and none waits for
+//! another to step (the event-driven ones step on their deadline without
+//! input). The launcher samples the kernel's steal time (`/proc/stat`)
+//! beside the run, which grows when the hypervisor took the CPUs away.
+//!
+//! A fault the supervisor latched during or shortly after such a stall is
+//! tied to it: the loop was open for the stall's length, and passive was
+//! the right answer to an outage of the machine.
+
+use rt_core::exec::timing::Gap;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// Every node stopped together at least this long is a host stall (five
+/// ticks at 1 kHz: a third of the 15 ms the staleness checks allow).
+pub const STALL_MIN_MS: f64 = 5.0;
+
+/// A fault detected up to this long after a stall ended is tied to it: the
+/// stall left stale data behind, and the plant's catch-up moved the
+/// wheelsets, for about the loop's settling time; the checks that persist
+/// longest on such data (gyro disagreement 20 ms, curvature disagreement
+/// 50 ms, stuck 50 ms, end stop 100 ms) latch within it.
+pub const TIE_WINDOW_S: f64 = 0.25;
+
+/// One stall of the host.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct HostStall {
+    /// Plant time at which the last node stopped stepping.
+    pub from_s: f64,
+    /// Plant time at which the first node stepped again.
+    pub to_s: f64,
+    /// How long every node was stopped at once.
+    pub all_stopped_ms: f64,
+    /// The longest gap of a node around it (the loop was open at least
+    /// this long for that node's part).
+    pub longest_gap_ms: f64,
+    /// Each node's gap around the stall, ms.
+    pub gaps_ms: BTreeMap<String, f64>,
+    /// Plant time from the first node's stop to the last node's restart.
+    pub span_s: [f64; 2],
+    /// The kernel's steal time over the samples bracketing the stall
+    /// (`/proc/stat`, sampled every 100 ms by the launcher; in
+    /// `USER_HZ` ticks, so 10 ms steps); `None` without samples.
+    pub steal_ms: Option<f64>,
+    /// Longer than the 15 ms the staleness checks allow: a real outage of
+    /// the loop, after which a latched fault is the right answer.
+    pub outage: bool,
+}
+
+/// What the report says of one latched fault.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct FaultCause {
+    /// The fault's code.
+    pub code: String,
+    /// When it was detected, plant time.
+    pub detected_s: f64,
+    /// The host stall it follows (an index into `stalls`), if any.
+    pub stall: Option<usize>,
+    /// In words.
+    pub verdict: String,
+}
+
+/// The host's part of a launch: its stalls and steal time, and which
+/// latched fault each stall explains.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+pub struct HostReport {
+    /// The nodes whose gaps were intersected.
+    pub nodes: Vec<String>,
+    /// The shortest stall reported, ms ([`STALL_MIN_MS`]).
+    pub stall_min_ms: f64,
+    /// Every stall, in order.
+    pub stalls: Vec<HostStall>,
+    /// The longest gap of any node around a stall, ms (0 without one).
+    pub worst_stall_ms: f64,
+    /// The longest gap of any node, stall or not, ms.
+    pub worst_gap_ms: f64,
+    /// Steal time over the whole run (all CPUs), ms; `None` when
+    /// `/proc/stat` could not be read.
+    pub steal_ms: Option<f64>,
+    /// Gaps the nodes could not keep (beyond their limit): stalls may be
+    /// missing from `stalls`.
+    pub gaps_dropped: u64,
+    /// Every latched fault, tied to the stall that preceded it or not.
+    pub faults: Vec<FaultCause>,
+}
+
+/// The kernel's steal time, sampled: `(run-clock ns, ticks)`.
+#[derive(Debug, Default, Clone)]
+pub struct Steal {
+    /// The samples, in order.
+    pub samples: Vec<(u64, u64)>,
+}
+
+impl Steal {
+    /// Takes a sample at run-clock time `now_ns` (nothing when
+    /// `/proc/stat` cannot be read).
+    pub fn sample(&mut self, now_ns: u64) {
+        if let Some(t) = read_steal_ticks() {
+            self.samples.push((now_ns, t));
+        }
+    }
+
+    /// Steal time between the last sample at or before `from_ns` and the
+    /// first at or after `to_ns`, ms.
+    pub fn between_ms(&self, from_ns: u64, to_ns: u64) -> Option<f64> {
+        let a = self.samples.iter().rev().find(|s| s.0 <= from_ns)?;
+        let b = self.samples.iter().find(|s| s.0 >= to_ns)?;
+        Some(b.1.saturating_sub(a.1) as f64 * 1e3 / user_hz())
+    }
+
+    /// Steal time over all samples, ms.
+    pub fn total_ms(&self) -> Option<f64> {
+        let (a, b) = (self.samples.first()?, self.samples.last()?);
+        Some(b.1.saturating_sub(a.1) as f64 * 1e3 / user_hz())
+    }
+}
+
+/// The clock ticks per second `/proc/stat` counts in: `USER_HZ`, 100 in
+/// the kernel's ABI on every architecture railsteer builds for, whatever
+/// the kernel's own tick rate.
+fn user_hz() -> f64 {
+    100.0
+}
+
+/// The steal column of the `cpu` line of `/proc/stat` (all CPUs).
+fn read_steal_ticks() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/stat").ok()?;
+    parse_steal(&text)
+}
+
+/// The eighth number of the `cpu` line: `user nice system idle iowait irq
+/// softirq steal ...`.
+fn parse_steal(stat: &str) -> Option<u64> {
+    let line = stat.lines().find(|l| l.starts_with("cpu "))?;
+    line.split_whitespace().nth(8)?.parse().ok()
+}
+
+/// The intervals in which every list has a gap (each list in order, its
+/// gaps disjoint).
+fn intersect(lists: &[&[Gap]]) -> Vec<Gap> {
+    let Some((first, rest)) = lists.split_first() else {
+        return Vec::new();
+    };
+    let mut acc: Vec<Gap> = first.to_vec();
+    for list in rest {
+        let (mut i, mut j, mut out) = (0, 0, Vec::new());
+        while i < acc.len() && j < list.len() {
+            let from_ns = acc[i].from_ns.max(list[j].from_ns);
+            let to_ns = acc[i].to_ns.min(list[j].to_ns);
+            if from_ns < to_ns {
+                out.push(Gap { from_ns, to_ns });
+            }
+            if acc[i].to_ns < list[j].to_ns {
+                i += 1;
+            } else {
+                j += 1;
+            }
+        }
+        acc = out;
+    }
+    acc
+}
+
+/// The host's report of a run: `gaps` per node (run-clock times), `zero_ns`
+/// the run-clock time of plant time zero, the steal samples, the latched
+/// faults (code, detection in plant time) and the longest silence the
+/// checks allow.
+pub fn report(
+    gaps: &[(String, &[Gap], u64)],
+    zero_ns: u64,
+    steal: &Steal,
+    faults: &[(String, f64)],
+    allowed_ms: f64,
+) -> HostReport {
+    let plant_s = |ns: u64| (ns as f64 - zero_ns as f64) * 1e-9;
+    let lists: Vec<&[Gap]> = gaps.iter().map(|g| g.1).collect();
+    let stalls: Vec<HostStall> = intersect(&lists)
+        .into_iter()
+        .filter(|g| g.len_ns() as f64 * 1e-6 >= STALL_MIN_MS)
+        .map(|common| {
+            let around: Vec<(&String, &Gap)> = gaps
+                .iter()
+                .filter_map(|(n, list, _)| {
+                    let g = list
+                        .iter()
+                        .find(|g| g.from_ns <= common.from_ns && g.to_ns >= common.to_ns)?;
+                    Some((n, g))
+                })
+                .collect();
+            let first = around.iter().map(|a| a.1.from_ns).min();
+            let last = around.iter().map(|a| a.1.to_ns).max();
+            let (first, last) = (
+                first.unwrap_or(common.from_ns),
+                last.unwrap_or(common.to_ns),
+            );
+            let longest = around
+                .iter()
+                .map(|a| a.1.len_ns() as f64 * 1e-6)
+                .fold(0.0, f64::max);
+            HostStall {
+                from_s: plant_s(common.from_ns),
+                to_s: plant_s(common.to_ns),
+                all_stopped_ms: common.len_ns() as f64 * 1e-6,
+                longest_gap_ms: longest,
+                gaps_ms: around
+                    .iter()
+                    .map(|(n, g)| ((*n).clone(), g.len_ns() as f64 * 1e-6))
+                    .collect(),
+                span_s: [plant_s(first), plant_s(last)],
+                steal_ms: steal.between_ms(first, last),
+                outage: longest > allowed_ms,
+            }
+        })
+        .collect();
+    let faults = faults
+        .iter()
+        .map(|(code, detected_s)| {
+            let stall = stalls.iter().rposition(|s| {
+                s.span_s[0] <= *detected_s && *detected_s <= s.span_s[1] + TIE_WINDOW_S
+            });
+            let verdict = match stall.map(|i| &stalls[i]) {
+                Some(s) => format!(
+                    "follows a host stall at {:.3} s: every node stopped for {:.1} ms \
+                     ({}longest gap {:.1} ms{}); the machine, not the vehicle, opened the loop{}",
+                    s.from_s,
+                    s.all_stopped_ms,
+                    s.gaps_ms
+                        .iter()
+                        .map(|(n, ms)| format!("{n} {ms:.0} ms, "))
+                        .collect::<String>(),
+                    s.longest_gap_ms,
+                    s.steal_ms
+                        .map(|m| format!(", steal {m:.0} ms"))
+                        .unwrap_or_default(),
+                    if s.outage {
+                        ", for longer than the checks allow: passive was right"
+                    } else {
+                        ""
+                    }
+                ),
+                None => format!(
+                    "no host stall in the {:.0} ms before it: a fault of the vehicle, its \
+                     sensors or the stack",
+                    TIE_WINDOW_S * 1e3
+                ),
+            };
+            FaultCause {
+                code: code.clone(),
+                detected_s: *detected_s,
+                stall,
+                verdict,
+            }
+        })
+        .collect();
+    let worst_gap_ms = gaps
+        .iter()
+        .flat_map(|g| g.1.iter())
+        .map(|g| g.len_ns() as f64 * 1e-6)
+        .fold(0.0, f64::max);
+    HostReport {
+        nodes: gaps.iter().map(|g| g.0.clone()).collect(),
+        stall_min_ms: STALL_MIN_MS,
+        worst_stall_ms: stalls.iter().map(|s| s.longest_gap_ms).fold(0.0, f64::max),
+        worst_gap_ms,
+        steal_ms: steal.total_ms(),
+        gaps_dropped: gaps.iter().map(|g| g.2).sum(),
+        stalls,
+        faults,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+
+    fn gap(from_ms: u64, to_ms: u64) -> Gap {
+        Gap {
+            from_ns: from_ms * MS,
+            to_ns: to_ms * MS,
+        }
+    }
+
+    #[test]
+    fn the_steal_column_is_the_eighth_number_of_the_cpu_line() {
+        let stat = "cpu  4705 356 584 3699 23 0 23 77 0 0\ncpu0 1 2 3 4 5 6 7 8 0 0\n";
+        assert_eq!(parse_steal(stat), Some(77));
+        assert_eq!(parse_steal("intr 1 2 3"), None);
+        assert!(read_steal_ticks().is_some(), "this machine has /proc/stat");
+    }
+
+    #[test]
+    fn a_stall_is_where_every_node_stopped_at_once_and_ties_the_fault_after_it() {
+        // The issue's measurement: sensors and supervisor stopped 100 ms,
+        // the plant 42 ms inside it; the other two nodes as long.
+        let sensors = [gap(1000, 1100), gap(2000, 2003)];
+        let supervisor = [gap(1000, 1100)];
+        let plant = [gap(1030, 1072), gap(3000, 3020)];
+        let controller = [gap(1001, 1099), gap(3000, 3020)];
+        let actuators = [gap(1001, 1099)];
+        let gaps: Vec<(String, &[Gap], u64)> = vec![
+            ("sensors".into(), &sensors, 0),
+            ("supervisor".into(), &supervisor, 0),
+            ("plant".into(), &plant, 0),
+            ("controller".into(), &controller, 0),
+            ("actuators".into(), &actuators, 0),
+        ];
+        let steal = Steal {
+            samples: vec![
+                (900 * MS, 10),
+                (1000 * MS, 10),
+                (1100 * MS, 17),
+                (1200 * MS, 17),
+            ],
+        };
+        // Plant time zero at 500 ms of the run clock.
+        let faults = [
+            ("gyro-inconsistent".to_string(), 0.70),
+            ("sensor-offset-implausible".to_string(), 2.0),
+        ];
+        let r = report(&gaps, 500 * MS, &steal, &faults, 15.0);
+        // 3000-3020 is only two nodes' gap; 2000-2003 only one's.
+        assert_eq!(r.stalls.len(), 1, "{r:?}");
+        let s = &r.stalls[0];
+        assert!((s.from_s - 0.530).abs() < 1e-9 && (s.to_s - 0.572).abs() < 1e-9);
+        assert!((s.all_stopped_ms - 42.0).abs() < 1e-9);
+        assert!((s.longest_gap_ms - 100.0).abs() < 1e-9);
+        assert_eq!(s.gaps_ms["plant"], 42.0);
+        assert_eq!(s.span_s, [0.5, 0.6]);
+        assert!(s.outage);
+        let hz = user_hz();
+        assert_eq!(s.steal_ms, Some(7.0 * 1e3 / hz));
+        assert_eq!(r.worst_stall_ms, 100.0);
+        assert_eq!(r.worst_gap_ms, 100.0);
+        assert_eq!(r.steal_ms, Some(7.0 * 1e3 / hz));
+        // The fault 100 ms after the stall is tied to it, the one at 2 s
+        // is not.
+        assert_eq!(r.faults[0].stall, Some(0));
+        assert!(
+            r.faults[0].verdict.contains("not the vehicle"),
+            "{}",
+            r.faults[0].verdict
+        );
+        assert!(r.faults[0].verdict.contains("passive was right"));
+        assert_eq!(r.faults[1].stall, None);
+        assert!(r.faults[1].verdict.contains("no host stall"));
+    }
+
+    #[test]
+    fn a_short_common_gap_or_a_fault_before_the_stall_is_not_tied() {
+        let a = [gap(100, 104), gap(500, 530)];
+        let b = [gap(101, 105), gap(505, 520)];
+        let gaps: Vec<(String, &[Gap], u64)> =
+            vec![("plant".into(), &a, 0), ("sensors".into(), &b, 3)];
+        let faults = [
+            ("x".to_string(), 0.499),
+            ("y".to_string(), 0.52 + TIE_WINDOW_S + 0.011),
+        ];
+        let r = report(&gaps, 0, &Steal::default(), &faults, 40.0);
+        // 101-104 is 3 ms together: below the minimum.
+        assert_eq!(r.stalls.len(), 1);
+        assert_eq!(r.stalls[0].all_stopped_ms, 15.0);
+        // The longest gap, 30 ms, is within the 40 ms allowed.
+        assert!(!r.stalls[0].outage, "{r:?}");
+        assert_eq!(r.stalls[0].steal_ms, None);
+        assert_eq!(r.gaps_dropped, 3);
+        // Before the first node stopped, or after the window: not tied.
+        assert_eq!(r.faults[0].stall, None);
+        assert_eq!(r.faults[1].stall, None);
+        assert_eq!(r.steal_ms, None);
+    }
+}
