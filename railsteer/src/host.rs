@@ -179,6 +179,14 @@ pub fn report(
     allowed_ms: f64,
 ) -> HostReport {
     let plant_s = |ns: u64| (ns as f64 - zero_ns as f64) * 1e-9;
+    // The run's gaps: not those of the start-up, while the set held.
+    let gaps: Vec<(String, &[Gap], u64)> = gaps
+        .iter()
+        .map(|(n, list, dropped)| {
+            let from = list.partition_point(|g| g.to_ns <= zero_ns);
+            (n.clone(), &list[from..], *dropped)
+        })
+        .collect();
     let lists: Vec<&[Gap]> = gaps.iter().map(|g| g.1).collect();
     let stalls: Vec<HostStall> = intersect(&lists)
         .into_iter()
@@ -333,7 +341,7 @@ mod tests {
         assert!((s.all_stopped_ms - 42.0).abs() < 1e-9);
         assert!((s.longest_gap_ms - 100.0).abs() < 1e-9);
         assert_eq!(s.gaps_ms["plant"], 42.0);
-        assert_eq!(s.span_s, [0.5, 0.6]);
+        assert!((s.span_s[0] - 0.5).abs() < 1e-9 && (s.span_s[1] - 0.6).abs() < 1e-9);
         assert!(s.outage);
         let hz = user_hz();
         assert_eq!(s.steal_ms, Some(7.0 * 1e3 / hz));
@@ -355,24 +363,27 @@ mod tests {
 
     #[test]
     fn a_short_common_gap_or_a_fault_before_the_stall_is_not_tied() {
-        let a = [gap(100, 104), gap(500, 530)];
-        let b = [gap(101, 105), gap(505, 520)];
+        // A gap of the start-up (before plant time zero, 50 ms) is not
+        // the run's.
+        let a = [gap(10, 40), gap(100, 104), gap(500, 530)];
+        let b = [gap(10, 40), gap(101, 105), gap(505, 520)];
         let gaps: Vec<(String, &[Gap], u64)> =
             vec![("plant".into(), &a, 0), ("sensors".into(), &b, 3)];
         let faults = [
-            ("x".to_string(), 0.499),
-            ("y".to_string(), 0.52 + TIE_WINDOW_S + 0.011),
+            ("x".to_string(), 0.449),
+            ("y".to_string(), 0.48 + TIE_WINDOW_S + 0.011),
         ];
-        let r = report(&gaps, 0, &Steal::default(), &faults, 40.0);
+        let r = report(&gaps, 50 * MS, &Steal::default(), &faults, 40.0);
         // 101-104 is 3 ms together: below the minimum.
         assert_eq!(r.stalls.len(), 1);
         assert_eq!(r.stalls[0].all_stopped_ms, 15.0);
+        assert_eq!(r.worst_gap_ms, 30.0);
         // The longest gap, 30 ms, is within the 40 ms allowed.
         assert!(!r.stalls[0].outage, "{r:?}");
         assert_eq!(r.stalls[0].steal_ms, None);
         assert_eq!(r.gaps_dropped, 3);
         // Before the first node stopped, or after the window: not tied.
-        assert_eq!(r.faults[0].stall, None);
+        assert_eq!(r.faults[0].stall, None, "{r:?}");
         assert_eq!(r.faults[1].stall, None);
         assert_eq!(r.steal_ms, None);
     }
