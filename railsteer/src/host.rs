@@ -1,13 +1,16 @@
 //! Host stalls: when the machine, not the vehicle, stopped the loop.
 //!
-//! Every node records the stretches in which it did not step for longer
-//! than its schedule allows (its gaps, [`rt_core::exec::timing::Gap`]). A
-//! stretch in which *every* node of the run was in a gap at once is a
-//! stall of the host: no node of the loop could have caused it, since each
-//! runs at real-time priority on its own schedule and none waits for
-//! another to step (the event-driven ones step on their deadline without
-//! input). The launcher samples the kernel's steal time (`/proc/stat`)
-//! beside the run, which grows when the hypervisor took the CPUs away.
+//! Every node records the stretches in which it was not running for longer
+//! than its schedule allows: from the end of one step to the wake-up of
+//! the next (its gaps, [`rt_core::exec::timing::Gap`]). A stretch in which
+//! every node of the run, or every node that shares one CPU, was in a gap
+//! at once is a stall of the host: no node of the loop could have caused
+//! it, since none of them was running (a node whose own step runs long is
+//! running, and has no gap), each runs at real-time priority on its own
+//! schedule, and none waits for another to step (the event-driven ones
+//! step on their deadline without input). The launcher samples the
+//! kernel's steal time (`/proc/stat`) beside the run, which grows when the
+//! hypervisor took the CPUs away.
 //!
 //! A fault the supervisor latched during or shortly after such a stall is
 //! tied to it: the loop was open for the stall's length, and passive was
@@ -21,16 +24,32 @@ use std::collections::BTreeMap;
 /// ticks at 1 kHz: a third of the 15 ms the staleness checks allow).
 pub const STALL_MIN_MS: f64 = 5.0;
 
-/// A fault detected up to this long after a stall ended is tied to it: the
-/// stall left stale data behind, and the plant's catch-up moved the
+/// A fault detected up to this long after an outage (a stall longer than
+/// the checks allow) ended is tied to it: the stall left stale data behind, and the plant's catch-up moved the
 /// wheelsets, for about the loop's settling time; the checks that persist
 /// longest on such data (gyro disagreement 20 ms, curvature disagreement
 /// 50 ms, stuck 50 ms, end stop 100 ms) latch within it.
 pub const TIE_WINDOW_S: f64 = 0.25;
 
+/// One node's gaps, as the host report takes them.
+#[derive(Debug, Clone, Copy)]
+pub struct NodeGaps<'a> {
+    /// The node.
+    pub node: &'a str,
+    /// The CPUs it may run on (its attestation's).
+    pub cpus: &'a [usize],
+    /// Its gaps, in order, run-clock times.
+    pub gaps: &'a [Gap],
+    /// Gaps it could not keep.
+    pub dropped: u64,
+}
+
 /// One stall of the host.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct HostStall {
+    /// What stopped: `every node`, or `every node on CPUs [1]` (a CPU the
+    /// hypervisor or the kernel took away while the others ran on).
+    pub scope: String,
     /// Plant time at which the last node stopped stepping.
     pub from_s: f64,
     /// Plant time at which the first node stepped again.
@@ -167,12 +186,30 @@ fn intersect(lists: &[&[Gap]]) -> Vec<Gap> {
     acc
 }
 
-/// The host's report of a run: `gaps` per node (run-clock times), `zero_ns`
-/// the run-clock time of plant time zero, the steal samples, the latched
-/// faults (code, detection in plant time) and the longest silence the
-/// checks allow.
+/// The sets of nodes whose common gaps are host stalls: all of them, and
+/// every group of two or more that share their CPUs; with each, its scope.
+fn scopes<'a>(nodes: &'a [NodeGaps<'a>]) -> Vec<(String, Vec<&'a NodeGaps<'a>>)> {
+    let mut out = vec![("every node".to_string(), nodes.iter().collect::<Vec<_>>())];
+    let mut cpu_sets: Vec<&[usize]> = nodes.iter().map(|n| n.cpus).collect();
+    cpu_sets.sort();
+    cpu_sets.dedup();
+    if cpu_sets.len() > 1 {
+        for cpus in cpu_sets {
+            let group: Vec<&NodeGaps> = nodes.iter().filter(|n| n.cpus == cpus).collect();
+            if group.len() >= 2 {
+                out.push((format!("every node on CPUs {cpus:?}"), group));
+            }
+        }
+    }
+    out
+}
+
+/// The host's report of a run: each node's gaps (run-clock times),
+/// `zero_ns` the run-clock time of plant time zero, the steal samples, the
+/// latched faults (code, detection in plant time) and the longest silence
+/// the checks allow.
 pub fn report(
-    gaps: &[(String, &[Gap], u64)],
+    nodes: &[NodeGaps<'_>],
     zero_ns: u64,
     steal: &Steal,
     faults: &[(String, f64)],
@@ -180,25 +217,39 @@ pub fn report(
 ) -> HostReport {
     let plant_s = |ns: u64| (ns as f64 - zero_ns as f64) * 1e-9;
     // The run's gaps: not those of the start-up, while the set held.
-    let gaps: Vec<(String, &[Gap], u64)> = gaps
+    let nodes: Vec<NodeGaps> = nodes
         .iter()
-        .map(|(n, list, dropped)| {
-            let from = list.partition_point(|g| g.to_ns <= zero_ns);
-            (n.clone(), &list[from..], *dropped)
+        .map(|n| NodeGaps {
+            gaps: &n.gaps[n.gaps.partition_point(|g| g.to_ns <= zero_ns)..],
+            ..*n
         })
         .collect();
-    let lists: Vec<&[Gap]> = gaps.iter().map(|g| g.1).collect();
-    let stalls: Vec<HostStall> = intersect(&lists)
+    let mut common: Vec<(String, Gap, Vec<&NodeGaps>)> = Vec::new();
+    for (i, (scope, group)) in scopes(&nodes).into_iter().enumerate() {
+        let lists: Vec<&[Gap]> = group.iter().map(|n| n.gaps).collect();
+        for g in intersect(&lists) {
+            // A group's stall inside a stall of every node is that one.
+            let inside = i > 0
+                && common
+                    .iter()
+                    .any(|(_, c, _)| c.from_ns < g.to_ns && g.from_ns < c.to_ns);
+            if g.len_ns() as f64 * 1e-6 >= STALL_MIN_MS && !inside {
+                common.push((scope.clone(), g, group.clone()));
+            }
+        }
+    }
+    common.sort_by_key(|c| c.1.from_ns);
+    let stalls: Vec<HostStall> = common
         .into_iter()
-        .filter(|g| g.len_ns() as f64 * 1e-6 >= STALL_MIN_MS)
-        .map(|common| {
-            let around: Vec<(&String, &Gap)> = gaps
+        .map(|(scope, common, group)| {
+            let around: Vec<(&str, &Gap)> = group
                 .iter()
-                .filter_map(|(n, list, _)| {
-                    let g = list
+                .filter_map(|n| {
+                    let g = n
+                        .gaps
                         .iter()
                         .find(|g| g.from_ns <= common.from_ns && g.to_ns >= common.to_ns)?;
-                    Some((n, g))
+                    Some((n.node, g))
                 })
                 .collect();
             let first = around.iter().map(|a| a.1.from_ns).min();
@@ -212,13 +263,14 @@ pub fn report(
                 .map(|a| a.1.len_ns() as f64 * 1e-6)
                 .fold(0.0, f64::max);
             HostStall {
+                scope,
                 from_s: plant_s(common.from_ns),
                 to_s: plant_s(common.to_ns),
                 all_stopped_ms: common.len_ns() as f64 * 1e-6,
                 longest_gap_ms: longest,
                 gaps_ms: around
                     .iter()
-                    .map(|(n, g)| ((*n).clone(), g.len_ns() as f64 * 1e-6))
+                    .map(|(n, g)| (n.to_string(), g.len_ns() as f64 * 1e-6))
                     .collect(),
                 span_s: [plant_s(first), plant_s(last)],
                 steal_ms: steal.between_ms(first, last),
@@ -229,14 +281,19 @@ pub fn report(
     let faults = faults
         .iter()
         .map(|(code, detected_s)| {
+            // Only an outage opens the loop for longer than the checks
+            // allow: a shorter stall cannot make data stale, nor move the
+            // plant far enough to trip a check.
             let stall = stalls.iter().rposition(|s| {
-                s.span_s[0] <= *detected_s && *detected_s <= s.span_s[1] + TIE_WINDOW_S
+                s.outage && s.span_s[0] <= *detected_s && *detected_s <= s.span_s[1] + TIE_WINDOW_S
             });
             let verdict = match stall.map(|i| &stalls[i]) {
                 Some(s) => format!(
-                    "follows a host stall at {:.3} s: every node stopped for {:.1} ms \
-                     ({}longest gap {:.1} ms{}); the machine, not the vehicle, opened the loop{}",
+                    "follows a host stall at {:.3} s: {} stopped for {:.1} ms \
+                     ({}longest gap {:.1} ms{}); the machine, not the vehicle, opened the loop \
+                     for longer than the checks allow: passive was right",
                     s.from_s,
+                    s.scope,
                     s.all_stopped_ms,
                     s.gaps_ms
                         .iter()
@@ -246,15 +303,10 @@ pub fn report(
                     s.steal_ms
                         .map(|m| format!(", steal {m:.0} ms"))
                         .unwrap_or_default(),
-                    if s.outage {
-                        ", for longer than the checks allow: passive was right"
-                    } else {
-                        ""
-                    }
                 ),
                 None => format!(
-                    "no host stall in the {:.0} ms before it: a fault of the vehicle, its \
-                     sensors or the stack",
+                    "no outage of the host in the {:.0} ms before it: a fault of the \
+                     vehicle, its sensors or the stack",
                     TIE_WINDOW_S * 1e3
                 ),
             };
@@ -266,18 +318,18 @@ pub fn report(
             }
         })
         .collect();
-    let worst_gap_ms = gaps
+    let worst_gap_ms = nodes
         .iter()
-        .flat_map(|g| g.1.iter())
+        .flat_map(|n| n.gaps.iter())
         .map(|g| g.len_ns() as f64 * 1e-6)
         .fold(0.0, f64::max);
     HostReport {
-        nodes: gaps.iter().map(|g| g.0.clone()).collect(),
+        nodes: nodes.iter().map(|n| n.node.to_string()).collect(),
         stall_min_ms: STALL_MIN_MS,
         worst_stall_ms: stalls.iter().map(|s| s.longest_gap_ms).fold(0.0, f64::max),
         worst_gap_ms,
         steal_ms: steal.total_ms(),
-        gaps_dropped: gaps.iter().map(|g| g.2).sum(),
+        gaps_dropped: nodes.iter().map(|n| n.dropped).sum(),
         stalls,
         faults,
     }
@@ -313,12 +365,18 @@ mod tests {
         let plant = [gap(1030, 1072), gap(3000, 3020)];
         let controller = [gap(1001, 1099), gap(3000, 3020)];
         let actuators = [gap(1001, 1099)];
-        let gaps: Vec<(String, &[Gap], u64)> = vec![
-            ("sensors".into(), &sensors, 0),
-            ("supervisor".into(), &supervisor, 0),
-            ("plant".into(), &plant, 0),
-            ("controller".into(), &controller, 0),
-            ("actuators".into(), &actuators, 0),
+        let node = |node, gaps| NodeGaps {
+            node,
+            cpus: &[0, 1],
+            gaps,
+            dropped: 0,
+        };
+        let gaps = [
+            node("sensors", &sensors),
+            node("supervisor", &supervisor),
+            node("plant", &plant),
+            node("controller", &controller),
+            node("actuators", &actuators),
         ];
         let steal = Steal {
             samples: vec![
@@ -337,6 +395,7 @@ mod tests {
         // 3000-3020 is only two nodes' gap; 2000-2003 only one's.
         assert_eq!(r.stalls.len(), 1, "{r:?}");
         let s = &r.stalls[0];
+        assert_eq!(s.scope, "every node");
         assert!((s.from_s - 0.530).abs() < 1e-9 && (s.to_s - 0.572).abs() < 1e-9);
         assert!((s.all_stopped_ms - 42.0).abs() < 1e-9);
         assert!((s.longest_gap_ms - 100.0).abs() < 1e-9);
@@ -358,7 +417,39 @@ mod tests {
         );
         assert!(r.faults[0].verdict.contains("passive was right"));
         assert_eq!(r.faults[1].stall, None);
-        assert!(r.faults[1].verdict.contains("no host stall"));
+        assert!(r.faults[1].verdict.contains("no outage of the host"));
+    }
+
+    #[test]
+    fn the_nodes_of_one_cpu_stopped_at_once_are_a_stall_one_node_alone_is_not() {
+        // Measured under load: the four nodes of CPU 1 stopped 100 ms while
+        // the plant ran on CPU 0; later the plant alone stopped 30 ms.
+        let plant = [gap(3000, 3030)];
+        let rest = [gap(2000, 2100)];
+        let node = |node, cpus, gaps| NodeGaps {
+            node,
+            cpus,
+            gaps,
+            dropped: 0,
+        };
+        let gaps = [
+            node("plant", &[0], &plant[..]),
+            node("sensors", &[1], &rest[..]),
+            node("supervisor", &[1], &rest[..]),
+            node("actuators", &[1], &rest[..]),
+            node("controller", &[1], &rest[..]),
+        ];
+        let faults = [("sensor-frame-stale".to_string(), 2.11)];
+        let r = report(&gaps, 0, &Steal::default(), &faults, 15.0);
+        assert_eq!(r.stalls.len(), 1, "{r:?}");
+        assert_eq!(r.stalls[0].scope, "every node on CPUs [1]");
+        assert_eq!(r.stalls[0].gaps_ms.len(), 4);
+        assert!(r.stalls[0].outage);
+        assert_eq!(r.faults[0].stall, Some(0));
+        assert!(r.faults[0]
+            .verdict
+            .contains("every node on CPUs [1] stopped for 100.0 ms"));
+        assert_eq!(r.worst_gap_ms, 100.0);
     }
 
     #[test]
@@ -367,11 +458,24 @@ mod tests {
         // the run's.
         let a = [gap(10, 40), gap(100, 104), gap(500, 530)];
         let b = [gap(10, 40), gap(101, 105), gap(505, 520)];
-        let gaps: Vec<(String, &[Gap], u64)> =
-            vec![("plant".into(), &a, 0), ("sensors".into(), &b, 3)];
+        let gaps = [
+            NodeGaps {
+                node: "plant",
+                cpus: &[0],
+                gaps: &a,
+                dropped: 0,
+            },
+            NodeGaps {
+                node: "sensors",
+                cpus: &[1],
+                gaps: &b,
+                dropped: 3,
+            },
+        ];
         let faults = [
             ("x".to_string(), 0.449),
             ("y".to_string(), 0.48 + TIE_WINDOW_S + 0.011),
+            ("z".to_string(), 0.49),
         ];
         let r = report(&gaps, 50 * MS, &Steal::default(), &faults, 40.0);
         // 101-104 is 3 ms together: below the minimum.
@@ -385,6 +489,10 @@ mod tests {
         // Before the first node stopped, or after the window: not tied.
         assert_eq!(r.faults[0].stall, None, "{r:?}");
         assert_eq!(r.faults[1].stall, None);
+        // Right after it, but the stall was no outage: not tied either.
+        assert_eq!(r.faults[2].stall, None);
+        let again = report(&gaps, 50 * MS, &Steal::default(), &faults, 15.0);
+        assert_eq!(again.faults[2].stall, Some(0), "{again:?}");
         assert_eq!(r.steal_ms, None);
     }
 }

@@ -203,6 +203,10 @@ pub struct LaunchSummary {
     /// The host's stalls and steal time, and which latched fault each
     /// stall explains.
     pub host: crate::host::HostReport,
+    /// The ordinary-priority load that ran beside the set (`launch
+    /// --load`): its command line.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub load: Option<String>,
 }
 
 /// A launch on played frames against the recording the frames came from.

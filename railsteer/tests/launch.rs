@@ -434,31 +434,71 @@ fn freeze(pids: &[i32], ms: u64) {
 #[test]
 fn every_node_frozen_at_once_is_a_host_stall_and_one_frozen_node_is_not() {
     let _turn = serial();
-    let tmp = tempfile::tempdir().unwrap();
-    let p = prefix("hs");
-    let child = start(tmp.path(), &config(tmp.path(), &p, 6.0));
-    pid_once_running(tmp.path(), "plant", Duration::from_secs(2));
     let nodes = ["plant", "sensors", "supervisor", "actuators", "controller"];
-    let pids: Vec<i32> = nodes
-        .iter()
-        .map(|n| pid_once_running(tmp.path(), n, Duration::ZERO))
-        .collect();
-    freeze(&pids, 80);
-    pause(Duration::from_millis(1000));
-    // Then the sensors alone, long past the frame timeout.
-    freeze(&pids[1..2], 80);
-    let (_, s) = finish(child);
+    let (p, s) = unless_spoiled("freezing the nodes", |i| {
+        let tmp = tempfile::tempdir().unwrap();
+        let p = prefix(&format!("hs{i}"));
+        let child = start(tmp.path(), &config(tmp.path(), &p, 6.0));
+        pid_once_running(tmp.path(), "plant", Duration::from_secs(2));
+        let pids: Vec<i32> = nodes
+            .iter()
+            .map(|n| pid_once_running(tmp.path(), n, Duration::ZERO))
+            .collect();
+        freeze(&pids, 80);
+        pause(Duration::from_millis(1000));
+        // Then the sensors alone, long past the frame timeout.
+        freeze(&pids[1..2], 80);
+        let (_, s) = finish(child);
+        // An outage of the machine itself just before the sensors' fault
+        // would explain it too: that run shows nothing, run it again.
+        let freeze_end = s["host"]["stalls"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|st| st["all_stopped_ms"].as_f64().unwrap() >= 60.0)
+            .map(|st| st["to_s"].as_f64().unwrap())
+            .next()
+            .unwrap_or(0.0);
+        let natural = s["host"]["faults"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|c| c["detected_s"].as_f64().unwrap() > freeze_end + 0.5)
+            .filter(|c| !c["stall"].is_null())
+            .count();
+        if natural > 0 {
+            return Err(format!(
+                "an outage of the host before the sensors' fault: {}",
+                s["host"]
+            ));
+        }
+        Ok((p, s))
+    });
     let h = &s["host"];
+    // The machine may stall by itself too; the freeze is the one stall of
+    // every node for most of the 80 ms (SIGSTOP and SIGCONT reach the five
+    // a few microseconds apart), each node's gap as long.
     let stalls = h["stalls"].as_array().unwrap();
-    assert_eq!(stalls.len(), 1, "{h}");
-    let st = &stalls[0];
-    // Every node stopped together for most of the 80 ms (SIGSTOP and
-    // SIGCONT reach the five a few microseconds apart).
-    assert!(st["all_stopped_ms"].as_f64().unwrap() >= 60.0, "{st}");
+    let frozen: Vec<(usize, &serde_json::Value)> = stalls
+        .iter()
+        .enumerate()
+        .filter(|(_, st)| st["all_stopped_ms"].as_f64().unwrap() >= 60.0)
+        .collect();
+    assert_eq!(frozen.len(), 1, "{h}");
+    let (index, st) = frozen[0];
+    assert_eq!(st["scope"], "every node", "{st}");
     for n in nodes {
         assert!(st["gaps_ms"][n].as_f64().unwrap() >= 60.0, "{n}: {st}");
     }
     assert_eq!(st["outage"], true, "{st}");
+    // The sensors alone: not a stall of the host (whatever else it is).
+    assert!(
+        stalls
+            .iter()
+            .all(|x| x["gaps_ms"]["sensors"].as_f64().unwrap_or(0.0) < 60.0
+                || x["gaps_ms"]["plant"].as_f64().unwrap_or(0.0) >= 60.0),
+        "{h}"
+    );
     // The sensors' freeze latched the stale-frame fault, and no host
     // stall explains it.
     let causes = h["faults"].as_array().unwrap();
@@ -472,13 +512,70 @@ fn every_node_frozen_at_once_is_a_host_stall_and_one_frozen_node_is_not() {
         "{h}"
     );
     // Any fault the machine-wide freeze latched is tied to it.
-    for c in causes
-        .iter()
-        .filter(|c| c["detected_s"].as_f64().unwrap() < st["to_s"].as_f64().unwrap() + 0.25)
-    {
-        assert_eq!(c["stall"], 0, "{c}");
+    let t = |c: &serde_json::Value| c["detected_s"].as_f64().unwrap();
+    for c in causes.iter().filter(|c| {
+        t(c) >= st["span_s"][0].as_f64().unwrap() && t(c) < st["to_s"].as_f64().unwrap() + 0.25
+    }) {
+        assert!(c["stall"].as_u64().unwrap() >= index as u64, "{c}");
     }
     assert_eq!(leftovers(&p), Vec::<String>::new());
+}
+
+/// Under ordinary-priority load on every CPU, with memory and I/O
+/// pressure (`--load`, stress-ng), the loop keeps its physics where the
+/// host lets it run, and every fault it latches is one the host report
+/// ties to a stall of the machine: none that the report cannot explain.
+#[test]
+fn under_load_every_latched_fault_is_tied_to_a_host_stall() {
+    let _turn = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let p = prefix("ld");
+    let cfg = config(tmp.path(), &p, 20.0);
+    let o = Command::new(env!("CARGO_BIN_EXE_railsteer"))
+        .args(["launch", "--json", "--quiet", "--load", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(tmp.path().join("runs"))
+        .output()
+        .unwrap();
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout)
+        .unwrap_or_else(|e| panic!("no summary ({e}): {}", String::from_utf8_lossy(&o.stderr)));
+    assert!(
+        s["load"].as_str().unwrap().starts_with("stress-ng --cpu"),
+        "{}",
+        s["load"]
+    );
+    assert!(s["node_exits"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|e| e["clean"] == true));
+    let h = &s["host"];
+    assert_eq!(h["nodes"].as_array().unwrap().len(), 5, "{h}");
+    for c in h["faults"].as_array().unwrap() {
+        assert!(!c["stall"].is_null(), "a fault no host stall explains: {c}");
+    }
+    assert_eq!(
+        h["faults"].as_array().unwrap().len(),
+        s["faults"].as_array().unwrap().len()
+    );
+    eprintln!(
+        "under load: {} stalls, worst {} ms, steal {} ms, faults {}",
+        h["stalls"].as_array().unwrap().len(),
+        h["worst_stall_ms"],
+        h["steal_ms"],
+        s["faults"]
+    );
+    // The load ended with the run: no stress-ng left, no files.
+    assert!(!run_dir(tmp.path()).join("load").exists());
+    let left = Command::new("pgrep").arg("stress-ng").output().unwrap();
+    assert!(
+        left.stdout.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&left.stdout)
+    );
+    assert_eq!(leftovers(&p), Vec::<String>::new());
+    assert_eq!(processes(&p), Vec::<String>::new());
 }
 
 #[test]

@@ -294,6 +294,7 @@ fn measure(
             out: dir.join("stack"),
             status: false,
             faults: None,
+            load: false,
         })?;
         let wall_s = (monotonic_ns() - t0) as f64 * 1e-9;
         if !ran.clean {

@@ -50,6 +50,7 @@ pub fn run_launch(
             out: out.join("cases"),
             status: false,
             faults: Some(plan),
+            load: false,
         })?;
         cases.push(judge(cfg, c, (kind, target), onset_s, reference, &run)?);
     }

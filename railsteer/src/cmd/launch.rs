@@ -30,6 +30,12 @@ pub struct Args {
     /// plant: `io.backend = "replay"`, `io.replay = FILE`.
     #[arg(long)]
     pub replay: Option<std::path::PathBuf>,
+    /// Run ordinary-priority load beside the set for the whole run: a busy
+    /// loop on every CPU, memory and I/O pressure (stress-ng, which
+    /// scripts/tools.sh installs). The summary's `host` part then says
+    /// which faults the machine's stalls caused.
+    #[arg(long)]
+    pub load: bool,
 }
 
 /// Exit code of a launch in which a node ended abnormally (the run folder
@@ -67,6 +73,7 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
         out: args.out,
         status: !args.quiet,
         faults: args.faults,
+        load: args.load,
     })?;
     let s = &out.summary;
     if args.json {
@@ -96,6 +103,9 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
                         .join(", ")
                 }
             );
+            if let Some(load) = &l.load {
+                println!("load beside the run: {load}");
+            }
             print_host(&l.host);
             for (end, c) in &l.links {
                 println!(
@@ -137,8 +147,9 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
 /// follows.
 fn print_host(h: &railsteer::host::HostReport) {
     println!(
-        "host: {} stall(s) of every node at once for {:.0} ms or more, the worst {:.1} ms; \
-         the longest gap of one node {:.1} ms; steal time {}",
+        "host: {} stall(s) (every node, or every node of one CPU, stopped at once for \
+         {:.0} ms or more), the worst {:.1} ms; the longest gap of one node {:.1} ms; \
+         steal time {}",
         h.stalls.len(),
         h.stall_min_ms,
         h.worst_stall_ms,
@@ -150,8 +161,9 @@ fn print_host(h: &railsteer::host::HostReport) {
     longest.sort_by(|a, b| b.longest_gap_ms.total_cmp(&a.longest_gap_ms));
     for s in longest.iter().take(10) {
         println!(
-            "  stall at {:.3} s: all stopped {:.1} ms; {}{}{}",
+            "  stall at {:.3} s: {} stopped {:.1} ms; {}{}{}",
             s.from_s,
+            s.scope,
             s.all_stopped_ms,
             s.gaps_ms
                 .iter()

@@ -95,8 +95,8 @@ pub struct Finished {
     pub histograms: Vec<(&'static str, hdrhistogram::Histogram<u64>)>,
     /// Timing samples the background thread could not take.
     pub timing_dropped: u64,
-    /// Every stretch the node did not step for longer than its schedule
-    /// allows plus [`GAP_SLACK_NS`], in order (at most
+    /// Every stretch from the end of one step to the next wake-up longer
+    /// than the schedule allows plus [`GAP_SLACK_NS`], in order (at most
     /// [`timing::MAX_GAPS`]).
     pub gaps: Vec<Gap>,
     /// Gaps beyond those kept.
@@ -214,7 +214,7 @@ impl Executor {
     fn periodic(&mut self, period: u64, phase_ns: u64, mut body: impl FnMut(&Wake) -> u64) {
         let now = self.clock.now();
         let mut k = now.saturating_sub(phase_ns) / period + 1;
-        let mut last_woke = None;
+        let mut last_done = None;
         loop {
             let release = k * period + phase_ns;
             self.clock.sleep_until(release);
@@ -222,8 +222,7 @@ impl Executor {
             let Some(phase) = self.phase() else {
                 return;
             };
-            self.note_gap(last_woke, woke, period);
-            last_woke = Some(woke);
+            self.note_gap(last_done, woke, period);
             let late = woke.saturating_sub(release);
             self.probe.record(Metric::Lateness, late);
             let behind = late / period;
@@ -231,6 +230,7 @@ impl Executor {
             let wake = self.wake(phase, woke, behind, true);
             let lost = self.gated_step(&wake, &mut body);
             let done = self.clock.now();
+            last_done = Some(done);
             self.probe.record(Metric::Step, done.saturating_sub(woke));
             k += behind + 1;
             if done > k * period + phase_ns {
@@ -248,7 +248,7 @@ impl Executor {
         mut body: impl FnMut(&Wake) -> u64,
     ) {
         let mut last_step = self.clock.now();
-        let mut last_woke = None;
+        let mut last_done = None;
         let mut started = false;
         loop {
             let left = (last_step + deadline_ns).saturating_sub(self.clock.now());
@@ -261,8 +261,7 @@ impl Executor {
                 // Woken early without an event (a signal): wait on.
                 continue;
             }
-            self.note_gap(last_woke, now, period_ns);
-            last_woke = Some(now);
+            self.note_gap(last_done, now, period_ns);
             if woken {
                 started = true;
             } else if started {
@@ -273,13 +272,16 @@ impl Executor {
             let lost = self.gated_step(&wake, &mut body);
             last_step = now;
             let done = self.clock.now();
+            last_done = Some(done);
             self.probe.record(Metric::Step, done.saturating_sub(now));
             self.count_step(lost);
         }
     }
 
-    /// Records the stretch since the last wake-up when it is longer than
-    /// the schedule allows (`allowed_ns`) plus the slack.
+    /// Records the stretch from the end of the last step to this wake-up
+    /// when it is longer than the schedule allows (`allowed_ns`) plus the
+    /// slack: a node that was not running and was not woken, not one whose
+    /// own step ran long.
     fn note_gap(&self, last: Option<u64>, now: u64, allowed_ns: u64) {
         if let Some(from_ns) = last {
             if now.saturating_sub(from_ns) > allowed_ns + GAP_SLACK_NS {

@@ -41,11 +41,11 @@ const GAP: u8 = 255;
 /// first ones and counts the rest.
 pub const MAX_GAPS: usize = 20_000;
 
-/// A stretch in which a node did not step: from the wake-up of one step to
-/// the wake-up of the next, run-clock nanoseconds.
+/// A stretch in which a node did not run: from the end of one step to the
+/// wake-up of the next, run-clock nanoseconds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 pub struct Gap {
-    /// The step before the gap woke.
+    /// The step before the gap ended.
     pub from_ns: u64,
     /// The step after it woke.
     pub to_ns: u64,

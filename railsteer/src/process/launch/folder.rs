@@ -9,7 +9,7 @@ pub(super) fn gather(
     dir: &Path,
     mut exits: Vec<NodeExit>,
     stop: String,
-    (run_start_ns, steal): (u64, &crate::host::Steal),
+    (run_start_ns, steal, load): (u64, &crate::host::Steal, Option<String>),
 ) -> anyhow::Result<Summary> {
     let plant: PlantReport = match (cfg.io.backend, cfg.io.peer) {
         (IoBackend::Udp, IoPeer::External) => PlantReport {
@@ -79,9 +79,14 @@ pub(super) fn gather(
         final_point: None,
         final_stroke_held: [false; rt_core::msg::WHEELSETS],
     };
-    let gaps: Vec<(String, &[rt_core::exec::timing::Gap], u64)> = reports
+    let gaps: Vec<crate::host::NodeGaps> = reports
         .iter()
-        .map(|r| (r.node.clone(), r.gaps.as_slice(), r.gaps_dropped))
+        .map(|r| crate::host::NodeGaps {
+            node: &r.node,
+            cpus: &r.attestation.cpus,
+            gaps: &r.gaps,
+            dropped: r.gaps_dropped,
+        })
         .collect();
     let latched: Vec<(String, f64)> = outcome
         .faults
@@ -135,6 +140,7 @@ pub(super) fn gather(
         links,
         replay: replay_comparison(cfg, dir),
         host,
+        load,
     };
     Ok(write_launch_run(dir, cfg, &outcome, launch)?)
 }

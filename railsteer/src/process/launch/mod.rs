@@ -34,6 +34,7 @@ use std::process::{Child, Command, Stdio};
 
 mod children;
 mod folder;
+mod load;
 mod observer;
 mod set;
 mod signals;
@@ -60,6 +61,9 @@ pub struct LaunchOptions {
     /// A fault plan to apply (signals by the launcher, data faults by the
     /// nodes).
     pub faults: Option<PathBuf>,
+    /// Run stress-ng's ordinary-priority load beside the set (see
+    /// [`load`]).
+    pub load: bool,
 }
 
 /// What a launch produced.
@@ -233,8 +237,9 @@ pub fn launch(opts: LaunchOptions) -> anyhow::Result<LaunchOutcome> {
         stop_note,
         run_start_ns,
         steal,
+        load,
     } = result?;
-    let outcome = gather(&cfg, &dir, exits, stop_note, (run_start_ns, &steal))?;
+    let outcome = gather(&cfg, &dir, exits, stop_note, (run_start_ns, &steal, load))?;
     Ok(LaunchOutcome {
         dir,
         summary: outcome,
@@ -288,6 +293,8 @@ struct Ended {
     run_start_ns: u64,
     /// The kernel's steal time over the run.
     steal: crate::host::Steal,
+    /// The load's command line, when one ran.
+    load: Option<String>,
 }
 
 /// The nodes a launch starts: all five, or, behind a UDP link, all but the
@@ -360,6 +367,22 @@ fn run_launch(
         return Err(e);
     }
     report_attestations(cfg, dir);
+    let load = if opts.load {
+        match load::Load::start(dir, cfg.run.duration_s) {
+            Ok(l) => Some(l),
+            Err(e) => {
+                set.abort();
+                if let Some(r) = recorder {
+                    let _ = r.finish();
+                }
+                drop(set);
+                drop(ipc);
+                return Err(e);
+            }
+        }
+    } else {
+        None
+    };
 
     let mut signals = SignalFaults::new(plan, cfg);
     let mut run = set.watch(&mut signals, opts.status);
@@ -372,6 +395,11 @@ fn run_launch(
         let _ = std::fs::write(dir.join("nodes").join("signals.json"), sent);
     }
     let note = set.stop(&mut run);
+    let load = load.map(|l| {
+        let command = l.command.clone();
+        l.stop(dir);
+        command
+    });
     let clean = run.exits.iter().all(|e| e.clean);
     if let Some(r) = recorder {
         finish_recording(r, dir);
@@ -384,6 +412,7 @@ fn run_launch(
         stop_note: format!("{}; {note}", run.reason),
         run_start_ns: run.run_start_ns,
         steal: std::mem::take(&mut run.steal),
+        load,
     })
 }
 
