@@ -24,6 +24,12 @@ pub struct CampaignConfig {
     pub onsets_s: [f64; 3],
     /// How long each case runs after its onset.
     pub after_s: f64,
+    /// The process-mode campaign runs a case the host spoiled (a fault
+    /// latched before the onset, or an outage of the host around the
+    /// detection of a case that failed) again, at most this many times;
+    /// a case spoiled on every run is inconclusive, neither passed nor
+    /// failed.
+    pub reruns: u32,
 }
 
 impl Default for CampaignConfig {
@@ -35,6 +41,7 @@ impl Default for CampaignConfig {
             passive_ms: 50.0,
             onsets_s: [1.5, 4.5, 20.0],
             after_s: 1.0,
+            reruns: 2,
         }
     }
 }
@@ -56,6 +63,7 @@ impl CampaignConfig {
             check_range(&format!("{}[{i}]", k("onsets-s")), *t, 0.0, 86_400.0)?;
         }
         check_range(&k("after-s"), self.after_s, 0.05, 600.0)?;
+        check_range(&k("reruns"), self.reruns as f64, 0.0, 20.0)?;
         Ok(())
     }
 

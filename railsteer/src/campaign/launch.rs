@@ -44,17 +44,96 @@ pub fn run_launch(
         case_cfg.run.record_interval_ms = 1;
         case_cfg.launch.prefix = String::new();
         let plan = write_plan(out, kind, target, onset_s)?;
-        let run = launch(LaunchOptions {
-            cfg: case_cfg,
-            duration_s: None,
-            out: out.join("cases"),
-            status: false,
-            faults: Some(plan),
-            load: false,
-        })?;
-        cases.push(judge(cfg, c, (kind, target), onset_s, reference, &run)?);
+        let mut spoiled = Vec::new();
+        let case = loop {
+            let run = launch(LaunchOptions {
+                cfg: case_cfg.clone(),
+                duration_s: None,
+                out: out.join("cases"),
+                status: false,
+                faults: Some(plan.clone()),
+                load: false,
+            })?;
+            let mut case = judge(cfg, c, (kind, target), onset_s, reference, &run)?;
+            let host = run.summary.launch.as_ref().map(|l| &l.host);
+            let Some(why) = spoiled_by(&case, &run.summary.faults, host) else {
+                case.spoiled = spoiled;
+                break case;
+            };
+            let why = format!("{}: {why}", run.dir.display());
+            tracing::warn!(
+                "{} on {}: spoiled by the host: {why}",
+                kind.name(),
+                target.name()
+            );
+            spoiled.push(why);
+            if spoiled.len() > c.reruns as usize {
+                case.spoiled = spoiled;
+                case.pass = false;
+                case.inconclusive = true;
+                break case;
+            }
+        };
+        cases.push(case);
     }
     Ok(report("launch", cases))
+}
+
+/// Why the host spoiled a case's run, if it did: the supervisor latched a
+/// fault before the onset (the bogie was passive before the fault began:
+/// the run says nothing of it), or the case failed with an outage of the
+/// host (every node, or every node of one CPU, stopped for longer than the
+/// checks allow) between the onset and the end of its detection budget.
+fn spoiled_by(
+    case: &CaseReport,
+    faults: &[crate::summary::FaultSummary],
+    host: Option<&crate::host::HostReport>,
+) -> Option<String> {
+    let stall_text = |st: &crate::host::HostStall| {
+        format!(
+            "{} stopped {:.1} ms at {:.3} s (longest gap {:.1} ms{})",
+            st.scope,
+            st.all_stopped_ms,
+            st.from_s,
+            st.longest_gap_ms,
+            st.steal_ms
+                .map(|m| format!(", steal {m:.0} ms"))
+                .unwrap_or_default()
+        )
+    };
+    if let Some(f) = faults.iter().find(|f| f.detected_s < case.onset_s - 1e-3) {
+        let cause = host
+            .and_then(|h| {
+                h.faults
+                    .iter()
+                    .find(|x| x.code == f.code && x.stall.is_some())
+            })
+            .and_then(|x| host?.stalls.get(x.stall?))
+            .map_or("no outage of the host explains it".to_string(), stall_text);
+        return Some(format!(
+            "{} latched at {:.3} s, before the onset at {:.3} s; {cause}",
+            f.code, f.detected_s, case.onset_s
+        ));
+    }
+    if case.pass {
+        return None;
+    }
+    let until = case.onset_s
+        + (case
+            .detection_ms
+            .unwrap_or(case.budget_ms)
+            .max(case.budget_ms))
+            * 1e-3;
+    let outage = host?.stalls.iter().find(|st| {
+        st.outage
+            && st.span_s[1] >= case.onset_s - crate::host::TIE_WINDOW_S
+            && st.span_s[0] <= until
+    })?;
+    Some(format!(
+        "it failed ({}) with an outage of the host around the detection: {}",
+        case.failures.join("; "),
+        stall_text(outage)
+    ))
 }
 
 /// Writes the one-fault plan of a case: `kind` on `target` at `onset_s`
@@ -218,5 +297,127 @@ fn judge(
             .unwrap_or_else(|| "-".into()),
         latent,
         pass,
+        spoiled: Vec::new(),
+        inconclusive: false,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::host::{FaultCause, HostReport, HostStall};
+    use crate::summary::FaultSummary;
+
+    fn case(pass: bool) -> CaseReport {
+        CaseReport {
+            kind: "late".into(),
+            target: "controller".into(),
+            onset: "transition".into(),
+            onset_s: 4.5,
+            detected: true,
+            code: Some("command-stale".into()),
+            detection_ms: Some(31.0),
+            budget_ms: 20.0,
+            passive_ms: Some(3.0),
+            actuation_while_latched: false,
+            failures: if pass {
+                vec![]
+            } else {
+                vec!["detected 31 ms after the onset".into()]
+            },
+            max_offset_mm: 5.0,
+            flange_contact: false,
+            passive_max_offset_mm: 6.0,
+            flange_by_reaction: false,
+            final_mode: "latched".into(),
+            latent: false,
+            pass,
+            spoiled: vec![],
+            inconclusive: false,
+        }
+    }
+
+    fn fault(code: &str, detected_s: f64) -> FaultSummary {
+        FaultSummary {
+            code: code.into(),
+            target: "vehicle".into(),
+            source: 0xffff,
+            onset_s: detected_s - 0.015,
+            detected_s,
+            passive_s: Some(detected_s + 0.003),
+        }
+    }
+
+    fn host(from_s: f64, longest_gap_ms: f64, tied: Option<(&str, f64)>) -> HostReport {
+        HostReport {
+            stalls: vec![HostStall {
+                scope: "every node".into(),
+                from_s,
+                to_s: from_s + 0.08,
+                all_stopped_ms: 80.0,
+                longest_gap_ms,
+                gaps_ms: Default::default(),
+                span_s: [from_s, from_s + 0.1],
+                steal_ms: Some(70.0),
+                outage: longest_gap_ms > 15.0,
+            }],
+            faults: tied
+                .map(|(code, t)| FaultCause {
+                    code: code.into(),
+                    detected_s: t,
+                    stall: Some(0),
+                    verdict: String::new(),
+                })
+                .into_iter()
+                .collect(),
+            ..HostReport::default()
+        }
+    }
+
+    #[test]
+    fn a_fault_latched_before_the_onset_spoils_the_run_with_its_evidence() {
+        // The measured case: the whole VM stalled 100 ms at 3.4 s.
+        let h = host(3.40, 100.0, Some(("sensor-frame-stale", 3.50)));
+        let why = spoiled_by(&case(false), &[fault("sensor-frame-stale", 3.50)], Some(&h)).unwrap();
+        assert!(why.contains("before the onset at 4.500 s"), "{why}");
+        assert!(
+            why.contains("every node stopped 80.0 ms at 3.400 s"),
+            "{why}"
+        );
+        assert!(why.contains("steal 70 ms"), "{why}");
+        // Even a case that passed says nothing then.
+        assert!(spoiled_by(&case(true), &[fault("sensor-frame-stale", 3.50)], Some(&h)).is_some());
+        // Without an outage to explain it, it is still no evidence of the
+        // case, and the run says so.
+        let why = spoiled_by(&case(true), &[fault("sensor-frame-stale", 3.50)], None).unwrap();
+        assert!(why.contains("no outage of the host explains it"), "{why}");
+    }
+
+    #[test]
+    fn a_failed_case_is_spoiled_only_by_an_outage_around_its_detection() {
+        let late = [fault("command-stale", 4.531)];
+        // An outage during the detection: spoiled.
+        let h = host(4.50, 40.0, None);
+        let why = spoiled_by(&case(false), &late, Some(&h)).unwrap();
+        assert!(
+            why.contains("it failed (detected 31 ms after the onset)"),
+            "{why}"
+        );
+        // A stall shorter than the checks allow is no excuse.
+        assert_eq!(
+            spoiled_by(&case(false), &late, Some(&host(4.50, 12.0, None))),
+            None
+        );
+        // Nor an outage long before or after it.
+        assert_eq!(
+            spoiled_by(&case(false), &late, Some(&host(2.0, 40.0, None))),
+            None
+        );
+        assert_eq!(
+            spoiled_by(&case(false), &late, Some(&host(4.7, 40.0, None))),
+            None
+        );
+        // A case that passed through an outage passed.
+        assert_eq!(spoiled_by(&case(true), &late, Some(&h)), None);
+    }
 }

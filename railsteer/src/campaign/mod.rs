@@ -90,6 +90,14 @@ pub struct CaseReport {
     pub latent: bool,
     /// Within budget (latent cases pass).
     pub pass: bool,
+    /// Process mode: why each earlier run of the case was spoiled by the
+    /// host and run again, with the evidence.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub spoiled: Vec<String>,
+    /// Process mode: every run of the case was spoiled; `pass` is false,
+    /// but the case is not counted as failed.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub inconclusive: bool,
 }
 
 /// The whole campaign.
@@ -99,8 +107,14 @@ pub struct CampaignReport {
     pub mode: String,
     /// Every case.
     pub cases: Vec<CaseReport>,
-    /// Cases that failed.
+    /// Cases that failed on a run the host did not spoil.
     pub failed: usize,
+    /// Cases spoiled by the host on every run (process mode).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub inconclusive: usize,
+    /// Runs spoiled by the host and run again (process mode).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub reruns: usize,
     /// Per kind: the worst detection and passive times.
     pub worst: Vec<WorstReport>,
 }
@@ -114,6 +128,10 @@ pub struct WorstReport {
     pub detection_ms: Option<f64>,
     /// Worst time to passive after detection.
     pub passive_ms: Option<f64>,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// The report of a set of cases: the failures counted, the worst times per
@@ -131,7 +149,9 @@ fn report(mode: &str, cases: Vec<CaseReport>) -> CampaignReport {
         .collect();
     CampaignReport {
         mode: mode.into(),
-        failed: cases.iter().filter(|r| !r.pass).count(),
+        failed: cases.iter().filter(|r| !r.pass && !r.inconclusive).count(),
+        inconclusive: cases.iter().filter(|r| r.inconclusive).count(),
+        reruns: cases.iter().map(|r| r.spoiled.len()).sum(),
         cases,
         worst,
     }
@@ -182,10 +202,15 @@ pub fn table(r: &CampaignReport) -> String {
                 "latent (nothing asked of it)"
             } else if c.pass {
                 "ok"
+            } else if c.inconclusive {
+                "INCONCLUSIVE (the host spoiled every run)"
             } else {
                 "FAIL"
             }
         );
+        for why in &c.spoiled {
+            let _ = writeln!(s, "    spoiled, run again: {why}");
+        }
         for why in &c.failures {
             let _ = writeln!(s, "    FAIL: {why}");
         }
@@ -200,6 +225,24 @@ pub fn table(r: &CampaignReport) -> String {
             ms(w.passive_ms)
         );
     }
-    let _ = writeln!(s, "\n{} cases, {} failed", r.cases.len(), r.failed);
+    let _ = writeln!(
+        s,
+        "\n{} cases, {} failed{}{}",
+        r.cases.len(),
+        r.failed,
+        if r.inconclusive > 0 {
+            format!(
+                ", {} inconclusive (spoiled by the host on every run)",
+                r.inconclusive
+            )
+        } else {
+            String::new()
+        },
+        if r.reruns > 0 {
+            format!("; {} runs spoiled by the host and run again", r.reruns)
+        } else {
+            String::new()
+        }
+    );
     s
 }

@@ -292,6 +292,8 @@ fn run_case(
         final_mode: out.final_mode.unwrap_or(Mode::Passive).name().into(),
         latent,
         pass,
+        spoiled: Vec::new(),
+        inconclusive: false,
     }
 }
 

@@ -44,6 +44,11 @@ pub struct CampaignArgs {
 /// Exit code of a campaign with a failed case.
 pub const EXIT_CASE_FAILED: u8 = 3;
 
+/// Exit code of a campaign in which no case failed but some were spoiled by
+/// the host on every run (`campaign.reruns` + 1 runs): not proven either
+/// way on this machine.
+pub const EXIT_INCONCLUSIVE: u8 = 4;
+
 /// Runs `railsteer faults`.
 pub fn run(c: FaultsCommand) -> anyhow::Result<u8> {
     let FaultsCommand::Campaign(args) = c;
@@ -72,9 +77,11 @@ pub fn run(c: FaultsCommand) -> anyhow::Result<u8> {
         print!("{text}");
         println!("report: {}", dir.display());
     }
-    Ok(if report.failed == 0 {
-        0
-    } else {
+    Ok(if report.failed > 0 {
         EXIT_CASE_FAILED
+    } else if report.inconclusive > 0 {
+        EXIT_INCONCLUSIVE
+    } else {
+        0
     })
 }
