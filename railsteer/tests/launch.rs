@@ -578,6 +578,103 @@ fn under_load_every_latched_fault_is_tied_to_a_host_stall() {
     assert_eq!(processes(&p), Vec::<String>::new());
 }
 
+/// A NaN on one laser channel: the recording keeps every NaN bit for bit
+/// (it used to write `null`, which could not be read back), and `railsteer
+/// replay` of that recording latches the same fault at the same step.
+#[test]
+fn a_nan_fault_is_recorded_bit_for_bit_and_its_replay_latches_it_at_its_step() {
+    let _turn = serial();
+    let onset_s = 3.0;
+    let (tmp, s) = unless_spoiled("a launch with a NaN", |i| {
+        let tmp = tempfile::tempdir().unwrap();
+        let p = prefix(&format!("nan{i}"));
+        let cfg = config(tmp.path(), &p, 5.0);
+        let plan = tmp.path().join("nan.toml");
+        std::fs::write(
+            &plan,
+            format!("[[fault]]\nkind = \"nan\"\ntarget = \"ws2-a\"\nat-s = {onset_s}\n"),
+        )
+        .unwrap();
+        let o = Command::new(env!("CARGO_BIN_EXE_railsteer"))
+            .args(["launch", "--json", "--quiet", "--config"])
+            .arg(&cfg)
+            .arg("--faults")
+            .arg(&plan)
+            .arg("--out")
+            .arg(tmp.path().join("runs"))
+            .output()
+            .unwrap();
+        let s: serde_json::Value = serde_json::from_slice(&o.stdout)
+            .unwrap_or_else(|e| panic!("no summary ({e}): {}", String::from_utf8_lossy(&o.stderr)));
+        // A fault before the NaN's onset: the host's, if an outage
+        // explains it; the run then shows nothing of the NaN.
+        let early = s["host"]["faults"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|c| c["detected_s"].as_f64().unwrap() < onset_s && !c["stall"].is_null());
+        if early {
+            return Err(format!(
+                "a host outage latched a fault first: {}",
+                s["host"]
+            ));
+        }
+        assert_eq!(
+            o.status.code(),
+            Some(5),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert_eq!(leftovers(&p), Vec::<String>::new());
+        Ok((tmp, s))
+    });
+    assert_eq!(s["faults"][0]["code"], "non-finite", "{}", s["faults"]);
+    assert!(s["faults"][0]["detected_s"].as_f64().unwrap() >= onset_s);
+    let d = run_dir(tmp.path());
+    // The recording reads back whole, with the NaN frames as they were.
+    let tape = stack::recording::read(&d.join("recording.mcap")).unwrap();
+    assert!(tape.truncated.is_none(), "{:?}", tape.truncated);
+    let nan_frames: Vec<_> = tape
+        .frames
+        .iter()
+        .filter(|f| f.offset_a_m[1].is_nan())
+        .collect();
+    assert!(!nan_frames.is_empty(), "no NaN recorded");
+    for f in &nan_frames {
+        assert_eq!(f.offset_a_m[1].to_bits(), f64::NAN.to_bits(), "{f:?}");
+        assert!(f.offset_b_m[1].is_finite() && f.offset_a_m[0].is_finite());
+    }
+    // The first NaN frame is the onset's.
+    // Plant time zero on the run clock: the plant stamps each truth when
+    // it steps, at its plant time or (late) after it.
+    let t0 = tape
+        .truth
+        .iter()
+        .filter(|t| t.sim_time_ns > 0)
+        .map(|t| t.header.stamp_ns - t.sim_time_ns)
+        .min()
+        .unwrap();
+    let first_s = (nan_frames[0].header.origin_ns - t0) as f64 * 1e-9;
+    assert!((first_s - onset_s).abs() < 0.01, "first NaN at {first_s} s");
+    // The replay's supervisor latches the same fault at the same step.
+    let r = replay(&d);
+    let (rec, rep) = (
+        &r["supervisor"]["recorded_faults"],
+        &r["supervisor"]["replayed_faults"],
+    );
+    assert_eq!(rec[0]["code"], "non-finite", "{r}");
+    assert_eq!(
+        (&rec[0]["code"], &rec[0]["target"]),
+        (&rep[0]["code"], &rep[0]["target"]),
+        "{r}"
+    );
+    let dt = rec[0]["at_s"].as_f64().unwrap() - rep[0]["at_s"].as_f64().unwrap();
+    assert!(dt.abs() < 1e-9, "{r}");
+    // And the controller, fed the recorded NaN frames, computed the
+    // recorded commands.
+    assert_eq!(r["identical"], r["commands_recorded"], "{r}");
+}
+
 #[test]
 fn a_launcher_killed_with_sigkill_leaves_no_process_and_no_shared_memory() {
     let _turn = serial();

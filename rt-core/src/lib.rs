@@ -12,6 +12,7 @@
 pub mod clock;
 pub mod exec;
 pub mod ipc;
+pub mod json_float;
 pub mod msg;
 pub mod node;
 pub mod param;

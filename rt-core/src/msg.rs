@@ -47,18 +47,25 @@ pub struct Header {
 #[type_name("railsteer::WheelsetTruth")]
 pub struct WheelsetTruth {
     /// Lateral offset from the track centre line.
+    #[serde(with = "crate::json_float")]
     pub lateral_m: f64,
     /// Yaw angle relative to the local track tangent (the angle of attack).
+    #[serde(with = "crate::json_float")]
     pub yaw_rad: f64,
     /// Lateral velocity relative to the track centre line.
+    #[serde(with = "crate::json_float")]
     pub lateral_rate_mps: f64,
     /// Yaw rate relative to the local track tangent.
+    #[serde(with = "crate::json_float")]
     pub yaw_rate_radps: f64,
     /// Yaw angle relative to the bogie frame (what the steering linkage sees).
+    #[serde(with = "crate::json_float")]
     pub yaw_rel_bogie_rad: f64,
     /// Track curvature under the wheelset, positive in a right-hand curve.
+    #[serde(with = "crate::json_float")]
     pub curvature_1pm: f64,
     /// Cant angle under the wheelset, positive with the left rail high.
+    #[serde(with = "crate::json_float")]
     pub cant_rad: f64,
 }
 
@@ -70,10 +77,13 @@ pub struct WheelsetTruth {
 #[type_name("railsteer::BogieTruth")]
 pub struct BogieTruth {
     /// Lateral offset from the track centre line.
+    #[serde(with = "crate::json_float")]
     pub lateral_m: f64,
     /// Yaw angle relative to the local track tangent.
+    #[serde(with = "crate::json_float")]
     pub yaw_rad: f64,
     /// Yaw rate in the inertial frame, what a gyro on the frame measures.
+    #[serde(with = "crate::json_float")]
     pub inertial_yaw_rate_radps: f64,
 }
 
@@ -92,8 +102,10 @@ pub struct PlantTruth {
     /// The two bogies, front and rear.
     pub bogies: [BogieTruth; BOGIES],
     /// Vehicle speed along the track.
+    #[serde(with = "crate::json_float")]
     pub speed_mps: f64,
     /// Track position of the car body centre.
+    #[serde(with = "crate::json_float")]
     pub position_m: f64,
     /// Simulated time since the start of the run.
     pub sim_time_ns: u64,
@@ -131,12 +143,16 @@ pub struct SensorFrame {
     /// Sample header; `origin_ns` is the sampling instant.
     pub header: Header,
     /// Lateral offset of each wheelset, redundant channel A.
+    #[serde(with = "crate::json_float::array")]
     pub offset_a_m: [f64; WHEELSETS],
     /// Lateral offset of each wheelset, redundant channel B.
+    #[serde(with = "crate::json_float::array")]
     pub offset_b_m: [f64; WHEELSETS],
     /// Inertial yaw rate of each bogie frame.
+    #[serde(with = "crate::json_float::array")]
     pub bogie_yaw_rate_radps: [f64; BOGIES],
     /// Vehicle speed.
+    #[serde(with = "crate::json_float")]
     pub speed_mps: f64,
     /// Bit set of [`validity`] flags.
     pub valid: u32,
@@ -147,6 +163,7 @@ pub struct SensorFrame {
     /// odometer's bias, scale error and noise). Recordings made before the
     /// field existed read as 0, without [`validity::ODOMETER`].
     #[serde(default)]
+    #[serde(with = "crate::json_float")]
     pub odometer_m: f64,
 }
 
@@ -160,8 +177,10 @@ pub struct ControlCommand {
     /// Sample header; `origin_ns` is copied from the frame.
     pub header: Header,
     /// Actuator force demand per wheelset.
+    #[serde(with = "crate::json_float::array")]
     pub force_n: [f64; WHEELSETS],
     /// Reference lateral offset per wheelset (Eq. 7 with estimated curvature).
+    #[serde(with = "crate::json_float::array")]
     pub reference_m: [f64; WHEELSETS],
     /// Sequence number of the sensor frame the command was computed from.
     pub frame_seq: u64,
@@ -173,6 +192,7 @@ pub struct ControlCommand {
     pub state_seq: u64,
     /// The curvature the law steered by, per bogie (at its centre), 1/m.
     #[serde(default)]
+    #[serde(with = "crate::json_float::array")]
     pub curvature_1pm: [f64; BOGIES],
     /// Where that curvature came from: [`curvature_source`].
     #[serde(default)]
@@ -267,8 +287,10 @@ pub struct ActuatorState {
     /// Sample header; `origin_ns` is copied from the applied command.
     pub header: Header,
     /// Actuator stroke from its nominal position.
+    #[serde(with = "crate::json_float::array")]
     pub stroke_m: [f64; WHEELSETS],
     /// Force the actuator applies.
+    #[serde(with = "crate::json_float::array")]
     pub force_n: [f64; WHEELSETS],
     /// Non-zero where the actuator is enabled (holds a valid permit).
     pub enabled: [u8; WHEELSETS],
@@ -365,6 +387,7 @@ pub struct LaunchControl {
     /// The plant time the launcher last saw (the time of fault plans).
     pub plant_time_ns: u64,
     /// The car body's track position the launcher last saw.
+    #[serde(with = "crate::json_float")]
     pub position_m: f64,
 }
 

@@ -7,8 +7,11 @@
 //! object per sample with the fields of the `rt_core::msg` type named by
 //! the channel's schema (`railsteer.SensorFrame`, ...; `jsonschema`
 //! encoding, generated from the type). Floats are written so that they read
-//! back bit for bit. `log_time` is the sample's stamp on the run's clock
-//! (0 at the start of the run) plus the wall-clock time of that start, so
+//! back bit for bit, non-finite ones too: NaN and the infinities are the
+//! strings `"NaN"`, `"Infinity"` and `"-Infinity"` (another NaN's bits
+//! `"NaN:0x..."`, see `rt_core::json_float`), as the schemas say.
+//! `log_time` is the sample's stamp on the run's clock (0 at the start of
+//! the run) plus the wall-clock time of that start, so
 //! viewers show real dates; `publish_time` is the stamp itself. The run's
 //! effective configuration is in a metadata record named `railsteer`
 //! (key `config`).
@@ -83,7 +86,12 @@ fn schema_of(value: &serde_json::Value) -> serde_json::Value {
             "minItems": a.len(),
             "maxItems": a.len(),
         }),
-        Value::Number(n) if n.is_f64() => json!({ "type": "number" }),
+        // rt_core::json_float: a non-finite value is a string.
+        Value::Number(n) if n.is_f64() => json!({
+            "type": ["number", "string"],
+            "description": "a number; a non-finite one is the string \"NaN\", \"Infinity\" or \
+                            \"-Infinity\", or \"NaN:0x<16 hex digits>\" for a NaN of other bits",
+        }),
         Value::Number(_) => json!({ "type": "integer" }),
         Value::Bool(_) => json!({ "type": "boolean" }),
         Value::String(_) => json!({ "type": "string" }),
