@@ -485,3 +485,170 @@ fn a_damaged_link_is_counted_nothing_bad_is_applied_and_its_loss_ends_passive() 
         assert_eq!(processes(&prefix), Vec::<String>::new());
     }
 }
+
+/// Forwards demands from the actuators node to the box and the box's
+/// feedback back; after `cut_after` demands (1 kHz) it drops the demands,
+/// and the feedback still flows. Returns the demands forwarded.
+fn demand_proxy(
+    node_side: UdpSocket,
+    box_side: UdpSocket,
+    (node, boxed): (SocketAddr, SocketAddr),
+    cut_after: u64,
+    stop: Arc<AtomicBool>,
+) -> std::thread::JoinHandle<u64> {
+    std::thread::spawn(move || {
+        use thread_priority::unix::{
+            set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy,
+            ThreadSchedulePolicy,
+        };
+        use thread_priority::{ThreadPriority, ThreadPriorityValue};
+        let _ = set_thread_priority_and_policy(
+            thread_native_id(),
+            ThreadPriority::Crossplatform(ThreadPriorityValue::try_from(70u8).unwrap()),
+            ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
+        );
+        node_side.set_nonblocking(true).unwrap();
+        box_side.set_nonblocking(true).unwrap();
+        let (mut forwarded, mut buf) = (0u64, [0u8; 256]);
+        while !stop.load(Ordering::Relaxed) {
+            let mut idle = true;
+            if let Ok(n) = node_side.recv(&mut buf) {
+                idle = false;
+                if forwarded < cut_after {
+                    box_side.send_to(&buf[..n], boxed).unwrap();
+                    forwarded += 1;
+                }
+            }
+            if let Ok(n) = box_side.recv(&mut buf) {
+                idle = false;
+                let _ = node_side.send_to(&buf[..n], node);
+            }
+            if idle {
+                common::pause(Duration::from_micros(100));
+            }
+        }
+        forwarded
+    })
+}
+
+/// The box's own watchdog: a proxy between the actuators node and the I/O
+/// box cuts the demands (the measurements still flow, so the node side
+/// sees nothing wrong with its inputs); the box withdraws every actuator
+/// by itself, within its permit timeout plus the passive budget of the
+/// last demand it had.
+#[test]
+fn demands_cut_on_the_way_to_the_box_end_passive_by_the_boxs_own_watchdog() {
+    let _turn = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let p = free_ports(6);
+    let (sensors, actuators, box_sensors, box_actuators, proxy_node, proxy_box) =
+        (p[0], p[1], p[2], p[3], p[4], p[5]);
+    // The box takes demands from the proxy's box side and answers there;
+    // the actuators node sends to the proxy's node side and takes the
+    // feedback from it.
+    let peer_cfg = config(
+        tmp.path(),
+        "wpeer",
+        4.0,
+        &format!(
+            "backend = \"udp\"\nsensors-addr = \"{}\"\nactuators-addr = \"{}\"\n\
+             box-sensors-addr = \"{}\"\nbox-actuators-addr = \"{}\"\npeer-quiet-s = 1.0\n",
+            addr(sensors),
+            addr(proxy_box),
+            addr(box_sensors),
+            addr(box_actuators)
+        ),
+    );
+    let node_cfg = config(
+        tmp.path(),
+        "wnode",
+        4.0,
+        &format!(
+            "backend = \"udp\"\npeer = \"external\"\nsensors-addr = \"{}\"\n\
+             actuators-addr = \"{}\"\nbox-sensors-addr = \"{}\"\nbox-actuators-addr = \"{}\"\n",
+            addr(sensors),
+            addr(actuators),
+            addr(box_sensors),
+            addr(proxy_node)
+        ),
+    );
+    let stop = Arc::new(AtomicBool::new(false));
+    let node_side = UdpSocket::bind(addr(proxy_node)).unwrap();
+    let box_side = UdpSocket::bind(addr(proxy_box)).unwrap();
+    // About 2 s of demands: the car is in the curve, steering.
+    let proxy = demand_proxy(
+        node_side,
+        box_side,
+        (addr(actuators), addr(box_actuators)),
+        2000,
+        Arc::clone(&stop),
+    );
+    let peer = Command::new(env!("CARGO_BIN_EXE_railsteer"))
+        .args(["hil-peer", "--json", "--config"])
+        .arg(&peer_cfg)
+        .arg("--out")
+        .arg(tmp.path().join("peer-runs"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let (o, _) = launch(tmp.path(), &node_cfg);
+    // The peer ends by itself 1 s after the last demand it received.
+    let po = peer.wait_with_output().unwrap();
+    stop.store(true, Ordering::Relaxed);
+    let forwarded = proxy.join().unwrap();
+    assert_eq!(forwarded, 2000);
+    assert!(
+        po.status.success(),
+        "{}",
+        String::from_utf8_lossy(&po.stderr)
+    );
+    assert!(
+        o.status.code().is_some(),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let pr: serde_json::Value = serde_json::from_slice(&po.stdout).unwrap();
+    assert_eq!(pr["demands"]["accepted"], 2000, "{pr}");
+    assert_eq!(pr["ended"], "no demand for 1 s", "{pr}");
+    // From the permit timeout on, every tick of the quiet second counts
+    // as the watchdog's (the last demand permitted every actuator).
+    let ticks = pr["watchdog_ticks"].as_u64().unwrap();
+    assert!((900..=1000).contains(&ticks), "{pr}");
+    // The box's rows: steering before the cut, passive from the timeout
+    // plus the passive budget after it on.
+    let dir = tmp.path().join("peer-runs").join("hil-peer-001");
+    let rows: stack::node::report::PlantReport =
+        stack::node::report::read_json(&dir.join("plant-rows.json")).unwrap();
+    let cfg = railsteer::config::Config::load(&peer_cfg).unwrap();
+    let end_s = rows.rows.last().unwrap().t_s;
+    let cut_s = end_s - 1.0;
+    let limit = 0.01 * cfg.actuators.force_limit_n;
+    let steered = rows.rows.iter().filter(|r| r.t_s < cut_s - 0.1).any(|r| {
+        r.active
+            .unwrap()
+            .wheelsets
+            .iter()
+            .any(|w| w.enabled && w.force_n.abs() > limit)
+    });
+    assert!(steered, "the box steered before the cut");
+    let passive_from =
+        cut_s + (cfg.actuators.permit_timeout_ms + cfg.jobs.campaign.passive_ms) * 1e-3;
+    let after: Vec<_> = rows.rows.iter().filter(|r| r.t_s >= passive_from).collect();
+    assert!(!after.is_empty());
+    for r in after {
+        for (w, a) in r.active.unwrap().wheelsets.iter().enumerate() {
+            assert!(
+                !a.enabled && a.force_n.abs() < limit,
+                "t {} s ws{}: {a:?}",
+                r.t_s,
+                w + 1
+            );
+        }
+    }
+    for cfg in [&peer_cfg, &node_cfg] {
+        let prefix = prefix_of(cfg);
+        assert_eq!(leftovers(&prefix), Vec::<String>::new());
+        assert_eq!(processes(&prefix), Vec::<String>::new());
+    }
+}

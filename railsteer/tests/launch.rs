@@ -141,17 +141,21 @@ fn assert_passive_from(dir: &Path, detected_s: f64, wheelsets: std::ops::Range<u
         .iter()
         .filter(|a| a.header.stamp_ns >= from)
         .collect();
-    // Counted against the plant's ticks over the same stretch (both
-    // publish once a tick; a stall of the host slows both).
-    let ticks = tape
+    // And kept publishing to the end of the run (not a count: with its
+    // input silent the node steps on its deadline, less often).
+    let last_truth = tape.truth.last().expect("the plant published");
+    let near_end = tape
         .truth
         .iter()
-        .filter(|t| t.header.stamp_ns >= from)
-        .count();
+        .find(|t| t.sim_time_ns + 200_000_000 >= last_truth.sim_time_ns)
+        .unwrap()
+        .header
+        .stamp_ns;
     assert!(
-        !after.is_empty() && 2 * after.len() >= ticks,
-        "{} states after the detection, {ticks} plant ticks",
-        after.len()
+        after.last().is_some_and(|a| a.header.stamp_ns >= near_end),
+        "{} states after the detection, the last at {:?} ns, the run's last 0.2 s from {near_end} ns",
+        after.len(),
+        after.last().map(|a| a.header.stamp_ns)
     );
     for a in after {
         for w in wheelsets.clone() {
