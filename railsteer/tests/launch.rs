@@ -45,6 +45,25 @@ fn start(dir: &Path, cfg: &Path) -> Child {
         .expect("the binary starts")
 }
 
+/// `railsteer launch --json --quiet --config CFG --out DIR/runs ARGS...`
+/// to its end: its output and summary.
+fn launch_with(dir: &Path, cfg: &Path, args: &[&std::ffi::OsStr]) -> (Output, serde_json::Value) {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_railsteer"));
+    c.args(["launch", "--json", "--quiet", "--config"])
+        .arg(cfg)
+        .arg("--out")
+        .arg(dir.join("runs"))
+        .args(args);
+    let o = c.output().unwrap();
+    let s = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| {
+        panic!(
+            "no summary on stdout ({e}); stderr:\n{}",
+            String::from_utf8_lossy(&o.stderr)
+        )
+    });
+    (o, s)
+}
+
 fn finish(child: Child) -> (Output, serde_json::Value) {
     let o = child.wait_with_output().unwrap();
     let s = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| {
@@ -280,17 +299,13 @@ fn an_orderly_launch_matches_the_simulation_and_leaves_nothing_behind() {
     // instants shifted by one offset.
     let (played, again) = unless_spoiled("a launch on the recorded frames", |i| {
         let out = tmp.path().join(format!("replays{i}"));
-        let o = Command::new(env!("CARGO_BIN_EXE_railsteer"))
-            .args(["launch", "--json", "--quiet", "--duration", "3", "--config"])
-            .arg(&cfg_path)
-            .arg("--replay")
-            .arg(d.join("recording.mcap"))
-            .arg("--out")
-            .arg(&out)
-            .output()
-            .unwrap();
-        let played: serde_json::Value = serde_json::from_slice(&o.stdout)
-            .unwrap_or_else(|e| panic!("no summary ({e}): {}", String::from_utf8_lossy(&o.stderr)));
+        let recording = d.join("recording.mcap");
+        let args = ["--duration", "3", "--replay"].map(std::ffi::OsStr::new);
+        let (o, played) = launch_with(
+            &out,
+            &cfg_path,
+            &[&args[..], &[recording.as_os_str()]].concat(),
+        );
         spoiled_by_host(&played)?;
         assert!(
             o.status.success(),
@@ -299,8 +314,12 @@ fn an_orderly_launch_matches_the_simulation_and_leaves_nothing_behind() {
             String::from_utf8_lossy(&o.stdout),
             String::from_utf8_lossy(&o.stderr)
         );
-        let again =
-            stack::recording::read(&out.join("launch-replay-001").join("recording.mcap")).unwrap();
+        let again = stack::recording::read(
+            &out.join("runs")
+                .join("launch-replay-001")
+                .join("recording.mcap"),
+        )
+        .unwrap();
         Ok((played, again))
     });
     assert_eq!(played["io"], "replay");
@@ -535,15 +554,7 @@ fn under_load_every_latched_fault_is_tied_to_a_host_stall() {
     let tmp = tempfile::tempdir().unwrap();
     let p = prefix("ld");
     let cfg = config(tmp.path(), &p, 20.0);
-    let o = Command::new(env!("CARGO_BIN_EXE_railsteer"))
-        .args(["launch", "--json", "--quiet", "--load", "--config"])
-        .arg(&cfg)
-        .arg("--out")
-        .arg(tmp.path().join("runs"))
-        .output()
-        .unwrap();
-    let s: serde_json::Value = serde_json::from_slice(&o.stdout)
-        .unwrap_or_else(|e| panic!("no summary ({e}): {}", String::from_utf8_lossy(&o.stderr)));
+    let (_, s) = launch_with(tmp.path(), &cfg, &["--load".as_ref()]);
     assert!(
         s["load"].as_str().unwrap().starts_with("stress-ng --cpu"),
         "{}",
@@ -599,17 +610,7 @@ fn a_nan_fault_is_recorded_bit_for_bit_and_its_replay_latches_it_at_its_step() {
             format!("[[fault]]\nkind = \"nan\"\ntarget = \"ws2-a\"\nat-s = {onset_s}\n"),
         )
         .unwrap();
-        let o = Command::new(env!("CARGO_BIN_EXE_railsteer"))
-            .args(["launch", "--json", "--quiet", "--config"])
-            .arg(&cfg)
-            .arg("--faults")
-            .arg(&plan)
-            .arg("--out")
-            .arg(tmp.path().join("runs"))
-            .output()
-            .unwrap();
-        let s: serde_json::Value = serde_json::from_slice(&o.stdout)
-            .unwrap_or_else(|e| panic!("no summary ({e}): {}", String::from_utf8_lossy(&o.stderr)));
+        let (o, s) = launch_with(tmp.path(), &cfg, &["--faults".as_ref(), plan.as_os_str()]);
         // A fault before the NaN's onset: the host's, if an outage
         // explains it; the run then shows nothing of the NaN.
         let early = s["host"]["faults"]
@@ -836,6 +837,45 @@ fn launch_with_plan(tmp: &Path, name: &str, duration_s: f64, plan: &str) -> Chil
         .unwrap()
 }
 
+/// Watches the run of `prefix` (its plant's truth and the supervisor's
+/// permits) until `until` holds for the newest of each; panics if the
+/// plant's time stops moving for 10 s (the run ended or hangs).
+fn wait_for_plant(
+    prefix: &str,
+    mut until: impl FnMut(&rt_core::msg::PlantTruth, Option<&rt_core::msg::Permit>) -> bool,
+) {
+    use rt_core::port::Subscriber;
+    let ipc = rt_core::ipc::IpcNode::new("test-watcher", prefix).unwrap();
+    let mut truth = ipc
+        .subscriber::<rt_core::msg::PlantTruth>(rt_core::msg::topic::TRUTH)
+        .unwrap();
+    let mut permits = ipc
+        .subscriber::<rt_core::msg::Permit>(rt_core::msg::topic::PERMIT)
+        .unwrap();
+    let (mut last_truth, mut last_permit) = (None, None);
+    let mut still = 0;
+    loop {
+        let t = truth.latest();
+        if let Some(p) = permits.latest() {
+            last_permit = Some(p);
+        }
+        match t {
+            Some(t) => {
+                still = 0;
+                last_truth = Some(t);
+            }
+            None => still += 1,
+        }
+        if let Some(t) = &last_truth {
+            if until(t, last_permit.as_ref()) {
+                return;
+            }
+        }
+        assert!(still < 2000, "the plant stopped at {last_truth:?}");
+        pause(Duration::from_millis(5));
+    }
+}
+
 fn first_fault(s: &serde_json::Value) -> serde_json::Value {
     s["faults"][0].clone()
 }
@@ -920,8 +960,14 @@ fn after_a_latched_fault_railsteer_reset_rearms_once_the_data_is_healthy() {
         8.0,
         "[[fault]]\nkind = \"nan\"\ntarget = \"ws2-a\"\nat-s = 1.5\nduration-s = 0.5\n",
     );
-    // Past the fault's end (plant time about 3.5 s), reset.
-    pid_once_running(tmp.path(), "plant", Duration::from_millis(3500));
+    // Once the supervisor has latched and the fault has ended (plant time
+    // past 2.1 s), reset: watched on the run's own topics, as any
+    // subscriber would.
+    pid_once_running(tmp.path(), "plant", Duration::ZERO);
+    wait_for_plant(&prefix("rs"), |truth, permit| {
+        truth.sim_time_ns >= 2_100_000_000
+            && permit.is_some_and(|p| p.mode == rt_core::msg::Mode::Latched as u8)
+    });
     let o = Command::new(env!("CARGO_BIN_EXE_railsteer"))
         .arg("reset")
         .arg("--run")

@@ -353,35 +353,28 @@ fn run_launch(
         peer,
     };
 
-    // Start in dependency order, each once the one before is up.
-    if let Err(e) = started_kinds(cfg)
+    // Start in dependency order, each once the one before is up; then the
+    // load, if asked for.
+    let started = started_kinds(cfg)
         .into_iter()
         .try_for_each(|k| set.start(k))
-    {
-        set.abort();
-        if let Some(r) = recorder {
-            let _ = r.finish();
-        }
-        drop(set);
-        drop(ipc);
-        return Err(e);
-    }
-    report_attestations(cfg, dir);
-    let load = if opts.load {
-        match load::Load::start(dir, cfg.run.duration_s) {
-            Ok(l) => Some(l),
-            Err(e) => {
-                set.abort();
-                if let Some(r) = recorder {
-                    let _ = r.finish();
-                }
-                drop(set);
-                drop(ipc);
-                return Err(e);
+        .and_then(|()| {
+            report_attestations(cfg, dir);
+            opts.load
+                .then(|| load::Load::start(dir, cfg.run.duration_s))
+                .transpose()
+        });
+    let load = match started {
+        Ok(load) => load,
+        Err(e) => {
+            set.abort();
+            if let Some(r) = recorder {
+                let _ = r.finish();
             }
+            drop(set);
+            drop(ipc);
+            return Err(e);
         }
-    } else {
-        None
     };
 
     let mut signals = SignalFaults::new(plan, cfg);
