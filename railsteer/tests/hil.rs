@@ -45,6 +45,20 @@ fn config(dir: &Path, name: &str, duration_s: f64, io: &str) -> PathBuf {
     short_curve(dir, &prefix, duration_s, &format!("\n[io]\n{io}"))
 }
 
+/// The `[io]` keys of a UDP link: `peer` (a `peer = ...` line, or none),
+/// the four addresses `[sensors, actuators, box-sensors, box-actuators]`
+/// on the loopback, and `extra` lines.
+fn udp_io(peer: &str, [s, a, bs, ba]: [u16; 4], extra: &str) -> String {
+    format!(
+        "backend = \"udp\"\n{peer}sensors-addr = \"{}\"\nactuators-addr = \"{}\"\n\
+         box-sensors-addr = \"{}\"\nbox-actuators-addr = \"{}\"\n{extra}",
+        addr(s),
+        addr(a),
+        addr(bs),
+        addr(ba)
+    )
+}
+
 fn prefix_of(cfg: &Path) -> String {
     cfg.file_stem().unwrap().to_string_lossy().into_owned()
 }
@@ -80,14 +94,7 @@ fn the_loop_through_the_hil_peer_over_udp_has_the_simulations_physics() {
     let (tmp, cfg_path, s, sim) = unless_spoiled("the loop over UDP", |i| {
         let tmp = tempfile::tempdir().unwrap();
         let p = free_ports(4);
-        let io = format!(
-            "backend = \"udp\"\npeer = \"hil-peer\"\nsensors-addr = \"{}\"\nactuators-addr = \"{}\"\n\
-             box-sensors-addr = \"{}\"\nbox-actuators-addr = \"{}\"\n",
-            addr(p[0]),
-            addr(p[1]),
-            addr(p[2]),
-            addr(p[3])
-        );
+        let io = udp_io("peer = \"hil-peer\"\n", [p[0], p[1], p[2], p[3]], "");
         let cfg_path = config(tmp.path(), &format!("hil{i}"), 8.0, &io);
         let (o, s) = launch(tmp.path(), &cfg_path);
         spoiled_by_host(&s)?;
@@ -335,28 +342,20 @@ fn a_damaged_link_is_counted_nothing_bad_is_applied_and_its_loss_ends_passive() 
         tmp.path(),
         "peer",
         3.0,
-        &format!(
-            "backend = \"udp\"\nsensors-addr = \"{}\"\nactuators-addr = \"{}\"\n\
-             box-sensors-addr = \"{}\"\nbox-actuators-addr = \"{}\"\nmax-age-ms = 0.0\n\
-             peer-quiet-s = 1.0\n",
-            addr(proxy_in),
-            addr(actuators),
-            addr(box_sensors),
-            addr(box_actuators)
+        &udp_io(
+            "",
+            [proxy_in, actuators, box_sensors, box_actuators],
+            "max-age-ms = 0.0\npeer-quiet-s = 1.0\n",
         ),
     );
     let node_cfg = config(
         tmp.path(),
         "node",
         3.0,
-        &format!(
-            "backend = \"udp\"\npeer = \"external\"\nsensors-addr = \"{}\"\n\
-             actuators-addr = \"{}\"\nbox-sensors-addr = \"{}\"\nbox-actuators-addr = \"{}\"\n\
-             max-age-ms = 0.0\n",
-            addr(sensors),
-            addr(actuators),
-            addr(proxy_out),
-            addr(box_actuators)
+        &udp_io(
+            "peer = \"external\"\n",
+            [sensors, actuators, proxy_out, box_actuators],
+            "max-age-ms = 0.0\n",
         ),
     );
     let stop = Arc::new(AtomicBool::new(false));
@@ -550,26 +549,20 @@ fn demands_cut_on_the_way_to_the_box_end_passive_by_the_boxs_own_watchdog() {
         tmp.path(),
         "wpeer",
         4.0,
-        &format!(
-            "backend = \"udp\"\nsensors-addr = \"{}\"\nactuators-addr = \"{}\"\n\
-             box-sensors-addr = \"{}\"\nbox-actuators-addr = \"{}\"\npeer-quiet-s = 1.0\n",
-            addr(sensors),
-            addr(proxy_box),
-            addr(box_sensors),
-            addr(box_actuators)
+        &udp_io(
+            "",
+            [sensors, proxy_box, box_sensors, box_actuators],
+            "peer-quiet-s = 1.0\n",
         ),
     );
     let node_cfg = config(
         tmp.path(),
         "wnode",
         4.0,
-        &format!(
-            "backend = \"udp\"\npeer = \"external\"\nsensors-addr = \"{}\"\n\
-             actuators-addr = \"{}\"\nbox-sensors-addr = \"{}\"\nbox-actuators-addr = \"{}\"\n",
-            addr(sensors),
-            addr(actuators),
-            addr(box_sensors),
-            addr(proxy_node)
+        &udp_io(
+            "peer = \"external\"\n",
+            [sensors, actuators, box_sensors, proxy_node],
+            "",
         ),
     );
     let stop = Arc::new(AtomicBool::new(false));
