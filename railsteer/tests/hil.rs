@@ -200,6 +200,35 @@ fn the_loop_through_the_hil_peer_over_udp_has_the_simulations_physics() {
     assert_eq!(processes(&prefix), Vec::<String>::new());
 }
 
+/// Puts the calling thread (a test's proxy) at the priority of the box it
+/// stands between: a starved proxy would be a real outage to the
+/// supervisor, and the test's own.
+fn at_link_priority() {
+    use thread_priority::unix::{
+        set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy,
+        ThreadSchedulePolicy,
+    };
+    use thread_priority::{ThreadPriority, ThreadPriorityValue};
+    let _ = set_thread_priority_and_policy(
+        thread_native_id(),
+        ThreadPriority::Crossplatform(ThreadPriorityValue::try_from(70u8).unwrap()),
+        ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
+    );
+}
+
+/// `railsteer hil-peer --json --config CFG --out DIR/peer-runs`, started.
+fn spawn_peer(dir: &Path, cfg: &Path) -> std::process::Child {
+    Command::new(env!("CARGO_BIN_EXE_railsteer"))
+        .args(["hil-peer", "--json", "--config"])
+        .arg(cfg)
+        .arg("--out")
+        .arg(dir.join("peer-runs"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
 /// What the test's proxy did to the measurement datagrams.
 #[derive(Debug, Default, Clone)]
 struct Mischief {
@@ -236,19 +265,7 @@ fn proxy(
     stop: Arc<AtomicBool>,
 ) -> std::thread::JoinHandle<Mischief> {
     std::thread::spawn(move || {
-        // The proxy is part of the link: it forwards at the priority of
-        // the box it stands between (a starved proxy would be a real
-        // outage to the supervisor, and the test's own).
-        use thread_priority::unix::{
-            set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy,
-            ThreadSchedulePolicy,
-        };
-        use thread_priority::{ThreadPriority, ThreadPriorityValue};
-        let _ = set_thread_priority_and_policy(
-            thread_native_id(),
-            ThreadPriority::Crossplatform(ThreadPriorityValue::try_from(70u8).unwrap()),
-            ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
-        );
+        at_link_priority();
         from_peer
             .set_read_timeout(Some(Duration::from_millis(50)))
             .unwrap();
@@ -362,15 +379,7 @@ fn a_damaged_link_is_counted_nothing_bad_is_applied_and_its_loss_ends_passive() 
     let from_peer = UdpSocket::bind(addr(proxy_in)).unwrap();
     let to_node = UdpSocket::bind(addr(proxy_out)).unwrap();
     let mischief = proxy(from_peer, to_node, addr(sensors), Arc::clone(&stop));
-    let peer = Command::new(env!("CARGO_BIN_EXE_railsteer"))
-        .args(["hil-peer", "--json", "--config"])
-        .arg(&peer_cfg)
-        .arg("--out")
-        .arg(tmp.path().join("peer-runs"))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let peer = spawn_peer(tmp.path(), &peer_cfg);
 
     let (o, s) = launch(tmp.path(), &node_cfg);
     stop.store(true, Ordering::Relaxed);
@@ -496,16 +505,7 @@ fn demand_proxy(
     stop: Arc<AtomicBool>,
 ) -> std::thread::JoinHandle<u64> {
     std::thread::spawn(move || {
-        use thread_priority::unix::{
-            set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy,
-            ThreadSchedulePolicy,
-        };
-        use thread_priority::{ThreadPriority, ThreadPriorityValue};
-        let _ = set_thread_priority_and_policy(
-            thread_native_id(),
-            ThreadPriority::Crossplatform(ThreadPriorityValue::try_from(70u8).unwrap()),
-            ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
-        );
+        at_link_priority();
         node_side.set_nonblocking(true).unwrap();
         box_side.set_nonblocking(true).unwrap();
         let (mut forwarded, mut buf) = (0u64, [0u8; 256]);
@@ -576,15 +576,7 @@ fn demands_cut_on_the_way_to_the_box_end_passive_by_the_boxs_own_watchdog() {
         2000,
         Arc::clone(&stop),
     );
-    let peer = Command::new(env!("CARGO_BIN_EXE_railsteer"))
-        .args(["hil-peer", "--json", "--config"])
-        .arg(&peer_cfg)
-        .arg("--out")
-        .arg(tmp.path().join("peer-runs"))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let peer = spawn_peer(tmp.path(), &peer_cfg);
     let (o, _) = launch(tmp.path(), &node_cfg);
     // The peer ends by itself 1 s after the last demand it received.
     let po = peer.wait_with_output().unwrap();

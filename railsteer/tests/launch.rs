@@ -34,34 +34,27 @@ fn prefix(name: &str) -> String {
 }
 
 fn start(dir: &Path, cfg: &Path) -> Child {
+    start_with(dir, cfg, &[])
+}
+
+/// `railsteer launch --json --quiet --config CFG --out DIR/runs ARGS...`,
+/// started.
+fn start_with(dir: &Path, cfg: &Path, args: &[&std::ffi::OsStr]) -> Child {
     Command::new(env!("CARGO_BIN_EXE_railsteer"))
         .args(["launch", "--json", "--quiet", "--config"])
         .arg(cfg)
         .arg("--out")
         .arg(dir.join("runs"))
+        .args(args)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .expect("the binary starts")
 }
 
-/// `railsteer launch --json --quiet --config CFG --out DIR/runs ARGS...`
-/// to its end: its output and summary.
+/// The same, to its end: its output and summary.
 fn launch_with(dir: &Path, cfg: &Path, args: &[&std::ffi::OsStr]) -> (Output, serde_json::Value) {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_railsteer"));
-    c.args(["launch", "--json", "--quiet", "--config"])
-        .arg(cfg)
-        .arg("--out")
-        .arg(dir.join("runs"))
-        .args(args);
-    let o = c.output().unwrap();
-    let s = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| {
-        panic!(
-            "no summary on stdout ({e}); stderr:\n{}",
-            String::from_utf8_lossy(&o.stderr)
-        )
-    });
-    (o, s)
+    finish(start_with(dir, cfg, args))
 }
 
 fn finish(child: Child) -> (Output, serde_json::Value) {
@@ -824,17 +817,7 @@ fn launch_with_plan(tmp: &Path, name: &str, duration_s: f64, plan: &str) -> Chil
     let cfg = config(tmp, &prefix(name), duration_s);
     let plan_path = tmp.join("plan.toml");
     std::fs::write(&plan_path, plan).unwrap();
-    Command::new(env!("CARGO_BIN_EXE_railsteer"))
-        .args(["launch", "--json", "--quiet", "--config"])
-        .arg(cfg)
-        .arg("--faults")
-        .arg(plan_path)
-        .arg("--out")
-        .arg(tmp.join("runs"))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap()
+    start_with(tmp, &cfg, &["--faults".as_ref(), plan_path.as_os_str()])
 }
 
 /// Watches the run of `prefix` (its plant's truth and the supervisor's

@@ -269,25 +269,6 @@ pub fn same_physics(
 /// against the plant's clock, not against how many steps the machine
 /// managed to run.
 pub fn every_sample_recorded(tape: &stack::recording::Tape, duration_s: f64) {
-    fn contiguous(topic: &str, seqs: impl Iterator<Item = u64>) {
-        // Number 0 marks what a node sends while the set holds (the
-        // supervisor's passive permits), before its numbering starts.
-        let seqs: Vec<u64> = seqs.filter(|&q| q != 0).collect();
-        assert!(!seqs.is_empty(), "{topic}: nothing recorded");
-        for w in seqs.windows(2) {
-            assert_eq!(
-                w[1],
-                w[0] + 1,
-                "{topic}: a sample is missing after {}",
-                w[0]
-            );
-        }
-    }
-    contiguous("truth", tape.truth.iter().map(|m| m.header.seq));
-    contiguous("frames", tape.frames.iter().map(|m| m.header.seq));
-    contiguous("commands", tape.commands.iter().map(|m| m.header.seq));
-    contiguous("permits", tape.permits.iter().map(|m| m.header.seq));
-    contiguous("states", tape.states.iter().map(|m| m.header.seq));
     let stamp_at = |t_s: f64| {
         tape.truth
             .iter()
@@ -297,31 +278,35 @@ pub fn every_sample_recorded(tape: &stack::recording::Tape, duration_s: f64) {
             .stamp_ns
     };
     let (start, end) = (stamp_at(0.05), stamp_at(duration_s));
-    for (topic, first, last) in [
-        (
-            "frames",
-            tape.frames.first().map(|m| m.header.stamp_ns),
-            tape.frames.last().map(|m| m.header.stamp_ns),
-        ),
-        (
-            "commands",
-            tape.commands.first().map(|m| m.header.stamp_ns),
-            tape.commands.last().map(|m| m.header.stamp_ns),
-        ),
-        (
-            "permits",
-            tape.permits.first().map(|m| m.header.stamp_ns),
-            tape.permits.last().map(|m| m.header.stamp_ns),
-        ),
-        (
-            "states",
-            tape.states.first().map(|m| m.header.stamp_ns),
-            tape.states.last().map(|m| m.header.stamp_ns),
-        ),
+    fn headers<T>(
+        samples: &[T],
+        header: fn(&T) -> rt_core::msg::Header,
+    ) -> Vec<rt_core::msg::Header> {
+        samples.iter().map(header).collect()
+    }
+    for (topic, h) in [
+        ("truth", headers(&tape.truth, |m| m.header)),
+        ("frames", headers(&tape.frames, |m| m.header)),
+        ("commands", headers(&tape.commands, |m| m.header)),
+        ("permits", headers(&tape.permits, |m| m.header)),
+        ("states", headers(&tape.states, |m| m.header)),
     ] {
+        // Number 0 marks what a node sends while the set holds (the
+        // supervisor's passive permits), before its numbering starts.
+        let seqs: Vec<u64> = h.iter().map(|x| x.seq).filter(|&q| q != 0).collect();
+        assert!(!seqs.is_empty(), "{topic}: nothing recorded");
+        for w in seqs.windows(2) {
+            assert_eq!(
+                w[1],
+                w[0] + 1,
+                "{topic}: a sample is missing after {}",
+                w[0]
+            );
+        }
+        let (first, last) = (h[0].stamp_ns, h[h.len() - 1].stamp_ns);
         assert!(
-            first.unwrap() <= start && last.unwrap() >= end,
-            "{topic}: recorded from {first:?} to {last:?}, the run from {start} to {end} ns"
+            first <= start && last >= end,
+            "{topic}: recorded from {first} to {last} ns, the run from {start} to {end} ns"
         );
     }
 }
