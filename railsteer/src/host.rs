@@ -5,10 +5,13 @@
 //! the next (its gaps, [`rt_core::exec::timing::Gap`]). A stretch in which
 //! every node of the run, or every node that shares one CPU, was in a gap
 //! at once is a stall of the host: no node of the loop could have caused
-//! it, since none of them was running (a node whose own step runs long is
-//! running, and has no gap), each runs at real-time priority on its own
-//! schedule, and none waits for another to step (the event-driven ones
-//! step on their deadline without input). The launcher samples the
+//! it, since none of them was running, each runs at real-time priority on
+//! its own schedule, and none waits for another to step (the event-driven
+//! ones step on their deadline without input). A stall can strike a node
+//! in the middle of a step, too: a step that took longer than the slack
+//! counts as stopped while a node on other CPUs was not running either
+//! (a node spinning in its own step can hold up its own CPU, not another;
+//! see `stopped`). The launcher samples the
 //! kernel's steal time (`/proc/stat`) beside the run, which grows when the
 //! hypervisor took the CPUs away.
 //!
@@ -81,8 +84,84 @@ pub struct FaultCause {
     pub detected_s: f64,
     /// The host stall it follows (an index into `stalls`), if any.
     pub stall: Option<usize>,
+    /// In a launch on a recording's frames (`launch --replay`): the hole
+    /// in the played frames it follows, if no stall of this run's host
+    /// explains it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub played_hole: Option<PlayedHole>,
     /// In words.
     pub verdict: String,
+}
+
+/// A stretch without frames in a recording that a launch played (`launch
+/// --replay`): the recorded run's sensors sent nothing then (its own host
+/// stalled), and the replay, playing the frames at their recorded timing,
+/// sends nothing either.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct PlayedHole {
+    /// Where it falls in this run, plant time: from the frame before it
+    /// to the frame after it.
+    pub from_s: f64,
+    /// See `from_s`.
+    pub to_s: f64,
+    /// Its length, ms.
+    pub ms: f64,
+}
+
+/// The holes of at least [`STALL_MIN_MS`] in the `recorded` frames that a
+/// replay launch played (`played`, this run's frames, with the recorded
+/// sequence numbers), in this run's plant time (`zero_ns` its run-clock
+/// time of plant time zero).
+pub fn played_holes(
+    recorded: &[rt_core::msg::SensorFrame],
+    played: &[rt_core::msg::SensorFrame],
+    zero_ns: u64,
+) -> Vec<PlayedHole> {
+    let plant_s = |ns: u64| (ns as f64 - zero_ns as f64) * 1e-9;
+    recorded
+        .windows(2)
+        .filter_map(|w| {
+            let ns = w[1].header.stamp_ns.saturating_sub(w[0].header.stamp_ns);
+            if (ns as f64) * 1e-6 < STALL_MIN_MS {
+                return None;
+            }
+            let i = played
+                .binary_search_by_key(&w[1].header.seq, |f| f.header.seq)
+                .ok()?;
+            let to_ns = played[i].header.origin_ns;
+            Some(PlayedHole {
+                from_s: plant_s(to_ns.saturating_sub(ns)),
+                to_s: plant_s(to_ns),
+                ms: ns as f64 * 1e-6,
+            })
+        })
+        .collect()
+}
+
+/// Ties each fault of `report` that no stall of this run's host explains
+/// to a hole in the played frames (see [`played_holes`]) that it fell in
+/// or shortly after ([`TIE_WINDOW_S`]), when the hole alone took the
+/// frames within [`STALL_MIN_MS`] of the `allowed_ms` the checks allow: a
+/// lateness of this run's nodes too short to be a stall of the host then
+/// takes the silence past it.
+pub fn tie_to_played(report: &mut HostReport, holes: &[PlayedHole], allowed_ms: f64) {
+    for f in report.faults.iter_mut().filter(|f| f.stall.is_none()) {
+        let Some(h) = holes.iter().rev().find(|h| {
+            h.ms + STALL_MIN_MS > allowed_ms
+                && h.from_s <= f.detected_s
+                && f.detected_s <= h.to_s + TIE_WINDOW_S
+        }) else {
+            continue;
+        };
+        f.played_hole = Some(*h);
+        f.verdict = format!(
+            "follows a hole of {:.1} ms in the played frames at {:.3} s: the recorded run's \
+             sensors sent nothing then (its host stalled), and played at its recorded timing \
+             the hole leaves the checks, which allow {allowed_ms:.0} ms, without frames: the \
+             recording's outage, replayed",
+            h.ms, h.from_s
+        );
+    }
 }
 
 /// The host's part of a launch: its stalls and steal time, and which
@@ -173,7 +252,7 @@ fn intersect(lists: &[&[Gap]]) -> Vec<Gap> {
             let from_ns = acc[i].from_ns.max(list[j].from_ns);
             let to_ns = acc[i].to_ns.min(list[j].to_ns);
             if from_ns < to_ns {
-                out.push(Gap { from_ns, to_ns });
+                out.push(Gap::idle(from_ns, to_ns));
             }
             if acc[i].to_ns < list[j].to_ns {
                 i += 1;
@@ -184,6 +263,54 @@ fn intersect(lists: &[&[Gap]]) -> Vec<Gap> {
         acc = out;
     }
     acc
+}
+
+/// What each node's gaps say it was stopped for: the part of each gap
+/// before its wake-up (the node was not running), and the part inside a
+/// long step while a node on other CPUs was not running either (a host
+/// stall that struck in the middle of the step). A node whose own step
+/// runs long, spinning, can keep the nodes of its own CPU from running,
+/// not those of another: alone, its long step is no evidence of a stall.
+fn stopped(nodes: &[NodeGaps<'_>]) -> Vec<Vec<Gap>> {
+    let disjoint = |a: &[usize], b: &[usize]| {
+        !a.is_empty() && !b.is_empty() && !a.iter().any(|c| b.contains(c))
+    };
+    nodes
+        .iter()
+        .map(|n| {
+            let mut elsewhere: Vec<Gap> = nodes
+                .iter()
+                .filter(|m| disjoint(m.cpus, n.cpus))
+                .flat_map(|m| m.gaps.iter().filter_map(Gap::not_running))
+                .collect();
+            elsewhere.sort_by_key(|g| g.from_ns);
+            let elsewhere = merged(elsewhere);
+            let mut out: Vec<Gap> = Vec::with_capacity(n.gaps.len());
+            for g in n.gaps {
+                let parts = g.not_running().into_iter().chain(
+                    g.in_step()
+                        .map(|s| intersect(&[&[s], &elsewhere]))
+                        .unwrap_or_default(),
+                );
+                out.extend(merged(parts.collect()));
+            }
+            merged(out)
+        })
+        .collect()
+}
+
+/// Sorted stretches with the touching and overlapping ones joined.
+fn merged(sorted: Vec<Gap>) -> Vec<Gap> {
+    let mut out: Vec<Gap> = Vec::with_capacity(sorted.len());
+    for g in sorted {
+        match out.last_mut() {
+            Some(last) if g.from_ns <= last.to_ns => {
+                *last = Gap::idle(last.from_ns, last.to_ns.max(g.to_ns));
+            }
+            _ => out.push(g),
+        }
+    }
+    out
 }
 
 /// The sets of nodes whose common gaps are host stalls: all of them, and
@@ -217,12 +344,18 @@ pub fn report(
 ) -> HostReport {
     let plant_s = |ns: u64| (ns as f64 - zero_ns as f64) * 1e-9;
     // The run's gaps: not those of the start-up, while the set held.
-    let nodes: Vec<NodeGaps> = nodes
+    let raw: Vec<NodeGaps> = nodes
         .iter()
         .map(|n| NodeGaps {
             gaps: &n.gaps[n.gaps.partition_point(|g| g.to_ns <= zero_ns)..],
             ..*n
         })
+        .collect();
+    let stopped = stopped(&raw);
+    let nodes: Vec<NodeGaps> = raw
+        .iter()
+        .zip(&stopped)
+        .map(|(n, gaps)| NodeGaps { gaps, ..*n })
         .collect();
     let mut common: Vec<(String, Gap, Vec<&NodeGaps>)> = Vec::new();
     for (i, (scope, group)) in scopes(&nodes).into_iter().enumerate() {
@@ -314,11 +447,12 @@ pub fn report(
                 code: code.clone(),
                 detected_s: *detected_s,
                 stall,
+                played_hole: None,
                 verdict,
             }
         })
         .collect();
-    let worst_gap_ms = nodes
+    let worst_gap_ms = raw
         .iter()
         .flat_map(|n| n.gaps.iter())
         .map(|g| g.len_ns() as f64 * 1e-6)
@@ -342,8 +476,15 @@ mod tests {
     const MS: u64 = 1_000_000;
 
     fn gap(from_ms: u64, to_ms: u64) -> Gap {
+        Gap::idle(from_ms * MS, to_ms * MS)
+    }
+
+    /// Not running from `from_ms`, woken at `woke_ms`, in the step until
+    /// `to_ms`.
+    fn stepping(from_ms: u64, woke_ms: u64, to_ms: u64) -> Gap {
         Gap {
             from_ns: from_ms * MS,
+            woke_ns: woke_ms * MS,
             to_ns: to_ms * MS,
         }
     }
@@ -450,6 +591,145 @@ mod tests {
             .verdict
             .contains("every node on CPUs [1] stopped for 100.0 ms"));
         assert_eq!(r.worst_gap_ms, 100.0);
+    }
+
+    #[test]
+    fn a_stall_that_struck_a_node_inside_its_step_is_a_stall() {
+        // Measured under load: every node stopped 28 ms, the controller in
+        // the middle of a step (woken on time, its step took 38 ms); the
+        // bogie's actuator forces lapsed in the plant's catch-up and
+        // `gyro-inconsistent` latched 47 ms after the stall ended.
+        let idle = [gap(9139, 9167)];
+        let plant = [stepping(9142, 9167, 9168)];
+        let controller = [stepping(9130, 9130, 9168)];
+        let node = |node, cpus, gaps| NodeGaps {
+            node,
+            cpus,
+            gaps,
+            dropped: 0,
+        };
+        let gaps = [
+            node("plant", &[0], &plant[..]),
+            node("sensors", &[1], &idle[..]),
+            node("supervisor", &[1], &idle[..]),
+            node("actuators", &[1], &idle[..]),
+            node("controller", &[1], &controller[..]),
+        ];
+        let faults = [("gyro-inconsistent".to_string(), 9.214)];
+        let r = report(&gaps, 0, &Steal::default(), &faults, 15.0);
+        assert_eq!(r.stalls.len(), 1, "{r:?}");
+        let s = &r.stalls[0];
+        assert_eq!(s.scope, "every node");
+        assert!((s.all_stopped_ms - 25.0).abs() < 1e-6, "{s:?}");
+        assert!(s.outage);
+        assert_eq!(r.faults[0].stall, Some(0), "{r:?}");
+        // The worst gap is the controller's step, as long as it was.
+        assert!((r.worst_gap_ms - 38.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_node_spinning_in_its_own_step_is_no_stall_of_its_cpu() {
+        // The supervisor's step runs 30 ms on CPU 1 (a bug, at the highest
+        // priority there): the other nodes of CPU 1 cannot run. The plant
+        // on CPU 0 runs on: the host did not stop, and the fault after it
+        // is the stack's.
+        let idle = [gap(2000, 2031)];
+        let supervisor = [stepping(2000, 2000, 2030)];
+        let node = |node, cpus, gaps| NodeGaps {
+            node,
+            cpus,
+            gaps,
+            dropped: 0,
+        };
+        let mut gaps = [
+            node("plant", &[0], &[][..]),
+            node("sensors", &[1], &idle[..]),
+            node("supervisor", &[1], &supervisor[..]),
+            node("actuators", &[1], &idle[..]),
+            node("controller", &[1], &idle[..]),
+        ];
+        let faults = [("sensor-frame-stale".to_string(), 2.03)];
+        let r = report(&gaps, 0, &Steal::default(), &faults, 15.0);
+        assert_eq!(r.stalls, vec![], "{r:?}");
+        assert_eq!(r.faults[0].stall, None);
+        // Had the plant stopped with them, the host stopped: a stall.
+        let plant = [gap(2002, 2028)];
+        gaps[0].gaps = &plant;
+        let r = report(&gaps, 0, &Steal::default(), &faults, 15.0);
+        assert_eq!(r.stalls.len(), 1, "{r:?}");
+        assert_eq!(r.stalls[0].scope, "every node");
+        assert!((r.stalls[0].all_stopped_ms - 26.0).abs() < 1e-6);
+        // With every node on one CPU there is no other CPU to tell: a
+        // long step alone never makes a stall.
+        for n in &mut gaps {
+            n.cpus = &[0, 1];
+        }
+        let r = report(&gaps, 0, &Steal::default(), &faults, 15.0);
+        assert_eq!(r.stalls, vec![], "{r:?}");
+    }
+
+    #[test]
+    fn a_replayed_hole_in_the_frames_explains_a_fault_no_stall_does() {
+        // The recording: frames every ms, then none for 14 ms (its run's
+        // host stalled), then every ms again; sequence numbers 1.., stamps
+        // on its own clock.
+        let frame = |seq: u64, stamp_ms: u64, origin_ns: u64| {
+            let mut f = rt_core::msg::SensorFrame::default();
+            f.header.seq = seq;
+            f.header.stamp_ns = stamp_ms * MS;
+            f.header.origin_ns = origin_ns;
+            f
+        };
+        let stamps: Vec<u64> = (100..110).chain(123..130).collect();
+        let recorded: Vec<_> = stamps
+            .iter()
+            .enumerate()
+            .map(|(i, &t)| frame(i as u64 + 1, t, t * MS - 50_000))
+            .collect();
+        // Played 2 s later on this run's clock, plant zero at 1.9 s: the
+        // hole falls at 0.209-0.223 s of plant time.
+        let played: Vec<_> = recorded
+            .iter()
+            .map(|f| frame(f.header.seq, 0, f.header.origin_ns + 2000 * MS))
+            .collect();
+        let holes = played_holes(&recorded, &played, 1900 * MS);
+        assert_eq!(holes.len(), 1, "{holes:?}");
+        let h = holes[0];
+        assert!((h.ms - 14.0).abs() < 1e-9);
+        assert!((h.to_s - 0.22295).abs() < 1e-9, "{h:?}");
+        assert!((h.from_s - 0.20895).abs() < 1e-9, "{h:?}");
+        // A hole in frames the run did not play is none of its business.
+        assert_eq!(played_holes(&recorded, &played[..5], 1900 * MS), vec![]);
+        let cause = |code: &str, at: f64, stall| FaultCause {
+            code: code.into(),
+            detected_s: at,
+            stall,
+            played_hole: None,
+            verdict: "v".into(),
+        };
+        let mut r = HostReport {
+            faults: vec![
+                cause("sensor-frame-stale", 0.2255, None),
+                cause("sensor-frame-stale", 0.2255, Some(0)),
+                cause("x", 0.2, None),
+                cause("y", 0.224 + TIE_WINDOW_S + 0.001, None),
+            ],
+            ..HostReport::default()
+        };
+        // With 15 ms allowed, a 14 ms hole and 1 ms more of lateness.
+        tie_to_played(&mut r, &holes, 15.0);
+        assert_eq!(r.faults[0].played_hole, Some(h));
+        assert!(r.faults[0].verdict.contains("hole of 14.0 ms"), "{r:?}");
+        // A stall of this run's explains the second already; the third
+        // came before the hole, the fourth after its window.
+        assert_eq!(r.faults[1].played_hole, None);
+        assert_eq!(r.faults[1].verdict, "v");
+        assert_eq!(r.faults[2].played_hole, None);
+        assert_eq!(r.faults[3].played_hole, None);
+        // With 40 ms allowed, a 14 ms hole explains nothing.
+        r.faults[0].played_hole = None;
+        tie_to_played(&mut r, &holes, 40.0);
+        assert_eq!(r.faults[0].played_hole, None);
     }
 
     #[test]

@@ -229,14 +229,22 @@ pub struct ReplayComparison {
     /// Largest |this run - recorded| force demand, per wheelset (the force
     /// also depends on the live actuators' strokes and the live permits).
     pub max_force_diff_n: [f64; 4],
+    /// The stretches of at least [`crate::host::STALL_MIN_MS`] without a
+    /// frame in the played part of the recording, where this run's
+    /// supervisor went without frames too (a fault in one is tied to it
+    /// in `host.faults`).
+    pub frame_holes: Vec<crate::host::PlayedHole>,
 }
 
 impl ReplayComparison {
-    /// Compares `run`'s commands with `recorded`'s, frame by frame.
+    /// Compares `run`'s commands with `recorded`'s, frame by frame, and
+    /// finds the holes in the frames played (`zero_ns` the run clock's
+    /// plant time zero).
     pub fn new(
         recording: &std::path::Path,
         recorded: &stack::recording::Tape,
         run: &stack::recording::Tape,
+        zero_ns: u64,
     ) -> Self {
         let by_frame: std::collections::HashMap<u64, &rt_core::msg::ControlCommand> =
             recorded.commands.iter().map(|c| (c.frame_seq, c)).collect();
@@ -254,6 +262,7 @@ impl ReplayComparison {
             identical: 0,
             max_reference_diff_m: [0.0; 4],
             max_force_diff_n: [0.0; 4],
+            frame_holes: crate::host::played_holes(&recorded.frames, &run.frames, zero_ns),
         };
         for c in &run.commands {
             let Some(r) = by_frame.get(&c.frame_seq) else {

@@ -180,7 +180,10 @@ fn assert_passive_from(dir: &Path, detected_s: f64, wheelsets: std::ops::Range<u
 #[test]
 fn an_orderly_launch_matches_the_simulation_and_leaves_nothing_behind() {
     let _turn = serial();
-    let (tmp, p, cfg_path, s) = unless_spoiled("an orderly launch", |i| {
+    // The launch, and a launch on its recorded frames (below): a stall
+    // of the first run's host leaves a hole in its frames that the second
+    // plays again, so a spoiled second run spoils the pair.
+    let (tmp, p, cfg_path, s, played, again) = unless_spoiled("an orderly launch", |i| {
         let tmp = tempfile::tempdir().unwrap();
         let p = prefix(&format!("ok{i}"));
         let cfg_path = config(tmp.path(), &p, 8.0);
@@ -209,7 +212,33 @@ fn an_orderly_launch_matches_the_simulation_and_leaves_nothing_behind() {
             &s,
             "in process mode",
         )?;
-        Ok((tmp, p, cfg_path, s))
+        // In process mode the recording's frames are played, at their
+        // original timing, into a live set: the controller and supervisor
+        // get the recorded frames, in order, with their recorded sample
+        // instants shifted by one offset.
+        let out = tmp.path().join("replays");
+        let recording = d.join("recording.mcap");
+        let args = ["--duration", "3", "--replay"].map(std::ffi::OsStr::new);
+        let (o, played) = launch_with(
+            &out,
+            &cfg_path,
+            &[&args[..], &[recording.as_os_str()]].concat(),
+        );
+        spoiled_by_host(&played)?;
+        assert!(
+            o.status.success(),
+            "{:?}\n{}\n{}",
+            o.status.code(),
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let again = stack::recording::read(
+            &out.join("runs")
+                .join("launch-replay-001")
+                .join("recording.mcap"),
+        )
+        .unwrap();
+        Ok((tmp, p, cfg_path, s, played, again))
     });
     assert_eq!(s["mode"], "launch");
     assert_eq!(s["supervisor_mode_final"], "active");
@@ -286,37 +315,22 @@ fn an_orderly_launch_matches_the_simulation_and_leaves_nothing_behind() {
     assert_eq!(r["identical"], r["commands_recorded"], "{r}");
     assert_eq!(r["missing_inputs"], 0, "{r}");
 
-    // In process mode the recording's frames are played, at their
-    // original timing, into a live set: the controller and supervisor
-    // get the recorded frames, in order, with their recorded sample
-    // instants shifted by one offset.
-    let (played, again) = unless_spoiled("a launch on the recorded frames", |i| {
-        let out = tmp.path().join(format!("replays{i}"));
-        let recording = d.join("recording.mcap");
-        let args = ["--duration", "3", "--replay"].map(std::ffi::OsStr::new);
-        let (o, played) = launch_with(
-            &out,
-            &cfg_path,
-            &[&args[..], &[recording.as_os_str()]].concat(),
-        );
-        spoiled_by_host(&played)?;
-        assert!(
-            o.status.success(),
-            "{:?}\n{}\n{}",
-            o.status.code(),
-            String::from_utf8_lossy(&o.stdout),
-            String::from_utf8_lossy(&o.stderr)
-        );
-        let again = stack::recording::read(
-            &out.join("runs")
-                .join("launch-replay-001")
-                .join("recording.mcap"),
-        )
-        .unwrap();
-        Ok((played, again))
-    });
+    // The launch on the recorded frames (above).
     assert_eq!(played["io"], "replay");
     let rp = &played["replay"];
+    // It names every hole of 5 ms or more in the frames it played.
+    let holes = tape
+        .frames
+        .windows(2)
+        .take_while(|w| again.frames.iter().any(|f| f.header.seq == w[1].header.seq))
+        .filter(|w| w[1].header.stamp_ns - w[0].header.stamp_ns >= 5_000_000)
+        .count();
+    assert_eq!(
+        rp["frame_holes"].as_array().unwrap().len(),
+        holes,
+        "{}",
+        rp["frame_holes"]
+    );
     assert_eq!(
         rp["frames_recorded"].as_u64(),
         Some(tape.frames.len() as u64)
@@ -731,7 +745,14 @@ fn a_refused_rt_setup_warns_and_goes_on_and_with_require_rt_the_node_is_named() 
     // `require-rt` the launch warns, attests the refusal and goes on.
     let text = std::fs::read_to_string(&cfg).unwrap();
     std::fs::write(&cfg, format!("{text}[launch.sensors]\ncpus = [1000]\n")).unwrap();
-    let (o, s) = finish(start(tmp.path(), &cfg));
+    // The sensors, unpinned, share the plant's CPU: a stall of the host
+    // spoils the run as anywhere else.
+    let (o, s) = unless_spoiled("a launch with a refused affinity", |_| {
+        let _ = std::fs::remove_dir_all(tmp.path().join("runs"));
+        let (o, s) = finish(start(tmp.path(), &cfg));
+        spoiled_by_host(&s)?;
+        Ok((o, s))
+    });
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
     assert!(

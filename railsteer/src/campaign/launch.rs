@@ -366,6 +366,7 @@ mod tests {
                     code: code.into(),
                     detected_s: t,
                     stall: Some(0),
+                    played_hole: None,
                     verdict: String::new(),
                 })
                 .into_iter()

@@ -120,14 +120,17 @@ pub fn unless_spoiled<T>(what: &str, mut attempt: impl FnMut(u32) -> Result<T, S
 }
 
 /// `Err` (spoiled) when the run latched faults and its host report ties
-/// every one of them to a host stall; `Ok` when it latched none, or one
-/// that no stall explains (the test's own assertions then fail on it).
+/// every one of them to a host stall (this run's, or in a launch on a
+/// recording's frames the recorded run's, whose hole in the frames the
+/// replay plays again); `Ok` when it latched none, or one that no stall
+/// explains (the test's own assertions then fail on it).
 pub fn spoiled_by_host(summary: &serde_json::Value) -> Result<(), String> {
     let causes = summary["host"]["faults"]
         .as_array()
         .cloned()
         .unwrap_or_default();
-    if !causes.is_empty() && causes.iter().all(|c| !c["stall"].is_null()) {
+    let explained = |c: &serde_json::Value| !c["stall"].is_null() || !c["played_hole"].is_null();
+    if !causes.is_empty() && causes.iter().all(explained) {
         return Err(format!(
             "faults tied to host stalls: {}",
             causes

@@ -79,6 +79,20 @@ pub enum Gate {
 /// (or its input's) records the stretch as a [`Gap`].
 pub const GAP_SLACK_NS: u64 = 1_000_000;
 
+/// The gap around one step (see [`Executor::note_gap`]): `last` the end
+/// of the step before, `woke` this wake-up, `ran_to` the end of this
+/// step's body, `allowed_ns` the stretch the schedule allows between two
+/// steps.
+fn gap_of(last: Option<u64>, woke: u64, ran_to: u64, allowed_ns: u64) -> Option<Gap> {
+    let idle_from = last.filter(|&from| woke.saturating_sub(from) > allowed_ns + GAP_SLACK_NS);
+    let long_step = ran_to.saturating_sub(woke) > GAP_SLACK_NS;
+    (idle_from.is_some() || long_step).then(|| Gap {
+        from_ns: idle_from.unwrap_or(woke),
+        woke_ns: woke,
+        to_ns: if long_step { ran_to } else { woke },
+    })
+}
+
 /// The gate of a node no fault plan touches.
 fn always_run(_: &LaunchControl) -> Gate {
     Gate::Run
@@ -222,13 +236,13 @@ impl Executor {
             let Some(phase) = self.phase() else {
                 return;
             };
-            self.note_gap(last_done, woke, period);
             let late = woke.saturating_sub(release);
             self.probe.record(Metric::Lateness, late);
             let behind = late / period;
             self.misses += behind;
             let wake = self.wake(phase, woke, behind, true);
-            let lost = self.gated_step(&wake, &mut body);
+            let (lost, ran_to) = self.gated_step(&wake, &mut body);
+            self.note_gap(last_done, woke, ran_to, period);
             let done = self.clock.now();
             last_done = Some(done);
             self.probe.record(Metric::Step, done.saturating_sub(woke));
@@ -261,7 +275,6 @@ impl Executor {
                 // Woken early without an event (a signal): wait on.
                 continue;
             }
-            self.note_gap(last_done, now, period_ns);
             if woken {
                 started = true;
             } else if started {
@@ -269,7 +282,8 @@ impl Executor {
                 self.misses += 1;
             }
             let wake = self.wake(phase, now, 0, woken);
-            let lost = self.gated_step(&wake, &mut body);
+            let (lost, ran_to) = self.gated_step(&wake, &mut body);
+            self.note_gap(last_done, now, ran_to, period_ns);
             last_step = now;
             let done = self.clock.now();
             last_done = Some(done);
@@ -278,18 +292,15 @@ impl Executor {
         }
     }
 
-    /// Records the stretch from the end of the last step to this wake-up
-    /// when it is longer than the schedule allows (`allowed_ns`) plus the
-    /// slack: a node that was not running and was not woken, not one whose
-    /// own step ran long.
-    fn note_gap(&self, last: Option<u64>, now: u64, allowed_ns: u64) {
-        if let Some(from_ns) = last {
-            if now.saturating_sub(from_ns) > allowed_ns + GAP_SLACK_NS {
-                self.probe.gap(Gap {
-                    from_ns,
-                    to_ns: now,
-                });
-            }
+    /// Records a [`Gap`]: the stretch from the end of the last step to
+    /// this wake-up (`woke`) when it is longer than the schedule allows
+    /// (`allowed_ns`) plus the slack (the node was not running, and was
+    /// not woken), joined with this step up to `ran_to` when the step took
+    /// longer than the slack (a host stall can strike a node in the middle
+    /// of a step, too).
+    fn note_gap(&self, last: Option<u64>, woke: u64, ran_to: u64, allowed_ns: u64) {
+        if let Some(g) = gap_of(last, woke, ran_to, allowed_ns) {
+            self.probe.gap(g);
         }
     }
 
@@ -330,16 +341,21 @@ impl Executor {
 
     /// Runs `body` unless the gate skips the step; sleeps after it when
     /// the gate makes it late (an injected compute delay: the one sleep
-    /// the loop makes besides its schedule's). Returns the lost count.
-    fn gated_step(&mut self, wake: &Wake, body: &mut impl FnMut(&Wake) -> u64) -> u64 {
+    /// the loop makes besides its schedule's). Returns the lost count and
+    /// when the body returned (before an injected delay, which is the
+    /// node's own doing, not a stall of the host's).
+    fn gated_step(&mut self, wake: &Wake, body: &mut impl FnMut(&Wake) -> u64) -> (u64, u64) {
         match (self.gate)(&wake.control) {
-            Gate::Skip => 0,
-            Gate::Run => body(wake),
+            Gate::Skip => (0, wake.now_ns),
+            Gate::Run => {
+                let lost = body(wake);
+                (lost, self.clock.now())
+            }
             Gate::Late(ns) => {
                 let lost = body(wake);
-                let until = self.clock.now() + ns;
-                self.clock.sleep_until(until);
-                lost
+                let ran_to = self.clock.now();
+                self.clock.sleep_until(ran_to + ns);
+                (lost, ran_to)
             }
         }
     }
@@ -384,5 +400,37 @@ impl Executor {
             cpu_s: usage.map_or(0.0, |u| secs(u.user_time()) + secs(u.system_time())),
             rss_mib: usage.map_or(0.0, |u| u.max_rss() as f64 / 1024.0),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+
+    #[test]
+    fn a_gap_is_a_wait_longer_than_the_schedule_or_a_step_longer_than_the_slack() {
+        // 1 ms period: a wake-up 1.9 ms after the last step ended is on
+        // time (the slack), at 2.1 ms it is a gap, and the step after it
+        // is short.
+        assert_eq!(gap_of(Some(10 * MS), 11 * MS + 900_000, 12 * MS, MS), None);
+        assert_eq!(
+            gap_of(Some(10 * MS), 12 * MS + 100_000, 12 * MS + 150_000, MS),
+            Some(Gap::idle(10 * MS, 12 * MS + 100_000))
+        );
+        // A stall that struck inside a step: the wake-up was on time, the
+        // step took 28 ms.
+        let g = gap_of(Some(10 * MS), 11 * MS, 39 * MS, MS).unwrap();
+        assert_eq!((g.from_ns, g.woke_ns, g.to_ns), (11 * MS, 11 * MS, 39 * MS));
+        assert_eq!(g.not_running(), None);
+        assert_eq!(g.in_step(), Some(Gap::idle(11 * MS, 39 * MS)));
+        // Both: one gap, its idle part and its step part.
+        let g = gap_of(Some(10 * MS), 20 * MS, 30 * MS, MS).unwrap();
+        assert_eq!(g.not_running(), Some(Gap::idle(10 * MS, 20 * MS)));
+        assert_eq!(g.in_step(), Some(Gap::idle(20 * MS, 30 * MS)));
+        assert_eq!(g.len_ns(), 20 * MS);
+        // The first step has no step before it: only its own length counts.
+        assert_eq!(gap_of(None, 5 * MS, 5 * MS + 200_000, MS), None);
     }
 }

@@ -41,20 +41,46 @@ const GAP: u8 = 255;
 /// first ones and counts the rest.
 pub const MAX_GAPS: usize = 20_000;
 
-/// A stretch in which a node did not run: from the end of one step to the
-/// wake-up of the next, run-clock nanoseconds.
+/// A stretch in which a node made no progress, run-clock nanoseconds: from
+/// the end of one step to the wake-up of the next (`woke_ns`) it was not
+/// running, and from there to `to_ns` it was inside a step that took
+/// longer than it ever should (preempted, or its own code ran long; equal
+/// to `woke_ns` when the step was short).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 pub struct Gap {
-    /// The step before the gap ended.
+    /// The step before the gap ended (or, for a gap inside a step only,
+    /// the wake-up).
     pub from_ns: u64,
-    /// The step after it woke.
+    /// The next wake-up.
+    pub woke_ns: u64,
+    /// The end of that step if it ran long, else `woke_ns`.
     pub to_ns: u64,
 }
 
 impl Gap {
+    /// A stretch with no step in it.
+    pub fn idle(from_ns: u64, to_ns: u64) -> Self {
+        Self {
+            from_ns,
+            woke_ns: to_ns,
+            to_ns,
+        }
+    }
+
     /// Its length.
     pub fn len_ns(&self) -> u64 {
         self.to_ns.saturating_sub(self.from_ns)
+    }
+
+    /// The part before the wake-up, in which the node was surely not
+    /// running (`None` when the gap is inside a step only).
+    pub fn not_running(&self) -> Option<Gap> {
+        (self.woke_ns > self.from_ns).then(|| Gap::idle(self.from_ns, self.woke_ns))
+    }
+
+    /// The part inside the step, if the step ran long.
+    pub fn in_step(&self) -> Option<Gap> {
+        (self.to_ns > self.woke_ns).then(|| Gap::idle(self.woke_ns, self.to_ns))
     }
 }
 
@@ -80,12 +106,14 @@ impl Metric {
 }
 
 /// One measurement: metric and value in nanoseconds (for a gap, its
-/// start and end).
+/// start, wake-up and end).
 #[derive(Debug, Clone, Copy)]
 struct Sample {
     metric: u8,
     ns: u64,
     at_ns: u64,
+    /// A gap's wake-up.
+    woke_ns: u64,
 }
 
 /// The loop's end of the timing channel. Cloning shares the queue.
@@ -103,6 +131,7 @@ impl Probe {
             metric: metric as u8,
             ns,
             at_ns: 0,
+            woke_ns: 0,
         });
     }
 
@@ -112,6 +141,7 @@ impl Probe {
             metric: GAP,
             ns: gap.to_ns,
             at_ns: gap.from_ns,
+            woke_ns: gap.woke_ns,
         });
     }
 
@@ -202,6 +232,7 @@ impl Histograms {
                             if gaps.len() < MAX_GAPS {
                                 gaps.push(Gap {
                                     from_ns: x.at_ns,
+                                    woke_ns: x.woke_ns,
                                     to_ns: x.ns,
                                 });
                             } else {
@@ -383,6 +414,7 @@ mod tests {
         p.record(Metric::Hop, 5_000);
         p.gap(Gap {
             from_ns: 7_000_000,
+            woke_ns: 40_000_000,
             to_ns: 49_000_000,
         });
         let Drained {
@@ -395,6 +427,11 @@ mod tests {
         assert_eq!(gaps_dropped, 0);
         assert_eq!(gaps.len(), 1);
         assert_eq!(gaps[0].len_ns(), 42_000_000);
+        assert_eq!(
+            gaps[0].not_running(),
+            Some(Gap::idle(7_000_000, 40_000_000))
+        );
+        assert_eq!(gaps[0].in_step(), Some(Gap::idle(40_000_000, 49_000_000)));
         let lat = &hist.iter().find(|(n, _)| *n == "lateness").unwrap().1;
         let pc = percentiles(lat);
         assert_eq!(pc.count, 1000);

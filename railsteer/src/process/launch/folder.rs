@@ -93,13 +93,17 @@ pub(super) fn gather(
         .iter()
         .map(|f| (f.code.name().to_string(), f.detected_ns as f64 * 1e-9))
         .collect();
-    let host = crate::host::report(
+    let mut host = crate::host::report(
         &gaps,
         zero_ns,
         steal,
         &latched,
         cfg.supervisor.frame_timeout_ms,
     );
+    let replay = replay_comparison(cfg, dir, zero_ns);
+    if let Some(r) = &replay {
+        crate::host::tie_to_played(&mut host, &r.frame_holes, cfg.supervisor.frame_timeout_ms);
+    }
     let launch = LaunchSummary {
         deadline_misses: reports
             .iter()
@@ -138,7 +142,7 @@ pub(super) fn gather(
         stop,
         io: cfg.io.backend.name().into(),
         links,
-        replay: replay_comparison(cfg, dir),
+        replay,
         host,
         load,
     };
@@ -183,10 +187,12 @@ pub(super) fn fill_in_from_recording(dir: &Path, p: &mut PlantReport) {
 }
 
 /// With `io.backend = "replay"`: this run's commands against the played
-/// recording's (none when either recording cannot be read).
+/// recording's, and the holes in the played frames (`zero_ns` the run
+/// clock's plant time zero); none when either recording cannot be read.
 pub(super) fn replay_comparison(
     cfg: &Config,
     dir: &Path,
+    zero_ns: u64,
 ) -> Option<crate::summary::ReplayComparison> {
     if cfg.io.backend != IoBackend::Replay {
         return None;
@@ -202,5 +208,6 @@ pub(super) fn replay_comparison(
         &cfg.io.replay,
         &recorded,
         &run,
+        zero_ns,
     ))
 }
