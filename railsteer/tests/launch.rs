@@ -278,6 +278,8 @@ fn an_orderly_launch_matches_the_simulation_and_leaves_nothing_behind() {
         "attestation.txt",
         "timing/actuators.end-to-end.hgrm",
         "timing/plant.lateness.hgrm",
+        "timing/actuators.end-to-end.hlog",
+        "timing/plant.lateness.hlog",
     ] {
         assert!(d.join(f).exists(), "{f}");
     }
@@ -1106,6 +1108,28 @@ fn a_bench_reports_what_its_histogram_files_hold_and_judges_the_loop() {
             );
         }
         assert_eq!(pc.count, count, "{name}");
+        // The worst one-second interval is one of a round's interval log
+        // (HdrHistogram's `.hlog`), read back with HdrHistogram's reader:
+        // no interval of any round holds a larger value, and its largest
+        // is the whole histogram's.
+        let w = &h["worst_interval"];
+        let log = dir.join(w["log"].as_str().unwrap());
+        assert_eq!(log.extension().unwrap(), "hlog", "{name}: {w}");
+        let intervals = rt_core::exec::timing::read_hlog(&log).unwrap();
+        let iv = intervals
+            .iter()
+            .find(|iv| (iv.start_s - w["start_s"].as_f64().unwrap()).abs() < 1e-3)
+            .unwrap_or_else(|| panic!("{name}: no interval at {w}"));
+        let ipc = rt_core::exec::timing::percentiles(&iv.histogram);
+        assert_eq!(ipc.count, w["count"].as_u64().unwrap(), "{name}");
+        assert_eq!(ipc.max_us, w["max_us"].as_f64().unwrap(), "{name}");
+        assert!(
+            intervals
+                .iter()
+                .all(|x| x.histogram.max() <= iv.histogram.max()),
+            "{name}"
+        );
+        assert_eq!(ipc.max_us, h["max_us"].as_f64().unwrap(), "{name}: {w}");
     }
     for key in ["p50", "p90", "p99", "p999", "p9999", "max"] {
         assert!(

@@ -19,7 +19,9 @@ mod output;
 mod summary;
 
 pub use config::BenchConfig;
-pub use summary::{bandwidth_check, judge, report, BenchSummary, Hist, Margin, NodeUse, Verdict};
+pub use summary::{
+    bandwidth_check, judge, report, BenchSummary, Hist, Margin, NodeUse, Verdict, WorstInterval,
+};
 
 use crate::process::chain::Role;
 use crate::process::launch::{launch, LaunchOptions};
@@ -49,9 +51,17 @@ pub struct BenchOptions {
     pub out: PathBuf,
 }
 
-/// Histograms by name, merged over rounds.
+/// Histograms by name, merged over rounds, and the worst interval of each
+/// (from the rounds' interval logs).
 #[derive(Default)]
-struct Merged(BTreeMap<String, Histogram<u64>>);
+struct Merged(BTreeMap<String, Histogram<u64>>, BTreeMap<String, Worst>);
+
+/// The interval of an `.hlog` with the largest value.
+struct Worst {
+    log: PathBuf,
+    start_s: f64,
+    histogram: Histogram<u64>,
+}
 
 impl Merged {
     fn add_dir(&mut self, timing_dir: &Path, tag: &str) -> anyhow::Result<()> {
@@ -60,21 +70,44 @@ impl Merged {
         };
         for e in entries.flatten() {
             let path = e.path();
-            if path.extension().and_then(|x| x.to_str()) != Some("hdr") {
-                continue;
-            }
+            let ext = path.extension().and_then(|x| x.to_str());
             let stem = path
                 .file_stem()
                 .and_then(|s| s.to_str())
                 .unwrap_or_default()
                 .to_string();
-            let h = timing::read_hdr(&path)?;
-            let slot = self
-                .0
-                .entry(format!("{tag}{stem}"))
-                .or_insert_with(timing::empty);
-            slot.add(&h)
-                .map_err(|e| anyhow::anyhow!("merging {}: {e:?}", path.display()))?;
+            let key = format!("{tag}{stem}");
+            match ext {
+                Some("hdr") => {
+                    let h = timing::read_hdr(&path)?;
+                    let slot = self.0.entry(key).or_insert_with(timing::empty);
+                    slot.add(&h)
+                        .map_err(|e| anyhow::anyhow!("merging {}: {e:?}", path.display()))?;
+                }
+                Some("hlog") => {
+                    let Some(iv) = timing::read_hlog(&path)?
+                        .into_iter()
+                        .max_by_key(|iv| iv.histogram.max())
+                    else {
+                        continue;
+                    };
+                    let worse = self
+                        .1
+                        .get(&key)
+                        .is_none_or(|w| iv.histogram.max() > w.histogram.max());
+                    if worse {
+                        self.1.insert(
+                            key,
+                            Worst {
+                                log: path.clone(),
+                                start_s: iv.start_s,
+                                histogram: iv.histogram,
+                            },
+                        );
+                    }
+                }
+                _ => {}
+            }
         }
         Ok(())
     }
@@ -382,11 +415,27 @@ fn write_histograms(
         };
         let stem = name.replace(" -> ", "-to-").replace(' ', "-");
         timing::write_both(&hgrm_dir, &stem, h)?;
+        let worst_interval = merged.1.get(&key).map(|w| {
+            let p = timing::percentiles(&w.histogram);
+            WorstInterval {
+                log: w
+                    .log
+                    .strip_prefix(dir)
+                    .unwrap_or(&w.log)
+                    .display()
+                    .to_string(),
+                start_s: w.start_s,
+                max_us: p.max_us,
+                p99_us: p.p99_us,
+                count: p.count,
+            }
+        });
         histograms.insert(
             name,
             Hist {
                 pc: timing::percentiles(h),
                 file: format!("hgrm/{stem}.hgrm"),
+                worst_interval,
             },
         );
     }

@@ -35,6 +35,26 @@ pub struct Hist {
     pub pc: Percentiles,
     /// Its `.hgrm` file in the bench folder.
     pub file: String,
+    /// The one-second interval of any round with its largest value (from
+    /// the rounds' `.hlog` interval logs).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub worst_interval: Option<WorstInterval>,
+}
+
+/// The worst interval of a histogram over the bench's rounds: where and
+/// when, and what it held.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct WorstInterval {
+    /// The interval log (`.hlog`) it is in, in the bench folder.
+    pub log: String,
+    /// Its start, seconds from the start of that log (the node's start).
+    pub start_s: f64,
+    /// Its largest value, µs.
+    pub max_us: f64,
+    /// Its 99th percentile, µs.
+    pub p99_us: f64,
+    /// Its number of values.
+    pub count: u64,
 }
 
 /// A loop crossover and what the measured delay leaves of its margin.
@@ -227,6 +247,19 @@ pub fn report(s: &BenchSummary) -> String {
             "{n:<26} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9}",
             p.p50_us, p.p90_us, p.p99_us, p.p999_us, p.p9999_us, p.max_us, p.count
         );
+    }
+    let _ = writeln!(
+        o,
+        "\nthe worst 1-s interval of each histogram (from the rounds' .hlog files):"
+    );
+    for (n, h) in &s.histograms {
+        if let Some(w) = &h.worst_interval {
+            let _ = writeln!(
+                o,
+                "{n:<26} max {:>9.1} µs, p99 {:>8.1} µs, {:>5} values, at {:>6.1} s of {}",
+                w.max_us, w.p99_us, w.count, w.start_s, w.log
+            );
+        }
     }
     let row = |m: &BTreeMap<String, f64>| {
         PERCENTILES

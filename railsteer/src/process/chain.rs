@@ -138,6 +138,7 @@ fn run_inner(args: &ChainArgs) -> anyhow::Result<i32> {
     }
     let timing::Drained {
         histograms: hist,
+        interval_logs,
         dropped,
         ..
     } = recorder.finish();
@@ -154,6 +155,9 @@ fn run_inner(args: &ChainArgs) -> anyhow::Result<i32> {
         .with_context(|| format!("creating {}", timing_dir.display()))?;
     for (metric, h) in &hist {
         timing::write_both(&timing_dir, &format!("{}.{metric}", args.name), h)?;
+    }
+    for (metric, log) in &interval_logs {
+        timing::write_hlog(&timing_dir, &format!("{}.{metric}", args.name), log)?;
     }
     if dropped > 0 {
         tracing::warn!(name = args.name, dropped, "timing samples dropped");

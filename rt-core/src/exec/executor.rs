@@ -107,6 +107,8 @@ pub struct Finished {
     pub deadline_misses: u64,
     /// One histogram per metric that had samples.
     pub histograms: Vec<(&'static str, hdrhistogram::Histogram<u64>)>,
+    /// The same metrics' interval logs (`.hlog`, one interval a second).
+    pub interval_logs: Vec<(&'static str, Vec<u8>)>,
     /// Timing samples the background thread could not take.
     pub timing_dropped: u64,
     /// Every stretch from the end of one step to the next wake-up longer
@@ -392,6 +394,7 @@ impl Executor {
             steps: self.steps,
             deadline_misses: self.misses,
             histograms: drained.histograms,
+            interval_logs: drained.interval_logs,
             timing_dropped: drained.dropped,
             gaps: drained.gaps,
             gaps_dropped: drained.gaps_dropped,

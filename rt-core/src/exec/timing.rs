@@ -157,6 +157,9 @@ impl Probe {
 pub struct Drained {
     /// The histograms that hold values, by metric name.
     pub histograms: Vec<(&'static str, Histogram<u64>)>,
+    /// The same metrics' interval logs (`.hlog` text, see
+    /// [`LOG_INTERVAL`]).
+    pub interval_logs: Vec<(&'static str, Vec<u8>)>,
     /// Samples the queue could not take.
     pub dropped: u64,
     /// The node's gaps, in order, at most [`MAX_GAPS`].
@@ -205,8 +208,96 @@ pub struct Histograms {
     thread: Option<std::thread::JoinHandle<Collected>>,
 }
 
-/// The background thread's result.
-type Collected = (Vec<Histogram<u64>>, Vec<Gap>, u64);
+/// The background thread's result: the whole run's histograms, the
+/// interval logs (one per metric), the gaps and the gaps not kept.
+type Collected = (Vec<Histogram<u64>>, Vec<Vec<u8>>, Vec<Gap>, u64);
+
+/// The length of one interval of the `.hlog` interval logs.
+pub const LOG_INTERVAL: std::time::Duration = std::time::Duration::from_secs(1);
+
+/// Drains the queue until `stop`: the histograms of the whole run and,
+/// every [`LOG_INTERVAL`] of this thread's clock, each metric's interval
+/// histogram into its interval log (HdrHistogram's log format, compressed
+/// V2 histograms, values in nanoseconds). A sample falls in the interval
+/// in which this thread took it off the queue, at most a drain period
+/// (20 ms) after the loop recorded it.
+fn collect(q: &ArrayQueue<Sample>, stop: &AtomicBool) -> Collected {
+    use hdrhistogram::serialization::interval_log::IntervalLogWriterBuilder;
+    use hdrhistogram::serialization::V2DeflateSerializer;
+    let mut hist: Vec<Histogram<u64>> = (0..METRICS).map(|_| new_histogram()).collect();
+    let mut interval: Vec<Histogram<u64>> = (0..METRICS).map(|_| new_histogram()).collect();
+    let (mut gaps, mut gaps_dropped) = (Vec::new(), 0u64);
+    let mut bufs: Vec<Vec<u8>> = vec![Vec::new(); METRICS];
+    let mut sers: Vec<V2DeflateSerializer> =
+        (0..METRICS).map(|_| V2DeflateSerializer::new()).collect();
+    let began = super::clock::monotonic_ns();
+    // The log's StartTime and BaseTime are wall-clock times by the
+    // format's definition; this thread is off the 1 kHz path.
+    #[allow(clippy::disallowed_methods)]
+    let wall = std::time::SystemTime::now();
+    {
+        // A log that cannot begin (it writes to memory: never) is left out.
+        let mut logs: Vec<Option<_>> = bufs
+            .iter_mut()
+            .zip(sers.iter_mut())
+            .enumerate()
+            .map(|(i, (b, s))| {
+                let name = Metric::from_u8(i as u8).map_or("?", Metric::name);
+                IntervalLogWriterBuilder::new()
+                    .add_comment(&format!(
+                        "railsteer {name}: values in nanoseconds, one interval per {} s, \
+                         the interval's max column in microseconds",
+                        LOG_INTERVAL.as_secs_f64()
+                    ))
+                    .with_start_time(wall)
+                    .with_base_time(wall)
+                    .with_max_value_divisor(1e3)
+                    .begin_log_with(b, s)
+                    .ok()
+            })
+            .collect();
+        let mut from = std::time::Duration::ZERO;
+        let mut flush = |interval: &mut [Histogram<u64>], from: std::time::Duration, to| {
+            for (log, h) in logs.iter_mut().zip(interval.iter_mut()) {
+                if let Some(log) = log {
+                    let _ = log.write_histogram(h, from, to - from, None);
+                }
+                h.reset();
+            }
+        };
+        loop {
+            let done = stop.load(Ordering::Acquire);
+            while let Some(x) = q.pop() {
+                if x.metric == GAP {
+                    if gaps.len() < MAX_GAPS {
+                        gaps.push(Gap {
+                            from_ns: x.at_ns,
+                            woke_ns: x.woke_ns,
+                            to_ns: x.ns,
+                        });
+                    } else {
+                        gaps_dropped += 1;
+                    }
+                } else if let Some(m) = Metric::from_u8(x.metric) {
+                    hist[m as usize].saturating_record(x.ns.max(1));
+                    interval[m as usize].saturating_record(x.ns.max(1));
+                }
+            }
+            let now = std::time::Duration::from_nanos(super::clock::monotonic_ns() - began);
+            if done || now >= from + LOG_INTERVAL {
+                flush(&mut interval, from, now);
+                from = now;
+            }
+            if done {
+                break;
+            }
+            // Off the 1 kHz path: this thread may sleep.
+            #[allow(clippy::disallowed_methods)]
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+    }
+    (hist, bufs, gaps, gaps_dropped)
+}
 
 fn new_histogram() -> Histogram<u64> {
     // 1 ns .. 60 s at 3 significant digits: a stall of any length fits.
@@ -222,34 +313,7 @@ impl Histograms {
         let (q, s) = (Arc::clone(&queue), Arc::clone(&stop));
         let thread = std::thread::Builder::new()
             .name("timing".into())
-            .spawn(move || {
-                let mut hist: Vec<Histogram<u64>> = (0..METRICS).map(|_| new_histogram()).collect();
-                let (mut gaps, mut gaps_dropped) = (Vec::new(), 0u64);
-                loop {
-                    let done = s.load(Ordering::Acquire);
-                    while let Some(x) = q.pop() {
-                        if x.metric == GAP {
-                            if gaps.len() < MAX_GAPS {
-                                gaps.push(Gap {
-                                    from_ns: x.at_ns,
-                                    woke_ns: x.woke_ns,
-                                    to_ns: x.ns,
-                                });
-                            } else {
-                                gaps_dropped += 1;
-                            }
-                        } else if let Some(m) = Metric::from_u8(x.metric) {
-                            hist[m as usize].saturating_record(x.ns.max(1));
-                        }
-                    }
-                    if done {
-                        return (hist, gaps, gaps_dropped);
-                    }
-                    // Off the 1 kHz path: this thread may sleep.
-                    #[allow(clippy::disallowed_methods)]
-                    std::thread::sleep(std::time::Duration::from_millis(20));
-                }
-            })?;
+            .spawn(move || collect(&q, &s))?;
         Ok(Self {
             probe: Probe {
                 queue,
@@ -268,19 +332,22 @@ impl Histograms {
     /// Stops the thread and returns what it collected.
     pub fn finish(mut self) -> Drained {
         self.stop.store(true, Ordering::Release);
-        let (hist, gaps, gaps_dropped) = self
+        let (hist, logs, gaps, gaps_dropped) = self
             .thread
             .take()
             .and_then(|t| t.join().ok())
             .unwrap_or_default();
-        let histograms = hist
-            .into_iter()
-            .enumerate()
-            .filter(|(_, h)| !h.is_empty())
-            .filter_map(|(i, h)| Metric::from_u8(i as u8).map(|m| (m.name(), h)))
-            .collect();
+        let mut histograms = Vec::new();
+        let mut interval_logs = Vec::new();
+        for (i, (h, log)) in hist.into_iter().zip(logs).enumerate() {
+            if let Some(m) = Metric::from_u8(i as u8).filter(|_| !h.is_empty()) {
+                histograms.push((m.name(), h));
+                interval_logs.push((m.name(), log));
+            }
+        }
         Drained {
             histograms,
+            interval_logs,
             dropped: self.probe.dropped.load(Ordering::Relaxed),
             gaps,
             gaps_dropped,
@@ -378,6 +445,68 @@ pub fn write_both(dir: &Path, stem: &str, h: &Histogram<u64>) -> anyhow::Result<
     Ok(())
 }
 
+/// One interval of an `.hlog` interval log.
+#[derive(Debug, Clone)]
+pub struct LogInterval {
+    /// Its start, seconds from the log's base time.
+    pub start_s: f64,
+    /// Its length, s.
+    pub duration_s: f64,
+    /// What was recorded in it, nanoseconds.
+    pub histogram: Histogram<u64>,
+}
+
+/// Reads an interval log (`.hlog`) with HdrHistogram's log reader: every
+/// interval, in order.
+pub fn read_hlog(path: &Path) -> anyhow::Result<Vec<LogInterval>> {
+    use hdrhistogram::serialization::interval_log::{IntervalLogIterator, LogEntry};
+    use hdrhistogram::serialization::Deserializer;
+    let bytes =
+        std::fs::read(path).map_err(|e| anyhow::anyhow!("reading {}: {e}", path.display()))?;
+    let mut de = Deserializer::new();
+    let mut out = Vec::new();
+    for (i, entry) in IntervalLogIterator::new(&bytes).enumerate() {
+        let entry = entry.map_err(|e| {
+            anyhow::anyhow!(
+                "{}: entry {}: not an interval log: {e:?}",
+                path.display(),
+                i + 1
+            )
+        })?;
+        let LogEntry::Interval(iv) = entry else {
+            continue;
+        };
+        let raw = {
+            use base64::Engine as _;
+            base64::engine::general_purpose::STANDARD
+                .decode(iv.encoded_histogram())
+                .map_err(|e| {
+                    anyhow::anyhow!(
+                        "{}: interval {}: its histogram is not base64: {e}",
+                        path.display(),
+                        out.len() + 1
+                    )
+                })?
+        };
+        let histogram: Histogram<u64> = de.deserialize(&mut raw.as_slice()).map_err(|e| {
+            anyhow::anyhow!("{}: interval {}: {e:?}", path.display(), out.len() + 1)
+        })?;
+        out.push(LogInterval {
+            start_s: iv.start_timestamp().as_secs_f64(),
+            duration_s: iv.duration().as_secs_f64(),
+            histogram,
+        });
+    }
+    Ok(out)
+}
+
+/// Writes `log` (an interval log from [`Drained::interval_logs`]) as
+/// `<stem>.hlog` in `dir`.
+pub fn write_hlog(dir: &Path, stem: &str, log: &[u8]) -> anyhow::Result<()> {
+    let path = dir.join(format!("{stem}.hlog"));
+    std::fs::write(&path, log).map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))
+}
+
 /// A new, empty histogram of the range every recorder uses.
 pub fn empty() -> Histogram<u64> {
     new_histogram()
@@ -405,6 +534,52 @@ mod tests {
     }
 
     #[test]
+    fn the_interval_log_reads_back_with_hdrhistograms_reader_interval_by_interval() {
+        let r = Histograms::start().unwrap();
+        let p = r.probe();
+        for i in 1..=100u64 {
+            p.record(Metric::Step, i * 1000);
+        }
+        // Into the second interval (the thread's clock; off the path this
+        // test may sleep).
+        #[allow(clippy::disallowed_methods)]
+        std::thread::sleep(LOG_INTERVAL + std::time::Duration::from_millis(100));
+        p.record(Metric::Step, 7_000_000);
+        let d = r.finish();
+        assert_eq!(d.interval_logs.len(), 1, "only the metric with values");
+        let (name, log) = &d.interval_logs[0];
+        assert_eq!(*name, "step");
+        let dir = tempfile::tempdir().unwrap();
+        write_hlog(dir.path(), "x.step", log).unwrap();
+        let text = std::fs::read_to_string(dir.path().join("x.step.hlog")).unwrap();
+        assert!(
+            text.contains("#[StartTime: ") && text.contains("#[BaseTime: "),
+            "{text}"
+        );
+        let back = read_hlog(&dir.path().join("x.step.hlog")).unwrap();
+        assert!(back.len() >= 2, "{back:?}");
+        assert_eq!(back[0].histogram.len(), 100);
+        assert!(back[0]
+            .histogram
+            .equivalent(back[0].histogram.max(), 100_000));
+        assert!((back[0].duration_s - LOG_INTERVAL.as_secs_f64()).abs() < 0.05);
+        let last = back.last().unwrap();
+        assert_eq!(last.histogram.len(), 1);
+        assert!(last.start_s >= 1.0 - 1e-9);
+        // The intervals add up to the whole.
+        let mut sum = empty();
+        for iv in &back {
+            sum.add(&iv.histogram).unwrap();
+        }
+        assert_eq!(sum, d.histograms[0].1);
+        std::fs::write(dir.path().join("bad.hlog"), "1.0,1.0,2.0,@@@\n").unwrap();
+        let e = read_hlog(&dir.path().join("bad.hlog"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("bad.hlog"), "{e}");
+    }
+
+    #[test]
     fn the_background_thread_histograms_what_the_probe_records() {
         let r = Histograms::start().unwrap();
         let p = r.probe();
@@ -422,6 +597,7 @@ mod tests {
             dropped,
             gaps,
             gaps_dropped,
+            ..
         } = r.finish();
         assert_eq!(dropped, 0);
         assert_eq!(gaps_dropped, 0);

@@ -231,6 +231,9 @@ fn run_inner(args: &NodeArgs, stop: Arc<AtomicBool>) -> anyhow::Result<i32> {
         timing::write_both(&timing_dir, &format!("{}.{name}", kind.name()), h)?;
         timing_pc.insert(name.to_string(), timing::percentiles(h));
     }
+    for (name, log) in &done.interval_logs {
+        timing::write_hlog(&timing_dir, &format!("{}.{name}", kind.name()), log)?;
+    }
     let report = NodeReport {
         node: kind.name().into(),
         attestation,
