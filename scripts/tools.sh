@@ -1,10 +1,15 @@
 #!/usr/bin/env bash
 # Installs the system tools railsteer's tests and load runs use, when they
-# are missing: stress-ng (the loaded launch). Runs apt-get only for what is
-# absent; needs root (or sudo) and the distribution's package registry.
+# are missing: stress-ng (the loaded launch), systemd-analyze (the service
+# unit's check; package systemd). Runs apt-get only for what is absent;
+# needs root (or sudo) and the distribution's package registry.
 set -euo pipefail
+# command:package
+tools=(stress-ng:stress-ng systemd-analyze:systemd)
 need=()
-command -v stress-ng >/dev/null 2>&1 || need+=(stress-ng)
+for t in "${tools[@]}"; do
+    command -v "${t%%:*}" >/dev/null 2>&1 || need+=("${t##*:}")
+done
 if [ ${#need[@]} -eq 0 ]; then
     exit 0
 fi
@@ -16,6 +21,6 @@ fi
 export DEBIAN_FRONTEND=noninteractive
 $sudo apt-get update -qq
 $sudo apt-get install -y -qq --no-install-recommends "${need[@]}"
-for t in "${need[@]}"; do
-    command -v "$t" >/dev/null 2>&1 || { echo "could not install $t" >&2; exit 1; }
+for t in "${tools[@]}"; do
+    command -v "${t%%:*}" >/dev/null 2>&1 || { echo "could not install ${t##*:} (for ${t%%:*})" >&2; exit 1; }
 done

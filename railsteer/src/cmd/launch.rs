@@ -36,7 +36,17 @@ pub struct Args {
     /// which faults the machine's stalls caused.
     #[arg(long)]
     pub load: bool,
+    /// Check the config and this machine's real-time rights (each node's
+    /// set-up applied to a scratch thread, the shared-memory folder)
+    /// without running: exit 0 when the machine gives every node what the
+    /// config asks, 6 when not.
+    #[arg(long)]
+    pub check: bool,
 }
+
+/// Exit code of `launch --check` when the machine refuses part of what the
+/// config asks.
+pub const EXIT_CHECK_FAILED: u8 = 6;
 
 /// Exit code of a launch in which a node ended abnormally (the run folder
 /// is still written).
@@ -66,6 +76,41 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
             }
             .into());
         }
+    }
+    if args.check {
+        let items = railsteer::process::launch::check(&cfg.stack);
+        let ok = items.iter().all(|i| i.ok);
+        if args.json {
+            let v = serde_json::json!({ "ok": ok, "checks": items });
+            println!("{}", serde_json::to_string_pretty(&v)?);
+        } else {
+            println!(
+                "config {}: valid",
+                args.config
+                    .as_deref()
+                    .map_or("(built-in defaults)".to_string(), |p| p
+                        .display()
+                        .to_string())
+            );
+            for i in &items {
+                println!(
+                    "{} {:<40} {}",
+                    if i.ok { "ok  " } else { "FAIL" },
+                    i.what,
+                    i.detail
+                );
+            }
+            println!(
+                "{}",
+                if ok {
+                    "this machine gives every node what the config asks"
+                } else {
+                    "this machine refuses part of what the config asks (launch.require-rt = true \
+                     would refuse to run)"
+                }
+            );
+        }
+        return Ok(if ok { 0 } else { EXIT_CHECK_FAILED });
     }
     let out = launch(LaunchOptions {
         cfg: cfg.stack,

@@ -32,14 +32,17 @@ use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 
+mod check;
 mod children;
 mod folder;
 mod load;
+mod notify;
 mod observer;
 mod set;
 mod signals;
 mod stale;
 
+pub use check::{check, CheckItem};
 use children::{spawn_peer, NodeChild};
 use folder::gather;
 use observer::Observer;
@@ -377,9 +380,16 @@ fn run_launch(
         }
     };
 
+    let mut notifier = notify::Notifier::from_env();
+    notifier.ready(&format!(
+        "every node up, the run begins: {} s in {}",
+        cfg.run.duration_s,
+        dir.display()
+    ));
     let mut signals = SignalFaults::new(plan, cfg);
-    let mut run = set.watch(&mut signals, opts.status);
+    let mut run = set.watch(&mut signals, opts.status, &mut notifier);
     tracing::info!("stopping: {}", run.reason);
+    notifier.stopping(&run.reason);
     signals.release(&mut set.children);
     if !plan.is_empty() {
         // When each signal went out, in plant time (a campaign measures

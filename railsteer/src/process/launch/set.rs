@@ -163,8 +163,14 @@ impl ProcessSet<'_> {
 
     /// The run phase: publishes `run`, applies the plan's signal faults,
     /// notes every node that ends, shows the status line on a terminal
-    /// (`status`), until the scenario's end or another reason to stop.
-    pub(super) fn watch(&mut self, signals: &mut SignalFaults, status: bool) -> Watched {
+    /// (`status`) and tells a service manager (`notifier`: the watchdog,
+    /// the status), until the scenario's end or another reason to stop.
+    pub(super) fn watch(
+        &mut self,
+        signals: &mut SignalFaults,
+        status: bool,
+        notifier: &mut super::notify::Notifier,
+    ) -> Watched {
         let cfg = self.cfg;
         let hil = cfg.io.backend == stack::config::IoBackend::Udp;
         let duration_ns = (cfg.run.duration_s * 1e9) as u64;
@@ -241,6 +247,9 @@ impl ProcessSet<'_> {
             if self.now() - run_start > duration_ns + 10_000_000_000 {
                 break "the scenario did not end within 10 s of its duration".to_string();
             }
+            notifier.tick(self.now(), || {
+                self.obs.status_line((self.now() - run_start) as f64 * 1e-9)
+            });
             if show_status && self.now() - last_status >= 100_000_000 {
                 last_status = self.now();
                 let line = self.obs.status_line((self.now() - run_start) as f64 * 1e-9);
