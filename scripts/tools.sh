@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # Installs the system tools railsteer's tests and load runs use, when they
-# are missing: stress-ng (the loaded launch), systemd-analyze (the service
-# unit's check; package systemd). Runs apt-get only for what is absent;
-# needs root (or sudo) and the distribution's package registry.
+# are missing: stress-ng (the loaded launch), tmux (the monitor's test),
+# systemd-analyze (the service unit's check; package systemd). Runs apt-get
+# only for what is absent; needs root (or sudo) and the distribution's
+# package registry.
 set -euo pipefail
 # command:package
-tools=(stress-ng:stress-ng systemd-analyze:systemd)
+tools=(stress-ng:stress-ng systemd-analyze:systemd tmux:tmux)
 need=()
 for t in "${tools[@]}"; do
     command -v "${t%%:*}" >/dev/null 2>&1 || need+=("${t##*:}")

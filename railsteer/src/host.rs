@@ -489,6 +489,27 @@ mod tests {
         }
     }
 
+    /// The default placement: the plant on CPU 0, the other four on CPU 1;
+    /// each node's gaps.
+    fn placed<'a>(
+        plant: &'a [Gap],
+        [sensors, supervisor, actuators, controller]: [&'a [Gap]; 4],
+    ) -> [NodeGaps<'a>; 5] {
+        let node = |node, cpus, gaps| NodeGaps {
+            node,
+            cpus,
+            gaps,
+            dropped: 0,
+        };
+        [
+            node("plant", &[0], plant),
+            node("sensors", &[1], sensors),
+            node("supervisor", &[1], supervisor),
+            node("actuators", &[1], actuators),
+            node("controller", &[1], controller),
+        ]
+    }
+
     #[test]
     fn the_steal_column_is_the_eighth_number_of_the_cpu_line() {
         let stat = "cpu  4705 356 584 3699 23 0 23 77 0 0\ncpu0 1 2 3 4 5 6 7 8 0 0\n";
@@ -567,19 +588,7 @@ mod tests {
         // the plant ran on CPU 0; later the plant alone stopped 30 ms.
         let plant = [gap(3000, 3030)];
         let rest = [gap(2000, 2100)];
-        let node = |node, cpus, gaps| NodeGaps {
-            node,
-            cpus,
-            gaps,
-            dropped: 0,
-        };
-        let gaps = [
-            node("plant", &[0], &plant[..]),
-            node("sensors", &[1], &rest[..]),
-            node("supervisor", &[1], &rest[..]),
-            node("actuators", &[1], &rest[..]),
-            node("controller", &[1], &rest[..]),
-        ];
+        let gaps = placed(&plant, [&rest; 4]);
         let faults = [("sensor-frame-stale".to_string(), 2.11)];
         let r = report(&gaps, 0, &Steal::default(), &faults, 15.0);
         assert_eq!(r.stalls.len(), 1, "{r:?}");
@@ -602,19 +611,7 @@ mod tests {
         let idle = [gap(9139, 9167)];
         let plant = [stepping(9142, 9167, 9168)];
         let controller = [stepping(9130, 9130, 9168)];
-        let node = |node, cpus, gaps| NodeGaps {
-            node,
-            cpus,
-            gaps,
-            dropped: 0,
-        };
-        let gaps = [
-            node("plant", &[0], &plant[..]),
-            node("sensors", &[1], &idle[..]),
-            node("supervisor", &[1], &idle[..]),
-            node("actuators", &[1], &idle[..]),
-            node("controller", &[1], &controller[..]),
-        ];
+        let gaps = placed(&plant, [&idle, &idle, &idle, &controller]);
         let faults = [("gyro-inconsistent".to_string(), 9.214)];
         let r = report(&gaps, 0, &Steal::default(), &faults, 15.0);
         assert_eq!(r.stalls.len(), 1, "{r:?}");
@@ -635,19 +632,7 @@ mod tests {
         // is the stack's.
         let idle = [gap(2000, 2031)];
         let supervisor = [stepping(2000, 2000, 2030)];
-        let node = |node, cpus, gaps| NodeGaps {
-            node,
-            cpus,
-            gaps,
-            dropped: 0,
-        };
-        let mut gaps = [
-            node("plant", &[0], &[][..]),
-            node("sensors", &[1], &idle[..]),
-            node("supervisor", &[1], &supervisor[..]),
-            node("actuators", &[1], &idle[..]),
-            node("controller", &[1], &idle[..]),
-        ];
+        let mut gaps = placed(&[], [&idle, &supervisor, &idle, &idle]);
         let faults = [("sensor-frame-stale".to_string(), 2.03)];
         let r = report(&gaps, 0, &Steal::default(), &faults, 15.0);
         assert_eq!(r.stalls, vec![], "{r:?}");

@@ -12,6 +12,7 @@ pub mod config;
 pub mod envelope;
 pub mod hil_peer;
 pub mod host;
+pub mod live;
 pub mod plot;
 pub mod process;
 pub mod replay;

@@ -36,6 +36,10 @@ enum Command {
     /// controller) over iceoryx2 on the real clock, with real-time
     /// scheduling, and write a run folder.
     Launch(cmd::launch::Args),
+    /// A terminal view of a running launch: mode and faults, offsets
+    /// against references, forces, each node's misses, end-to-end latency
+    /// (`q` quits).
+    Monitor(cmd::monitor::Args),
     /// Clear the latched faults of a running launch (the supervisor re-arms
     /// after a healthy interval).
     Reset(cmd::reset::Args),
@@ -80,6 +84,7 @@ fn main() -> ExitCode {
         Command::Node(args) => cmd::node::run(args),
         Command::Faults(c) => cmd::faults::run(c),
         Command::Reset(args) => cmd::reset::run(args),
+        Command::Monitor(args) => cmd::monitor::run(args),
         Command::Bench(args) => cmd::bench::run(args),
         Command::Replay(args) => cmd::replay::run(args),
         Command::HilPeer(args) => cmd::hil_peer::run(args),

@@ -1205,3 +1205,118 @@ fn a_bench_reports_what_its_histogram_files_hold_and_judges_the_loop() {
         processes(&generated)
     );
 }
+
+/// `tmux -L SOCKET ARGS...`: the test's own tmux server.
+fn tmux(socket: &str, args: &[&str]) -> Output {
+    Command::new("tmux")
+        .args(["-L", socket])
+        .args(args)
+        .output()
+        .expect("tmux (scripts/tools.sh installs it)")
+}
+
+/// `railsteer monitor` in a tmux pane beside a launch: it shows the run
+/// live (mode, every wheelset, every node, the latency), `q` quits it, and
+/// the launch, which it only read from the launcher's live socket, runs on
+/// undisturbed: no node's loop allocated.
+#[test]
+fn the_monitor_shows_a_running_launch_in_tmux_and_q_quits_it() {
+    let _turn = serial();
+    let socket = format!("railsteer-test-{}", std::process::id());
+    let (screen, s) = unless_spoiled("a launch watched by the monitor", |i| {
+        let tmp = tempfile::tempdir().unwrap();
+        let p = prefix(&format!("mon{i}"));
+        let child = start(tmp.path(), &config(tmp.path(), &p, 10.0));
+        let live = run_dir(tmp.path());
+        for _ in 0..600 {
+            if live.join("live.sock").exists() {
+                break;
+            }
+            pause(Duration::from_millis(50));
+        }
+        assert!(
+            live.join("live.sock").exists(),
+            "no live socket in {}",
+            live.display()
+        );
+        let cmd = format!(
+            "{} monitor --run {}",
+            env!("CARGO_BIN_EXE_railsteer"),
+            live.display()
+        );
+        let o = tmux(
+            &socket,
+            &[
+                "new-session",
+                "-d",
+                "-s",
+                "mon",
+                "-x",
+                "130",
+                "-y",
+                "40",
+                &cmd,
+            ],
+        );
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        // Until the supervisor has armed the bogies (or the run ended).
+        let mut screen = String::new();
+        for _ in 0..200 {
+            pause(Duration::from_millis(50));
+            let o = tmux(&socket, &["capture-pane", "-p", "-t", "mon"]);
+            screen = String::from_utf8_lossy(&o.stdout).to_string();
+            if screen.contains("mode active") || screen.contains("run ended") {
+                break;
+            }
+        }
+        let o = tmux(&socket, &["send-keys", "-t", "mon", "q"]);
+        assert!(o.status.success());
+        let mut quit = false;
+        for _ in 0..100 {
+            pause(Duration::from_millis(50));
+            if !tmux(&socket, &["has-session", "-t", "mon"])
+                .status
+                .success()
+            {
+                quit = true;
+                break;
+            }
+        }
+        let _ = tmux(&socket, &["kill-server"]);
+        assert!(quit, "q did not quit the monitor:\n{screen}");
+        let (o, s) = finish(child);
+        spoiled_by_host(&s)?;
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert_eq!(leftovers(&p), Vec::<String>::new());
+        assert!(!live.join("live.sock").exists(), "the socket is removed");
+        Ok((screen, s))
+    });
+    eprintln!("the monitor's screen:\n{screen}");
+    for text in [
+        "railsteer monitor",
+        "mode active",
+        "fault none",
+        "offset mm",
+        "reference mm",
+        "force kN",
+        "ws1",
+        "ws4",
+        "plant",
+        "sensors",
+        "supervisor",
+        "actuators",
+        "controller",
+        "end to end (last second",
+        "q quits",
+    ] {
+        assert!(
+            screen.contains(text),
+            "no `{text}` on the screen:\n{screen}"
+        );
+    }
+    // The monitor read the launcher's socket, not the nodes' services: no
+    // node's loop allocated, none missed a step for it.
+    for node in ["plant", "sensors", "supervisor", "actuators", "controller"] {
+        assert_eq!(s["loop_allocations_own"][node], 0, "{node}");
+    }
+}

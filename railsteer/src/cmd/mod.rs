@@ -7,6 +7,7 @@ pub mod config;
 pub mod faults;
 pub mod hil_peer;
 pub mod launch;
+pub mod monitor;
 pub mod node;
 pub mod replay;
 pub mod reset;

@@ -386,8 +386,14 @@ fn run_launch(
         cfg.run.duration_s,
         dir.display()
     ));
+    // The live status for `railsteer monitor`; a launch runs without it
+    // when the socket cannot be made.
+    let mut live = crate::live::LiveServer::bind(dir)
+        .map_err(|e| tracing::warn!("no live status for `railsteer monitor`: {e}"))
+        .ok();
     let mut signals = SignalFaults::new(plan, cfg);
-    let mut run = set.watch(&mut signals, opts.status, &mut notifier);
+    let mut run = set.watch(&mut signals, opts.status, &mut notifier, &mut live);
+    drop(live);
     tracing::info!("stopping: {}", run.reason);
     notifier.stopping(&run.reason);
     signals.release(&mut set.children);

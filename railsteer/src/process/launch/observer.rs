@@ -99,6 +99,63 @@ impl Observer {
         state
     }
 
+    /// The status `railsteer monitor` shows (see [`crate::live`]).
+    pub(super) fn live_status(
+        &self,
+        elapsed_s: f64,
+        run: &Path,
+        window: &crate::live::Window,
+    ) -> crate::live::LiveStatus {
+        let f = self.last_frame.unwrap_or_default();
+        let mut wheelsets = [crate::live::LiveWheelset::default(); WHEELSETS];
+        for (w, x) in wheelsets.iter_mut().enumerate() {
+            x.offset_mm = match self.last_truth {
+                Some(t) => t.wheelsets[w].lateral_m * 1e3,
+                None => 0.5 * (f.offset_a_m[w] + f.offset_b_m[w]) * 1e3,
+            };
+            x.reference_mm = self
+                .last_command
+                .map_or(f64::NAN, |c| c.reference_m[w] * 1e3);
+            x.force_kn = self.last_state.map_or(0.0, |a| a.force_n[w] * 1e-3);
+        }
+        let fault = self.last_permit.and_then(|p| {
+            let code = supervisor::FaultCode::from_u16(p.fault_code)?;
+            Some(format!(
+                "{} at {}",
+                code.name(),
+                supervisor::fault::source::describe(p.fault_source)
+            ))
+        });
+        crate::live::LiveStatus {
+            run: run.display().to_string(),
+            elapsed_s,
+            plant_time_s: self.last_truth.map(|t| t.sim_time_ns as f64 * 1e-9),
+            position_m: self.last_truth.map(|t| t.position_m),
+            mode: self
+                .last_permit
+                .map_or("-", |p| Mode::from_u8(p.mode).name())
+                .to_string(),
+            fault,
+            wheelsets,
+            nodes: self
+                .health
+                .iter()
+                .map(|(k, _)| {
+                    let h = self.last_health[*k as usize];
+                    crate::live::LiveNode {
+                        node: k.name().into(),
+                        steps: h.steps,
+                        deadline_misses: h.deadline_misses,
+                        lost_samples: h.lost_samples,
+                    }
+                })
+                .collect(),
+            end_to_end: window.latency(),
+            clients_dropped: 0,
+            ended: None,
+        }
+    }
+
     /// The one-line status: elapsed time, position, mode, offsets against
     /// their references, missed deadlines and lost samples of all nodes.
     pub(super) fn status_line(&self, elapsed_s: f64) -> String {

@@ -170,7 +170,10 @@ impl ProcessSet<'_> {
         signals: &mut SignalFaults,
         status: bool,
         notifier: &mut super::notify::Notifier,
+        live: &mut Option<crate::live::LiveServer>,
     ) -> Watched {
+        let mut window = crate::live::Window::default();
+        let mut last_live: Option<u64> = None;
         let cfg = self.cfg;
         let hil = cfg.io.backend == stack::config::IoBackend::Udp;
         let duration_ns = (cfg.run.duration_s * 1e9) as u64;
@@ -194,7 +197,18 @@ impl ProcessSet<'_> {
             }
             let now = self.now();
             self.obs.publish(Phase::Run, ended, now);
-            self.obs.poll();
+            if let Some(a) = self.obs.poll() {
+                let e2e_ns = a.header.stamp_ns.saturating_sub(a.header.origin_ns);
+                window.push(now, e2e_ns as f64 * 1e-3);
+            }
+            if let Some(server) = live.as_mut() {
+                if last_live.is_none_or(|t| now.saturating_sub(t) >= crate::live::EVERY_NS) {
+                    last_live = Some(now);
+                    let elapsed_s = (now - run_start) as f64 * 1e-9;
+                    let mut st = self.obs.live_status(elapsed_s, self.command.dir, &window);
+                    server.serve(&mut st);
+                }
+            }
             if let Some(t) = self.obs.clock_time_ns {
                 signals.apply(t / tick_ns, 0.0, &mut self.children);
             } else if let Some(t) = self.obs.last_truth {
@@ -261,6 +275,12 @@ impl ProcessSet<'_> {
         };
         if show_status {
             eprintln!();
+        }
+        if let Some(server) = live.as_mut() {
+            let elapsed_s = (self.now() - run_start) as f64 * 1e-9;
+            let mut st = self.obs.live_status(elapsed_s, self.command.dir, &window);
+            st.ended = Some(reason.clone());
+            server.serve(&mut st);
         }
         steal.sample(self.now());
         Watched {
