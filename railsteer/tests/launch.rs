@@ -165,9 +165,23 @@ fn assert_passive_from(dir: &Path, detected_s: f64, wheelsets: std::ops::Range<u
         .stamp_ns;
     assert!(
         after.last().is_some_and(|a| a.header.stamp_ns >= near_end),
-        "{} states after the detection, the last at {:?} ns, the run's last 0.2 s from {near_end} ns",
+        "{} states after the detection, the last at {:?} ns, the run's last 0.2 s from {near_end} ns; \
+         the actuators' report: {}; the summary's node exits and lost samples: {} {}",
         after.len(),
-        after.last().map(|a| a.header.stamp_ns)
+        after.last().map(|a| a.header.stamp_ns),
+        std::fs::read_to_string(run_dir(dir).join("nodes").join("actuators.json"))
+            .map(|t| {
+                let v: serde_json::Value = serde_json::from_str(&t).unwrap_or_default();
+                format!("steps {} misses {} lost {}", v["steps"], v["deadline_misses"], v["lost_samples"])
+            })
+            .unwrap_or_else(|e| format!("none ({e})")),
+        std::fs::read_to_string(run_dir(dir).join("summary.json"))
+            .map(|t| {
+                let v: serde_json::Value = serde_json::from_str(&t).unwrap_or_default();
+                format!("{} {}", v["node_exits"], v["lost_samples"])
+            })
+            .unwrap_or_default(),
+        tape.truncated.as_deref().unwrap_or("(the recording is whole)")
     );
     for a in after {
         for w in wheelsets.clone() {
