@@ -243,9 +243,8 @@ impl Executor {
             let behind = late / period;
             self.misses += behind;
             let wake = self.wake(phase, woke, behind, true);
-            let (lost, ran_to) = self.gated_step(&wake, &mut body);
+            let (lost, ran_to, done) = self.gated_step(&wake, &mut body);
             self.note_gap(last_done, woke, ran_to, period);
-            let done = self.clock.now();
             last_done = Some(done);
             self.probe.record(Metric::Step, done.saturating_sub(woke));
             k += behind + 1;
@@ -284,10 +283,9 @@ impl Executor {
                 self.misses += 1;
             }
             let wake = self.wake(phase, now, 0, woken);
-            let (lost, ran_to) = self.gated_step(&wake, &mut body);
+            let (lost, ran_to, done) = self.gated_step(&wake, &mut body);
             self.note_gap(last_done, now, ran_to, period_ns);
             last_step = now;
-            let done = self.clock.now();
             last_done = Some(done);
             self.probe.record(Metric::Step, done.saturating_sub(now));
             self.count_step(lost);
@@ -343,21 +341,23 @@ impl Executor {
 
     /// Runs `body` unless the gate skips the step; sleeps after it when
     /// the gate makes it late (an injected compute delay: the one sleep
-    /// the loop makes besides its schedule's). Returns the lost count and
+    /// the loop makes besides its schedule's). Returns the lost count,
     /// when the body returned (before an injected delay, which is the
-    /// node's own doing, not a stall of the host's).
-    fn gated_step(&mut self, wake: &Wake, body: &mut impl FnMut(&Wake) -> u64) -> (u64, u64) {
+    /// node's own doing, not a stall of the host's) and when the step was
+    /// done (after it).
+    fn gated_step(&mut self, wake: &Wake, body: &mut impl FnMut(&Wake) -> u64) -> (u64, u64, u64) {
         match (self.gate)(&wake.control) {
-            Gate::Skip => (0, wake.now_ns),
+            Gate::Skip => (0, wake.now_ns, self.clock.now()),
             Gate::Run => {
                 let lost = body(wake);
-                (lost, self.clock.now())
+                let done = self.clock.now();
+                (lost, done, done)
             }
             Gate::Late(ns) => {
                 let lost = body(wake);
                 let ran_to = self.clock.now();
                 self.clock.sleep_until(ran_to + ns);
-                (lost, ran_to)
+                (lost, ran_to, self.clock.now())
             }
         }
     }
