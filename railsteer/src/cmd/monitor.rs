@@ -175,27 +175,17 @@ fn draw(f: &mut Frame, dir: &Path, s: Option<&LiveStatus>, closed: bool) {
         ])
     });
     f.render_widget(
-        Table::new(
+        table(
             rows,
-            [
-                Constraint::Length(6),
-                Constraint::Length(12),
-                Constraint::Length(14),
-                Constraint::Length(12),
-                Constraint::Length(12),
+            &[
+                ("", 6),
+                ("offset mm", 12),
+                ("reference mm", 14),
+                ("error mm", 12),
+                ("force kN", 12),
             ],
-        )
-        .header(
-            Row::new(vec![
-                "",
-                "offset mm",
-                "reference mm",
-                "error mm",
-                "force kN",
-            ])
-            .style(Style::default().add_modifier(Modifier::BOLD)),
-        )
-        .block(Block::bordered().title(" wheelsets ")),
+            " wheelsets ",
+        ),
         wheels,
     );
     let rows = s.nodes.iter().map(|n| {
@@ -207,20 +197,16 @@ fn draw(f: &mut Frame, dir: &Path, s: Option<&LiveStatus>, closed: bool) {
         ])
     });
     f.render_widget(
-        Table::new(
+        table(
             rows,
-            [
-                Constraint::Length(12),
-                Constraint::Length(10),
-                Constraint::Length(14),
-                Constraint::Length(14),
+            &[
+                ("node", 12),
+                ("steps", 10),
+                ("missed", 14),
+                ("lost samples", 14),
             ],
-        )
-        .header(
-            Row::new(vec!["node", "steps", "missed", "lost samples"])
-                .style(Style::default().add_modifier(Modifier::BOLD)),
-        )
-        .block(Block::bordered().title(" nodes ")),
+            " nodes ",
+        ),
         nodes,
     );
     let latency = match &s.end_to_end {
@@ -242,4 +228,18 @@ fn draw(f: &mut Frame, dir: &Path, s: Option<&LiveStatus>, closed: bool) {
         .block(Block::bordered()),
         foot,
     );
+}
+
+/// A bordered table titled `title` with `columns` (header, width).
+fn table<'a>(
+    rows: impl IntoIterator<Item = Row<'a>>,
+    columns: &[(&'a str, u16)],
+    title: &'a str,
+) -> Table<'a> {
+    Table::new(rows, columns.iter().map(|c| Constraint::Length(c.1)))
+        .header(
+            Row::new(columns.iter().map(|c| c.0))
+                .style(Style::default().add_modifier(Modifier::BOLD)),
+        )
+        .block(Block::bordered().title(title))
 }

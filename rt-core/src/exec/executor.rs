@@ -111,9 +111,9 @@ pub struct Finished {
     pub interval_logs: Vec<(&'static str, Vec<u8>)>,
     /// Timing samples the background thread could not take.
     pub timing_dropped: u64,
-    /// Every stretch from the end of one step to the next wake-up longer
-    /// than the schedule allows plus [`GAP_SLACK_NS`], in order (at most
-    /// [`timing::MAX_GAPS`]).
+    /// Every [`Gap`]: a wait longer than the schedule allows plus
+    /// [`GAP_SLACK_NS`], joined with the step after it when that step took
+    /// longer than the slack; in order (at most [`timing::MAX_GAPS`]).
     pub gaps: Vec<Gap>,
     /// Gaps beyond those kept.
     pub gaps_dropped: u64,

@@ -27,7 +27,8 @@ pub struct NodeReport {
     /// Timing samples the background thread could not take (0 normally).
     pub timing_dropped: u64,
     /// Every stretch the node did not step for longer than its schedule
-    /// allows (see [`rt_core::exec::GAP_SLACK_NS`]), run-clock times.
+    /// allows, or spent in a step longer than the slack (see
+    /// [`rt_core::exec::timing::Gap`]), run-clock times.
     #[serde(default)]
     pub gaps: Vec<rt_core::exec::timing::Gap>,
     /// Gaps beyond those kept ([`rt_core::exec::timing::MAX_GAPS`]).
