@@ -176,6 +176,14 @@ impl Drop for LiveServer {
     }
 }
 
+/// A latched fault's readable text from its `Permit` code and source
+/// (the live view's log channel says it so).
+pub fn describe_fault(code: u16, source: u16) -> String {
+    let what = supervisor::fault::FaultCode::from_u16(code)
+        .map_or_else(|| format!("fault code {code}"), |c| c.name().to_string());
+    format!("{what} at {}", supervisor::fault::source::describe(source))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

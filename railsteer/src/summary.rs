@@ -207,6 +207,13 @@ pub struct LaunchSummary {
     /// --load`): its command line.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub load: Option<String>,
+    /// The live view in Foxglove (`launch --live`): where it listened, what
+    /// it served and dropped.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub live: Option<tape::live::LiveStats>,
+    /// What the recorder read and wrote (`nodes/recorder.json`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recorder: Option<tape::RecordStats>,
 }
 
 /// A launch on played frames against the recording the frames came from.

@@ -1,5 +1,7 @@
 //! The binary as a user runs it: exit codes, messages, run folders.
 
+mod common;
+
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -278,6 +280,17 @@ fn launch_refuses_bad_input_before_starting_anything() {
         "{}",
         stderr(&o)
     );
+    let o = railsteer(&["launch", "--live", "localhost"], tmp.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--live"), "{}", stderr(&o));
+    // An address the view cannot listen on is refused before any node runs.
+    let o = railsteer(&["launch", "--live", "192.0.2.1:8765"], tmp.path());
+    assert_ne!(o.status.code(), Some(0));
+    assert!(
+        stderr(&o).contains("live view on 192.0.2.1:8765"),
+        "{}",
+        stderr(&o)
+    );
     assert!(
         !tmp.path().join("runs").exists(),
         "no run folder for a refused launch"
@@ -495,4 +508,69 @@ fn analyze_envelope_judges_every_point_and_exits_3_when_one_fails() {
         .unwrap()
         .iter()
         .all(|p| p["stable"] == false));
+}
+
+/// `sim --live --wait --speed X`: the simulation waits for its first
+/// Foxglove client, then plays every sample to it, in order, no faster
+/// than X times real time; the run folder says what the view served.
+#[test]
+fn sim_plays_to_a_foxglove_client_at_the_asked_speed() {
+    use std::io::BufRead;
+    let tmp = tempfile::tempdir().unwrap();
+    std::fs::write(
+        tmp.path().join("c.toml"),
+        "[run]\nvehicle = \"active\"\nduration-s = 2.0\nwindow-s = [1.0, 2.0]\n",
+    )
+    .unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_railsteer"))
+        .args([
+            "sim",
+            "--config",
+            "c.toml",
+            "--live",
+            "127.0.0.1:0",
+            "--wait",
+        ])
+        .args(["--speed", "4", "--out", "runs", "--json"])
+        .current_dir(tmp.path())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut err = std::io::BufReader::new(child.stderr.take().unwrap());
+    let mut url = None;
+    let mut line = String::new();
+    while url.is_none() && err.read_line(&mut line).unwrap() > 0 {
+        url = line
+            .split_whitespace()
+            .find(|w| w.starts_with("ws://"))
+            .map(str::to_string);
+        line.clear();
+    }
+    let url = url.expect("sim --live says where its view is");
+    let mut c = common::foxglove::Client::connect(&url).unwrap();
+    c.await_channels(&["sensors/frame", "supervisor/log"])
+        .unwrap();
+    c.subscribe_all().unwrap();
+    let got = common::foxglove::read_for(&mut c, std::time::Duration::from_secs(30)).unwrap();
+    let o = child.wait_with_output().unwrap();
+    let s = json(&o);
+    let seq = common::foxglove::seqs(&got["sensors/frame"]);
+    assert!(seq.windows(2).all(|w| w[1] > w[0]), "frames in order");
+    // Subscribed while the first ticks were played: nearly all of 2000.
+    assert!(
+        seq.len() > 1500 && seq.len() <= 2000,
+        "{} frames",
+        seq.len()
+    );
+    // Paced: it cannot have run faster than asked (a slow machine only
+    // makes it slower).
+    let factor = s["realtime_factor"].as_f64().unwrap();
+    assert!(factor <= 4.0 * 1.02, "played at {factor}x real time");
+    let dir = only_run_dir(&tmp.path().join("runs"));
+    let live: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("live.json")).unwrap()).unwrap();
+    // Every tick's truth, frame, command, permit and actuator state.
+    assert_eq!(live["messages"], 5 * 2000, "{live}");
+    assert_eq!(live["dropped"], 0, "{live}");
 }

@@ -1334,3 +1334,136 @@ fn the_monitor_shows_a_running_launch_in_tmux_and_q_quits_it() {
         assert_eq!(s["loop_allocations_own"][node], 0, "{node}");
     }
 }
+
+/// `launch --live`: a Foxglove WebSocket client connects during the run,
+/// sees every recorded topic advertised under its recording name and
+/// schema (plus the supervisor's log channel and the config as server
+/// info), subscribes, and decodes the samples in order; a second client
+/// that subscribes and then stops reading costs the view nothing: the
+/// recorder hands on every sample, the reader keeps receiving to the end,
+/// and no node's loop allocated.
+#[test]
+fn a_foxglove_client_watches_a_launch_live_and_a_stalled_one_slows_nothing() {
+    use common::foxglove::{read_for, seqs, Client};
+    let _turn = serial();
+    let (got, s) = unless_spoiled("a launch served live", |i| {
+        let tmp = tempfile::tempdir().unwrap();
+        let p = prefix(&format!("fox{i}"));
+        let child = start_with(
+            tmp.path(),
+            &config(tmp.path(), &p, 8.0),
+            &["--live".as_ref(), "127.0.0.1:0".as_ref()],
+        );
+        let url_file = run_dir(tmp.path()).join("live-view.url");
+        for _ in 0..600 {
+            if url_file.exists() {
+                break;
+            }
+            pause(Duration::from_millis(20));
+        }
+        let url = std::fs::read_to_string(&url_file).expect("the launch says where its view is");
+        let topics = [
+            "plant/truth",
+            "sensors/frame",
+            "controller/command",
+            "supervisor/permit",
+            "actuators/state",
+            "supervisor/log",
+        ];
+        let mut stalled = Client::connect(&url).unwrap();
+        stalled.await_channels(&topics).unwrap();
+        stalled.subscribe_all().unwrap();
+        let mut c = Client::connect(&url).unwrap();
+        assert!(
+            c.info["metadata"]["config"]
+                .as_str()
+                .unwrap_or_default()
+                .contains("[live]"),
+            "the config is in the server info: {}",
+            c.info
+        );
+        c.await_channels(&topics).unwrap();
+        for ch in c.channels.values() {
+            if ch.topic == "supervisor/log" {
+                assert_eq!(ch.schema_name, "foxglove.Log");
+                assert_eq!(ch.encoding, "protobuf");
+                continue;
+            }
+            assert_eq!(ch.encoding, "json", "{}", ch.topic);
+            assert_eq!(ch.schema_encoding, "jsonschema", "{}", ch.topic);
+            assert!(ch.schema_name.starts_with("railsteer."), "{}", ch.topic);
+            let schema: serde_json::Value = serde_json::from_str(&ch.schema).unwrap();
+            assert!(schema["properties"]["header"].is_object(), "{}", ch.topic);
+        }
+        c.subscribe_all().unwrap();
+        // Read to the end of the run (the server closes then).
+        let got = read_for(&mut c, Duration::from_secs(40)).unwrap();
+        let (o, s) = finish(child);
+        // What the stalled client can still read now that the run is over:
+        // less than the reader got, as the server dropped its oldest.
+        let mut stalled_got = 0usize;
+        while let Ok(Some(_)) = stalled.next_message() {
+            stalled_got += 1;
+        }
+        let reader_got: usize = got.values().map(Vec::len).sum();
+        assert!(
+            stalled_got < reader_got,
+            "the stalled client got {stalled_got} of {reader_got}: it was not stalled"
+        );
+        eprintln!("stalled client: {stalled_got} of the reader's {reader_got} messages");
+        spoiled_by_host(&s)?;
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert_eq!(leftovers(&p), Vec::<String>::new());
+        Ok((got, s))
+    });
+    let l = &s;
+    for topic in [
+        "plant/truth",
+        "sensors/frame",
+        "controller/command",
+        "supervisor/permit",
+        "actuators/state",
+    ] {
+        let msgs = got.get(topic).map_or(&[][..], Vec::as_slice);
+        // The supervisor's permits while the set comes up carry seq 0
+        // (`SupervisorNode::idle`); every other sample counts from 1.
+        let all = seqs(msgs);
+        let seq: Vec<u64> = all.iter().copied().skip_while(|&q| q == 0).collect();
+        assert!(seq.len() > 1000, "{topic}: {} samples", seq.len());
+        let back: Vec<_> = seq.windows(2).filter(|w| w[1] <= w[0]).take(5).collect();
+        assert!(back.is_empty(), "{topic}: out of order at {back:?}");
+        assert!(
+            msgs.windows(2).all(|w| w[1].log_time >= w[0].log_time),
+            "{topic}: log times go back"
+        );
+    }
+    // The reader kept up to the run's end, beside the stalled client: its
+    // last frame is from the last second of the 8 s run.
+    let frames = &got["sensors/frame"];
+    let last: serde_json::Value = serde_json::from_slice(&frames[frames.len() - 1].data).unwrap();
+    let first: serde_json::Value = serde_json::from_slice(&frames[0].data).unwrap();
+    let span_s = (last["header"]["stamp_ns"].as_f64().unwrap()
+        - first["header"]["stamp_ns"].as_f64().unwrap())
+        * 1e-9;
+    assert!(span_s > 5.0, "the reader saw {span_s} s of frames");
+    // The mode changes as log entries (passive, arming, active).
+    let log = &got["supervisor/log"];
+    let text: Vec<String> = log
+        .iter()
+        .map(|m| String::from_utf8_lossy(&m.data).to_string())
+        .collect();
+    assert!(text.iter().any(|t| t.contains("mode active")), "{text:?}");
+    // The recorder handed the view every sample it recorded, none dropped
+    // behind, and it missed none itself.
+    assert_eq!(l["live"]["messages"], l["recorder"]["messages"], "{l}");
+    assert_eq!(l["live"]["dropped"], 0, "{l}");
+    assert_eq!(l["recorder"]["lost"], 0, "{l}");
+    assert!(l["live"]["clients_max"].as_u64().unwrap() >= 2, "{l}");
+    for node in ["plant", "sensors", "supervisor", "actuators", "controller"] {
+        assert_eq!(l["loop_allocations_own"][node], 0, "{node}");
+    }
+    eprintln!(
+        "with the live view and two clients (one stalled): deadline misses {}; view {}",
+        l["deadline_misses"], l["live"]
+    );
+}

@@ -15,7 +15,7 @@ use toml::Spanned;
 pub const MAX_ROWS: f64 = 500_000.0;
 
 /// The sections of [`Config`], as they are spelled in the file.
-pub const SECTIONS: [&str; 11] = [
+pub const SECTIONS: [&str; 12] = [
     "run",
     "vehicle",
     "contact",
@@ -26,6 +26,7 @@ pub const SECTIONS: [&str; 11] = [
     "supervisor",
     "launch",
     "recording",
+    "live",
     "io",
 ];
 
@@ -87,6 +88,8 @@ pub struct Config {
     pub launch: LaunchConfig,
     /// Recording every topic of a run to `recording.mcap`.
     pub recording: RecordingConfig,
+    /// The live view in Foxglove (`launch --live`, `sim --live`).
+    pub live: LiveConfig,
     /// Process mode: where the sensors and actuators nodes get their
     /// measurements and send their demands (simulated, a UDP I/O link, or a
     /// recording).
@@ -246,6 +249,39 @@ pub struct RecordingConfig {
 impl Default for RecordingConfig {
     fn default() -> Self {
         Self { enabled: true }
+    }
+}
+
+/// `[live]`: the run served to the Foxglove app over its WebSocket
+/// protocol, live (see `tape::live`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
+pub struct LiveConfig {
+    /// Serve every `launch` (and `sim`, played at real time) without
+    /// `--live` on the command line.
+    pub enabled: bool,
+    /// Where the server listens: loopback by default; a vehicle network's
+    /// address (or `0.0.0.0`) lets a laptop on it connect. Port 0: any free
+    /// port (the run prints the one it got).
+    pub address: std::net::SocketAddr,
+    /// Messages the server queues per client before it drops that
+    /// client's oldest (about 0.2 s of a launch's 5 000 a second at 1024).
+    pub backlog: usize,
+}
+
+impl Default for LiveConfig {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            address: std::net::SocketAddr::from(([127, 0, 0, 1], 8765)),
+            backlog: 1024,
+        }
+    }
+}
+
+impl LiveConfig {
+    fn validate(&self) -> Result<(), ParamError> {
+        check_range("live.backlog", self.backlog as f64, 16.0, 1_000_000.0)
     }
 }
 
@@ -547,6 +583,7 @@ impl Config {
         self.supervisor.validate("supervisor").map_err(range)?;
         self.launch.validate().map_err(range)?;
         self.io.validate().map_err(range)?;
+        self.live.validate().map_err(range)?;
         if self.supervisor.end_stop_stroke_m >= self.actuators.linkage.stroke_limit_m {
             return Err(range(ParamError {
                 key: "supervisor.end-stop-stroke-m".into(),

@@ -5,7 +5,9 @@
 use rt_core::msg::{ActuatorState, Permit, SensorFrame};
 use std::path::Path;
 use tape::TapeWriter;
-pub use tape::{parse, read, wall_clock_ns, Channel, LaunchRecorder, RecordStats, Tape, FILE};
+pub use tape::{
+    parse, read, wall_clock_ns, Channel, LaunchRecorder, RecordStats, RecorderOutputs, Tape, FILE,
+};
 
 /// A simulation run's recorder: wraps the run's hooks, keeps every new
 /// sample of every topic as the run goes (by sequence number), and writes
@@ -127,6 +129,107 @@ impl<H: crate::simrun::Hooks> crate::simrun::Hooks for SimTap<'_, H> {
         actuators: Option<&ActuatorState>,
     ) {
         self.inner.after_tick(tick, permit, actuators);
+    }
+}
+
+/// A simulation played to the live view (`sim --live`): wraps the run's
+/// hooks, hands every new sample of every topic to the view as the run
+/// goes, and paces the run to `speed` times real time. Without a view it
+/// only passes the hooks through.
+pub struct LivePlay<'a, H: crate::simrun::Hooks> {
+    inner: &'a mut H,
+    feed: Option<tape::live::LiveFeed>,
+    last: [u64; 5],
+    /// Wall ns per tick (tick length over speed).
+    wall_per_tick_ns: f64,
+    start_ns: Option<u64>,
+}
+
+impl<'a, H: crate::simrun::Hooks> LivePlay<'a, H> {
+    /// Plays around `inner` to `feed` (none: no view, no pacing) at `speed`
+    /// times real time, ticks of `tick_ns`.
+    pub fn new(
+        inner: &'a mut H,
+        feed: Option<tape::live::LiveFeed>,
+        speed: f64,
+        tick_ns: u64,
+    ) -> Self {
+        Self {
+            inner,
+            feed,
+            last: [0; 5],
+            wall_per_tick_ns: tick_ns as f64 / speed,
+            start_ns: None,
+        }
+    }
+
+    /// Lets go of the view (the run is over).
+    pub fn close(&mut self) {
+        self.feed = None;
+    }
+}
+
+impl<H: crate::simrun::Hooks> crate::simrun::Hooks for LivePlay<'_, H> {
+    fn on_frame(&mut self, tick: u64, frame: &mut SensorFrame) {
+        self.inner.on_frame(tick, frame);
+    }
+    fn keep_frame(&mut self, tick: u64) -> bool {
+        self.inner.keep_frame(tick)
+    }
+    fn runs(&self, tick: u64, kind: rt_core::NodeKind) -> bool {
+        self.inner.runs(tick, kind)
+    }
+    fn on_actuator_state(&mut self, tick: u64, state: &mut ActuatorState) {
+        self.inner.on_actuator_state(tick, state);
+    }
+    fn before_tick(&mut self, tick: u64, plant: &mut plant::Plant) {
+        self.inner.before_tick(tick, plant);
+    }
+    fn applied(&mut self, tick: u64, forces_n: &[f64; rt_core::msg::WHEELSETS]) {
+        self.inner.applied(tick, forces_n);
+    }
+    fn observe(&mut self, tick: u64, s: &crate::simrun::Samples) {
+        self.inner.observe(tick, s);
+        let Some(feed) = &self.feed else {
+            return;
+        };
+        fn give<T>(feed: &tape::live::LiveFeed, last: &mut u64, ch: Channel, x: Option<T>)
+        where
+            T: rt_core::msg::Stamped + serde::Serialize + Copy + 'static,
+        {
+            if let Some(x) = x {
+                let seq = x.header().seq;
+                if seq != *last {
+                    *last = seq;
+                    feed.sample(ch, &x);
+                }
+            }
+        }
+        let l = &mut self.last;
+        give(feed, &mut l[0], Channel::Truth, s.truth);
+        give(feed, &mut l[1], Channel::Frame, s.frame);
+        give(feed, &mut l[2], Channel::Command, s.command);
+        give(feed, &mut l[3], Channel::Permit, s.permit);
+        give(feed, &mut l[4], Channel::State, s.state);
+    }
+    fn after_tick(
+        &mut self,
+        tick: u64,
+        permit: Option<&Permit>,
+        actuators: Option<&ActuatorState>,
+    ) {
+        self.inner.after_tick(tick, permit, actuators);
+        if self.feed.is_none() {
+            return;
+        }
+        // Paced on the monotonic clock: a played simulation is a viewer's
+        // job, not a node's 1 kHz loop.
+        let now = rt_core::exec::clock::monotonic_ns();
+        let start = *self.start_ns.get_or_insert(now);
+        let due = start + ((tick + 1) as f64 * self.wall_per_tick_ns) as u64;
+        if due > now + 1_000_000 {
+            rt_core::exec::clock::sleep_until(due);
+        }
     }
 }
 

@@ -26,6 +26,8 @@
 //! [`Tape`] (surviving damaged and truncated files), and
 //! [`LaunchRecorder`] is the launcher's recorder thread on iceoryx2.
 
+pub mod live;
+
 use anyhow::{bail, Context};
 use rt_core::msg::topic;
 use rt_core::msg::{ActuatorState, ControlCommand, Permit, PlantTruth, SensorFrame};
@@ -164,8 +166,17 @@ impl TapeWriter {
         stamp_ns: u64,
         msg: &T,
     ) -> anyhow::Result<()> {
-        self.buf.clear();
-        serde_json::to_writer(&mut self.buf, msg)?;
+        let mut buf = std::mem::take(&mut self.buf);
+        buf.clear();
+        serde_json::to_writer(&mut buf, msg)?;
+        let r = self.write_json(ch, stamp_ns, &buf);
+        self.buf = buf;
+        r
+    }
+
+    /// Writes one sample already serialised (as [`TapeWriter::write`]
+    /// does it: `serde_json`, the `rt_core::msg` type's fields).
+    pub fn write_json(&mut self, ch: Channel, stamp_ns: u64, json: &[u8]) -> anyhow::Result<()> {
         let i = ch as usize;
         self.seq[i] = self.seq[i].wrapping_add(1);
         self.writer.write_to_known_channel(
@@ -175,7 +186,7 @@ impl TapeWriter {
                 log_time: self.wall_zero_ns.saturating_add(stamp_ns),
                 publish_time: stamp_ns,
             },
-            &self.buf,
+            json,
         )?;
         // Every 100 ms of recorded time the file is complete up to here.
         self.unflushed_ns = stamp_ns;
@@ -353,34 +364,71 @@ pub fn read(path: &Path) -> anyhow::Result<Tape> {
 /// What a launch's recorder wrote.
 #[derive(Debug, Clone, Default, Serialize, serde::Deserialize, PartialEq)]
 pub struct RecordStats {
-    /// Messages written.
+    /// Messages written (to the file, or handed to the live view when the
+    /// run records no file).
     pub messages: u64,
     /// Samples the recorder missed (sequence gaps on its subscriptions).
     pub lost: u64,
 }
 
+/// Where a launch's recorder puts what it reads.
+pub struct RecorderOutputs {
+    /// The recording: its path and the run's config (TOML) for its
+    /// metadata; `None`: no file.
+    pub file: Option<(std::path::PathBuf, String)>,
+    /// The live view's feed, if the run serves one.
+    pub live: Option<live::LiveFeed>,
+}
+
 /// A launch's recorder: a thread of the launcher, at ordinary priority,
 /// that subscribes to every topic and writes each sample to the MCAP file
-/// every few milliseconds, off the nodes' 1 kHz paths (their publishers
-/// only hand one more subscriber the sample).
+/// (and hands it to the live view) every few milliseconds, off the nodes'
+/// 1 kHz paths (their publishers only hand one more subscriber the sample).
 pub struct LaunchRecorder {
     stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
     thread: std::thread::JoinHandle<anyhow::Result<RecordStats>>,
 }
 
+/// The recorder thread's outputs: the file, the live feed, and the buffer
+/// each sample is serialised into once for both.
+struct Outputs {
+    tape: Option<TapeWriter>,
+    live: Option<live::LiveFeed>,
+    buf: Vec<u8>,
+}
+
+impl Outputs {
+    fn put<T: Serialize + 'static>(
+        &mut self,
+        ch: Channel,
+        stamp_ns: u64,
+        x: &T,
+    ) -> anyhow::Result<()> {
+        self.buf.clear();
+        serde_json::to_writer(&mut self.buf, x)?;
+        if let Some(tape) = &mut self.tape {
+            tape.write_json(ch, stamp_ns, &self.buf)?;
+        }
+        if let Some(live) = &self.live {
+            let permit = (x as &dyn std::any::Any).downcast_ref::<Permit>();
+            live.json(ch, stamp_ns, &self.buf, permit);
+        }
+        Ok(())
+    }
+}
+
 impl LaunchRecorder {
     /// Subscribes (before returning, so no sample is missed) and starts
-    /// writing `path`.
+    /// writing to `outputs`.
     pub fn start(
-        path: &Path,
-        config: &str,
+        outputs: RecorderOutputs,
         prefix: &str,
         wall_zero_ns: u64,
     ) -> anyhow::Result<Self> {
         use std::sync::atomic::{AtomicBool, Ordering};
         let stop = std::sync::Arc::new(AtomicBool::new(false));
         let (ready_tx, ready_rx) = std::sync::mpsc::channel::<anyhow::Result<()>>();
-        let (path, config, prefix) = (path.to_path_buf(), config.to_string(), prefix.to_string());
+        let prefix = prefix.to_string();
         let flag = std::sync::Arc::clone(&stop);
         let thread = std::thread::Builder::new()
             .name("recorder".into())
@@ -394,10 +442,20 @@ impl LaunchRecorder {
                         ipc.subscriber::<Permit>(topic::PERMIT)?,
                         ipc.subscriber::<ActuatorState>(topic::STATE)?,
                     );
-                    let tape = TapeWriter::create(&path, &config, wall_zero_ns)?;
-                    Ok((ipc, subs, tape))
+                    let tape = match &outputs.file {
+                        Some((path, config)) => {
+                            Some(TapeWriter::create(path, config, wall_zero_ns)?)
+                        }
+                        None => None,
+                    };
+                    let out = Outputs {
+                        tape,
+                        live: outputs.live,
+                        buf: Vec::with_capacity(2048),
+                    };
+                    Ok((ipc, subs, out))
                 })();
-                let (ipc, mut subs, mut tape) = match setup {
+                let (ipc, mut subs, mut out) = match setup {
                     Ok(x) => {
                         let _ = ready_tx.send(Ok(()));
                         x
@@ -416,11 +474,11 @@ impl LaunchRecorder {
                         Ok(n) => stats.messages += n,
                         Err(e) => failed = Some(e),
                     };
-                    put(drain_to(&mut subs.0, &mut tape, Channel::Truth));
-                    put(drain_to(&mut subs.1, &mut tape, Channel::Frame));
-                    put(drain_to(&mut subs.2, &mut tape, Channel::Command));
-                    put(drain_to(&mut subs.3, &mut tape, Channel::Permit));
-                    put(drain_to(&mut subs.4, &mut tape, Channel::State));
+                    put(drain_to(&mut subs.0, &mut out, Channel::Truth));
+                    put(drain_to(&mut subs.1, &mut out, Channel::Frame));
+                    put(drain_to(&mut subs.2, &mut out, Channel::Command));
+                    put(drain_to(&mut subs.3, &mut out, Channel::Permit));
+                    put(drain_to(&mut subs.4, &mut out, Channel::State));
                     if last || failed.is_some() {
                         break;
                     }
@@ -438,7 +496,9 @@ impl LaunchRecorder {
                 if let Some(e) = failed {
                     return Err(e.context("writing the recording"));
                 }
-                tape.finish()?;
+                if let Some(tape) = out.tape {
+                    tape.finish()?;
+                }
                 Ok(stats)
             })
             .context("starting the recorder thread")?;
@@ -462,21 +522,26 @@ impl LaunchRecorder {
     }
 }
 
-/// Writes every sample waiting on `sub` to `tape` on channel `ch`, oldest
+/// Writes every sample waiting on `sub` to `out` on channel `ch`, oldest
 /// first; returns how many.
 fn drain_to<T>(
     sub: &mut rt_core::ipc::IpcSubscriber<T>,
-    tape: &mut TapeWriter,
+    out: &mut Outputs,
     ch: Channel,
 ) -> anyhow::Result<u64>
 where
-    T: std::fmt::Debug + rt_core::ipc::ZeroCopySend + Copy + rt_core::msg::Stamped + Serialize,
+    T: std::fmt::Debug
+        + rt_core::ipc::ZeroCopySend
+        + Copy
+        + rt_core::msg::Stamped
+        + Serialize
+        + 'static,
 {
     let mut n = 0;
     let mut result = Ok(());
     let mut put = |x: &T| {
         if result.is_ok() {
-            result = tape.write(ch, x.header().stamp_ns, x);
+            result = out.put(ch, x.header().stamp_ns, x);
             n += 1;
         }
     };

@@ -42,6 +42,8 @@ pub struct Args {
     /// config asks, 6 when not.
     #[arg(long)]
     pub check: bool,
+    #[command(flatten)]
+    pub live: super::LiveArg,
 }
 
 /// Exit code of `launch --check` when the machine refuses part of what the
@@ -60,6 +62,7 @@ pub const EXIT_FAULT_LATCHED: u8 = 5;
 /// Runs `railsteer launch`; returns the exit code.
 pub fn run(args: Args) -> anyhow::Result<u8> {
     let mut cfg = super::load_config(args.config.as_deref())?;
+    args.live.apply(&mut cfg)?;
     if let Some(r) = args.replay {
         cfg.io.backend = railsteer::config::IoBackend::Replay;
         cfg.io.replay = std::path::absolute(&r).unwrap_or(r);

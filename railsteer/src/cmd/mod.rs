@@ -76,3 +76,37 @@ pub fn wall_now() -> std::time::Instant {
 pub fn wall_seconds_since(t0: std::time::Instant) -> f64 {
     t0.elapsed().as_secs_f64()
 }
+
+/// `--live [ADDR]`: serve the run live to the Foxglove app, on ADDR or,
+/// given bare, on the config's `live.address`.
+#[derive(clap::Args)]
+pub struct LiveArg {
+    /// Serve the run live to the Foxglove app over its WebSocket protocol,
+    /// on ADDR (host:port; port 0 picks a free one) [default address: the
+    /// config's `live.address`, 127.0.0.1:8765]. `[live] enabled = true`
+    /// in the config does the same without the option.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "")]
+    pub live: Option<String>,
+}
+
+impl LiveArg {
+    /// Applies the option to `cfg`'s `[live]`; a malformed address is an
+    /// error naming `--live`.
+    pub fn apply(&self, cfg: &mut Config) -> Result<(), ConfigError> {
+        let Some(a) = &self.live else {
+            return Ok(());
+        };
+        cfg.live.enabled = true;
+        if !a.is_empty() {
+            cfg.live.address = a.parse().map_err(|_| ConfigError::Range {
+                path: "--live".into(),
+                error: rt_core::param::ParamError {
+                    key: "--live".into(),
+                    value: a.clone(),
+                    expected: "an address host:port, e.g. 127.0.0.1:8765 or 0.0.0.0:8765".into(),
+                },
+            })?;
+        }
+        Ok(())
+    }
+}

@@ -16,6 +16,14 @@ pub struct Args {
     #[arg(long)]
     pub faults: Option<std::path::PathBuf>,
     #[command(flatten)]
+    pub live: super::LiveArg,
+    /// With the live view: play at this many times real time.
+    #[arg(long, default_value_t = 1.0, value_name = "X")]
+    pub speed: f64,
+    /// With the live view: wait for the first client before playing.
+    #[arg(long)]
+    pub wait: bool,
+    #[command(flatten)]
     run: super::RunArgs,
 }
 
@@ -40,6 +48,7 @@ impl From<VehicleArg> for Variant {
 /// Runs `railsteer sim`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let mut cfg = args.run.load()?;
+    args.live.apply(&mut cfg)?;
     if let Some(v) = args.vehicle {
         cfg.run.vehicle = v.into();
     }
@@ -61,13 +70,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         cfg.actuators.linkage.locked_yaw_stiffness_n_m_per_rad,
     );
     let wall_zero = stack::recording::wall_clock_ns();
-    let mut tap = stack::recording::SimTap::new(&mut injector);
+    let view = start_view(&cfg, &args, wall_zero)?;
+    let mut play = stack::recording::LivePlay::new(
+        &mut injector,
+        view.as_ref().map(tape::live::LiveView::feed),
+        args.speed,
+        cfg.run.tick_us * 1000,
+    );
+    let mut tap = stack::recording::SimTap::new(&mut play);
     let out = if cfg.recording.enabled {
         simrun::run_with(&cfg, variant, &mut tap)
     } else {
         simrun::run_with(&cfg, variant, tap.inner_mut())
     };
     let wall_s = super::wall_seconds_since(t0);
+    tap.inner_mut().close();
     let dir = new_run_dir(args_out, &format!("sim-{}", variant.name()))?;
     let summary = write_sim_run(&dir, &cfg, &out, cfg.run.duration_s / wall_s.max(1e-9))
         .with_context(|| format!("writing run folder {}", dir.display()))?;
@@ -75,12 +92,66 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let path = dir.join(stack::recording::FILE);
         tap.write(&path, &cfg.to_toml(), wall_zero)?;
     }
+    if let Some(v) = view {
+        let stats = v.finish();
+        eprintln!(
+            "live view: {} messages served, {} dropped behind, at most {} client(s)",
+            stats.messages, stats.dropped, stats.clients_max
+        );
+        let path = dir.join("live.json");
+        std::fs::write(&path, serde_json::to_string_pretty(&stats)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
     if json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         print_table(&summary, &dir);
     }
     Ok(())
+}
+
+/// The live view of `sim --live`, started (and its first client awaited
+/// with `--wait`); `None` without the option or `[live] enabled`.
+fn start_view(
+    cfg: &railsteer::config::Config,
+    args: &Args,
+    wall_zero_ns: u64,
+) -> anyhow::Result<Option<tape::live::LiveView>> {
+    if !cfg.live.enabled {
+        return Ok(None);
+    }
+    if !(args.speed.is_finite() && args.speed > 0.0 && args.speed <= 10_000.0) {
+        return Err(railsteer::config::ConfigError::Range {
+            path: "--speed".into(),
+            error: rt_core::param::ParamError {
+                key: "--speed".into(),
+                value: format!("{:?}", args.speed),
+                expected: "a factor of real time in (0, 10000]".into(),
+            },
+        }
+        .into());
+    }
+    let v = tape::live::LiveView::start(tape::live::LiveOptions {
+        address: cfg.live.address,
+        backlog: cfg.live.backlog,
+        name: format!("railsteer sim {}", cfg.run.vehicle.name()),
+        config: cfg.to_toml(),
+        wall_zero_ns,
+        describe_fault: railsteer::live::describe_fault,
+    })?;
+    eprintln!(
+        "live view: {} (open it in the Foxglove app: Open connection, Foxglove WebSocket; \
+         docs/foxglove-layout.json has the panels); playing at {}x real time",
+        v.url(),
+        args.speed
+    );
+    if args.wait {
+        eprintln!("waiting for the first client (Ctrl-C stops)");
+        while v.clients() == 0 {
+            rt_core::exec::clock::sleep_until(rt_core::exec::clock::monotonic_ns() + 50_000_000);
+        }
+    }
+    Ok(Some(v))
 }
 
 pub fn print_table(s: &Summary, dir: &std::path::Path) {

@@ -145,6 +145,8 @@ pub(super) fn gather(
         replay,
         host,
         load,
+        live: read_json(&dir.join("nodes").join("live.json")).ok(),
+        recorder: read_json(&dir.join("nodes").join("recorder.json")).ok(),
     };
     Ok(write_launch_run(dir, cfg, &outcome, launch)?)
 }

@@ -50,6 +50,10 @@ use set::{NodeCommand, ProcessSet};
 use signals::SignalFaults;
 use stale::remove_stale_runs;
 
+/// The file in a run folder that holds the live view's `ws://` address
+/// (with `launch --live`).
+pub const LIVE_URL: &str = "live-view.url";
+
 /// What the user asked for.
 #[derive(Debug, Clone)]
 pub struct LaunchOptions {
@@ -203,6 +207,16 @@ pub fn launch(opts: LaunchOptions) -> anyhow::Result<LaunchOutcome> {
             .into());
         }
     }
+    if cfg.live.enabled {
+        // Refuse an address the view cannot listen on before anything is
+        // made (the view binds it again once the run folder exists).
+        std::net::TcpListener::bind(cfg.live.address).with_context(|| {
+            format!(
+                "starting the live view on {} (is the address taken, or not this machine's?)",
+                cfg.live.address
+            )
+        })?;
+    }
     let stem = match cfg.io.backend {
         IoBackend::Sim => "launch-active",
         IoBackend::Udp => "launch-udp",
@@ -323,11 +337,41 @@ fn run_launch(
     let ipc = IpcNode::new("launcher", prefix)?;
     let obs = Observer::new(&ipc)?;
     let epoch = monotonic_ns();
+    // The live view, fed by the recorder (never by the nodes).
+    let view = if cfg.live.enabled {
+        let v = tape::live::LiveView::start(tape::live::LiveOptions {
+            address: cfg.live.address,
+            backlog: cfg.live.backlog,
+            name: format!(
+                "railsteer {}",
+                dir.file_name().unwrap_or_default().to_string_lossy()
+            ),
+            config: cfg.to_toml(),
+            wall_zero_ns: wall_ns_at(epoch),
+            describe_fault: crate::live::describe_fault,
+        })?;
+        eprintln!(
+            "live view: {} (open it in the Foxglove app: Open connection, Foxglove WebSocket; \
+             docs/foxglove-layout.json has the panels)",
+            v.url()
+        );
+        // For tools that attach to the run: where its view listens.
+        let url = dir.join(LIVE_URL);
+        std::fs::write(&url, v.url()).with_context(|| format!("writing {}", url.display()))?;
+        Some(v)
+    } else {
+        None
+    };
     // The recorder subscribes before any node publishes.
-    let recorder = if cfg.recording.enabled {
+    let recorder = if cfg.recording.enabled || view.is_some() {
         Some(stack::recording::LaunchRecorder::start(
-            &dir.join(stack::recording::FILE),
-            &cfg.to_toml(),
+            stack::recording::RecorderOutputs {
+                file: cfg
+                    .recording
+                    .enabled
+                    .then(|| (dir.join(stack::recording::FILE), cfg.to_toml())),
+                live: view.as_ref().map(tape::live::LiveView::feed),
+            },
             prefix,
             wall_ns_at(epoch),
         )?)
@@ -374,6 +418,9 @@ fn run_launch(
             if let Some(r) = recorder {
                 let _ = r.finish();
             }
+            if let Some(v) = view {
+                v.finish();
+            }
             drop(set);
             drop(ipc);
             return Err(e);
@@ -411,7 +458,20 @@ fn run_launch(
     });
     let clean = run.exits.iter().all(|e| e.clean);
     if let Some(r) = recorder {
-        finish_recording(r, dir);
+        finish_recording(r, dir, cfg.recording.enabled);
+    }
+    if let Some(v) = view {
+        let stats = v.finish();
+        tracing::info!(
+            "live view: {} messages served, {} dropped behind, at most {} client(s)",
+            stats.messages,
+            stats.dropped,
+            stats.clients_max
+        );
+        let _ = std::fs::write(
+            dir.join("nodes").join("live.json"),
+            serde_json::to_string_pretty(&stats).unwrap_or_default(),
+        );
     }
     drop(set);
     drop(ipc);
@@ -451,13 +511,17 @@ fn report_attestations(cfg: &Config, dir: &Path) {
 }
 
 /// Ends the recording and writes its counts to `nodes/recorder.json`.
-fn finish_recording(recorder: stack::recording::LaunchRecorder, dir: &Path) {
+fn finish_recording(recorder: stack::recording::LaunchRecorder, dir: &Path, to_file: bool) {
     match recorder.finish() {
         Ok(stats) => {
             tracing::info!(
                 "recorded {} messages to {} ({} missed)",
                 stats.messages,
-                stack::recording::FILE,
+                if to_file {
+                    stack::recording::FILE
+                } else {
+                    "the live view only"
+                },
                 stats.lost
             );
             let _ = std::fs::write(

@@ -118,14 +118,10 @@ impl Observer {
                 .map_or(f64::NAN, |c| c.reference_m[w] * 1e3);
             x.force_kn = self.last_state.map_or(0.0, |a| a.force_n[w] * 1e-3);
         }
-        let fault = self.last_permit.and_then(|p| {
-            let code = supervisor::FaultCode::from_u16(p.fault_code)?;
-            Some(format!(
-                "{} at {}",
-                code.name(),
-                supervisor::fault::source::describe(p.fault_source)
-            ))
-        });
+        let fault = self
+            .last_permit
+            .filter(|p| p.fault_code != 0)
+            .map(|p| crate::live::describe_fault(p.fault_code, p.fault_source));
         crate::live::LiveStatus {
             run: run.display().to_string(),
             elapsed_s,
