@@ -555,14 +555,11 @@ fn sim_plays_to_a_foxglove_client_at_the_asked_speed() {
     let got = common::foxglove::read_for(&mut c, std::time::Duration::from_secs(30)).unwrap();
     let o = child.wait_with_output().unwrap();
     let s = json(&o);
+    // Served at `live.rate-hz` (250 by default): every fourth frame of the
+    // 1 kHz loop, in order (the first ones may go before the subscription).
     let seq = common::foxglove::seqs(&got["sensors/frame"]);
-    assert!(seq.windows(2).all(|w| w[1] > w[0]), "frames in order");
-    // Subscribed while the first ticks were played: nearly all of 2000.
-    assert!(
-        seq.len() > 1500 && seq.len() <= 2000,
-        "{} frames",
-        seq.len()
-    );
+    assert!(seq.windows(2).all(|w| w[1] == w[0] + 4), "every 4th frame");
+    assert!(seq.len() > 400 && seq.len() <= 500, "{} frames", seq.len());
     // Paced: it cannot have run faster than asked (a slow machine only
     // makes it slower).
     let factor = s["realtime_factor"].as_f64().unwrap();
@@ -570,7 +567,9 @@ fn sim_plays_to_a_foxglove_client_at_the_asked_speed() {
     let dir = only_run_dir(&tmp.path().join("runs"));
     let live: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("live.json")).unwrap()).unwrap();
-    // Every tick's truth, frame, command, permit and actuator state.
-    assert_eq!(live["messages"], 5 * 2000, "{live}");
+    // Every tick's truth, frame, command, permit and actuator state was
+    // handed to the view, a quarter of them served.
+    assert_eq!(live["messages"], 5 * 500, "{live}");
+    assert_eq!(live["decimated"], 5 * 1500, "{live}");
     assert_eq!(live["dropped"], 0, "{live}");
 }

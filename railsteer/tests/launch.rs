@@ -1351,7 +1351,9 @@ fn a_foxglove_client_watches_a_launch_live_and_a_stalled_one_slows_nothing() {
         let p = prefix(&format!("fox{i}"));
         let child = start_with(
             tmp.path(),
-            &config(tmp.path(), &p, 8.0),
+            // Every sample served (1 kHz a topic, about 20 MB in the run),
+            // so the stalled client's socket buffers cannot hold it all.
+            &short_curve(tmp.path(), &p, 8.0, "[live]\nrate-hz = 0\n"),
             &["--live".as_ref(), "127.0.0.1:0".as_ref()],
         );
         let url_file = run_dir(tmp.path()).join("live-view.url");
@@ -1456,6 +1458,7 @@ fn a_foxglove_client_watches_a_launch_live_and_a_stalled_one_slows_nothing() {
     // The recorder handed the view every sample it recorded, none dropped
     // behind, and it missed none itself.
     assert_eq!(l["live"]["messages"], l["recorder"]["messages"], "{l}");
+    assert_eq!(l["live"]["decimated"], 0, "{l}");
     assert_eq!(l["live"]["dropped"], 0, "{l}");
     assert_eq!(l["recorder"]["lost"], 0, "{l}");
     assert!(l["live"]["clients_max"].as_u64().unwrap() >= 2, "{l}");

@@ -267,6 +267,11 @@ pub struct LiveConfig {
     /// Messages the server queues per client before it drops that
     /// client's oldest (about 0.2 s of a launch's 5 000 a second at 1024).
     pub backlog: usize,
+    /// Samples served per topic and second, at most: 250 shows the 30 Hz
+    /// bogie modes and keeps the loopback traffic (whose kernel work
+    /// preempts the real-time nodes) at a quarter of every sample's;
+    /// 0 serves every sample (1 kHz).
+    pub rate_hz: f64,
 }
 
 impl Default for LiveConfig {
@@ -275,13 +280,15 @@ impl Default for LiveConfig {
             enabled: false,
             address: std::net::SocketAddr::from(([127, 0, 0, 1], 8765)),
             backlog: 1024,
+            rate_hz: 250.0,
         }
     }
 }
 
 impl LiveConfig {
     fn validate(&self) -> Result<(), ParamError> {
-        check_range("live.backlog", self.backlog as f64, 16.0, 1_000_000.0)
+        check_range("live.backlog", self.backlog as f64, 16.0, 1_000_000.0)?;
+        check_range("live.rate-hz", self.rate_hz, 0.0, 100_000.0)
     }
 }
 

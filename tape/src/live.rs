@@ -12,7 +12,8 @@
 //! simulation's hooks) never waits for the view: it hands each sample to
 //! the view's own thread through a bounded queue and counts, instead of
 //! queueing, what does not fit ([`LiveStats::dropped`]). The view's thread
-//! logs into the SDK, which queues up to `backlog` messages per client and
+//! serves each topic at most `rate_hz` times a second (the samples on a
+//! grid of that period; 0: every sample) and logs into the SDK, which queues up to `backlog` messages per client and
 //! drops a slow client's oldest messages beyond that (the SDK does not
 //! count those).
 
@@ -41,6 +42,8 @@ pub struct LiveOptions {
     pub address: SocketAddr,
     /// Messages queued per client before its oldest are dropped.
     pub backlog: usize,
+    /// Samples served per topic and second, at most (0: every sample).
+    pub rate_hz: f64,
     /// The server's name, as the Foxglove app shows it.
     pub name: String,
     /// The run's effective config (TOML), sent as server info.
@@ -59,6 +62,8 @@ pub struct LiveStats {
     pub address: String,
     /// Samples logged to the SDK.
     pub messages: u64,
+    /// Samples left out to keep each topic at the configured rate.
+    pub decimated: u64,
     /// Samples the feeder dropped because the view's thread was behind.
     pub dropped: u64,
     /// Log entries on [`LOG_TOPIC`].
@@ -178,6 +183,12 @@ impl LiveView {
             wall_zero_ns: opts.wall_zero_ns,
             describe_fault: opts.describe_fault,
             last: None,
+            every_ns: if opts.rate_hz > 0.0 {
+                (1e9 / opts.rate_hz) as u64
+            } else {
+                0
+            },
+            next_ns: [0; CHANNELS.len()],
             stats: LiveStats {
                 address: address.to_string(),
                 ..LiveStats::default()
@@ -254,6 +265,10 @@ struct Viewer {
     wall_zero_ns: u64,
     describe_fault: fn(u16, u16) -> String,
     last: Option<(u8, u16, u16)>,
+    /// The decimation's period, ns (0: none).
+    every_ns: u64,
+    /// Per channel, the stamp from which the next sample is served.
+    next_ns: [u64; CHANNELS.len()],
     stats: LiveStats,
 }
 
@@ -262,12 +277,23 @@ impl Viewer {
         let mut next_count_ns = 0;
         while let Ok(item) = rx.recv() {
             let log_time = self.wall_zero_ns.saturating_add(item.stamp_ns);
-            self.channels[item.ch as usize]
-                .log_with_meta(&item.json, PartialMetadata::with_log_time(log_time));
-            self.stats.messages += 1;
+            // Every permit counts for the log, served or not.
             if let Some(p) = item.permit {
                 self.permit(log_time, &p);
             }
+            let i = item.ch as usize;
+            if item.stamp_ns < self.next_ns[i] {
+                self.stats.decimated += 1;
+                continue;
+            }
+            // On the grid of the period, so the served rate holds whatever
+            // the samples' jitter.
+            self.next_ns[i] = item
+                .stamp_ns
+                .checked_div(self.every_ns)
+                .map_or(0, |k| (k + 1) * self.every_ns);
+            self.channels[i].log_with_meta(&item.json, PartialMetadata::with_log_time(log_time));
+            self.stats.messages += 1;
             if item.stamp_ns >= next_count_ns {
                 next_count_ns = item.stamp_ns + 100_000_000;
                 let n = self.server.client_count() as u64;

@@ -134,6 +134,7 @@ fn start_view(
     let v = tape::live::LiveView::start(tape::live::LiveOptions {
         address: cfg.live.address,
         backlog: cfg.live.backlog,
+        rate_hz: cfg.live.rate_hz,
         name: format!("railsteer sim {}", cfg.run.vehicle.name()),
         config: cfg.to_toml(),
         wall_zero_ns,

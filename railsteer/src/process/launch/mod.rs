@@ -342,6 +342,7 @@ fn run_launch(
         let v = tape::live::LiveView::start(tape::live::LiveOptions {
             address: cfg.live.address,
             backlog: cfg.live.backlog,
+            rate_hz: cfg.live.rate_hz,
             name: format!(
                 "railsteer {}",
                 dir.file_name().unwrap_or_default().to_string_lossy()
