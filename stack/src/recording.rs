@@ -1,6 +1,6 @@
 //! Recordings of runs: the MCAP format and the launcher's recorder are
-//! the [`tape`] crate; here is the simulation runs' recorder, [`SimTap`],
-//! which records through the graph's hooks.
+//! the [`tape`] crate; here is the simulation runs' tap, [`SimTap`],
+//! which records, and plays to the live view, through the graph's hooks.
 
 use rt_core::msg::{ActuatorState, Permit, SensorFrame};
 use std::path::Path;
@@ -9,13 +9,25 @@ pub use tape::{
     parse, read, wall_clock_ns, Channel, LaunchRecorder, RecordStats, RecorderOutputs, Tape, FILE,
 };
 
-/// A simulation run's recorder: wraps the run's hooks, keeps every new
-/// sample of every topic as the run goes (by sequence number), and writes
-/// them once the run is over.
+/// A simulation run's tap: wraps the run's hooks, finds every new sample
+/// of every topic as the run goes (by sequence number), keeps it for the
+/// recording written once the run is over, and, with a live view
+/// ([`SimTap::with_live`], `sim --live`), hands it to the view and paces
+/// the run to real time.
 pub struct SimTap<'a, H: crate::simrun::Hooks> {
     inner: &'a mut H,
     last: [u64; 5],
+    record: bool,
     tape: Tape,
+    play: Option<Play>,
+}
+
+/// A run played to the live view.
+struct Play {
+    feed: tape::live::LiveFeed,
+    /// Wall ns per tick (tick length over speed).
+    wall_per_tick_ns: f64,
+    start_ns: Option<u64>,
 }
 
 impl<'a, H: crate::simrun::Hooks> SimTap<'a, H> {
@@ -24,13 +36,32 @@ impl<'a, H: crate::simrun::Hooks> SimTap<'a, H> {
         Self {
             inner,
             last: [0; 5],
+            record: true,
             tape: Tape::default(),
+            play: None,
         }
     }
 
-    /// The hooks it wraps (a run that records nothing).
-    pub fn inner_mut(&mut self) -> &mut H {
-        self.inner
+    /// Keeps nothing for a recording (`[recording] enabled = false`).
+    pub fn without_recording(mut self) -> Self {
+        self.record = false;
+        self
+    }
+
+    /// Also plays the run to `feed` at `speed` times real time, ticks of
+    /// `tick_ns`.
+    pub fn with_live(mut self, feed: tape::live::LiveFeed, speed: f64, tick_ns: u64) -> Self {
+        self.play = Some(Play {
+            feed,
+            wall_per_tick_ns: tick_ns as f64 / speed,
+            start_ns: None,
+        });
+        self
+    }
+
+    /// Lets go of the live view (the run is over).
+    pub fn close_live(&mut self) {
+        self.play = None;
     }
 
     /// Writes what was recorded to `path`, with the run's `config` (TOML);
@@ -106,111 +137,67 @@ impl<H: crate::simrun::Hooks> crate::simrun::Hooks for SimTap<'_, H> {
     }
     fn observe(&mut self, tick: u64, s: &crate::simrun::Samples) {
         self.inner.observe(tick, s);
-        fn keep<T: rt_core::msg::Stamped + Copy>(last: &mut u64, x: Option<T>, to: &mut Vec<T>) {
-            if let Some(x) = x {
-                let seq = x.header().seq;
-                if seq != *last {
-                    *last = seq;
-                    to.push(x);
-                }
-            }
-        }
-        let t = &mut self.tape;
-        keep(&mut self.last[0], s.truth, &mut t.truth);
-        keep(&mut self.last[1], s.frame, &mut t.frames);
-        keep(&mut self.last[2], s.command, &mut t.commands);
-        keep(&mut self.last[3], s.permit, &mut t.permits);
-        keep(&mut self.last[4], s.state, &mut t.states);
-    }
-    fn after_tick(
-        &mut self,
-        tick: u64,
-        permit: Option<&Permit>,
-        actuators: Option<&ActuatorState>,
-    ) {
-        self.inner.after_tick(tick, permit, actuators);
-    }
-}
-
-/// A simulation played to the live view (`sim --live`): wraps the run's
-/// hooks, hands every new sample of every topic to the view as the run
-/// goes, and paces the run to `speed` times real time. Without a view it
-/// only passes the hooks through.
-pub struct LivePlay<'a, H: crate::simrun::Hooks> {
-    inner: &'a mut H,
-    feed: Option<tape::live::LiveFeed>,
-    last: [u64; 5],
-    /// Wall ns per tick (tick length over speed).
-    wall_per_tick_ns: f64,
-    start_ns: Option<u64>,
-}
-
-impl<'a, H: crate::simrun::Hooks> LivePlay<'a, H> {
-    /// Plays around `inner` to `feed` (none: no view, no pacing) at `speed`
-    /// times real time, ticks of `tick_ns`.
-    pub fn new(
-        inner: &'a mut H,
-        feed: Option<tape::live::LiveFeed>,
-        speed: f64,
-        tick_ns: u64,
-    ) -> Self {
-        Self {
-            inner,
-            feed,
-            last: [0; 5],
-            wall_per_tick_ns: tick_ns as f64 / speed,
-            start_ns: None,
-        }
-    }
-
-    /// Lets go of the view (the run is over).
-    pub fn close(&mut self) {
-        self.feed = None;
-    }
-}
-
-impl<H: crate::simrun::Hooks> crate::simrun::Hooks for LivePlay<'_, H> {
-    fn on_frame(&mut self, tick: u64, frame: &mut SensorFrame) {
-        self.inner.on_frame(tick, frame);
-    }
-    fn keep_frame(&mut self, tick: u64) -> bool {
-        self.inner.keep_frame(tick)
-    }
-    fn runs(&self, tick: u64, kind: rt_core::NodeKind) -> bool {
-        self.inner.runs(tick, kind)
-    }
-    fn on_actuator_state(&mut self, tick: u64, state: &mut ActuatorState) {
-        self.inner.on_actuator_state(tick, state);
-    }
-    fn before_tick(&mut self, tick: u64, plant: &mut plant::Plant) {
-        self.inner.before_tick(tick, plant);
-    }
-    fn applied(&mut self, tick: u64, forces_n: &[f64; rt_core::msg::WHEELSETS]) {
-        self.inner.applied(tick, forces_n);
-    }
-    fn observe(&mut self, tick: u64, s: &crate::simrun::Samples) {
-        self.inner.observe(tick, s);
-        let Some(feed) = &self.feed else {
-            return;
-        };
-        fn give<T>(feed: &tape::live::LiveFeed, last: &mut u64, ch: Channel, x: Option<T>)
-        where
+        fn keep<T>(
+            last: &mut u64,
+            x: Option<T>,
+            ch: Channel,
+            to: Option<&mut Vec<T>>,
+            play: Option<&Play>,
+        ) where
             T: rt_core::msg::Stamped + serde::Serialize + Copy + 'static,
         {
-            if let Some(x) = x {
-                let seq = x.header().seq;
-                if seq != *last {
-                    *last = seq;
-                    feed.sample(ch, &x);
-                }
+            let Some(x) = x else {
+                return;
+            };
+            let seq = x.header().seq;
+            if seq == *last {
+                return;
+            }
+            *last = seq;
+            if let Some(to) = to {
+                to.push(x);
+            }
+            if let Some(p) = play {
+                p.feed.sample(ch, &x);
             }
         }
-        let l = &mut self.last;
-        give(feed, &mut l[0], Channel::Truth, s.truth);
-        give(feed, &mut l[1], Channel::Frame, s.frame);
-        give(feed, &mut l[2], Channel::Command, s.command);
-        give(feed, &mut l[3], Channel::Permit, s.permit);
-        give(feed, &mut l[4], Channel::State, s.state);
+        let (l, t, p) = (&mut self.last, &mut self.tape, self.play.as_ref());
+        let r = self.record;
+        keep(
+            &mut l[0],
+            s.truth,
+            Channel::Truth,
+            r.then_some(&mut t.truth),
+            p,
+        );
+        keep(
+            &mut l[1],
+            s.frame,
+            Channel::Frame,
+            r.then_some(&mut t.frames),
+            p,
+        );
+        keep(
+            &mut l[2],
+            s.command,
+            Channel::Command,
+            r.then_some(&mut t.commands),
+            p,
+        );
+        keep(
+            &mut l[3],
+            s.permit,
+            Channel::Permit,
+            r.then_some(&mut t.permits),
+            p,
+        );
+        keep(
+            &mut l[4],
+            s.state,
+            Channel::State,
+            r.then_some(&mut t.states),
+            p,
+        );
     }
     fn after_tick(
         &mut self,
@@ -219,14 +206,14 @@ impl<H: crate::simrun::Hooks> crate::simrun::Hooks for LivePlay<'_, H> {
         actuators: Option<&ActuatorState>,
     ) {
         self.inner.after_tick(tick, permit, actuators);
-        if self.feed.is_none() {
+        let Some(play) = &mut self.play else {
             return;
-        }
+        };
         // Paced on the monotonic clock: a played simulation is a viewer's
         // job, not a node's 1 kHz loop.
         let now = rt_core::exec::clock::monotonic_ns();
-        let start = *self.start_ns.get_or_insert(now);
-        let due = start + ((tick + 1) as f64 * self.wall_per_tick_ns) as u64;
+        let start = *play.start_ns.get_or_insert(now);
+        let due = start + ((tick + 1) as f64 * play.wall_per_tick_ns) as u64;
         if due > now + 1_000_000 {
             rt_core::exec::clock::sleep_until(due);
         }

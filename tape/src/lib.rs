@@ -109,6 +109,19 @@ fn schema_for<T: Serialize + Default>(name: &str) -> Vec<u8> {
     serde_json::to_vec_pretty(&s).unwrap_or_default()
 }
 
+/// The JSON schema of channel `ch`'s samples (the recording's and the
+/// live view's).
+fn schema_data(ch: Channel) -> Vec<u8> {
+    let name = CHANNELS[ch as usize].2;
+    match ch {
+        Channel::Truth => schema_for::<PlantTruth>(name),
+        Channel::Frame => schema_for::<SensorFrame>(name),
+        Channel::Command => schema_for::<ControlCommand>(name),
+        Channel::Permit => schema_for::<Permit>(name),
+        Channel::State => schema_for::<ActuatorState>(name),
+    }
+}
+
 /// Writes a recording.
 pub struct TapeWriter {
     writer: mcap::Writer<BufWriter<File>>,
@@ -134,14 +147,7 @@ impl TapeWriter {
             .with_context(|| format!("writing {}", path.display()))?;
         let mut ids = [0u16; 5];
         for (ch, topic, schema) in CHANNELS {
-            let data = match ch {
-                Channel::Truth => schema_for::<PlantTruth>(schema),
-                Channel::Frame => schema_for::<SensorFrame>(schema),
-                Channel::Command => schema_for::<ControlCommand>(schema),
-                Channel::Permit => schema_for::<Permit>(schema),
-                Channel::State => schema_for::<ActuatorState>(schema),
-            };
-            let sid = writer.add_schema(schema, "jsonschema", &data)?;
+            let sid = writer.add_schema(schema, "jsonschema", &schema_data(ch))?;
             ids[ch as usize] = writer.add_channel(sid, topic, "json", &BTreeMap::new())?;
         }
         writer.write_metadata(&mcap::records::Metadata {

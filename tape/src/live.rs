@@ -17,11 +17,11 @@
 //! drops a slow client's oldest messages beyond that (the SDK does not
 //! count those).
 
-use crate::{schema_for, Channel, CHANNELS};
+use crate::{schema_data, Channel, CHANNELS};
 use anyhow::Context as _;
 use foxglove::messages::{log::Level, Log, Timestamp};
 use foxglove::{PartialMetadata, RawChannel, Schema};
-use rt_core::msg::{ActuatorState, ControlCommand, Mode, Permit, PlantTruth, SensorFrame};
+use rt_core::msg::{Mode, Permit};
 use serde::Serialize;
 use std::collections::HashMap;
 use std::net::SocketAddr;
@@ -137,17 +137,10 @@ impl LiveView {
         let ctx = foxglove::Context::new();
         let mut channels = Vec::with_capacity(CHANNELS.len());
         for (ch, topic, schema) in CHANNELS {
-            let data = match ch {
-                Channel::Truth => schema_for::<PlantTruth>(schema),
-                Channel::Frame => schema_for::<SensorFrame>(schema),
-                Channel::Command => schema_for::<ControlCommand>(schema),
-                Channel::Permit => schema_for::<Permit>(schema),
-                Channel::State => schema_for::<ActuatorState>(schema),
-            };
             let c = ctx
                 .channel_builder(topic)
                 .message_encoding("json")
-                .schema(Schema::new(schema, "jsonschema", data))
+                .schema(Schema::new(schema, "jsonschema", schema_data(ch)))
                 .build_raw()
                 .with_context(|| format!("the live view's channel `{topic}`"))?;
             channels.push(c);
@@ -347,6 +340,7 @@ impl Viewer {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rt_core::msg::{ActuatorState, ControlCommand, PlantTruth, SensorFrame};
 
     /// The JSON of a default sample of the channel named `topic`.
     fn sample_of(topic: &str) -> Option<serde_json::Value> {

@@ -71,20 +71,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     let wall_zero = stack::recording::wall_clock_ns();
     let view = start_view(&cfg, &args, wall_zero)?;
-    let mut play = stack::recording::LivePlay::new(
-        &mut injector,
-        view.as_ref().map(tape::live::LiveView::feed),
-        args.speed,
-        cfg.run.tick_us * 1000,
-    );
-    let mut tap = stack::recording::SimTap::new(&mut play);
-    let out = if cfg.recording.enabled {
-        simrun::run_with(&cfg, variant, &mut tap)
-    } else {
-        simrun::run_with(&cfg, variant, tap.inner_mut())
-    };
+    let mut tap = stack::recording::SimTap::new(&mut injector);
+    if !cfg.recording.enabled {
+        tap = tap.without_recording();
+    }
+    if let Some(v) = &view {
+        tap = tap.with_live(v.feed(), args.speed, cfg.run.tick_us * 1000);
+    }
+    let out = simrun::run_with(&cfg, variant, &mut tap);
     let wall_s = super::wall_seconds_since(t0);
-    tap.inner_mut().close();
+    tap.close_live();
     let dir = new_run_dir(args_out, &format!("sim-{}", variant.name()))?;
     let summary = write_sim_run(&dir, &cfg, &out, cfg.run.duration_s / wall_s.max(1e-9))
         .with_context(|| format!("writing run folder {}", dir.display()))?;
