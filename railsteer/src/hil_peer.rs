@@ -74,8 +74,9 @@ pub struct PeerReport {
     pub deadline_misses: u64,
     /// Run time of the first simulated tick, ns.
     pub run_start_ns: u64,
-    /// Ticks at which the box's watchdog had withdrawn the permit of an
-    /// actuator the last demand had permitted.
+    /// Periods (those a late wake-up missed included) in which the box's
+    /// watchdog had withdrawn the permit of an actuator the last demand had
+    /// permitted.
     pub watchdog_ticks: u64,
     /// The demand link (received from the actuators node; feedback sent).
     pub demands: Counters,
@@ -215,7 +216,9 @@ pub fn run(opts: PeerOptions) -> anyhow::Result<PeerReport> {
                 break Some(io.peer_quiet_s);
             }
             if now.saturating_sub(at) >= timeout_ns && demand.permit.iter().any(|&p| p != 0) {
-                watchdog_ticks += 1;
+                // Every period of the quiet time, the ones a late wake-up
+                // missed too: the watchdog held the servos through them.
+                watchdog_ticks += 1 + behind;
             }
         }
         // 2. The servos (their permit watchdog inside).
