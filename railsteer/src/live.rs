@@ -184,6 +184,31 @@ pub fn describe_fault(code: u16, source: u16) -> String {
     format!("{what} at {}", supervisor::fault::source::describe(source))
 }
 
+/// Starts the Foxglove live view of a run named `name` with `cfg`'s
+/// `[live]`, and tells the user where it is (`note` added to the line).
+pub fn start_view(
+    cfg: &stack::config::Config,
+    name: String,
+    wall_zero_ns: u64,
+    note: &str,
+) -> anyhow::Result<tape::live::LiveView> {
+    let v = tape::live::LiveView::start(tape::live::LiveOptions {
+        address: cfg.live.address,
+        backlog: cfg.live.backlog,
+        rate_hz: cfg.live.rate_hz,
+        name,
+        config: cfg.to_toml(),
+        wall_zero_ns,
+        describe_fault,
+    })?;
+    eprintln!(
+        "live view: {} (open it in the Foxglove app: Open connection, Foxglove WebSocket; \
+         docs/foxglove-layout.json has the panels){note}",
+        v.url()
+    );
+    Ok(v)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -36,6 +36,11 @@ pub const LOG_TOPIC: &str = "supervisor/log";
 /// 0.4 s of a launch's 5 000 samples a second).
 const HANDOFF: usize = 2048;
 
+/// The error text of a view that cannot listen on `address`.
+pub fn cannot_listen(address: SocketAddr) -> String {
+    format!("starting the live view on {address} (is the address taken, or not this machine's?)")
+}
+
 /// What a live view is asked to serve.
 pub struct LiveOptions {
     /// Where it listens (port 0: any free port).
@@ -158,12 +163,7 @@ impl LiveView {
             .server_info(info)
             .start_blocking()
             .map_err(|e| anyhow::anyhow!("{e}"))
-            .with_context(|| {
-                format!(
-                    "starting the live view on {} (is the address taken, or not this machine's?)",
-                    opts.address
-                )
-            })?;
+            .with_context(|| cannot_listen(opts.address))?;
         let address = SocketAddr::new(opts.address.ip(), server.port());
         let server = Arc::new(server);
         let (tx, rx) = sync_channel(HANDOFF);

@@ -127,21 +127,9 @@ fn start_view(
         }
         .into());
     }
-    let v = tape::live::LiveView::start(tape::live::LiveOptions {
-        address: cfg.live.address,
-        backlog: cfg.live.backlog,
-        rate_hz: cfg.live.rate_hz,
-        name: format!("railsteer sim {}", cfg.run.vehicle.name()),
-        config: cfg.to_toml(),
-        wall_zero_ns,
-        describe_fault: railsteer::live::describe_fault,
-    })?;
-    eprintln!(
-        "live view: {} (open it in the Foxglove app: Open connection, Foxglove WebSocket; \
-         docs/foxglove-layout.json has the panels); playing at {}x real time",
-        v.url(),
-        args.speed
-    );
+    let name = format!("railsteer sim {}", cfg.run.vehicle.name());
+    let note = format!("; playing at {}x real time", args.speed);
+    let v = railsteer::live::start_view(cfg, name, wall_zero_ns, &note)?;
     if args.wait {
         eprintln!("waiting for the first client (Ctrl-C stops)");
         while v.clients() == 0 {

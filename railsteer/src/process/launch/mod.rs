@@ -210,12 +210,8 @@ pub fn launch(opts: LaunchOptions) -> anyhow::Result<LaunchOutcome> {
     if cfg.live.enabled {
         // Refuse an address the view cannot listen on before anything is
         // made (the view binds it again once the run folder exists).
-        std::net::TcpListener::bind(cfg.live.address).with_context(|| {
-            format!(
-                "starting the live view on {} (is the address taken, or not this machine's?)",
-                cfg.live.address
-            )
-        })?;
+        std::net::TcpListener::bind(cfg.live.address)
+            .with_context(|| tape::live::cannot_listen(cfg.live.address))?;
     }
     let stem = match cfg.io.backend {
         IoBackend::Sim => "launch-active",
@@ -339,23 +335,11 @@ fn run_launch(
     let epoch = monotonic_ns();
     // The live view, fed by the recorder (never by the nodes).
     let view = if cfg.live.enabled {
-        let v = tape::live::LiveView::start(tape::live::LiveOptions {
-            address: cfg.live.address,
-            backlog: cfg.live.backlog,
-            rate_hz: cfg.live.rate_hz,
-            name: format!(
-                "railsteer {}",
-                dir.file_name().unwrap_or_default().to_string_lossy()
-            ),
-            config: cfg.to_toml(),
-            wall_zero_ns: wall_ns_at(epoch),
-            describe_fault: crate::live::describe_fault,
-        })?;
-        eprintln!(
-            "live view: {} (open it in the Foxglove app: Open connection, Foxglove WebSocket; \
-             docs/foxglove-layout.json has the panels)",
-            v.url()
+        let name = format!(
+            "railsteer {}",
+            dir.file_name().unwrap_or_default().to_string_lossy()
         );
+        let v = crate::live::start_view(cfg, name, wall_ns_at(epoch), "")?;
         // For tools that attach to the run: where its view listens.
         let url = dir.join(LIVE_URL);
         std::fs::write(&url, v.url()).with_context(|| format!("writing {}", url.display()))?;
