@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
 # Installs the system tools railsteer's tests and load runs use, when they
-# are missing: stress-ng (the loaded launch), tmux (the monitor's test),
-# systemd-analyze (the service unit's check; package systemd). Runs apt-get
+# are missing: stress-ng (the loaded launch), tmux (the monitor's tests),
+# systemd-analyze (the service unit's check; package systemd), ip (the
+# bridge's two-namespace test; package iproute2). Runs apt-get
 # only for what is absent; needs root (or sudo) and the distribution's
 # package registry.
 set -euo pipefail
 # command:package
-tools=(stress-ng:stress-ng systemd-analyze:systemd tmux:tmux)
+tools=(stress-ng:stress-ng systemd-analyze:systemd tmux:tmux ip:iproute2)
 need=()
 for t in "${tools[@]}"; do
     command -v "${t%%:*}" >/dev/null 2>&1 || need+=("${t##*:}")

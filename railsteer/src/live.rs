@@ -128,13 +128,20 @@ pub struct LiveServer {
     dropped: u64,
 }
 
+/// A non-blocking listener on the socket `dir/name` (one a dead run left
+/// there replaced): the launcher's sockets for the tools beside a run.
+pub(crate) fn listen(dir: &Path, name: &str) -> std::io::Result<(PathBuf, UnixListener)> {
+    let path = dir.join(name);
+    let _ = std::fs::remove_file(&path);
+    let listener = UnixListener::bind(&path)?;
+    listener.set_nonblocking(true)?;
+    Ok((path, listener))
+}
+
 impl LiveServer {
     /// Listens on `dir/live.sock`.
     pub fn bind(dir: &Path) -> std::io::Result<Self> {
-        let path = dir.join(SOCKET);
-        let _ = std::fs::remove_file(&path);
-        let listener = UnixListener::bind(&path)?;
-        listener.set_nonblocking(true)?;
+        let (path, listener) = listen(dir, SOCKET)?;
         Ok(Self {
             path,
             listener,

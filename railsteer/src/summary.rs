@@ -211,6 +211,10 @@ pub struct LaunchSummary {
     /// it served and dropped.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub live: Option<tape::live::LiveStats>,
+    /// The Zenoh bridge (`[bridge]`): where it listened, what it was fed
+    /// and dropped, how it ended (`nodes/bridge.json`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bridge: Option<crate::remote::BridgeStats>,
     /// What the recorder read and wrote (`nodes/recorder.json`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub recorder: Option<tape::RecordStats>,

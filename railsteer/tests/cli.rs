@@ -297,6 +297,90 @@ fn launch_refuses_bad_input_before_starting_anything() {
     );
 }
 
+/// `[bridge]`: what the config says wrong is refused at load (a listener
+/// other computers reach needs users and grants); what the machine says
+/// wrong (the users file, a grant's user, a taken port) before the launch
+/// starts anything.
+#[test]
+fn bridge_settings_are_checked_before_anything_starts() {
+    refused(
+        "[bridge]\nlisten = \"tcp/0.0.0.0:7447\"\n",
+        &["bridge.listen", "bridge.users-file"],
+    );
+    refused(
+        "[bridge]\nlisten = \"udp/127.0.0.1:7447\"\n",
+        &["bridge.listen", "tcp/"],
+    );
+    refused(
+        "[bridge]\nvehicle-id = \"tram/7\"\n",
+        &["bridge.vehicle-id"],
+    );
+    refused(
+        "[[bridge.grant]]\nuser = \"ops\"\nreset = true\n",
+        &["bridge.grant", "bridge.users-file"],
+    );
+    refused(
+        "[bridge]\nusers-file = \"u\"\n[[bridge.grant]]\nuser = \"ops\"\nwatch = [\"$*\"]\n",
+        &["bridge.grant[0].watch"],
+    );
+
+    let tmp = tempfile::tempdir().unwrap();
+    let on = "[bridge]\nenabled = true\nusers-file = \"users\"\n[[bridge.grant]]\nuser = \"ops\"\nreset = true\n";
+    std::fs::write(tmp.path().join("b.toml"), on).unwrap();
+    let o = railsteer(&["launch", "--config", "b.toml"], tmp.path());
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("bridge.users-file: cannot read"),
+        "{}",
+        stderr(&o)
+    );
+    std::fs::write(tmp.path().join("users"), "diag:secret\n").unwrap();
+    let o = railsteer(&["launch", "--config", "b.toml"], tmp.path());
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("bridge.grant[0].user `ops` is not in bridge.users-file"),
+        "{}",
+        stderr(&o)
+    );
+    std::fs::write(tmp.path().join("users"), "ops\n").unwrap();
+    let o = railsteer(&["launch", "--config", "b.toml"], tmp.path());
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("line 1: expected `user:password`"),
+        "{}",
+        stderr(&o)
+    );
+    // A taken port.
+    std::fs::write(tmp.path().join("users"), "ops:secret\n").unwrap();
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = taken.local_addr().unwrap().port();
+    std::fs::write(
+        tmp.path().join("t.toml"),
+        on.replace(
+            "enabled = true\n",
+            &format!("enabled = true\nlisten = \"tcp/127.0.0.1:{port}\"\n"),
+        ),
+    )
+    .unwrap();
+    let o = railsteer(&["launch", "--config", "t.toml"], tmp.path());
+    assert_ne!(o.status.code(), Some(0));
+    assert!(
+        stderr(&o).contains(&format!("the bridge cannot listen on tcp/127.0.0.1:{port}")),
+        "{}",
+        stderr(&o)
+    );
+    assert!(
+        !tmp.path().join("runs").exists(),
+        "no run folder for a refused launch"
+    );
+    // Remote commands need an endpoint of Zenoh's form.
+    let o = railsteer(&["reset", "--connect", "10.0.0.5:7447"], tmp.path());
+    assert_ne!(o.status.code(), Some(0));
+    assert!(stderr(&o).contains("tcp/HOST:PORT"), "{}", stderr(&o));
+    let o = railsteer(&["reset"], tmp.path());
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+}
+
 #[test]
 fn io_settings_are_checked_before_anything_starts() {
     refused("[io]\nsensors-addr = \"localhost\"\n", &["io.sensors-addr"]);

@@ -15,7 +15,7 @@ use std::time::Duration;
 mod common;
 use common::{
     every_sample_recorded, leftovers, pause, processes, replay, same_physics, short_curve,
-    spoiled_by_host, unless_spoiled,
+    spoiled_by_host, tmux, tmux_session, unless_spoiled,
 };
 
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
@@ -1220,15 +1220,6 @@ fn a_bench_reports_what_its_histogram_files_hold_and_judges_the_loop() {
     );
 }
 
-/// `tmux -L SOCKET ARGS...`: the test's own tmux server.
-fn tmux(socket: &str, args: &[&str]) -> Output {
-    Command::new("tmux")
-        .args(["-L", socket])
-        .args(args)
-        .output()
-        .expect("tmux (scripts/tools.sh installs it)")
-}
-
 /// `railsteer monitor` in a tmux pane beside a launch: it shows the run
 /// live (mode, every wheelset, every node, the latency), `q` quits it, and
 /// the launch, which it only read from the launcher's live socket, runs on
@@ -1258,21 +1249,7 @@ fn the_monitor_shows_a_running_launch_in_tmux_and_q_quits_it() {
             env!("CARGO_BIN_EXE_railsteer"),
             live.display()
         );
-        let o = tmux(
-            &socket,
-            &[
-                "new-session",
-                "-d",
-                "-s",
-                "mon",
-                "-x",
-                "130",
-                "-y",
-                "40",
-                &cmd,
-            ],
-        );
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        tmux_session(&socket, &cmd);
         // Until the supervisor has armed the bogies (or the run ended).
         let mut screen = String::new();
         for _ in 0..200 {

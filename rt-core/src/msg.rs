@@ -324,21 +324,8 @@ stamped!(
     Permit,
     ActuatorState,
     LaunchControl,
-    NodeHealth,
-    ResetRequest
+    NodeHealth
 );
-
-/// `launch/reset`: `railsteer reset` asks the supervisor to clear its
-/// latched faults (it re-arms only after a healthy interval).
-#[derive(
-    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, serde::Serialize, serde::Deserialize,
-)]
-#[repr(C)]
-#[type_name("railsteer::ResetRequest")]
-pub struct ResetRequest {
-    /// Sample header.
-    pub header: Header,
-}
 
 /// The phases of a launched run, as carried in [`LaunchControl::phase`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -382,7 +369,8 @@ pub struct LaunchControl {
     pub ended: u8,
     /// Explicit padding.
     pub reserved: [u8; 6],
-    /// Incremented by every reset request (`railsteer reset`).
+    /// Incremented by every reset request (`railsteer reset`, through the
+    /// launcher's control socket).
     pub reset_count: u64,
     /// The plant time the launcher last saw (the time of fault plans).
     pub plant_time_ns: u64,
@@ -426,8 +414,6 @@ pub mod topic {
     pub const STATE: &str = super::ActuatorState::TOPIC;
     /// `launch/control`.
     pub const CONTROL: &str = super::LaunchControl::TOPIC;
-    /// `launch/reset`.
-    pub const RESET: &str = super::ResetRequest::TOPIC;
     /// `health/<node>`.
     pub fn health(kind: crate::NodeKind) -> String {
         format!("health/{}", kind.name())
@@ -469,9 +455,6 @@ impl Topic for ActuatorState {
 }
 impl Topic for LaunchControl {
     const TOPIC: &'static str = "launch/control";
-}
-impl Topic for ResetRequest {
-    const TOPIC: &'static str = "launch/reset";
 }
 
 #[cfg(test)]

@@ -15,7 +15,7 @@ use toml::Spanned;
 pub const MAX_ROWS: f64 = 500_000.0;
 
 /// The sections of [`Config`], as they are spelled in the file.
-pub const SECTIONS: [&str; 12] = [
+pub const SECTIONS: [&str; 13] = [
     "run",
     "vehicle",
     "contact",
@@ -27,6 +27,7 @@ pub const SECTIONS: [&str; 12] = [
     "launch",
     "recording",
     "live",
+    "bridge",
     "io",
 ];
 
@@ -90,6 +91,9 @@ pub struct Config {
     pub recording: RecordingConfig,
     /// The live view in Foxglove (`launch --live`, `sim --live`).
     pub live: LiveConfig,
+    /// The Zenoh bridge to other computers on the vehicle network
+    /// (`railsteer-remote`).
+    pub bridge: BridgeConfig,
     /// Process mode: where the sensors and actuators nodes get their
     /// measurements and send their demands (simulated, a UDP I/O link, or a
     /// recording).
@@ -289,6 +293,154 @@ impl LiveConfig {
     fn validate(&self) -> Result<(), ParamError> {
         check_range("live.backlog", self.backlog as f64, 16.0, 1_000_000.0)?;
         check_range("live.rate-hz", self.rate_hz, 0.0, 100_000.0)
+    }
+}
+
+/// `[bridge]`: a launch's topics published over Zenoh to the other
+/// computers of the vehicle network (a diagnostics PC, the ground), by a
+/// bridge process (`railsteer-remote bridge`) the launcher feeds from its
+/// recorder, off the nodes' paths. Keys: `railsteer/<vehicle-id>/<topic>`
+/// (the recording's topic names, decimated to `rate-hz`), `.../status`
+/// (the monitor's status, ten times a second), `.../supervisor/log` (each
+/// change of mode or fault) and the queryable `.../reset`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
+pub struct BridgeConfig {
+    /// Start the bridge with every launch.
+    pub enabled: bool,
+    /// The Zenoh endpoint the bridge listens on, `tcp/<ip>:<port>`:
+    /// loopback by default; an address other computers reach needs
+    /// `users-file` and grants.
+    pub listen: String,
+    /// This vehicle's name in the keys (letters, digits, `-`, `_`).
+    pub vehicle_id: String,
+    /// Samples published per topic and second, at most (0: every one).
+    pub rate_hz: f64,
+    /// Access control: a file of `user:password` lines (Zenoh's user and
+    /// password dictionary). Set, only those users connect, and each
+    /// receives only what a `[[bridge.grant]]` gives it; empty, nobody is
+    /// authenticated and a remote reset is always refused.
+    pub users_file: PathBuf,
+    /// What each user may do.
+    pub grant: Vec<BridgeGrant>,
+}
+
+/// `[[bridge.grant]]`: one user's rights on the bridge.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+pub struct BridgeGrant {
+    /// A user of `users-file`.
+    pub user: String,
+    /// The keys it may watch, under `railsteer/<vehicle-id>/`: `status`,
+    /// `supervisor/**`, `**` (everything), ...
+    #[serde(default)]
+    pub watch: Vec<String>,
+    /// Whether it may clear the supervisor's latched faults.
+    #[serde(default)]
+    pub reset: bool,
+}
+
+impl Default for BridgeConfig {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            listen: "tcp/127.0.0.1:7447".into(),
+            vehicle_id: "railsteer".into(),
+            rate_hz: 50.0,
+            users_file: PathBuf::new(),
+            grant: Vec::new(),
+        }
+    }
+}
+
+/// Whether `s` is a key expression of chunks of letters, digits, `-` and
+/// `_`, or the wildcards `*` and `**`.
+fn is_key_expr(s: &str) -> bool {
+    !s.is_empty()
+        && s.split('/').all(|c| {
+            c == "*"
+                || c == "**"
+                || (!c.is_empty()
+                    && c.chars()
+                        .all(|x| x.is_ascii_alphanumeric() || x == '-' || x == '_'))
+        })
+}
+
+impl BridgeConfig {
+    /// The address in `listen`.
+    pub fn listen_addr(&self) -> Option<std::net::SocketAddr> {
+        self.listen.strip_prefix("tcp/")?.parse().ok()
+    }
+
+    /// Whether access control is configured.
+    pub fn has_access_control(&self) -> bool {
+        !self.users_file.as_os_str().is_empty()
+    }
+
+    /// The keys' common prefix, `railsteer/<vehicle-id>`.
+    pub fn key_prefix(&self) -> String {
+        format!("railsteer/{}", self.vehicle_id)
+    }
+
+    fn validate(&self) -> Result<(), ParamError> {
+        let bad = |key: &str, value: &str, expected: &str| ParamError {
+            key: key.into(),
+            value: value.into(),
+            expected: expected.into(),
+        };
+        let Some(addr) = self.listen_addr() else {
+            return Err(bad(
+                "bridge.listen",
+                &self.listen,
+                "a Zenoh TCP endpoint, `tcp/<ip>:<port>` (e.g. `tcp/127.0.0.1:7447`)",
+            ));
+        };
+        if !addr.ip().is_loopback() && !self.has_access_control() {
+            return Err(bad(
+                "bridge.listen",
+                &self.listen,
+                "a loopback address, unless `bridge.users-file` and `[[bridge.grant]]` say who may \
+                 connect: other computers would see everything and could not be told apart",
+            ));
+        }
+        if self.vehicle_id.is_empty()
+            || !self
+                .vehicle_id
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+        {
+            return Err(bad(
+                "bridge.vehicle-id",
+                &self.vehicle_id,
+                "letters, digits, `-` and `_` (it is one chunk of the keys)",
+            ));
+        }
+        check_range("bridge.rate-hz", self.rate_hz, 0.0, 100_000.0)?;
+        if !self.grant.is_empty() && !self.has_access_control() {
+            return Err(bad(
+                "bridge.grant",
+                &format!("{} grant(s)", self.grant.len()),
+                "`bridge.users-file` set: a grant names a user of that file",
+            ));
+        }
+        for (i, g) in self.grant.iter().enumerate() {
+            if g.user.is_empty() || g.user.contains(':') {
+                return Err(bad(
+                    &format!("bridge.grant[{i}].user"),
+                    &g.user,
+                    "a user name of `bridge.users-file` (no `:`)",
+                ));
+            }
+            if let Some(k) = g.watch.iter().find(|k| !is_key_expr(k)) {
+                return Err(bad(
+                    &format!("bridge.grant[{i}].watch"),
+                    k,
+                    "key expressions under `railsteer/<vehicle-id>/`: chunks of letters, digits, \
+                     `-`, `_`, or `*` / `**`, joined by `/`",
+                ));
+            }
+        }
+        Ok(())
     }
 }
 
@@ -591,6 +743,7 @@ impl Config {
         self.launch.validate().map_err(range)?;
         self.io.validate().map_err(range)?;
         self.live.validate().map_err(range)?;
+        self.bridge.validate().map_err(range)?;
         if self.supervisor.end_stop_stroke_m >= self.actuators.linkage.stroke_limit_m {
             return Err(range(ParamError {
                 key: "supervisor.end-stop-stroke-m".into(),

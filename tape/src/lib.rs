@@ -64,6 +64,13 @@ pub enum Channel {
     State = 4,
 }
 
+impl Channel {
+    /// Its topic's name (the recording's, the live view's, the bridge's).
+    pub fn topic(self) -> &'static str {
+        CHANNELS[self as usize].1
+    }
+}
+
 const CHANNELS: [(Channel, &str, &str); 5] = [
     (Channel::Truth, topic::TRUTH, "railsteer.PlantTruth"),
     (Channel::Frame, topic::FRAME, "railsteer.SensorFrame"),
@@ -382,8 +389,9 @@ pub struct RecorderOutputs {
     /// The recording: its path and the run's config (TOML) for its
     /// metadata; `None`: no file.
     pub file: Option<(std::path::PathBuf, String)>,
-    /// The live view's feed, if the run serves one.
-    pub live: Option<live::LiveFeed>,
+    /// The feeds of the run's live consumers (the live view, the remote
+    /// bridge), each handed every sample.
+    pub feeds: Vec<live::LiveFeed>,
 }
 
 /// A launch's recorder: a thread of the launcher, at ordinary priority,
@@ -399,7 +407,7 @@ pub struct LaunchRecorder {
 /// each sample is serialised into once for both.
 struct Outputs {
     tape: Option<TapeWriter>,
-    live: Option<live::LiveFeed>,
+    feeds: Vec<live::LiveFeed>,
     buf: Vec<u8>,
 }
 
@@ -415,9 +423,9 @@ impl Outputs {
         if let Some(tape) = &mut self.tape {
             tape.write_json(ch, stamp_ns, &self.buf)?;
         }
-        if let Some(live) = &self.live {
-            let permit = (x as &dyn std::any::Any).downcast_ref::<Permit>();
-            live.json(ch, stamp_ns, &self.buf, permit);
+        let permit = (x as &dyn std::any::Any).downcast_ref::<Permit>();
+        for feed in &self.feeds {
+            feed.json(ch, stamp_ns, &self.buf, permit);
         }
         Ok(())
     }
@@ -456,7 +464,7 @@ impl LaunchRecorder {
                     };
                     let out = Outputs {
                         tape,
-                        live: outputs.live,
+                        feeds: outputs.feeds,
                         buf: Vec::with_capacity(2048),
                     };
                     Ok((ipc, subs, out))

@@ -80,11 +80,17 @@ pub struct LiveStats {
     pub clients_abandoned: bool,
 }
 
-struct Item {
-    ch: Channel,
-    stamp_ns: u64,
-    json: Vec<u8>,
-    permit: Option<Permit>,
+/// One sample a feed hands over.
+pub struct Item {
+    /// Its channel.
+    pub ch: Channel,
+    /// Its stamp, ns on the run's clock.
+    pub stamp_ns: u64,
+    /// Its JSON, as recorded.
+    pub json: Vec<u8>,
+    /// The sample itself when it is a `supervisor/permit` (for the log of
+    /// mode changes).
+    pub permit: Option<Permit>,
 }
 
 #[derive(Default)]
@@ -97,6 +103,18 @@ struct Counters {
 pub struct LiveFeed {
     tx: SyncSender<Item>,
     counters: Arc<Counters>,
+}
+
+/// A bounded hand-off from a feeder (the recorder thread, a simulation's
+/// hooks) to a consumer's own thread: the feed never waits, and counts
+/// what does not fit ([`LiveFeed::dropped`]).
+pub fn handoff() -> (LiveFeed, Receiver<Item>) {
+    let (tx, rx) = sync_channel(HANDOFF);
+    let feed = LiveFeed {
+        tx,
+        counters: Arc::new(Counters::default()),
+    };
+    (feed, rx)
 }
 
 impl LiveFeed {
@@ -123,6 +141,102 @@ impl LiveFeed {
             let permit = (msg as &dyn std::any::Any).downcast_ref::<Permit>();
             self.json(ch, msg.header().stamp_ns, &json, permit);
         }
+    }
+
+    /// Samples dropped so far because the consumer was behind (over every
+    /// clone of this feed).
+    pub fn dropped(&self) -> u64 {
+        self.counters.dropped.load(Ordering::Relaxed)
+    }
+}
+
+/// Keeps each channel at a rate: the samples on a grid of its period, so
+/// the rate holds whatever the samples' jitter.
+pub struct Decimator {
+    /// The period, ns (0: every sample).
+    every_ns: u64,
+    /// Per channel, the stamp from which the next sample is admitted.
+    next_ns: [u64; CHANNELS.len()],
+}
+
+impl Decimator {
+    /// At most `rate_hz` samples per channel and second (0: every sample).
+    pub fn new(rate_hz: f64) -> Self {
+        Self {
+            every_ns: if rate_hz > 0.0 {
+                (1e9 / rate_hz) as u64
+            } else {
+                0
+            },
+            next_ns: [0; CHANNELS.len()],
+        }
+    }
+
+    /// Whether the sample of `ch` stamped `stamp_ns` is served.
+    pub fn admit(&mut self, ch: Channel, stamp_ns: u64) -> bool {
+        let i = ch as usize;
+        if stamp_ns < self.next_ns[i] {
+            return false;
+        }
+        self.next_ns[i] = stamp_ns
+            .checked_div(self.every_ns)
+            .map_or(0, |k| (k + 1) * self.every_ns);
+        true
+    }
+}
+
+/// How much a change of the supervisor's state matters.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Severity {
+    /// A change of mode.
+    Info,
+    /// A fault cleared.
+    Warning,
+    /// A fault latched.
+    Error,
+}
+
+/// One readable entry per change of the supervisor's mode or fault, from
+/// the permits it publishes.
+pub struct ModeLog {
+    last: Option<(u8, u16, u16)>,
+    describe_fault: fn(u16, u16) -> String,
+}
+
+impl ModeLog {
+    /// A log that describes a latched fault with `describe_fault` (its
+    /// `Permit` code and source).
+    pub fn new(describe_fault: fn(u16, u16) -> String) -> Self {
+        Self {
+            last: None,
+            describe_fault,
+        }
+    }
+
+    /// The entry for `p`, if it changes the mode or the fault.
+    pub fn change(&mut self, p: &Permit) -> Option<(Severity, String)> {
+        let now = (p.mode, p.fault_code, p.fault_source);
+        if self.last == Some(now) {
+            return None;
+        }
+        let before = self.last.replace(now);
+        let mode = Mode::from_u8(p.mode).name();
+        Some(
+            if p.fault_code != 0 && before.is_none_or(|b| b.1 != p.fault_code) {
+                (
+                    Severity::Error,
+                    format!(
+                        "fault latched: {}; mode {mode}, actuators withdrawn",
+                        (self.describe_fault)(p.fault_code, p.fault_source)
+                    ),
+                )
+            } else if p.fault_code == 0 && before.is_some_and(|b| b.1 != 0) {
+                (Severity::Warning, format!("fault cleared; mode {mode}"))
+            } else {
+                (Severity::Info, format!("mode {mode}"))
+            },
+        )
     }
 }
 
@@ -166,22 +280,15 @@ impl LiveView {
             .with_context(|| cannot_listen(opts.address))?;
         let address = SocketAddr::new(opts.address.ip(), server.port());
         let server = Arc::new(server);
-        let (tx, rx) = sync_channel(HANDOFF);
-        let counters = Arc::new(Counters::default());
+        let (feed, rx) = handoff();
         let view = Viewer {
             _ctx: ctx,
             channels,
             log,
             server: Arc::clone(&server),
             wall_zero_ns: opts.wall_zero_ns,
-            describe_fault: opts.describe_fault,
-            last: None,
-            every_ns: if opts.rate_hz > 0.0 {
-                (1e9 / opts.rate_hz) as u64
-            } else {
-                0
-            },
-            next_ns: [0; CHANNELS.len()],
+            modes: ModeLog::new(opts.describe_fault),
+            rate: Decimator::new(opts.rate_hz),
             stats: LiveStats {
                 address: address.to_string(),
                 ..LiveStats::default()
@@ -192,10 +299,7 @@ impl LiveView {
             .spawn(move || view.run(rx))
             .context("starting the live view's thread")?;
         Ok(Self {
-            feed: Some(LiveFeed {
-                tx,
-                counters: Arc::clone(&counters),
-            }),
+            feed: Some(feed),
             thread,
             server,
             address,
@@ -256,12 +360,8 @@ struct Viewer {
     log: foxglove::Channel<Log>,
     server: Arc<foxglove::WebSocketServerHandle>,
     wall_zero_ns: u64,
-    describe_fault: fn(u16, u16) -> String,
-    last: Option<(u8, u16, u16)>,
-    /// The decimation's period, ns (0: none).
-    every_ns: u64,
-    /// Per channel, the stamp from which the next sample is served.
-    next_ns: [u64; CHANNELS.len()],
+    modes: ModeLog,
+    rate: Decimator,
     stats: LiveStats,
 }
 
@@ -274,18 +374,12 @@ impl Viewer {
             if let Some(p) = item.permit {
                 self.permit(log_time, &p);
             }
-            let i = item.ch as usize;
-            if item.stamp_ns < self.next_ns[i] {
+            if !self.rate.admit(item.ch, item.stamp_ns) {
                 self.stats.decimated += 1;
                 continue;
             }
-            // On the grid of the period, so the served rate holds whatever
-            // the samples' jitter.
-            self.next_ns[i] = item
-                .stamp_ns
-                .checked_div(self.every_ns)
-                .map_or(0, |k| (k + 1) * self.every_ns);
-            self.channels[i].log_with_meta(&item.json, PartialMetadata::with_log_time(log_time));
+            self.channels[item.ch as usize]
+                .log_with_meta(&item.json, PartialMetadata::with_log_time(log_time));
             self.stats.messages += 1;
             if item.stamp_ns >= next_count_ns {
                 next_count_ns = item.stamp_ns + 100_000_000;
@@ -299,24 +393,13 @@ impl Viewer {
 
     /// One log entry per change of the supervisor's mode or fault.
     fn permit(&mut self, log_time: u64, p: &Permit) {
-        let now = (p.mode, p.fault_code, p.fault_source);
-        if self.last == Some(now) {
+        let Some((severity, message)) = self.modes.change(p) else {
             return;
-        }
-        let before = self.last.replace(now);
-        let mode = Mode::from_u8(p.mode).name();
-        let (level, message) = if p.fault_code != 0 && before.is_none_or(|b| b.1 != p.fault_code) {
-            (
-                Level::Error,
-                format!(
-                    "fault latched: {}; mode {mode}, actuators withdrawn",
-                    (self.describe_fault)(p.fault_code, p.fault_source)
-                ),
-            )
-        } else if p.fault_code == 0 && before.is_some_and(|b| b.1 != 0) {
-            (Level::Warning, format!("fault cleared; mode {mode}"))
-        } else {
-            (Level::Info, format!("mode {mode}"))
+        };
+        let level = match severity {
+            Severity::Info => Level::Info,
+            Severity::Warning => Level::Warning,
+            Severity::Error => Level::Error,
         };
         let ts = Timestamp::new(
             (log_time / 1_000_000_000) as u32,

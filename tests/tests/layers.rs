@@ -60,6 +60,11 @@ fn crates_point_one_way() {
                 v.extend(NODE_CRATES);
                 v
             }
+            "remote" => {
+                let mut v = vec!["rt-core", "linkage", "iolink", "tape", "stack", "railsteer"];
+                v.extend(NODE_CRATES);
+                v
+            }
             "tests" => all.iter().map(String::as_str).collect(),
             other => panic!("{other}: a crate ARCHITECTURE.md does not place"),
         }
@@ -78,6 +83,7 @@ fn crates_point_one_way() {
         assert!(deps["stack"].contains(n), "stack without {n}");
     }
     assert!(deps["railsteer"].contains("stack"));
+    assert!(deps["remote"].contains("railsteer"));
 }
 
 /// The non-test source files of a crate, with their text up to the first

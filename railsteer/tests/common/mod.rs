@@ -72,9 +72,57 @@ pub fn short_curve(dir: &Path, prefix: &str, duration_s: f64, extra: &str) -> Pa
     path
 }
 
+/// `tmux -L SOCKET ARGS...`: the test's own tmux server.
+pub fn tmux(socket: &str, args: &[&str]) -> std::process::Output {
+    std::process::Command::new("tmux")
+        .args(["-L", socket])
+        .args(args)
+        .output()
+        .expect("tmux (scripts/tools.sh installs it)")
+}
+
+/// Starts `cmd` in a detached 130 x 40 session `mon` of the tmux server
+/// `socket`.
+pub fn tmux_session(socket: &str, cmd: &str) {
+    let o = tmux(
+        socket,
+        &[
+            "new-session",
+            "-d",
+            "-s",
+            "mon",
+            "-x",
+            "130",
+            "-y",
+            "40",
+            cmd,
+        ],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// The `railsteer` binary: this package's, or (for another package's tests
+/// that share this module) the one beside that package's binaries, which
+/// `cargo test --workspace` builds.
+pub fn railsteer_bin() -> PathBuf {
+    if let Some(bin) = option_env!("CARGO_BIN_EXE_railsteer") {
+        return PathBuf::from(bin);
+    }
+    let bin = std::env::current_exe()
+        .ok()
+        .and_then(|e| Some(e.parent()?.parent()?.join("railsteer")))
+        .unwrap_or_default();
+    assert!(
+        bin.is_file(),
+        "{} is not built: run the tests with scripts/test (cargo test --workspace)",
+        bin.display()
+    );
+    bin
+}
+
 /// `railsteer replay --json RUN`, which must succeed: its report.
 pub fn replay(run: &Path) -> serde_json::Value {
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_railsteer"))
+    let o = std::process::Command::new(railsteer_bin())
         .args(["replay", "--json"])
         .arg(run)
         .output()

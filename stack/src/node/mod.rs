@@ -442,9 +442,6 @@ fn run_supervisor(proc: &mut Proc) -> anyhow::Result<Outcome> {
     let mut x = proc.transport();
     let mut node = graph::supervisor(&cfg, &mut x)?;
     let lost = x.input_lost();
-    let mut reset_requests = proc
-        .ipc
-        .subscriber::<rt_core::msg::ResetRequest>(topic::RESET)?;
     let attestation = match proc.set_up_rt()? {
         Ok(a) => a,
         Err(refused) => return Ok(refused),
@@ -455,12 +452,10 @@ fn run_supervisor(proc: &mut Proc) -> anyhow::Result<Outcome> {
     proc.exec.run(schedule, |w: &Wake| {
         let c = w.control;
         if c.reset_count > resets {
+            // `railsteer reset`, through the launcher: latched faults
+            // clear, and the permit comes back only after a healthy
+            // interval.
             resets = c.reset_count;
-            node.reset();
-        }
-        if reset_requests.latest().is_some() {
-            // `railsteer reset`: latched faults clear, and the permit
-            // comes back only after a healthy interval.
             node.reset();
         }
         let withdraw = w.phase >= Phase::Withdraw;

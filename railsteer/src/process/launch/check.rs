@@ -4,7 +4,8 @@
 //! applied, exactly as the node applies it, to a scratch thread of this
 //! process, and the kernel's answer read back; the limits a service
 //! manager sets (`LimitRTPRIO`, `LimitMEMLOCK`) and the shared-memory
-//! folder iceoryx2 needs are checked beside it.
+//! folder iceoryx2 needs are checked beside it, and with `[bridge]` its
+//! binary and its users.
 
 use super::started_kinds;
 use rt_core::exec::rt;
@@ -83,5 +84,27 @@ pub fn check(cfg: &Config) -> Vec<CheckItem> {
             Err(e) => format!("cannot write: {e}"),
         },
     });
+    if cfg.bridge.enabled {
+        let r = super::bridge::check(cfg);
+        out.push(CheckItem {
+            what: format!("bridge on {}", cfg.bridge.listen),
+            ok: r.is_ok(),
+            detail: match r {
+                Ok(()) => format!(
+                    "railsteer-remote found; {}",
+                    if cfg.bridge.has_access_control() {
+                        format!(
+                            "{} grant(s), users in {}",
+                            cfg.bridge.grant.len(),
+                            cfg.bridge.users_file.display()
+                        )
+                    } else {
+                        "no access control: watch only, on loopback".into()
+                    }
+                ),
+                Err(e) => format!("{e:#}"),
+            },
+        });
+    }
     out
 }

@@ -53,27 +53,34 @@ pub(super) fn spawn_peer(
         .context("cannot start `railsteer hil-peer`")
 }
 
+/// Waits up to `limit_s` for `child` (named `what` in the warning) to
+/// exit, then kills it; how it ended, if that can be known.
+pub(super) fn wait_or_kill(
+    child: &mut Child,
+    limit_s: f64,
+    what: &str,
+) -> Option<std::process::ExitStatus> {
+    let t0 = monotonic_ns();
+    let limit = (limit_s * 1e9) as u64;
+    loop {
+        match child.try_wait() {
+            Ok(Some(s)) => return Some(s),
+            Ok(None) if monotonic_ns() - t0 < limit => nap(5),
+            _ => {
+                tracing::warn!("{what} did not exit within {limit_s} s: killing it");
+                let _ = child.kill();
+                return child.wait().ok();
+            }
+        }
+    }
+}
+
 /// Stops the peer once the nodes are gone: SIGTERM (it writes its run
 /// folder), then SIGKILL after `launch.stop-timeout-s`.
 pub(super) fn stop_peer(peer: &mut Child, cfg: &Config) -> NodeExit {
     let pid = nix::unistd::Pid::from_raw(peer.id() as i32);
     let _ = nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM);
-    let t0 = monotonic_ns();
-    let limit = (cfg.launch.stop_timeout_s * 1e9) as u64;
-    let status = loop {
-        match peer.try_wait() {
-            Ok(Some(s)) => break Some(s),
-            Ok(None) if monotonic_ns() - t0 < limit => nap(5),
-            _ => {
-                tracing::warn!(
-                    "hil-peer did not exit within {} s: killing it",
-                    cfg.launch.stop_timeout_s
-                );
-                let _ = peer.kill();
-                break peer.wait().ok();
-            }
-        }
-    };
+    let status = wait_or_kill(peer, cfg.launch.stop_timeout_s, "hil-peer");
     let (how, clean) = status.map_or(("killed".into(), false), describe_status);
     NodeExit {
         node: "hil-peer".into(),

@@ -146,6 +146,7 @@ pub(super) fn gather(
         host,
         load,
         live: read_json(&dir.join("nodes").join("live.json")).ok(),
+        bridge: read_json(&dir.join("nodes").join("bridge.json")).ok(),
         recorder: read_json(&dir.join("nodes").join("recorder.json")).ok(),
     };
     Ok(write_launch_run(dir, cfg, &outcome, launch)?)

@@ -32,6 +32,7 @@ use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 
+mod bridge;
 mod check;
 mod children;
 mod folder;
@@ -213,6 +214,24 @@ pub fn launch(opts: LaunchOptions) -> anyhow::Result<LaunchOutcome> {
         std::net::TcpListener::bind(cfg.live.address)
             .with_context(|| tape::live::cannot_listen(cfg.live.address))?;
     }
+    if cfg.bridge.enabled {
+        // The bridge's binary, users and grants, and its address, before
+        // anything is made.
+        crate::remote::binary()?;
+        bridge::check(&cfg).map_err(|e| stack::config::ConfigError::Syntax {
+            path: "<launch>".into(),
+            message: format!("{e:#}"),
+        })?;
+        if let Some(addr) = cfg.bridge.listen_addr() {
+            std::net::TcpListener::bind(addr).with_context(|| {
+                format!(
+                    "the bridge cannot listen on {} (is the port taken, or the address not \
+                     this machine's?)",
+                    cfg.bridge.listen
+                )
+            })?;
+        }
+    }
     let stem = match cfg.io.backend {
         IoBackend::Sim => "launch-active",
         IoBackend::Udp => "launch-udp",
@@ -347,15 +366,33 @@ fn run_launch(
     } else {
         None
     };
+    // The bridge to other computers, fed by the recorder too.
+    let bridge = if cfg.bridge.enabled {
+        match bridge::Bridge::start(cfg, dir, epoch) {
+            Ok(b) => Some(b),
+            Err(e) => {
+                if let Some(v) = view {
+                    v.finish();
+                }
+                return Err(e);
+            }
+        }
+    } else {
+        None
+    };
     // The recorder subscribes before any node publishes.
-    let recorder = if cfg.recording.enabled || view.is_some() {
+    let recorder = if cfg.recording.enabled || view.is_some() || bridge.is_some() {
         Some(stack::recording::LaunchRecorder::start(
             stack::recording::RecorderOutputs {
                 file: cfg
                     .recording
                     .enabled
                     .then(|| (dir.join(stack::recording::FILE), cfg.to_toml())),
-                live: view.as_ref().map(tape::live::LiveView::feed),
+                feeds: view
+                    .iter()
+                    .map(tape::live::LiveView::feed)
+                    .chain(bridge.iter().map(bridge::Bridge::feed))
+                    .collect(),
             },
             prefix,
             wall_ns_at(epoch),
@@ -406,6 +443,9 @@ fn run_launch(
             if let Some(v) = view {
                 v.finish();
             }
+            if let Some(b) = bridge {
+                b.finish(cfg, dir);
+            }
             drop(set);
             drop(ipc);
             return Err(e);
@@ -423,8 +463,19 @@ fn run_launch(
     let mut live = crate::live::LiveServer::bind(dir)
         .map_err(|e| tracing::warn!("no live status for `railsteer monitor`: {e}"))
         .ok();
+    // `railsteer reset` (and the bridge's remote reset) ask here.
+    let mut control = crate::reset::ControlServer::bind(dir)
+        .map_err(|e| tracing::warn!("no control socket for `railsteer reset`: {e}"))
+        .ok();
     let mut signals = SignalFaults::new(plan, cfg);
-    let mut run = set.watch(&mut signals, opts.status, &mut notifier, &mut live);
+    let mut run = set.watch(
+        &mut signals,
+        opts.status,
+        &mut notifier,
+        &mut live,
+        &mut control,
+    );
+    drop(control);
     drop(live);
     tracing::info!("stopping: {}", run.reason);
     notifier.stopping(&run.reason);
@@ -456,6 +507,16 @@ fn run_launch(
         let _ = std::fs::write(
             dir.join("nodes").join("live.json"),
             serde_json::to_string_pretty(&stats).unwrap_or_default(),
+        );
+    }
+    if let Some(b) = bridge {
+        let stats = b.finish(cfg, dir);
+        tracing::info!(
+            "bridge: {} samples and {} log entries published, {} dropped behind; {}",
+            stats.samples,
+            stats.log_entries,
+            stats.dropped,
+            stats.exit
         );
     }
     drop(set);

@@ -8,6 +8,9 @@ use super::*;
 pub(super) struct Observer {
     pub(super) control: IpcPublisher<LaunchControl>,
     pub(super) control_seq: u64,
+    /// Reset requests so far (`railsteer reset`, a remote one through the
+    /// bridge), carried in the control topic to the supervisor.
+    pub(super) resets: u64,
     pub(super) truth: IpcSubscriber<PlantTruth>,
     pub(super) frames: IpcSubscriber<SensorFrame>,
     pub(super) commands: IpcSubscriber<ControlCommand>,
@@ -31,6 +34,7 @@ impl Observer {
         Ok(Self {
             control: ipc.publisher(topic::CONTROL)?,
             control_seq: 0,
+            resets: 0,
             truth: ipc.subscriber(topic::TRUTH)?,
             frames: ipc.subscriber(topic::FRAME)?,
             commands: ipc.subscriber(topic::COMMAND)?,
@@ -64,6 +68,7 @@ impl Observer {
             ended,
             plant_time_ns: self.clock_time_ns.unwrap_or(t.sim_time_ns),
             position_m: t.position_m,
+            reset_count: self.resets,
             ..LaunchControl::default()
         });
     }

@@ -171,6 +171,7 @@ impl ProcessSet<'_> {
         status: bool,
         notifier: &mut super::notify::Notifier,
         live: &mut Option<crate::live::LiveServer>,
+        control: &mut Option<crate::reset::ControlServer>,
     ) -> Watched {
         let mut window = crate::live::Window::default();
         let mut last_live: Option<u64> = None;
@@ -207,6 +208,17 @@ impl ProcessSet<'_> {
                     let elapsed_s = (now - run_start) as f64 * 1e-9;
                     let mut st = self.obs.live_status(elapsed_s, self.command.dir, &window);
                     server.serve(&mut st);
+                }
+            }
+            if let Some(c) = control.as_mut() {
+                let mode = self
+                    .obs
+                    .last_permit
+                    .map_or("unknown", |p| rt_core::msg::Mode::from_u8(p.mode).name());
+                let asked = c.serve(now, mode);
+                if asked > 0 {
+                    self.obs.resets += asked;
+                    tracing::info!("reset requested: the supervisor clears its latched faults");
                 }
             }
             if let Some(t) = self.obs.clock_time_ns {

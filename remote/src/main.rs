@@ -1,0 +1,69 @@
+//! `railsteer-remote`: railsteer beyond the vehicle PC, over Zenoh. A
+//! launch with `[bridge]` starts `railsteer-remote bridge`; on another
+//! computer, `railsteer monitor --connect` and `railsteer reset --connect`
+//! (or this binary's `monitor` and `reset`) reach it. It is its own binary
+//! so that the stack builds without the Zenoh stack.
+
+mod bridge;
+mod client;
+mod zconfig;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// railsteer over the vehicle network (Zenoh).
+#[derive(Parser)]
+#[command(version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// The bridge of a running launch (the launcher starts it, with
+    /// `[bridge] enabled = true`): reads its feed on stdin.
+    Bridge {
+        /// The launch's run folder.
+        #[arg(long)]
+        run: std::path::PathBuf,
+    },
+    /// The monitor's screen for a launch on another computer, through its
+    /// bridge (`q` quits).
+    Monitor(#[command(flatten)] railsteer::remote::RemoteArgs),
+    /// Clear the latched faults of a launch on another computer, through
+    /// its bridge (refused unless the bridge grants this user reset).
+    Reset(#[command(flatten)] railsteer::remote::RemoteArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    // Logs to stderr; `RUST_LOG` chooses the level (default: the bridge's
+    // info and Zenoh's warnings, such as refused logins; a client's
+    // warnings, its errors saying the rest).
+    let default = match cli.command {
+        Command::Bridge { .. } => "info,zenoh=warn",
+        _ => "warn,zenoh=off",
+    };
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default)),
+        )
+        .init();
+    let result = match cli.command {
+        Command::Bridge { run } => bridge::run(&run),
+        Command::Monitor(a) => client::monitor(&a),
+        Command::Reset(a) => client::reset(&a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("railsteer-remote: error: {e:#}");
+            let config = e.downcast_ref::<stack::config::ConfigError>().is_some();
+            ExitCode::from(if config { 2 } else { 1 })
+        }
+    }
+}
