@@ -25,7 +25,8 @@ pub struct Args {
     remote: railsteer::remote::RemoteArgs,
 }
 
-/// The newest launch folder under `runs/` whose launcher serves a status.
+/// The newest launch folder under `runs/` whose launcher serves a status
+/// now.
 fn newest_running(runs: &Path) -> anyhow::Result<PathBuf> {
     let mut found: Vec<(std::time::SystemTime, PathBuf)> = std::fs::read_dir(runs)
         .with_context(|| {
@@ -36,14 +37,16 @@ fn newest_running(runs: &Path) -> anyhow::Result<PathBuf> {
         })?
         .flatten()
         .map(|e| e.path())
-        .filter(|p| p.join(SOCKET).exists())
+        // A launcher killed outright leaves its socket behind: only one
+        // that answers is a running launch.
+        .filter(|p| std::os::unix::net::UnixStream::connect(p.join(SOCKET)).is_ok())
         .filter_map(|p| Some((std::fs::metadata(p.join(SOCKET)).ok()?.modified().ok()?, p)))
         .collect();
     found.sort();
     match found.pop() {
         Some((_, p)) => Ok(p),
         None => bail!(
-            "no running launch under {} (none has a {SOCKET}); give its run folder with --run",
+            "no running launch under {} (no {SOCKET} there answers); give its run folder with --run",
             runs.display()
         ),
     }
