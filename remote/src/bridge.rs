@@ -9,6 +9,7 @@
 //! the nodes' services, and nothing of the run waits for it: it ends when its input ends (the launch is over, or
 //! the launcher died).
 
+use crate::zerr;
 use anyhow::Context as _;
 use railsteer::remote::{BridgeReady, BridgeServed, READY, RESET_KEY, SERVED, STATUS_KEY};
 use std::collections::HashMap;
@@ -19,10 +20,6 @@ use std::sync::Arc;
 use std::time::Duration;
 use zenoh::bytes::Encoding;
 use zenoh::Wait as _;
-
-fn zerr(e: zenoh::Error) -> anyhow::Error {
-    anyhow::anyhow!("{e}")
-}
 
 /// Runs the bridge of the launch in `run`.
 pub fn run(run: &Path) -> anyhow::Result<()> {

@@ -43,7 +43,7 @@ fn open(a: &RemoteArgs) -> anyhow::Result<(zenoh::Session, String)> {
     let user = a.user.as_deref().zip(pw.as_deref());
     let session = zenoh::open(crate::zconfig::client(&endpoint, user)?)
         .wait()
-        .map_err(|e| anyhow::anyhow!("{e}"))
+        .map_err(crate::zerr)
         .with_context(|| {
             format!(
                 "cannot connect to {endpoint}: no bridge listens there, or it refused {}",
@@ -69,7 +69,7 @@ fn vehicle(session: &zenoh::Session, a: &RemoteArgs, endpoint: &str) -> anyhow::
     let sub = session
         .declare_subscriber(format!("railsteer/*/{STATUS_KEY}"))
         .wait()
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+        .map_err(crate::zerr)?;
     let mut seen = BTreeSet::new();
     let t0 = railsteer_clock();
     while railsteer_clock() - t0 < WAIT.as_nanos() as u64 {
@@ -115,7 +115,7 @@ pub fn monitor(a: &RemoteArgs) -> anyhow::Result<()> {
     let sub = session
         .declare_subscriber(format!("railsteer/{id}/{STATUS_KEY}"))
         .wait()
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+        .map_err(crate::zerr)?;
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::Builder::new()
         .name("statuses".into())
@@ -148,7 +148,7 @@ pub fn reset(a: &RemoteArgs) -> anyhow::Result<()> {
         .get(format!("railsteer/{vehicle}/{RESET_KEY}"))
         .timeout(WAIT)
         .wait()
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+        .map_err(crate::zerr)?;
     let mut answers = Vec::new();
     while let Ok(r) = replies.recv() {
         match r.result() {

@@ -36,6 +36,19 @@ enum Command {
     Reset(#[command(flatten)] railsteer::remote::RemoteArgs),
 }
 
+/// A Zenoh error as ours: its text without the source location Zenoh
+/// appends (` at /.../src/x.rs:388.`).
+fn zerr(e: zenoh::Error) -> anyhow::Error {
+    anyhow::anyhow!("{}", without_location(&e.to_string()))
+}
+
+fn without_location(text: &str) -> &str {
+    match text.rfind(" at /") {
+        Some(i) if text[i..].contains(".rs:") => text[..i].trim_end_matches('.'),
+        _ => text,
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     // Logs to stderr; `RUST_LOG` chooses the level (default: the bridge's
@@ -65,5 +78,19 @@ fn main() -> ExitCode {
             let config = e.downcast_ref::<stack::config::ConfigError>().is_some();
             ExitCode::from(if config { 2 } else { 1 })
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn zenoh_errors_lose_their_source_location_only() {
+        let t = "Unable to connect to any of [Single(tcp/10.0.0.5:7447)]. Timeout! at \
+                 /root/.cargo/registry/src/x/zenoh-1.10.2/src/net/runtime/orchestrator.rs:388.";
+        assert_eq!(
+            super::without_location(t),
+            "Unable to connect to any of [Single(tcp/10.0.0.5:7447)]. Timeout!"
+        );
+        assert_eq!(super::without_location("look at /etc"), "look at /etc");
     }
 }

@@ -8,7 +8,7 @@ use stack::config::BridgeConfig;
 /// A configuration from its JSON.
 fn config(v: &Value) -> anyhow::Result<zenoh::Config> {
     zenoh::Config::from_json5(&v.to_string())
-        .map_err(|e| anyhow::anyhow!("{e}"))
+        .map_err(crate::zerr)
         .map_err(|e| e.context("the Zenoh configuration"))
 }
 
