@@ -331,9 +331,11 @@ impl LiveView {
     /// Logs what is still queued, closes the clients' connections and
     /// returns what the view did. Every other [`LiveFeed`] must be gone.
     pub fn finish(mut self) -> LiveStats {
-        let counters = self.feed.take().map(|f| Arc::clone(&f.counters));
+        // Every feed is gone: the count is final, and the thread ends once
+        // it has drained the hand-off.
+        let dropped = self.feed.take().map_or(0, |f| f.dropped());
         let mut stats = self.thread.join().unwrap_or_default();
-        stats.dropped = counters.map_or(0, |c| c.dropped.load(Ordering::Relaxed));
+        stats.dropped = dropped;
         if let Ok(server) = Arc::try_unwrap(self.server) {
             // A client that stopped reading never completes its close: give
             // the connections a second, then leave them to the runtime.
