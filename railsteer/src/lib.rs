@@ -21,3 +21,16 @@ pub mod replay;
 pub mod reset;
 pub mod runfolder;
 pub mod summary;
+
+/// Logs to stderr (coloured on a terminal); `RUST_LOG` chooses the level,
+/// `default` when it is unset. For the binaries' `main`.
+pub fn init_logging(default: &str) {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default)),
+        )
+        .init();
+}

@@ -67,14 +67,7 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     // Logs to stderr; `RUST_LOG` chooses the level (default: info).
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .init();
+    railsteer::init_logging("info");
     let result = match cli.command {
         Command::Sim(args) => cmd::sim::run(args).map(|()| 0),
         Command::Compare(args) => cmd::compare::run(args).map(|()| 0),

@@ -58,14 +58,7 @@ fn main() -> ExitCode {
         Command::Bridge { .. } => "info,zenoh=warn",
         _ => "warn,zenoh=off",
     };
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default)),
-        )
-        .init();
+    railsteer::init_logging(default);
     let result = match cli.command {
         Command::Bridge { run } => bridge::run(&run),
         Command::Monitor(a) => client::monitor(&a),
