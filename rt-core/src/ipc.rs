@@ -265,9 +265,23 @@ impl IpcListener {
     /// every pending notification. Returns whether one arrived. An error of
     /// the wait (an interrupted call) reads as a timeout: the caller's
     /// deadline logic decides what silence means.
+    ///
+    /// iceoryx2 0.10 waits through `SO_RCVTIMEO`, in whole microseconds,
+    /// and a zero `timeval` there means no timeout at all: a wait of less
+    /// than 1 µs would block until the next notification, and forever once
+    /// its notifier is dead (a node woken at its deadline, after the one it
+    /// listens to was killed, never stepped again). So the timeout is
+    /// rounded up to whole microseconds, and below one it only polls.
     pub fn wait(&self, timeout: std::time::Duration) -> bool {
         let mut woken = false;
-        let _ = self.port.timed_wait(|_| woken = true, timeout);
+        let micros = timeout.as_nanos().div_ceil(1000);
+        let _ = if micros == 0 {
+            self.port.try_wait(|_| woken = true)
+        } else {
+            let micros = u64::try_from(micros).unwrap_or(u64::MAX);
+            self.port
+                .timed_wait(|_| woken = true, std::time::Duration::from_micros(micros))
+        };
         woken
     }
 }
@@ -408,6 +422,40 @@ mod tests {
         assert!(
             !remove_domain_leftovers(&prefix).unwrap(),
             "nothing left to remove"
+        );
+    }
+
+    /// A wait of no time or of less than a microsecond returns at once,
+    /// woken or not, also when no notifier is left to wake it; a
+    /// notification that came before it is taken. (Before the fix, each of
+    /// the short waits below blocked for good: the test then fails on its
+    /// guard instead of hanging.)
+    #[test]
+    fn a_wait_shorter_than_a_microsecond_polls_and_never_blocks() {
+        let prefix = format!("rswait_{}_", std::process::id());
+        let _cleanup = Domains(vec![prefix.clone()]);
+        let (done_tx, done) = std::sync::mpsc::channel();
+        let prefix_in = prefix.clone();
+        std::thread::spawn(move || {
+            let node = IpcNode::new("test", &prefix_in).unwrap();
+            let listener = node.listener("test/event").unwrap();
+            let mut tx = node
+                .notifying_publisher::<SensorFrame>("test/event")
+                .unwrap();
+            tx.send(&SensorFrame::default()).unwrap();
+            let pending = listener.wait(std::time::Duration::ZERO);
+            drop(tx);
+            let short: Vec<bool> = [0, 1, 999]
+                .iter()
+                .map(|&ns| listener.wait(std::time::Duration::from_nanos(ns)))
+                .collect();
+            let _ = done_tx.send((pending, short));
+        });
+        let got = done.recv_timeout(std::time::Duration::from_secs(30));
+        assert_eq!(
+            got,
+            Ok((true, vec![false, false, false])),
+            "a short wait blocked (or the notification was lost)"
         );
     }
 
