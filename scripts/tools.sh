@@ -2,12 +2,13 @@
 # Installs the system tools railsteer's tests and load runs use, when they
 # are missing: stress-ng (the loaded launch), tmux (the monitor's tests),
 # systemd-analyze (the service unit's check; package systemd), ip (the
-# bridge's two-namespace test; package iproute2). Runs apt-get
+# bridge's two-namespace test; package iproute2), gdb (the launcher's
+# record of a node that does not exit at the stop). Runs apt-get
 # only for what is absent; needs root (or sudo) and the distribution's
 # package registry.
 set -euo pipefail
 # command:package
-tools=(stress-ng:stress-ng systemd-analyze:systemd tmux:tmux ip:iproute2)
+tools=(stress-ng:stress-ng systemd-analyze:systemd tmux:tmux ip:iproute2 gdb:gdb)
 need=()
 for t in "${tools[@]}"; do
     command -v "${t%%:*}" >/dev/null 2>&1 || need+=("${t##*:}")

@@ -427,6 +427,48 @@ fn a_killed_controller_ends_passive_and_latched_with_the_cause() {
     assert_eq!(leftovers(&p), Vec::<String>::new());
 }
 
+/// A node that does not leave its loop at the stop (here: frozen by
+/// SIGSTOP) is killed at `launch.stop-timeout-s`, and what it was doing is
+/// written down first: each thread's state and kernel stack, and gdb's
+/// backtraces. The rest of the set stops in order, passive.
+#[test]
+fn a_node_that_does_not_exit_is_recorded_then_killed_at_the_stop_timeout() {
+    let _turn = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let p = prefix("st");
+    let cfg = short_curve(tmp.path(), &p, 3.0, "stop-timeout-s = 1.0\n");
+    let child = start(tmp.path(), &cfg);
+    let pid = pid_once_running(tmp.path(), "controller", Duration::from_secs(1));
+    kill(pid, "-STOP");
+    let (o, s) = finish(child);
+    assert_eq!(o.status.code(), Some(3), "a node ended abnormally");
+    assert_eq!(s["supervisor_mode_final"], "latched");
+    let exits = s["node_exits"].as_array().unwrap();
+    let c = exits.iter().find(|e| e["node"] == "controller").unwrap();
+    let how = c["how"].as_str().unwrap();
+    assert!(
+        how.starts_with("killed by SIGKILL at the stop timeout (it was state T, in ")
+            && how.ends_with(": see nodes/controller.stuck.txt)"),
+        "{how}"
+    );
+    for e in exits.iter().filter(|e| e["node"] != "controller") {
+        assert_eq!(e["how"], "exit code 0", "{e}");
+    }
+    let text =
+        std::fs::read_to_string(run_dir(tmp.path()).join("nodes/controller.stuck.txt")).unwrap();
+    assert!(text.starts_with(&format!("process {pid}: ")), "{text}");
+    assert!(
+        text.contains(&format!("== thread {pid} `railsteer`: state T")),
+        "{text}"
+    );
+    // gdb attached and walked the main thread down to the executor's wait.
+    let bt = text.split("== user-space backtraces").nth(1).unwrap();
+    assert!(bt.contains("Thread 1"), "{bt}");
+    assert!(bt.contains("rt_core::exec::executor"), "{bt}");
+    assert_eq!(leftovers(&p), Vec::<String>::new());
+    assert_eq!(processes(&p), Vec::<String>::new());
+}
+
 #[test]
 fn a_killed_supervisor_ends_passive_through_the_actuators_own_timeout() {
     let _turn = serial();

@@ -101,11 +101,12 @@ pub(super) fn ready_topic(kind: NodeKind) -> &'static str {
 }
 
 /// The orderly stop: withdraw, confirm zero force, exit, reap; kill what
-/// does not exit in time. Returns a note of how it went.
+/// does not exit in time, after writing down what it was doing
+/// (`<dir>/nodes/<node>.stuck.txt`). Returns a note of how it went.
 pub(super) fn shut_down(
     obs: &mut Observer,
     children: &mut [NodeChild],
-    cfg: &Config,
+    (cfg, dir): (&Config, &Path),
     now: &dyn Fn() -> u64,
     ended: u8,
 ) -> String {
@@ -169,17 +170,22 @@ pub(super) fn shut_down(
         }
         if now() - t1 > limit {
             for c in children.iter_mut().filter(|c| c.exit.is_none()) {
+                let name = c.kind.name();
                 tracing::warn!(
-                    "node `{}` did not exit within {} s: killing it",
-                    c.kind.name(),
+                    "node `{name}` did not exit within {} s: killing it",
                     cfg.launch.stop_timeout_s
                 );
+                let file = format!("{name}.stuck.txt");
+                let seen = super::stuck::record(c.child.id(), &dir.join("nodes").join(&file))
+                    .map_or(String::new(), |d| {
+                        format!(" (it was {d}: see nodes/{file})")
+                    });
                 let _ = c.child.kill();
                 let status = c.child.wait();
                 c.exit = Some(NodeExit {
-                    node: c.kind.name().into(),
+                    node: name.into(),
                     how: status.map_or("killed".into(), |s| {
-                        format!("{} at the stop timeout", describe_status(s).0)
+                        format!("{} at the stop timeout{seen}", describe_status(s).0)
                     }),
                     clean: false,
                     at_s: None,

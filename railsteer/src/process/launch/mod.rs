@@ -42,6 +42,7 @@ mod observer;
 mod set;
 mod signals;
 mod stale;
+mod stuck;
 
 pub use check::{check, CheckItem};
 use children::{spawn_peer, NodeChild};

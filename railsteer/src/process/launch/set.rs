@@ -155,7 +155,13 @@ impl ProcessSet<'_> {
     pub(super) fn abort(&mut self) {
         let epoch = self.epoch;
         let now = move || monotonic_ns().saturating_sub(epoch);
-        shut_down(&mut self.obs, &mut self.children, self.cfg, &now, 0);
+        shut_down(
+            &mut self.obs,
+            &mut self.children,
+            (self.cfg, self.command.dir),
+            &now,
+            0,
+        );
         if let Some(p) = &mut self.peer {
             stop_peer(p, self.cfg);
         }
@@ -311,7 +317,13 @@ impl ProcessSet<'_> {
     pub(super) fn stop(&mut self, run: &mut Watched) -> String {
         let epoch = self.epoch;
         let now = move || monotonic_ns().saturating_sub(epoch);
-        let note = shut_down(&mut self.obs, &mut self.children, self.cfg, &now, run.ended);
+        let note = shut_down(
+            &mut self.obs,
+            &mut self.children,
+            (self.cfg, self.command.dir),
+            &now,
+            run.ended,
+        );
         for c in &self.children {
             if let Some(e) = &c.exit {
                 if !run.exits.iter().any(|x: &NodeExit| x.node == e.node) {
