@@ -76,6 +76,13 @@ pub fn decoupler(vehicle: &Vehicle) -> [[f64; 2]; 2] {
 /// wheelsets per unit), of the linearised `vehicle` (straight track, the
 /// other bogie passive). With the identity, its response to its own torque.
 pub fn fit_wheelset(vehicle: &Vehicle, w: usize, d: &[[f64; 2]; 2]) -> ModelPoint {
+    let (fs, target, g0) = fit_target(vehicle, w, d);
+    search(&fs, &target, g0, SearchGrid::cost)
+}
+
+/// What [`fit_wheelset`] fits: the frequencies, the linearised vehicle's
+/// log magnitude there relative to its DC gain, and the DC gain.
+fn fit_target(vehicle: &Vehicle, w: usize, d: &[[f64; 2]; 2]) -> (Vec<f64>, Vec<f64>, f64) {
     let (a, b) = linearise_at(
         vehicle,
         &State::zeros(),
@@ -95,35 +102,47 @@ pub fn fit_wheelset(vehicle: &Vehicle, w: usize, d: &[[f64; 2]; 2]) -> ModelPoin
         .iter()
         .map(|&f| (r.at(f).norm() / g0.abs()).ln())
         .collect();
-    let cost = |p: &ModelPoint| -> f64 {
-        fs.iter()
-            .zip(&target)
-            .map(|(&f, &t)| (model_magnitude(p, f).ln() - t).powi(2))
-            .sum()
-    };
+    (fs, target, g0)
+}
+
+/// The fit's shrinking grid search for the model point of DC gain `g0`
+/// whose log magnitude at `fs` is nearest `target`, by `cost` (a grid
+/// point's squared error).
+fn search(
+    fs: &[f64],
+    target: &[f64],
+    g0: f64,
+    cost: impl Fn(&SearchGrid, usize, usize, usize, &[f64]) -> f64,
+) -> ModelPoint {
     let tau = std::f64::consts::TAU;
     // Search in ln ωn, ζ and ln z; each round shrinks the box around the
     // best point to a quarter of its width.
     let (mut wn_lo, mut wn_hi) = ((tau * 0.1f64).ln(), (tau * 10.0f64).ln());
     let (mut ze_lo, mut ze_hi) = (0.02f64, 1.5f64);
     let (mut z_lo, mut z_hi) = (1.0f64.ln(), MAX_ZERO_RAD_S.ln());
-    let n = 13;
     let mut best = (f64::INFINITY, ModelPoint::default());
     for _ in 0..5 {
-        for i in 0..n {
-            for j in 0..n {
-                for k in 0..n {
-                    let at =
-                        |lo: f64, hi: f64, q: usize| lo + (hi - lo) * q as f64 / (n - 1) as f64;
-                    let p = ModelPoint {
-                        dc_gain_m_per_n_m: g0,
-                        natural_rad_s: at(wn_lo, wn_hi, i).exp(),
-                        damping: at(ze_lo, ze_hi, j),
-                        zero_rad_s: at(z_lo, z_hi, k).exp(),
-                    };
-                    let c = cost(&p);
+        let at = |lo: f64, hi: f64, q: usize| lo + (hi - lo) * q as f64 / (GRID - 1) as f64;
+        let grid = SearchGrid::new(
+            fs,
+            std::array::from_fn(|i| at(wn_lo, wn_hi, i).exp()),
+            std::array::from_fn(|j| at(ze_lo, ze_hi, j)),
+            std::array::from_fn(|k| at(z_lo, z_hi, k).exp()),
+        );
+        for i in 0..GRID {
+            for j in 0..GRID {
+                for k in 0..GRID {
+                    let c = cost(&grid, i, j, k, target);
                     if c < best.0 {
-                        best = (c, p);
+                        best = (
+                            c,
+                            ModelPoint {
+                                dc_gain_m_per_n_m: g0,
+                                natural_rad_s: grid.wn[i],
+                                damping: grid.zeta[j],
+                                zero_rad_s: grid.z[k],
+                            },
+                        );
                     }
                 }
             }
@@ -151,6 +170,68 @@ pub fn fit_wheelset(vehicle: &Vehicle, w: usize, d: &[[f64; 2]; 2]) -> ModelPoin
         );
     }
     best.1
+}
+
+/// Points per axis of the fit's search grid.
+const GRID: usize = 13;
+
+/// One round of the fit's grid: the model's log magnitude
+/// ln |P/G0| = ½ ln(1 + (ω/z)²) − ½ ln((1 − ω²/ωn²)² + (2ζω/ωn)²)
+/// splits into a part of z alone and a part of ωn and ζ alone, so each is
+/// tabulated once per frequency and a grid point's cost is sums only
+/// (13³ points × 30 frequencies of logarithms and complex divisions
+/// before, 13 + 13² × 30 now).
+struct SearchGrid {
+    wn: [f64; GRID],
+    zeta: [f64; GRID],
+    z: [f64; GRID],
+    /// ½ ln(1 + (ω/z_k)²), per k, per frequency.
+    zero: Vec<f64>,
+    /// ½ ln((1 − ω²/ωn_i²)² + (2ζ_j ω/ωn_i)²), per (i, j), per frequency.
+    pole: Vec<f64>,
+    freqs: usize,
+}
+
+impl SearchGrid {
+    fn new(fs: &[f64], wn: [f64; GRID], zeta: [f64; GRID], z: [f64; GRID]) -> Self {
+        let w: Vec<f64> = fs.iter().map(|f| std::f64::consts::TAU * f).collect();
+        let zero = z
+            .iter()
+            .flat_map(|z| w.iter().map(move |w| 0.5 * (1.0 + (w / z).powi(2)).ln()))
+            .collect();
+        let pole = wn
+            .iter()
+            .flat_map(|wn| zeta.iter().map(move |ze| (wn, ze)))
+            .flat_map(|(wn, ze)| {
+                w.iter().map(move |w| {
+                    let re = 1.0 - w * w / (wn * wn);
+                    let im = 2.0 * ze * w / wn;
+                    0.5 * (re * re + im * im).ln()
+                })
+            })
+            .collect();
+        Self {
+            wn,
+            zeta,
+            z,
+            zero,
+            pole,
+            freqs: fs.len(),
+        }
+    }
+
+    /// The squared error in log magnitude against `target` at grid point
+    /// (ωn_i, ζ_j, z_k).
+    fn cost(&self, i: usize, j: usize, k: usize, target: &[f64]) -> f64 {
+        let n = self.freqs;
+        let zero = &self.zero[k * n..(k + 1) * n];
+        let pole = &self.pole[(i * GRID + j) * n..(i * GRID + j + 1) * n];
+        zero.iter()
+            .zip(pole)
+            .zip(target)
+            .map(|((z, p), t)| (z - p - t).powi(2))
+            .sum()
+    }
 }
 
 /// The controller's plant model for `cfg`'s active vehicle: fitted once
@@ -201,6 +282,46 @@ pub fn fit_steering_model(cfg: &Config) -> SteeringModel {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The tabulated cost is the model's own: over the grids of real fits
+    /// (both wheelsets of the baseline and of a low-friction, high-conicity
+    /// vehicle, at three speeds), the search with the cost computed point
+    /// by point from [`model_magnitude`] ends at the same model, bit for
+    /// bit.
+    #[test]
+    fn the_tabulated_search_finds_what_the_direct_cost_finds() {
+        let direct = |g: &SearchGrid, i: usize, j: usize, k: usize, target: &[f64]| {
+            let p = ModelPoint {
+                dc_gain_m_per_n_m: 1.0,
+                natural_rad_s: g.wn[i],
+                damping: g.zeta[j],
+                zero_rad_s: g.z[k],
+            };
+            fit_frequencies()
+                .iter()
+                .zip(target)
+                .map(|(&f, &t)| (model_magnitude(&p, f).ln() - t).powi(2))
+                .sum::<f64>()
+        };
+        let base = Config::baseline();
+        let mut other = Config::baseline();
+        other.contact.friction_coefficient = 0.15;
+        other.vehicle.conicity_active = 0.3;
+        let mut compared = 0;
+        for cfg in [&base, &other] {
+            for kmh in [20.0, 60.0, 90.0] {
+                let v = Vehicle::new(&cfg.vehicle, &cfg.contact, Variant::Active, kmh / 3.6);
+                for w in 0..2 {
+                    let (fs, target, g0) = fit_target(&v, w, &[[1.0, 0.0], [0.0, 1.0]]);
+                    let fast = search(&fs, &target, g0, SearchGrid::cost);
+                    assert_eq!(fast, search(&fs, &target, g0, direct), "{kmh} km/h, ws {w}");
+                    assert_eq!(fast, fit_wheelset(&v, w, &[[1.0, 0.0], [0.0, 1.0]]));
+                    compared += 1;
+                }
+            }
+        }
+        assert_eq!(compared, 12);
+    }
 
     /// The fit describes the baseline plant: DC gain exact, the kinematic
     /// mode where the linearised vehicle has it (its frequency grows with
