@@ -181,48 +181,54 @@ impl Linkage {
         self.theta_max
     }
 
-    /// Newton's method on a monotone function of θ, started from `th`,
-    /// kept inside the mechanism's range. Quadratic convergence from the
-    /// linear first guess: a few iterations reach 1e-13 rad.
-    fn solve(&self, mut th: f64, f: impl Fn(f64) -> f64, df: impl Fn(f64) -> f64) -> f64 {
-        let lim = self.theta_max();
-        if !th.is_finite() {
+    /// The driving-link angle that gives `stroke_m` (Eq. 12), clamped to
+    /// the mechanism's range; 0 for a stroke that is not a number.
+    ///
+    /// In closed form: with T = AB + stroke and squaring out the root,
+    /// Eq. (12) is linear in sin θ and cos θ,
+    /// A sin θ + B cos θ = C with A = 2 T kl1, B = 2 kl1², C = T² + B − AB²,
+    /// whose root through θ = 0 is θ = 2 atan((C − B) / (A + √(A² + B² − C²)));
+    /// C − B = stroke (2 AB + stroke), so nothing cancels near the middle and
+    /// the middle is exactly 0. No root (a stroke past what the mechanism
+    /// reaches) is the end of the range on its side. One `atan` where
+    /// Newton's method took four or five iterations of sines and cosines:
+    /// twelve of these solves run per simulated tick.
+    pub fn theta_for_stroke(&self, stroke_m: f64) -> f64 {
+        if !stroke_m.is_finite() {
             return 0.0;
         }
-        th = th.clamp(-lim, lim);
-        for _ in 0..12 {
-            let step = f(th) / df(th);
-            if !step.is_finite() {
-                break;
-            }
-            th = (th - step).clamp(-lim, lim);
-            if step.abs() < 1e-13 {
-                break;
-            }
+        let kl1 = self.kl1();
+        let la = self.p.actuator_link_m;
+        let t = la + stroke_m;
+        let (a, b) = (2.0 * t * kl1, 2.0 * kl1 * kl1);
+        let rise = stroke_m * (2.0 * la + stroke_m);
+        let c = rise + b;
+        let disc = a * a + b * b - c * c;
+        if disc < 0.0 {
+            return self.theta_max.copysign(stroke_m);
         }
-        th
+        self.clamp_theta(2.0 * (rise / (a + disc.sqrt())).atan())
     }
 
-    /// The driving-link angle that gives `stroke_m` (Newton on Eq. 12),
-    /// clamped to the mechanism's range.
-    pub fn theta_for_stroke(&self, stroke_m: f64) -> f64 {
-        let target = self.p.actuator_link_m + stroke_m;
-        self.solve(
-            stroke_m / self.kl1(),
-            |th| self.x_a(th) - target,
-            |th| self.dx_a(th),
-        )
-    }
-
-    /// The driving-link angle that gives steering angle `psi_rad` (Newton
-    /// on Eq. 9), clamped to the mechanism's range.
+    /// The driving-link angle that gives steering angle `psi_rad` (Eq. 9),
+    /// clamped to the mechanism's range; 0 for an angle that is not a
+    /// number.
+    ///
+    /// In closed form: with X = x_c0 + La ψ, squaring out the root of
+    /// Eq. (8) leaves sin θ = (x_c0² − X²) / (2 X OP), written as
+    /// −La ψ (2 x_c0 + La ψ) / (2 X OP) so that nothing cancels near ψ = 0.
     pub fn theta_for_steering(&self, psi_rad: f64) -> f64 {
-        let la = self.p.axle_box_arm_m;
-        self.solve(
-            -psi_rad * la / self.p.driving_link_m,
-            |th| self.steering_at_theta(th) - psi_rad,
-            |th| self.dx_c(th) / la,
-        )
+        if !psi_rad.is_finite() {
+            return 0.0;
+        }
+        let d = self.p.axle_box_arm_m * psi_rad;
+        let x = self.x_c0 + d;
+        let s = -d * (2.0 * self.x_c0 + d) / (2.0 * x * self.p.driving_link_m);
+        self.clamp_theta(s.clamp(-1.0, 1.0).asin())
+    }
+
+    fn clamp_theta(&self, th: f64) -> f64 {
+        th.clamp(-self.theta_max, self.theta_max)
     }
 
     /// The steering angles at the two stroke limits, (at -limit, at +limit).
@@ -317,6 +323,84 @@ impl Linkage {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Newton's method on Eqs. (12) and (9), as the solves were before
+    /// their closed forms: the reference they are checked against.
+    fn newton(l: &Linkage, mut th: f64, f: impl Fn(f64) -> f64, df: impl Fn(f64) -> f64) -> f64 {
+        let lim = l.theta_max();
+        th = th.clamp(-lim, lim);
+        for _ in 0..12 {
+            let step = f(th) / df(th);
+            if !step.is_finite() {
+                break;
+            }
+            th = (th - step).clamp(-lim, lim);
+            if step.abs() < 1e-13 {
+                break;
+            }
+        }
+        th
+    }
+
+    /// The closed forms solve Eqs. (12) and (9) as Newton's method does:
+    /// to 1e-14 rad over 1.5 times the stroke range (and its steering
+    /// angles), at the end of the mechanism's range beyond what it reaches,
+    /// and 0 for what is not a number.
+    #[test]
+    fn the_closed_form_solves_match_newtons_method() {
+        let l = baseline();
+        let lim = l.params().stroke_limit_m * 1.5;
+        let (psi_lo, psi_hi) = l.steering_at_stroke_limits();
+        let mut worst: f64 = 0.0;
+        for k in -600..=600 {
+            let stroke = lim * k as f64 / 600.0;
+            let target = l.params().actuator_link_m + stroke;
+            let reference = newton(
+                &l,
+                stroke / l.kl1(),
+                |th| l.x_a(th) - target,
+                |th| l.dx_a(th),
+            );
+            let th = l.theta_for_stroke(stroke);
+            worst = worst.max((th - reference).abs());
+            assert!((l.x_a(th) - target).abs() < 1e-14, "{stroke}");
+            let psi = 1.5 * (psi_hi - psi_lo) / 2.0 * k as f64 / 600.0;
+            let la = l.params().axle_box_arm_m;
+            let reference = newton(
+                &l,
+                -psi * la / l.params().driving_link_m,
+                |th| l.steering_at_theta(th) - psi,
+                |th| l.dx_c(th) / la,
+            );
+            let th = l.theta_for_steering(psi);
+            worst = worst.max((th - reference).abs());
+            assert!((l.steering_at_theta(th) - psi).abs() < 1e-14, "{psi}");
+        }
+        assert!(worst < 1e-14, "{worst:e} rad");
+        // The middle exactly; past what the mechanism reaches, the end of
+        // its range, as Newton's method ends there.
+        assert_eq!(l.theta_for_stroke(0.0), 0.0);
+        assert_eq!(l.theta_for_steering(0.0), 0.0);
+        for far in [-1.0, 1.0] {
+            let target = l.params().actuator_link_m + far;
+            let reference = newton(&l, far / l.kl1(), |th| l.x_a(th) - target, |th| l.dx_a(th));
+            assert_eq!(l.theta_for_stroke(far), reference, "stroke {far} m");
+            assert_eq!(reference.abs(), l.theta_max());
+            let la = l.params().axle_box_arm_m;
+            let psi = 0.5 * far;
+            let reference = newton(
+                &l,
+                -psi * la / l.params().driving_link_m,
+                |th| l.steering_at_theta(th) - psi,
+                |th| l.dx_c(th) / la,
+            );
+            assert_eq!(l.theta_for_steering(psi), reference, "steering {psi} rad");
+        }
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            assert_eq!(l.theta_for_stroke(bad), 0.0);
+            assert_eq!(l.theta_for_steering(bad), 0.0);
+        }
+    }
 
     fn baseline() -> Linkage {
         let p = LinkageParams::default();
