@@ -68,13 +68,25 @@ pub const DOF_NAMES: [&str; NQ] = [
 ];
 
 /// Track geometry under every body at one instant.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy)]
 pub struct Geometry {
     /// Car body, bogie 1, bogie 2, wheelsets 1..4.
     pub points: [TrackPoint; BODIES],
-    /// Sine and cosine of the cant angle under each body, worked out once
-    /// per stage time rather than once per derivative.
+    /// Sine and cosine of the cant angle under each body (the cant over
+    /// the contact base), worked out once per stage time rather than once
+    /// per derivative; the body loads and the wheels' load transfer both
+    /// use them.
     pub cant_sin_cos: [(f64, f64); BODIES],
+}
+
+impl Default for Geometry {
+    /// Straight, level track at s = 0 (no cant: sine 0, cosine 1).
+    fn default() -> Self {
+        Self {
+            points: [TrackPoint::default(); BODIES],
+            cant_sin_cos: [(0.0, 1.0); BODIES],
+        }
+    }
 }
 
 /// Creepages and forces at one wheel. Forces act from the rail on the wheel.
@@ -286,10 +298,7 @@ impl Vehicle {
 
     /// Straight, level track under every body (for linear analysis).
     pub fn straight_geometry(&self) -> Geometry {
-        let mut g = Geometry {
-            cant_sin_cos: [(0.0, 1.0); BODIES],
-            ..Geometry::default()
-        };
+        let mut g = Geometry::default();
         for (p, off) in g.points.iter_mut().zip(self.body_offset_m) {
             p.s_m = off;
         }
@@ -376,9 +385,8 @@ impl Vehicle {
                 b => wheelset_dof(b - 1 - BOGIES),
             };
             let p = &g.points[body];
-            let phi = (p.cant_m / self.cant_base_m).asin();
-            f[dof] += self.inertia[dof]
-                * (v * v * p.curvature_1pm * phi.cos() - self.gravity_mps2 * phi.sin());
+            let (sin, cos) = g.cant_sin_cos[body];
+            f[dof] += self.inertia[dof] * (v * v * p.curvature_1pm * cos - self.gravity_mps2 * sin);
             f[dof + 1] += self.inertia[dof + 1] * v * v * p.curvature_slope_1pm2;
         }
 
