@@ -12,6 +12,7 @@
 use crate::zerr;
 use anyhow::Context as _;
 use railsteer::remote::{BridgeReady, BridgeServed, READY, RESET_KEY, SERVED, STATUS_KEY};
+use rt_core::exec::clock::{monotonic_ns, sleep_until};
 use std::collections::HashMap;
 use std::io::BufRead as _;
 use std::path::{Path, PathBuf};
@@ -155,7 +156,7 @@ fn relay_statuses(
         }
         match std::os::unix::net::UnixStream::connect(sock) {
             Ok(s) => break s,
-            Err(_) => pause(Duration::from_millis(100)),
+            Err(_) => sleep_until(monotonic_ns() + 100_000_000),
         }
     };
     for line in std::io::BufReader::new(stream).lines() {
@@ -209,10 +210,4 @@ fn serve_resets(
             tracing::warn!("answering a remote reset: {e}");
         }
     }
-}
-
-/// Sleeps off the launch's paths (this process has none).
-#[allow(clippy::disallowed_methods)]
-fn pause(d: Duration) {
-    std::thread::sleep(d);
 }

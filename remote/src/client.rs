@@ -6,6 +6,7 @@ use anyhow::{bail, Context as _};
 use railsteer::live::LiveStatus;
 use railsteer::monitor::Update;
 use railsteer::remote::{RemoteArgs, RESET_KEY, STATUS_KEY};
+use rt_core::exec::clock::monotonic_ns;
 use std::collections::BTreeSet;
 use std::time::Duration;
 use zenoh::Wait as _;
@@ -71,8 +72,8 @@ fn vehicle(session: &zenoh::Session, a: &RemoteArgs, endpoint: &str) -> anyhow::
         .wait()
         .map_err(crate::zerr)?;
     let mut seen = BTreeSet::new();
-    let t0 = railsteer_clock();
-    while railsteer_clock() - t0 < WAIT.as_nanos() as u64 {
+    let t0 = monotonic_ns();
+    while monotonic_ns() - t0 < WAIT.as_nanos() as u64 {
         if let Ok(Some(s)) = sub.recv_timeout(Duration::from_millis(100)) {
             if let Some(v) = vehicle_of(s.key_expr().as_str()) {
                 seen.insert(v.to_string());
@@ -100,11 +101,6 @@ fn vehicle(session: &zenoh::Session, a: &RemoteArgs, endpoint: &str) -> anyhow::
             seen.into_iter().collect::<Vec<_>>().join(", ")
         ),
     }
-}
-
-/// The monotonic clock, ns.
-fn railsteer_clock() -> u64 {
-    rt_core::exec::clock::monotonic_ns()
 }
 
 /// `railsteer-remote monitor`: the monitor's screen, fed with the

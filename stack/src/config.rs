@@ -353,17 +353,19 @@ impl Default for BridgeConfig {
     }
 }
 
-/// Whether `s` is a key expression of chunks of letters, digits, `-` and
-/// `_`, or the wildcards `*` and `**`.
+/// Whether `c` is one chunk of a key: letters, digits, `-` and `_`.
+fn is_key_chunk(c: &str) -> bool {
+    !c.is_empty()
+        && c.chars()
+            .all(|x| x.is_ascii_alphanumeric() || x == '-' || x == '_')
+}
+
+/// Whether `s` is a key expression of such chunks, or the wildcards `*`
+/// and `**`.
 fn is_key_expr(s: &str) -> bool {
     !s.is_empty()
-        && s.split('/').all(|c| {
-            c == "*"
-                || c == "**"
-                || (!c.is_empty()
-                    && c.chars()
-                        .all(|x| x.is_ascii_alphanumeric() || x == '-' || x == '_'))
-        })
+        && s.split('/')
+            .all(|c| c == "*" || c == "**" || is_key_chunk(c))
 }
 
 impl BridgeConfig {
@@ -403,12 +405,7 @@ impl BridgeConfig {
                  connect: other computers would see everything and could not be told apart",
             ));
         }
-        if self.vehicle_id.is_empty()
-            || !self
-                .vehicle_id
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
-        {
+        if !is_key_chunk(&self.vehicle_id) {
             return Err(bad(
                 "bridge.vehicle-id",
                 &self.vehicle_id,

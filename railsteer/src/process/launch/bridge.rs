@@ -65,6 +65,12 @@ pub fn read_users(path: &Path) -> anyhow::Result<Vec<String>> {
 /// and the users file with every grant's user in it.
 pub fn check(cfg: &Config) -> anyhow::Result<()> {
     crate::remote::binary()?;
+    check_users(cfg)
+}
+
+/// The users file, with every grant's user in it (when access control is
+/// on).
+pub fn check_users(cfg: &Config) -> anyhow::Result<()> {
     let b = &cfg.bridge;
     if b.has_access_control() {
         let users = read_users(&b.users_file)?;

@@ -219,7 +219,7 @@ pub fn launch(opts: LaunchOptions) -> anyhow::Result<LaunchOutcome> {
         // The bridge's binary, users and grants, and its address, before
         // anything is made.
         crate::remote::binary()?;
-        bridge::check(&cfg).map_err(|e| stack::config::ConfigError::Syntax {
+        bridge::check_users(&cfg).map_err(|e| stack::config::ConfigError::Syntax {
             path: "<launch>".into(),
             message: format!("{e:#}"),
         })?;
