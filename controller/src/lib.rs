@@ -23,7 +23,7 @@ pub use law::{
 };
 pub use map::{MapPiece, TrackMap};
 pub use model::{ModelPoint, SteeringModel, MODEL_SPEEDS};
-pub use node::ControllerNode;
+pub use node::{Commander, Computed, ControllerNode};
 pub use pid::{Pid, PidGains};
 pub use reference::{pure_rolling_offset_m, CurvatureEstimator};
 pub use stroke_hold::{StrokeHold, StrokeHoldParams};

@@ -8,19 +8,31 @@ use rt_core::msg::{
 use rt_core::node::Node;
 use rt_core::port::{Publisher, Subscriber};
 
-/// Runs the steering law on every new sensor frame.
-pub struct ControllerNode<F, P, A, O> {
+/// What a command says, computed from a frame, a permit and the strokes
+/// the actuators reported: everything of a [`ControlCommand`] but its
+/// header and sequence numbers.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Computed {
+    /// Actuator force demand per wheelset.
+    pub force_n: [f64; WHEELSETS],
+    /// Reference lateral offset per wheelset.
+    pub reference_m: [f64; WHEELSETS],
+    /// The curvature the law steered by, per bogie.
+    pub curvature_1pm: [f64; rt_core::msg::BOGIES],
+    /// Where it came from.
+    pub curvature_source: u8,
+    /// Bit w set: the law holds wheelset w's stroke short of its end stop.
+    pub stroke_held: u8,
+}
+
+/// The steering law with what turns its torques into actuator forces: the
+/// whole of the controller's computation, with no ports. The controller
+/// node runs one; the supervisor's command monitor runs another on the
+/// same inputs and compares.
+#[derive(Debug, Clone)]
+pub struct Commander {
     law: SteeringLaw,
     linkage: Linkage,
-    frames: F,
-    permits: P,
-    actuators: A,
-    command: O,
-    permit: Permit,
-    stroke_m: [f64; WHEELSETS],
-    state_seq: u64,
-    seq: u64,
-    send_failures: u64,
     /// The newest fresh sample the law has advanced to: its origin and the
     /// inputs it gave.
     last_sample: Option<(u64, LawInputs)>,
@@ -37,34 +49,12 @@ pub struct ControllerNode<F, P, A, O> {
 /// is far beyond every freshness budget: the supervisor has withdrawn).
 pub const MAX_CATCH_UP_STEPS: u64 = 50;
 
-impl<F, P, A, O> ControllerNode<F, P, A, O>
-where
-    F: Subscriber<SensorFrame>,
-    P: Subscriber<Permit>,
-    A: Subscriber<ActuatorState>,
-    O: Publisher<ControlCommand>,
-{
-    /// A node around `law`; the linkage turns torque into actuator force at
-    /// the stroke the actuators report.
-    pub fn new(
-        law: SteeringLaw,
-        linkage: Linkage,
-        frames: F,
-        permits: P,
-        actuators: A,
-        command: O,
-    ) -> Self {
+impl Commander {
+    /// `law`, its torques turned into force through `linkage` at the
+    /// stroke the actuators report.
+    pub fn new(law: SteeringLaw, linkage: Linkage) -> Self {
         Self {
             linkage,
-            frames,
-            permits,
-            actuators,
-            command,
-            permit: Permit::default(),
-            stroke_m: [0.0; WHEELSETS],
-            state_seq: 0,
-            seq: 0,
-            send_failures: 0,
             last_sample: None,
             held_steps: 0,
             tick_ns: (law.dt_s() * 1e9).round() as u64,
@@ -73,9 +63,54 @@ where
         }
     }
 
-    /// The steering law the node runs.
+    /// The steering law.
     pub fn law(&self) -> &SteeringLaw {
         &self.law
+    }
+
+    /// The command for `frame` under `permit`, with the actuators at
+    /// `stroke_m`; advances the law.
+    pub fn compute(
+        &mut self,
+        frame: &SensorFrame,
+        permit: &Permit,
+        stroke_m: &[f64; WHEELSETS],
+    ) -> Computed {
+        // The linkage's angle at each reported stroke, solved once for the
+        // capacity and the force.
+        let theta: [f64; WHEELSETS] =
+            std::array::from_fn(|w| self.linkage.theta_for_stroke(stroke_m[w]));
+        let inputs = LawInputs {
+            offset_m: std::array::from_fn(|w| fused_offset(frame, w)),
+            yaw_rate_radps: frame.bogie_yaw_rate_radps,
+            speed_mps: frame.speed_mps,
+            odometer_m: if frame.valid & validity::ODOMETER != 0 {
+                frame.odometer_m
+            } else {
+                f64::NAN
+            },
+            permitted: std::array::from_fn(|w| permit.permit[w] != 0),
+            torque_capacity_n_m: std::array::from_fn(|w| {
+                self.linkage
+                    .torque_for_force_at_theta(self.force_limit_n, theta[w])
+                    .abs()
+            }),
+            stroke_m: *stroke_m,
+            steering_rad: std::array::from_fn(|w| self.linkage.steering_at_theta(theta[w])),
+        };
+        let out = self.advance(frame.header.origin_ns, inputs);
+        Computed {
+            force_n: std::array::from_fn(|w| {
+                self.linkage
+                    .force_for_torque_at_theta(out.torque_n_m[w], theta[w])
+            }),
+            reference_m: out.reference_m,
+            curvature_1pm: out.curvature_1pm,
+            curvature_source: out.curvature_source,
+            stroke_held: (0..WHEELSETS)
+                .filter(|&w| out.stroke_held[w])
+                .fold(0, |bits, w| bits | 1 << w),
+        }
     }
 
     /// Advances the law to the sample `inputs` taken at `origin_ns`, by the
@@ -106,6 +141,57 @@ where
                 .update(&prev.towards(&inputs, k as f64 / steps as f64));
         }
         self.law.update(&inputs)
+    }
+}
+
+/// Runs the steering law on every new sensor frame.
+pub struct ControllerNode<F, P, A, O> {
+    commander: Commander,
+    frames: F,
+    permits: P,
+    actuators: A,
+    command: O,
+    permit: Permit,
+    stroke_m: [f64; WHEELSETS],
+    state_seq: u64,
+    seq: u64,
+    send_failures: u64,
+}
+
+impl<F, P, A, O> ControllerNode<F, P, A, O>
+where
+    F: Subscriber<SensorFrame>,
+    P: Subscriber<Permit>,
+    A: Subscriber<ActuatorState>,
+    O: Publisher<ControlCommand>,
+{
+    /// A node around `law`; the linkage turns torque into actuator force at
+    /// the stroke the actuators report.
+    pub fn new(
+        law: SteeringLaw,
+        linkage: Linkage,
+        frames: F,
+        permits: P,
+        actuators: A,
+        command: O,
+    ) -> Self {
+        Self {
+            commander: Commander::new(law, linkage),
+            frames,
+            permits,
+            actuators,
+            command,
+            permit: Permit::default(),
+            stroke_m: [0.0; WHEELSETS],
+            state_seq: 0,
+            seq: 0,
+            send_failures: 0,
+        }
+    }
+
+    /// The steering law the node runs.
+    pub fn law(&self) -> &SteeringLaw {
+        self.commander.law()
     }
 
     /// Commands that could not be published.
@@ -152,29 +238,7 @@ where
         let Some(frame) = self.frames.latest() else {
             return;
         };
-        // The linkage's angle at each reported stroke, solved once for the
-        // capacity and the force.
-        let theta: [f64; WHEELSETS] =
-            std::array::from_fn(|w| self.linkage.theta_for_stroke(self.stroke_m[w]));
-        let inputs = LawInputs {
-            offset_m: std::array::from_fn(|w| fused_offset(&frame, w)),
-            yaw_rate_radps: frame.bogie_yaw_rate_radps,
-            speed_mps: frame.speed_mps,
-            odometer_m: if frame.valid & validity::ODOMETER != 0 {
-                frame.odometer_m
-            } else {
-                f64::NAN
-            },
-            permitted: std::array::from_fn(|w| self.permit.permit[w] != 0),
-            torque_capacity_n_m: std::array::from_fn(|w| {
-                self.linkage
-                    .torque_for_force_at_theta(self.force_limit_n, theta[w])
-                    .abs()
-            }),
-            stroke_m: self.stroke_m,
-            steering_rad: std::array::from_fn(|w| self.linkage.steering_at_theta(theta[w])),
-        };
-        let out = self.advance(frame.header.origin_ns, inputs);
+        let out = self.commander.compute(&frame, &self.permit, &self.stroke_m);
         self.seq += 1;
         let cmd = ControlCommand {
             header: Header {
@@ -182,19 +246,14 @@ where
                 stamp_ns: now_ns,
                 origin_ns: frame.header.origin_ns,
             },
+            force_n: out.force_n,
             reference_m: out.reference_m,
             frame_seq: frame.header.seq,
             permit_seq: self.permit.header.seq,
             state_seq: self.state_seq,
             curvature_1pm: out.curvature_1pm,
             curvature_source: out.curvature_source,
-            stroke_held: (0..WHEELSETS)
-                .filter(|&w| out.stroke_held[w])
-                .fold(0, |bits, w| bits | 1 << w),
-            force_n: std::array::from_fn(|w| {
-                self.linkage
-                    .force_for_torque_at_theta(out.torque_n_m[w], theta[w])
-            }),
+            stroke_held: out.stroke_held,
             ..ControlCommand::default()
         };
         if self.command.send(&cmd).is_err() {
