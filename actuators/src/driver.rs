@@ -87,6 +87,13 @@ impl ForceServo {
         }
     }
 
+    /// The same servo, applying `force_n` now (settled there).
+    pub fn starting_at(mut self, force_n: f64) -> Self {
+        self.lagged_n = force_n;
+        self.force_n = force_n;
+        self
+    }
+
     /// The force applied now.
     pub fn force_n(&self) -> f64 {
         self.force_n

@@ -249,17 +249,34 @@ fn replay_supervisor(cfg: &Config, tape: &Tape) -> SupervisorReplay {
     // At the recorded supervisor's own steps (one permit each), so a stall
     // that stopped it live stops it here too (its timeouts count its own
     // steps); without permits, every tick.
-    let steps: Vec<u64> = if tape.permits.is_empty() {
-        (start..=end).step_by(tick_ns as usize).collect()
+    // With each step, whether the recorded supervisor had begun the orderly
+    // stop: passive without a fault after it had permitted (the launcher
+    // withdraws every permit at the end of a run; the controller's
+    // commands then fall to zero, which is no fault).
+    let steps: Vec<(u64, bool)> = if tape.permits.is_empty() {
+        (start..=end)
+            .step_by(tick_ns as usize)
+            .map(|t| (t, false))
+            .collect()
     } else {
+        let mut permitted = false;
+        let mut stopping = false;
         tape.permits
             .iter()
-            .map(|p| p.header.stamp_ns)
-            .filter(|&t| t >= start && t <= end)
+            .map(|p| {
+                let mode = Mode::from_u8(p.mode);
+                permitted |= mode == Mode::Active;
+                stopping |= permitted && mode == Mode::Passive && p.fault_code == 0;
+                (p.header.stamp_ns, stopping)
+            })
+            .filter(|&(t, _)| t >= start && t <= end)
             .collect()
     };
-    for t in steps {
-        let mut inputs = Inputs::default();
+    for (t, withdraw) in steps {
+        let mut inputs = Inputs {
+            withdraw,
+            ..Inputs::default()
+        };
         while fi < tape.frames.len() && tape.frames[fi].header.stamp_ns <= t {
             if let Some(older) = inputs.frame.replace(tape.frames[fi]) {
                 sup.observe_frame(t, &older);

@@ -11,11 +11,19 @@
 //! duration-s = 0.5      # optional; without it the fault stays
 //! value = 0.001         # kind-specific size (see FaultKind)
 //! ```
+//!
+//! Three kinds push the vehicle instead of merely stopping its steering:
+//! `actuator-runaway` (a drive at its force limit whatever it is told),
+//! `command-inverted` (the controller's output with the wrong sign) and
+//! `controller-oscillation` (its output in a limit cycle through the force
+//! limit near the bogie modes). None of them outlasts the passive state: a
+//! drive without its permit is de-energised whatever its electronics want.
 
 use crate::config::ConfigError;
 use crate::graph::Hooks;
+use actuators::{ActuatorParams, ForceServo};
 use plant::Plant;
-use rt_core::msg::{ActuatorState, SensorFrame, BOGIES, WHEELSETS};
+use rt_core::msg::{ActuatorState, ControlCommand, SensorFrame, BOGIES, WHEELSETS};
 use rt_core::param::ParamError;
 use rt_core::NodeKind;
 use serde::{Deserialize, Serialize};
@@ -59,11 +67,26 @@ pub enum FaultKind {
     /// `value` m (default 20 m): a map that is wrong by that much, or an
     /// odometer that slipped. Target `odometer` (or none).
     MapOffset,
+    /// An actuator drives to its force limit whatever its command says
+    /// (a servo valve stuck open, a drive's current loop lost): `value`'s
+    /// sign says which way (default +1). It pushes through its own
+    /// electronics' end-stop cut-off, onto the mechanical stop; only the
+    /// loss of its permit (the power cut) ends it, at its rate limit.
+    ActuatorRunaway,
+    /// The controller's output with the wrong sign: every command
+    /// (target `controller`) or one actuator's (`actuator1`..`4`, a sign
+    /// error in one channel).
+    CommandInverted,
+    /// The controller's output in a limit cycle at `value` Hz (default 30,
+    /// the bogie modes the D term of the paper's law excites), through the
+    /// force limit either way: every command (target `controller`) or one
+    /// actuator's.
+    ControllerOscillation,
 }
 
 impl FaultKind {
     /// Every kind, in report order.
-    pub const ALL: [FaultKind; 15] = [
+    pub const ALL: [FaultKind; 18] = [
         FaultKind::Stuck,
         FaultKind::Nan,
         FaultKind::BiasStep,
@@ -79,6 +102,9 @@ impl FaultKind {
         FaultKind::ActuatorForceLost,
         FaultKind::SupervisorKilled,
         FaultKind::MapOffset,
+        FaultKind::ActuatorRunaway,
+        FaultKind::CommandInverted,
+        FaultKind::ControllerOscillation,
     ];
 
     /// The kebab-case name.
@@ -99,6 +125,9 @@ impl FaultKind {
             FaultKind::ActuatorForceLost => "actuator-force-lost",
             FaultKind::SupervisorKilled => "supervisor-killed",
             FaultKind::MapOffset => "map-offset",
+            FaultKind::ActuatorRunaway => "actuator-runaway",
+            FaultKind::CommandInverted => "command-inverted",
+            FaultKind::ControllerOscillation => "controller-oscillation",
         }
     }
 
@@ -111,6 +140,8 @@ impl FaultKind {
             FaultKind::Gyro => 0.1,
             FaultKind::Late => 20.0,
             FaultKind::MapOffset => 20.0,
+            FaultKind::ActuatorRunaway => 1.0,
+            FaultKind::ControllerOscillation => 30.0,
             _ => 0.0,
         }
     }
@@ -324,13 +355,21 @@ impl FaultSpec {
             }
             FaultKind::SupervisorKilled => target == Target::Node(NodeKind::Supervisor),
             FaultKind::MapOffset => target == Target::Odometer,
+            FaultKind::ActuatorRunaway => matches!(target, Target::Actuator(_)),
+            FaultKind::CommandInverted | FaultKind::ControllerOscillation => matches!(
+                target,
+                Target::Actuator(_) | Target::Node(NodeKind::Controller)
+            ),
         };
         if !fits {
             let expected = match self.kind {
                 FaultKind::Gyro => "gyro1 or gyro2",
                 FaultKind::Dropout => "sensors",
-                FaultKind::ActuatorJammed | FaultKind::ActuatorForceLost => {
-                    "actuator1 .. actuator4"
+                FaultKind::ActuatorJammed
+                | FaultKind::ActuatorForceLost
+                | FaultKind::ActuatorRunaway => "actuator1 .. actuator4",
+                FaultKind::CommandInverted | FaultKind::ControllerOscillation => {
+                    "controller (every command) or actuator1 .. actuator4 (one)"
                 }
                 FaultKind::SupervisorKilled => "supervisor (or no target)",
                 FaultKind::MapOffset => "odometer (or no target)",
@@ -394,15 +433,23 @@ impl FaultSpec {
             ));
         }
         let value = self.value.unwrap_or(self.kind.default_value());
-        if !value.is_finite()
-            || (self.kind == FaultKind::Late && !(1.0..=10_000.0).contains(&value))
-        {
-            return Err(bad(
-                path,
-                key("value"),
-                format!("{value:?}"),
-                "a finite size (late: 1 to 10000 ms)",
-            ));
+        let (fits, expected) = match self.kind {
+            FaultKind::Late => (
+                (1.0..=10_000.0).contains(&value),
+                "a delay of 1 to 10000 ms",
+            ),
+            FaultKind::ActuatorRunaway => (
+                value == 1.0 || value == -1.0,
+                "the direction of the runaway, 1 or -1",
+            ),
+            FaultKind::ControllerOscillation => (
+                (0.5..=200.0).contains(&value),
+                "the limit cycle's frequency, 0.5 to 200 Hz",
+            ),
+            _ => (value.is_finite(), "a finite size"),
+        };
+        if !fits {
+            return Err(bad(path, key("value"), format!("{value:?}"), expected));
         }
         Ok(Fault {
             kind: self.kind,
@@ -420,8 +467,10 @@ struct Active {
     fault: Fault,
     /// The tick it started, once it has.
     from: Option<u64>,
-    /// The channel value or steering angle held since the onset.
+    /// The channel value held since the onset.
     held: f64,
+    /// An oscillation's start on the command's clock, s.
+    cycle_from_s: Option<f64>,
 }
 
 /// Applies a plan to a simulation run, in ticks.
@@ -432,13 +481,16 @@ pub struct Injector {
     rng: u64,
     /// The tick at which each fault started (for the report).
     pub started: Vec<Option<u64>>,
-    jam_stiffness: f64,
+    actuators: ActuatorParams,
+    /// Per fault, a runaway's drive: the force servo pushing to its limit.
+    runaways: Vec<Option<ForceServo>>,
 }
 
 impl Injector {
     /// An injector for `faults` at ticks of `tick_s`; `seed` feeds the
-    /// noise bursts; a jammed mechanism holds with `jam_stiffness` N m/rad.
-    pub fn new(faults: &[Fault], tick_s: f64, seed: u64, jam_stiffness: f64) -> Self {
+    /// noise bursts; `actuators` are the drives a runaway takes over (a
+    /// jammed mechanism holds with their linkage's locked stiffness).
+    pub fn new(faults: &[Fault], tick_s: f64, seed: u64, actuators: &ActuatorParams) -> Self {
         Self {
             faults: faults
                 .iter()
@@ -446,12 +498,23 @@ impl Injector {
                     fault,
                     from: None,
                     held: 0.0,
+                    cycle_from_s: None,
                 })
                 .collect(),
             tick_s,
             rng: seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1,
             started: vec![None; faults.len()],
-            jam_stiffness,
+            actuators: actuators.clone(),
+            runaways: vec![None; faults.len()],
+        }
+    }
+
+    /// Whether a command fault on `target` acts on wheelset `w`'s command.
+    fn commands(target: Target, w: usize) -> bool {
+        match target {
+            Target::Actuator(t) => t == w,
+            Target::Node(NodeKind::Controller) => true,
+            _ => false,
         }
     }
 
@@ -521,7 +584,8 @@ impl Hooks for Injector {
             let jam = &mut plant.vehicle_mut().jammed[w];
             if on && jam.is_none() {
                 let angle = plant.truth(0, 0).wheelsets[w].yaw_rel_bogie_rad;
-                plant.vehicle_mut().jammed[w] = Some((angle, self.jam_stiffness));
+                let stiffness = self.actuators.linkage.locked_yaw_stiffness_n_m_per_rad;
+                plant.vehicle_mut().jammed[w] = Some((angle, stiffness));
             } else if !on && jam.is_some() {
                 *jam = None;
             }
@@ -603,11 +667,66 @@ impl Hooks for Injector {
     }
 
     fn on_actuator_state(&mut self, tick: u64, s: &mut ActuatorState) {
-        for a in &self.faults {
-            if a.fault.kind == FaultKind::ActuatorForceLost && self.acting(a, tick) {
-                if let Target::Actuator(w) = a.fault.target {
-                    s.force_n[w] = 0.0;
+        let dt_s = self.tick_s;
+        for idx in 0..self.faults.len() {
+            let a = self.faults[idx];
+            let Target::Actuator(w) = a.fault.target else {
+                continue;
+            };
+            if !self.acting(&a, tick) {
+                // A runaway that ends hands the drive back.
+                self.runaways[idx] = None;
+                continue;
+            }
+            match a.fault.kind {
+                FaultKind::ActuatorForceLost => s.force_n[w] = 0.0,
+                FaultKind::ActuatorRunaway => {
+                    let limit = self.actuators.force_limit_n;
+                    let demand = a.fault.value.signum() * limit;
+                    // The drive takes over from the force it had; its end
+                    // stops are the mechanism's (stroke 0: it does not
+                    // stop at its own cut-off), its permit still powers it.
+                    let servo = self.runaways[idx].get_or_insert_with(|| {
+                        ForceServo::new(self.actuators.clone(), f64::INFINITY, dt_s)
+                            .starting_at(s.force_n[w])
+                    });
+                    s.force_n[w] = servo.step(demand, s.enabled[w] != 0, 0.0);
                 }
+                _ => {}
+            }
+        }
+    }
+
+    fn on_command(&mut self, tick: u64, c: &mut ControlCommand) {
+        let limit = self.actuators.force_limit_n;
+        for idx in 0..self.faults.len() {
+            let a = self.faults[idx];
+            if !self.acting(&a, tick) {
+                continue;
+            }
+            match a.fault.kind {
+                FaultKind::CommandInverted => {
+                    for w in 0..WHEELSETS {
+                        if Self::commands(a.fault.target, w) {
+                            c.force_n[w] = -c.force_n[w];
+                        }
+                    }
+                }
+                FaultKind::ControllerOscillation => {
+                    // The phase runs on the command's own stamps, so the
+                    // cycle is smooth whatever the node knows of plant
+                    // time.
+                    let t_s = c.header.stamp_ns as f64 * 1e-9;
+                    let from_s = *self.faults[idx].cycle_from_s.get_or_insert(t_s);
+                    let phase = std::f64::consts::TAU * a.fault.value * (t_s - from_s);
+                    for w in 0..WHEELSETS {
+                        if Self::commands(a.fault.target, w) {
+                            c.force_n[w] =
+                                (c.force_n[w] + limit * phase.sin()).clamp(-limit, limit);
+                        }
+                    }
+                }
+                _ => {}
             }
         }
     }
@@ -641,6 +760,120 @@ mod tests {
             let t = serde_json::to_string(&k).unwrap();
             assert_eq!(t, format!("\"{}\"", k.name()));
         }
+    }
+
+    #[test]
+    fn the_faults_that_push_read_with_their_targets_and_sizes() {
+        let f = parse(
+            "[[fault]]\nkind = \"actuator-runaway\"\ntarget = \"actuator2\"\nat-s = 1.0\nvalue = -1.0\n\
+             [[fault]]\nkind = \"command-inverted\"\ntarget = \"controller\"\nat-s = 1.0\n\
+             [[fault]]\nkind = \"controller-oscillation\"\ntarget = \"actuator3\"\nat-s = 1.0\n",
+        )
+        .unwrap();
+        assert_eq!((f[0].target, f[0].value), (Target::Actuator(1), -1.0));
+        assert_eq!(f[1].target, Target::Node(NodeKind::Controller));
+        assert_eq!((f[2].target, f[2].value), (Target::Actuator(2), 30.0));
+        let bad = |kind: &str, target: &str, value: &str| {
+            parse(&format!(
+                "[[fault]]\nkind = \"{kind}\"\ntarget = \"{target}\"\nat-s = 1.0\n{value}"
+            ))
+            .unwrap_err()
+            .to_string()
+        };
+        let e = bad("actuator-runaway", "actuator1", "value = 0.5\n");
+        assert!(e.contains("fault[0].value") && e.contains("1 or -1"), "{e}");
+        let e = bad("controller-oscillation", "controller", "value = 500.0\n");
+        assert!(e.contains("0.5 to 200 Hz"), "{e}");
+        let e = bad("command-inverted", "ws1-a", "");
+        assert!(e.contains("controller (every command)"), "{e}");
+        let e = bad("actuator-runaway", "controller", "");
+        assert!(e.contains("actuator1 .. actuator4"), "{e}");
+    }
+
+    fn injector(plan: &str) -> Injector {
+        Injector::new(&parse(plan).unwrap(), 1e-3, 1, &ActuatorParams::default())
+    }
+
+    #[test]
+    fn a_runaway_drives_to_its_limit_whatever_it_is_told_until_its_permit_goes() {
+        let mut inj = injector(
+            "[[fault]]\nkind = \"actuator-runaway\"\ntarget = \"actuator2\"\nat-s = 0.01\nvalue = -1.0\n",
+        );
+        let limit = ActuatorParams::default().force_limit_n;
+        let mut s = ActuatorState {
+            enabled: [1; WHEELSETS],
+            ..ActuatorState::default()
+        };
+        let mut last = 0.0;
+        for tick in 0..40u64 {
+            inj.advance(tick, 0.0);
+            // The healthy servo holds 3 kN; the runaway takes over from it.
+            s.force_n = [3e3; WHEELSETS];
+            inj.on_actuator_state(tick, &mut s);
+            let f = s.force_n[1];
+            if tick < 10 {
+                assert_eq!(f, 3e3, "before the onset");
+            } else {
+                // Down at the rate limit, 2 kN per tick at most.
+                assert!(
+                    f <= last + 1e-9 && last - f <= 2e3 + 1e-9,
+                    "tick {tick}: {f}"
+                );
+            }
+            assert_eq!(s.force_n[0], 3e3, "the others follow their commands");
+            last = f;
+        }
+        // The servo's lag closes on the limit the other way.
+        assert!((last + limit).abs() < 1.0, "{last}");
+        // Its permit withdrawn, it comes off at the rate limit and stays off.
+        s.enabled = [0; WHEELSETS];
+        for tick in 40..60u64 {
+            s.force_n = [0.0; WHEELSETS];
+            inj.on_actuator_state(tick, &mut s);
+        }
+        assert_eq!(s.force_n[1], 0.0);
+    }
+
+    #[test]
+    fn command_faults_invert_or_swing_the_commands_they_strike() {
+        let command = |tick: u64| ControlCommand {
+            force_n: [1e3, 2e3, 3e3, 4e3],
+            header: rt_core::msg::Header {
+                seq: tick + 1,
+                stamp_ns: tick * 1_000_000,
+                origin_ns: 0,
+            },
+            ..ControlCommand::default()
+        };
+        let mut one = injector(
+            "[[fault]]\nkind = \"command-inverted\"\ntarget = \"actuator4\"\nat-s = 0.0\n",
+        );
+        let mut all = injector(
+            "[[fault]]\nkind = \"command-inverted\"\ntarget = \"controller\"\nat-s = 0.0\n",
+        );
+        let (mut a, mut b) = (command(0), command(0));
+        one.advance(0, 0.0);
+        all.advance(0, 0.0);
+        one.on_command(0, &mut a);
+        all.on_command(0, &mut b);
+        assert_eq!(a.force_n, [1e3, 2e3, 3e3, -4e3]);
+        assert_eq!(b.force_n, [-1e3, -2e3, -3e3, -4e3]);
+        // A 25 Hz limit cycle on actuator 1: through the limit both ways
+        // in every period of 40 ms, the others untouched.
+        let mut osc = injector(
+            "[[fault]]\nkind = \"controller-oscillation\"\ntarget = \"actuator1\"\nat-s = 0.0\nvalue = 25.0\n",
+        );
+        let limit = ActuatorParams::default().force_limit_n;
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for tick in 0..40u64 {
+            osc.advance(tick, 0.0);
+            let mut c = command(tick);
+            osc.on_command(tick, &mut c);
+            lo = lo.min(c.force_n[0]);
+            hi = hi.max(c.force_n[0]);
+            assert_eq!(&c.force_n[1..], &[2e3, 3e3, 4e3]);
+        }
+        assert_eq!((lo, hi), (-limit + 1e3, limit));
     }
 
     #[test]

@@ -55,6 +55,12 @@ pub trait Hooks {
     /// Called with every actuator state before anyone sees it; may change
     /// it (a force lost between the drive and the linkage).
     fn on_actuator_state(&mut self, _tick: u64, _state: &mut ActuatorState) {}
+    /// Called with every controller command before anyone sees it; may
+    /// change it (an inverted or oscillating output).
+    fn on_command(&mut self, _tick: u64, _command: &mut ControlCommand) {}
+    /// Called with every permit before anyone sees it; may change it (a
+    /// run with the supervisor's reaction taken out).
+    fn on_permit(&mut self, _tick: u64, _permit: &mut Permit) {}
     /// Called before each tick with the plant (a jammed mechanism).
     fn before_tick(&mut self, _tick: u64, _plant: &mut Plant) {}
     /// Called after each tick with the actuator forces the plant applied.
@@ -84,6 +90,12 @@ impl<H: Hooks + ?Sized> Hooks for &mut H {
     }
     fn on_actuator_state(&mut self, tick: u64, state: &mut ActuatorState) {
         (**self).on_actuator_state(tick, state)
+    }
+    fn on_command(&mut self, tick: u64, command: &mut ControlCommand) {
+        (**self).on_command(tick, command)
+    }
+    fn on_permit(&mut self, tick: u64, permit: &mut Permit) {
+        (**self).on_permit(tick, permit)
     }
     fn before_tick(&mut self, tick: u64, plant: &mut Plant) {
         (**self).before_tick(tick, plant)
@@ -133,8 +145,8 @@ impl<'a> Faults<'a> {
     }
 }
 
-/// What the fault tap does to a message type on its way out. Only frames
-/// and actuator states are touched.
+/// What the fault tap does to a message type on its way out. The plant's
+/// truth is never touched.
 pub trait Tapped: Message {
     /// The sample as it goes out, or `None` when it is dropped.
     fn through(_faults: &Faults<'_>, sample: &Self) -> Option<Self> {
@@ -167,9 +179,31 @@ impl Tapped for ActuatorState {
     }
 }
 
+impl Tapped for ControlCommand {
+    /// An inverted or oscillating output.
+    fn through(faults: &Faults<'_>, sample: &Self) -> Option<Self> {
+        let mut c = *sample;
+        faults
+            .hooks
+            .borrow_mut()
+            .on_command(faults.tick.get(), &mut c);
+        Some(c)
+    }
+}
+
+impl Tapped for Permit {
+    /// A run without the supervisor's reaction.
+    fn through(faults: &Faults<'_>, sample: &Self) -> Option<Self> {
+        let mut p = *sample;
+        faults
+            .hooks
+            .borrow_mut()
+            .on_permit(faults.tick.get(), &mut p);
+        Some(p)
+    }
+}
+
 impl Tapped for PlantTruth {}
-impl Tapped for ControlCommand {}
-impl Tapped for Permit {}
 
 /// A publisher behind the fault tap.
 struct TappedPublisher<'a, P> {
@@ -400,13 +434,32 @@ pub fn supervisor<'a>(
         Pub<'a, Permit>,
     >,
 > {
-    Ok(SupervisorNode::new(
+    let node = SupervisorNode::new(
         Supervisor::with_period(cfg.supervisor.clone(), cfg.run.tick_us * 1000),
         x.input()?,
         x.subscriber()?,
         x.subscriber()?,
         x.publisher()?,
-    ))
+    );
+    Ok(if cfg.supervisor.command_monitor {
+        // The controller's computation again, built as the controller's.
+        let commander = controller::Commander::new(
+            crate::parts::steering_law(cfg, tick_s(cfg)),
+            Linkage::new(cfg.actuators.linkage.clone()),
+        );
+        let mut monitor = crate::monitor::CommandMonitor::new(commander);
+        if cfg.io.backend != crate::config::IoBackend::Udp {
+            // The drives are the simulated ones: the model is theirs.
+            monitor = monitor.with_drive_model(
+                &cfg.actuators,
+                cfg.actuators.linkage.stroke_limit_m,
+                tick_s(cfg),
+            );
+        }
+        node.with_command_reference(Box::new(monitor))
+    } else {
+        node
+    })
 }
 
 /// The controller of `cfg`: frames (its main input), permits and the

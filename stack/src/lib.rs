@@ -9,6 +9,8 @@
 //! - [`node`]: one node as its own OS process (`railsteer node <kind>`): its
 //!   ports, backend, schedule on `rt_core::exec` and reports.
 //! - [`faults`]: fault plans and their injection.
+//! - [`monitor`]: the command monitor, the controller's computation done
+//!   again in the supervisor's process for the supervisor to compare.
 //! - [`record`]: the time series a run records, one row builder.
 //! - [`recording`]: a simulation run's every sample into a `tape`
 //!   recording.
@@ -20,6 +22,7 @@ pub mod control_analysis;
 pub mod design;
 pub mod faults;
 pub mod graph;
+pub mod monitor;
 pub mod node;
 pub mod parts;
 pub mod record;

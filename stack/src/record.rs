@@ -29,6 +29,10 @@ pub struct WheelRow {
     pub q_n: f64,
     /// Normal force on the flange (0 off the flange).
     pub flange_normal_n: f64,
+    /// Normal load left on the tread (0: lifted, the flange carries the
+    /// wheel).
+    #[serde(default)]
+    pub tread_load_n: f64,
 }
 
 impl From<&WheelContact> for WheelRow {
@@ -42,6 +46,7 @@ impl From<&WheelContact> for WheelRow {
             y_n: c.y_n,
             q_n: c.q_n,
             flange_normal_n: c.flange.normal_n,
+            tread_load_n: c.tread_load_n,
         }
     }
 }

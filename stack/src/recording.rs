@@ -129,6 +129,12 @@ impl<H: crate::simrun::Hooks> crate::simrun::Hooks for SimTap<'_, H> {
     fn on_actuator_state(&mut self, tick: u64, state: &mut ActuatorState) {
         self.inner.on_actuator_state(tick, state);
     }
+    fn on_command(&mut self, tick: u64, command: &mut rt_core::msg::ControlCommand) {
+        self.inner.on_command(tick, command);
+    }
+    fn on_permit(&mut self, tick: u64, permit: &mut rt_core::msg::Permit) {
+        self.inner.on_permit(tick, permit);
+    }
     fn before_tick(&mut self, tick: u64, plant: &mut plant::Plant) {
         self.inner.before_tick(tick, plant);
     }

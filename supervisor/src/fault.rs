@@ -44,11 +44,20 @@ pub enum FaultCode {
     /// Consistency: an actuator's force changed but its stroke did not
     /// move (a jammed rod or linkage).
     StrokeNotFollowing = 23,
+    /// Consistency: a command changed by more in one sample than any
+    /// healthy law does (an output inverted under load).
+    CommandJump = 24,
+    /// Consistency: a command swings at the bogie modes' frequencies (a
+    /// limit cycle of the controller).
+    CommandOscillating = 25,
+    /// Consistency: a command differs from the command monitor's second
+    /// computation of it from the same inputs.
+    CommandDisagreement = 26,
 }
 
 impl FaultCode {
     /// Every code.
-    pub const ALL: [FaultCode; 16] = [
+    pub const ALL: [FaultCode; 19] = [
         FaultCode::SensorFrameStale,
         FaultCode::CommandStale,
         FaultCode::ActuatorStateStale,
@@ -65,6 +74,9 @@ impl FaultCode {
         FaultCode::ControllerSaturated,
         FaultCode::ActuatorEndStop,
         FaultCode::StrokeNotFollowing,
+        FaultCode::CommandJump,
+        FaultCode::CommandOscillating,
+        FaultCode::CommandDisagreement,
     ];
 
     /// The code of a `Permit::fault_code` value.
@@ -91,6 +103,9 @@ impl FaultCode {
             FaultCode::ControllerSaturated => "controller-saturated",
             FaultCode::ActuatorEndStop => "actuator-end-stop",
             FaultCode::StrokeNotFollowing => "stroke-not-following",
+            FaultCode::CommandJump => "command-jump",
+            FaultCode::CommandOscillating => "command-oscillating",
+            FaultCode::CommandDisagreement => "command-disagreement",
         }
     }
 }

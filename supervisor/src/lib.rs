@@ -7,12 +7,14 @@
 //! small, deterministic and counts time in ticks of the injected clock.
 //!
 //! This crate refuses to compute anything about control or the vehicle
-//! model: it checks samples against thresholds.
+//! model: it checks samples against thresholds. Even the command monitor's
+//! second computation of every command comes from outside
+//! ([`CommandReference`]); the supervisor only compares.
 
 pub mod fault;
 pub mod node;
 pub mod state;
 
 pub use fault::{Fault, FaultCode};
-pub use node::SupervisorNode;
+pub use node::{CommandReference, SupervisorNode};
 pub use state::{Inputs, Supervisor, SupervisorParams};

@@ -1,9 +1,32 @@
 //! The supervisor as a node: `sensors/frame` in, `supervisor/permit` out.
 
 use crate::state::{Inputs, Supervisor};
-use rt_core::msg::{ActuatorState, ControlCommand, Permit, SensorFrame};
+use rt_core::msg::{ActuatorState, ControlCommand, Permit, SensorFrame, WHEELSETS};
 use rt_core::node::Node;
 use rt_core::port::{Publisher, Subscriber};
+
+/// A second source of the forces the controller's commands should carry
+/// (a command monitor): it is shown every sample the supervisor receives
+/// and every permit it sends, and asked about each command. The supervisor
+/// only compares its answer with the command, as it compares any two
+/// samples; what computes it lives outside this crate.
+///
+/// Contract: every call returns promptly, allocates nothing and makes no
+/// system call.
+pub trait CommandReference {
+    /// A frame the supervisor received.
+    fn frame(&mut self, f: &SensorFrame);
+    /// An actuator state the supervisor received.
+    fn state(&mut self, a: &ActuatorState);
+    /// A permit the supervisor sent.
+    fn permit(&mut self, p: &Permit);
+    /// The forces command `c` should carry (`None`: it cannot tell).
+    fn expected(&mut self, c: &ControlCommand) -> Option<[f64; WHEELSETS]>;
+    /// The forces healthy drives would apply in state `a`, from the
+    /// commands they applied (`None`: it cannot tell). Asked for every
+    /// state, in order, after the commands of the same step.
+    fn expected_force(&mut self, a: &ActuatorState) -> Option<[f64; WHEELSETS]>;
+}
 
 /// Runs the supervisor every tick.
 pub struct SupervisorNode<S, A, C, P> {
@@ -15,6 +38,7 @@ pub struct SupervisorNode<S, A, C, P> {
     ended: u8,
     withdraw: bool,
     send_failures: u64,
+    reference: Option<Box<dyn CommandReference>>,
 }
 
 impl<S, A, C, P> SupervisorNode<S, A, C, P>
@@ -36,7 +60,15 @@ where
             ended: 0,
             withdraw: false,
             send_failures: 0,
+            reference: None,
         }
+    }
+
+    /// The same node comparing every command with `reference`'s forces
+    /// (the `command-disagreement` check).
+    pub fn with_command_reference(mut self, reference: Box<dyn CommandReference>) -> Self {
+        self.reference = Some(reference);
+        self
     }
 
     /// What the launcher reports (process mode): the nodes that have
@@ -102,18 +134,55 @@ where
         // Every frame is checked, not only the newest: after a stall of the
         // supervisor the buffer holds several, and a bad one among them
         // must not go unseen.
+        // The monitor sees every frame and state, and every command is
+        // compared, for the same reason; commands before states (a state
+        // applied the command of the same step, a command names an older
+        // state).
         let supervisor = &mut self.supervisor;
-        let frame = self
-            .frames
-            .drain(&mut |f| supervisor.observe_frame(now_ns, &f));
+        let reference = &mut self.reference;
+        let frame = self.frames.drain(&mut |f| {
+            if let Some(r) = reference.as_mut() {
+                r.frame(&f);
+            }
+            supervisor.observe_frame(now_ns, &f);
+        });
+        if let (Some(r), Some(f)) = (reference.as_mut(), &frame) {
+            r.frame(f);
+        }
+        let command = self.commands.drain(&mut |c| {
+            let expected = reference.as_mut().and_then(|r| r.expected(&c));
+            supervisor.observe_command(now_ns, &c, expected);
+        });
+        let expected_force_n = match (reference.as_mut(), &command) {
+            (Some(r), Some(c)) => r.expected(c),
+            _ => None,
+        };
+        let actuators = self.actuators.drain(&mut |a| {
+            if let Some(r) = reference.as_mut() {
+                r.state(&a);
+                let _ = r.expected_force(&a);
+            }
+        });
+        let expected_state_force_n = match (reference.as_mut(), &actuators) {
+            (Some(r), Some(a)) => {
+                r.state(a);
+                r.expected_force(a)
+            }
+            _ => None,
+        };
         let inputs = Inputs {
             frame,
-            actuators: self.actuators.latest(),
-            command: self.commands.latest(),
+            actuators,
+            command,
+            expected_force_n,
+            expected_state_force_n,
             ended: self.ended,
             withdraw: self.withdraw,
         };
         let permit = self.supervisor.step(now_ns, &inputs);
+        if let Some(r) = self.reference.as_mut() {
+            r.permit(&permit);
+        }
         if self.permit.send(&permit).is_err() {
             self.send_failures += 1;
         }

@@ -105,6 +105,62 @@ pub struct SupervisorParams {
     pub follow_error_n: f64,
     /// ...for this long before it is a fault.
     pub follow_ms: f64,
+    /// A force this far from its command is a fault much sooner (a drive
+    /// running away climbs 2 kN per millisecond at its rate limit, and
+    /// reaches its end stop 13 to 22 ms after it starts): in ten healthy
+    /// minutes of alternating curves on ERRI B176 high-level track the
+    /// error held for 3 ms stayed below 840 N (2.3 kN at most for one
+    /// sample, 310 N held for 5 ms)...
+    pub follow_fast_error_n: f64,
+    /// ...for this long.
+    pub follow_fast_ms: f64,
+    /// With the command monitor and its model of the drives (the simulated
+    /// ones; not behind an I/O link), compare each actuator's force with
+    /// the model's.
+    pub follow_model: bool,
+    /// An enabled actuator's force may differ by
+    /// this much from what its drive's model (the force servo's lag and
+    /// rate limit, stepped on the commands the drive applied) says it
+    /// should be: in simulation the two agree to the bit, behind a real
+    /// drive by its model's error. A drive running away leaves the model
+    /// at its rate limit, 2 kN per millisecond...
+    pub follow_model_error_n: f64,
+    /// ...for this long (0: in one sample; the model is exact for the
+    /// simulated drives, so one sample that far off is conclusive).
+    pub follow_model_ms: f64,
+    /// A command that changes by more than this from one sample to the
+    /// next is not a healthy law's: the law starts and stops softly, and
+    /// on ERRI B176 high-level track at 75 km/h its largest step in ten
+    /// minutes was 3.8 kN. An output inverted in a curve steps by twice
+    /// the curving force (17 to 25 kN on the baseline). Checked on the
+    /// actuators the supervisor permits.
+    pub command_step_n: f64,
+    /// A command whose part above `oscillation-corner-hz` (first-order
+    /// high-pass), rectified and low-passed through
+    /// `oscillation-filter-s`, exceeds this, and has changed sign within a
+    /// period of the corner (a step does not), swings: on ERRI B176
+    /// high-level track that level reached 1.25 kN in ten healthy minutes;
+    /// a limit cycle through the 20 kN limit brings it to about 12 kN. With
+    /// the command monitor on, it sees a corrupted output first; this
+    /// check is the one that needs no second computation.
+    pub oscillation_force_n: f64,
+    /// See `oscillation-force-n`.
+    pub oscillation_corner_hz: f64,
+    /// See `oscillation-force-n`.
+    pub oscillation_filter_s: f64,
+    /// The swing must last this long.
+    pub oscillation_ms: f64,
+    /// Compare every command with a second computation of it, from the
+    /// inputs it names (the command monitor, run in the supervisor's
+    /// process by the stack): a corrupted output (inverted, oscillating,
+    /// stuck) is seen in its first commands, under load or not.
+    pub command_monitor: bool,
+    /// A permitted command may differ from the monitor's by this much (the
+    /// two compute the same from the same inputs: they agree to the bit,
+    /// in either runtime)...
+    pub command_monitor_error_n: f64,
+    /// ...for this long before it is a fault (0: in one command).
+    pub command_monitor_ms: f64,
     /// A free mechanism yields to its actuator: the wheelset turns, and
     /// its stroke moves, with every change of force (about 1 mm per kN
     /// quasi-statically, through its creep and primary yaw stiffness of
@@ -177,6 +233,19 @@ impl Default for SupervisorParams {
             curvature_check_after_ms: 500.0,
             follow_error_n: 2000.0,
             follow_ms: 30.0,
+            follow_fast_error_n: 4000.0,
+            follow_fast_ms: 3.0,
+            follow_model: true,
+            follow_model_error_n: 1500.0,
+            follow_model_ms: 0.0,
+            command_step_n: 8000.0,
+            oscillation_force_n: 4000.0,
+            oscillation_corner_hz: 10.0,
+            oscillation_filter_s: 0.02,
+            oscillation_ms: 5.0,
+            command_monitor: true,
+            command_monitor_error_n: 500.0,
+            command_monitor_ms: 0.0,
             jam_force_change_n: 400.0,
             jam_stroke_change_m: 0.03e-3,
             jam_ms: 200.0,
@@ -286,6 +355,52 @@ impl SupervisorParams {
         )?;
         check_range(&k("follow-error-n"), self.follow_error_n, 1.0, 1e6)?;
         check_range(&k("follow-ms"), self.follow_ms, 1.0, 60_000.0)?;
+        check_range(
+            &k("follow-fast-error-n"),
+            self.follow_fast_error_n,
+            1.0,
+            1e6,
+        )?;
+        check_range(&k("follow-fast-ms"), self.follow_fast_ms, 1.0, 60_000.0)?;
+        check_range(
+            &k("follow-model-error-n"),
+            self.follow_model_error_n,
+            1.0,
+            1e6,
+        )?;
+        check_range(&k("follow-model-ms"), self.follow_model_ms, 0.0, 60_000.0)?;
+        check_range(&k("command-step-n"), self.command_step_n, 1.0, 1e6)?;
+        check_range(
+            &k("oscillation-force-n"),
+            self.oscillation_force_n,
+            1.0,
+            1e6,
+        )?;
+        check_range(
+            &k("oscillation-corner-hz"),
+            self.oscillation_corner_hz,
+            0.1,
+            400.0,
+        )?;
+        check_range(
+            &k("oscillation-filter-s"),
+            self.oscillation_filter_s,
+            0.0,
+            10.0,
+        )?;
+        check_range(&k("oscillation-ms"), self.oscillation_ms, 1.0, 60_000.0)?;
+        check_range(
+            &k("command-monitor-error-n"),
+            self.command_monitor_error_n,
+            1.0,
+            1e6,
+        )?;
+        check_range(
+            &k("command-monitor-ms"),
+            self.command_monitor_ms,
+            0.0,
+            60_000.0,
+        )?;
         check_range(&k("jam-force-change-n"), self.jam_force_change_n, 10.0, 1e6)?;
         check_range(&k("jam-ms"), self.jam_ms, 1.0, 60_000.0)?;
         check_range(&k("held-stroke-min-m"), self.held_stroke_min_m, 0.0, 1.0)?;
@@ -315,6 +430,11 @@ pub struct Inputs {
     pub actuators: Option<ActuatorState>,
     /// A controller command received this tick, if any.
     pub command: Option<ControlCommand>,
+    /// The forces the command monitor says that command should carry.
+    pub expected_force_n: Option<[f64; WHEELSETS]>,
+    /// The forces the monitor's model of the drives says that actuator
+    /// state should show.
+    pub expected_state_force_n: Option<[f64; WHEELSETS]>,
     /// Bit `k` set: node kind `k` has ended ([`rt_core::NodeKind`]); in
     /// process mode the launcher reports its children's exits.
     pub ended: u8,
@@ -411,6 +531,19 @@ pub struct Supervisor {
     at_end_stop: [Leaky; WHEELSETS],
     saturated: [Leaky; WHEELSETS],
     not_following: [Leaky; WHEELSETS],
+    not_following_fast: [Leaky; WHEELSETS],
+    not_following_model: [Leaky; WHEELSETS],
+    /// Per command: its slow part (the high-pass's low-pass), and the
+    /// low-passed magnitude of the rest (the oscillation check).
+    command_slow_n: [f64; WHEELSETS],
+    command_swing_n: [f64; WHEELSETS],
+    /// The side of the slow part the command was last on (0: neither), and
+    /// when it last crossed to the other.
+    command_side: [i8; WHEELSETS],
+    command_turned_ns: [Option<u64>; WHEELSETS],
+    oscillating: [Leaky; WHEELSETS],
+    /// Per actuator: its command off the monitor's.
+    disagreeing_with_monitor: [Leaky; WHEELSETS],
     /// Per enabled actuator, where its stroke has stood (the jam check).
     stroke_anchor: [Option<StrokeAnchor>; WHEELSETS],
     /// The stroke each actuator last reported (NaN: none yet).
@@ -463,6 +596,14 @@ impl Supervisor {
             at_end_stop: [Leaky::default(); WHEELSETS],
             saturated: [Leaky::default(); WHEELSETS],
             not_following: [Leaky::default(); WHEELSETS],
+            not_following_fast: [Leaky::default(); WHEELSETS],
+            not_following_model: [Leaky::default(); WHEELSETS],
+            command_slow_n: [0.0; WHEELSETS],
+            command_swing_n: [0.0; WHEELSETS],
+            command_side: [0; WHEELSETS],
+            command_turned_ns: [None; WHEELSETS],
+            oscillating: [Leaky::default(); WHEELSETS],
+            disagreeing_with_monitor: [Leaky::default(); WHEELSETS],
             stroke_anchor: [None; WHEELSETS],
             last_stroke_m: [f64::NAN; WHEELSETS],
             gyros_apart: Leaky::default(),
@@ -501,6 +642,10 @@ impl Supervisor {
             self.at_end_stop = [Leaky::default(); WHEELSETS];
             self.saturated = [Leaky::default(); WHEELSETS];
             self.not_following = [Leaky::default(); WHEELSETS];
+            self.not_following_fast = [Leaky::default(); WHEELSETS];
+            self.not_following_model = [Leaky::default(); WHEELSETS];
+            self.oscillating = [Leaky::default(); WHEELSETS];
+            self.disagreeing_with_monitor = [Leaky::default(); WHEELSETS];
             self.stroke_anchor = [None; WHEELSETS];
             self.gyros_apart = Leaky::default();
             self.gyro_difference_radps = 0.0;
@@ -641,8 +786,10 @@ impl Supervisor {
                 ));
             }
         }
-        if let Some(c) = inputs.command {
-            self.last_command = Some(c);
+        if let Some(c) = &inputs.command {
+            if let Some(found) = self.command_checks(c, inputs.expected_force_n, now_ns) {
+                return Some(found);
+            }
         }
         if let Some(a) = &inputs.actuators {
             self.last_stroke_m = a.stroke_m;
@@ -687,8 +834,32 @@ impl Supervisor {
                 // A demand beyond the controller's limit is the saturation
                 // check's business; the force cannot follow it.
                 let counts = a.enabled[w] != 0 && demand.abs() < self.p.saturated_force_n;
-                let off = counts && (a.force_n[w] - demand).abs() > self.p.follow_error_n;
-                if self.not_following[w].update(now_ns, off, self.p.follow_ms) {
+                let error = (a.force_n[w] - demand).abs();
+                let off = counts && error > self.p.follow_error_n;
+                let far_off = counts && error > self.p.follow_fast_error_n;
+                let slow = self.not_following[w].update(now_ns, off, self.p.follow_ms);
+                let fast =
+                    self.not_following_fast[w].update(now_ns, far_off, self.p.follow_fast_ms);
+                if slow || fast {
+                    return Some((
+                        FaultCode::ActuatorNotFollowing,
+                        source::wheelset(w),
+                        a.header.stamp_ns,
+                    ));
+                }
+            }
+        }
+        if let (Some(a), Some(e), true) = (
+            &inputs.actuators,
+            inputs.expected_state_force_n,
+            self.p.follow_model,
+        ) {
+            for (w, &model_n) in e.iter().enumerate() {
+                // A NaN force is as far off as can be.
+                let near = (a.force_n[w] - model_n).abs() <= self.p.follow_model_error_n;
+                let off = a.enabled[w] != 0 && !near;
+                let model = &mut self.not_following_model[w];
+                if model.update(now_ns, off, self.p.follow_model_ms) {
                     return Some((
                         FaultCode::ActuatorNotFollowing,
                         source::wheelset(w),
@@ -734,6 +905,127 @@ impl Supervisor {
                         c.header.stamp_ns,
                     ));
                 }
+            }
+        }
+        None
+    }
+
+    /// A command received before the newest of a step (after a stall of
+    /// the supervisor the buffer holds several): every one is checked, and
+    /// compared with `expected`, the monitor's forces for it.
+    pub fn observe_command(
+        &mut self,
+        now_ns: u64,
+        c: &ControlCommand,
+        expected: Option<[f64; WHEELSETS]>,
+    ) {
+        if let Some((code, src, evidence)) = self.command_checks(c, expected, now_ns) {
+            self.latch(code, src, now_ns, evidence);
+        }
+    }
+
+    /// Every check of a new command; it becomes the last command.
+    fn command_checks(
+        &mut self,
+        c: &ControlCommand,
+        expected: Option<[f64; WHEELSETS]>,
+        now_ns: u64,
+    ) -> Option<(FaultCode, u16, u64)> {
+        let found = self
+            .check_against_monitor(c, expected, now_ns)
+            .or_else(|| self.check_command(c, now_ns));
+        self.last_command = Some(*c);
+        found
+    }
+
+    /// Whether actuator `w` is one the supervisor permits now.
+    fn permitting(&self, w: usize) -> bool {
+        matches!(self.mode, Mode::Active | Mode::Latched) && !self.blocked[bogie_of(w)]
+    }
+
+    /// The command against the monitor's computation of it, on the
+    /// actuators the supervisor permits (`expected` `None`: the monitor is
+    /// off, or could not recompute it, and this command counts for
+    /// nothing).
+    fn check_against_monitor(
+        &mut self,
+        c: &ControlCommand,
+        expected: Option<[f64; WHEELSETS]>,
+        now_ns: u64,
+    ) -> Option<(FaultCode, u16, u64)> {
+        if !self.p.command_monitor {
+            return None;
+        }
+        let expected = expected?;
+        for (w, &e) in expected.iter().enumerate() {
+            let f = c.force_n[w];
+            let same =
+                (f.is_nan() && e.is_nan()) || (f - e).abs() <= self.p.command_monitor_error_n;
+            let apart = self.permitting(w) && !same;
+            if self.disagreeing_with_monitor[w].update(now_ns, apart, self.p.command_monitor_ms) {
+                // The controller's output is wrong somewhere: none of it can
+                // be trusted.
+                return Some((
+                    FaultCode::CommandDisagreement,
+                    source::VEHICLE,
+                    c.header.stamp_ns,
+                ));
+            }
+        }
+        None
+    }
+
+    /// The command checks on a new command: a step no healthy law makes,
+    /// or a swing at the bogie modes, on an actuator the supervisor
+    /// permits (one it withdrew drops to zero, which is no fault). Like
+    /// the monitor's, they blame the whole car: a controller whose output
+    /// is wrong for one actuator is trusted with none.
+    fn check_command(&mut self, c: &ControlCommand, now_ns: u64) -> Option<(FaultCode, u16, u64)> {
+        let dt_s = self.period_ns as f64 * 1e-9;
+        let corner_s = 1.0 / (std::f64::consts::TAU * self.p.oscillation_corner_hz);
+        let a_slow = rt_core::first_order_gain(corner_s, dt_s);
+        let a_swing = rt_core::first_order_gain(self.p.oscillation_filter_s, dt_s);
+        let previous = self
+            .last_command
+            .filter(|p| c.header.seq == p.header.seq + 1);
+        for w in 0..WHEELSETS {
+            let f = c.force_n[w];
+            if !f.is_finite() {
+                continue;
+            }
+            self.command_slow_n[w] += a_slow * (f - self.command_slow_n[w]);
+            let fast_part = f - self.command_slow_n[w];
+            self.command_swing_n[w] += a_swing * (fast_part.abs() - self.command_swing_n[w]);
+            // The fast part changes sign when the command swings back: a
+            // step, however large, does not (it is the step check's).
+            let side = if fast_part.abs() < 0.1 * self.p.oscillation_force_n {
+                0
+            } else {
+                fast_part.signum() as i8
+            };
+            if side != 0 {
+                if side == -self.command_side[w] {
+                    self.command_turned_ns[w] = Some(now_ns);
+                }
+                self.command_side[w] = side;
+            }
+            let turned_lately = self.command_turned_ns[w].is_some_and(|t| {
+                now_ns.saturating_sub(t) as f64 * 1e-9 <= 1.0 / self.p.oscillation_corner_hz
+            });
+            let watched = self.permitting(w);
+            let stepped =
+                previous.is_some_and(|p| (f - p.force_n[w]).abs() > self.p.command_step_n);
+            if watched && stepped {
+                return Some((FaultCode::CommandJump, source::VEHICLE, c.header.stamp_ns));
+            }
+            let swinging =
+                watched && turned_lately && self.command_swing_n[w] > self.p.oscillation_force_n;
+            if self.oscillating[w].update(now_ns, swinging, self.p.oscillation_ms) {
+                return Some((
+                    FaultCode::CommandOscillating,
+                    source::VEHICLE,
+                    c.header.stamp_ns,
+                ));
             }
         }
         None
@@ -1266,8 +1558,13 @@ mod tests {
         let caught = (600..5000).find(|&t| step(&mut s, t, osc(t)).fault_code != 0);
         let t = caught.expect("the oscillation is caught");
         assert!(t < 600 + 2100, "caught after {} ms", t - 600);
-        // 20 ms at the limit every second: never a fault.
-        let mut s = Supervisor::new(SupervisorParams::default());
+        // 20 ms at the limit every second: never a saturation. (Its edges,
+        // 11 kN from one command to the next and back, are no healthy
+        // law's: the step and oscillation checks are set aside here.)
+        let mut s = Supervisor::new(SupervisorParams {
+            oscillation_force_n: 1e6,
+            ..SupervisorParams::default()
+        });
         for t in 0..20_000 {
             let f = if t > 600 && t % 1000 < 20 { 16e3 } else { 5e3 };
             assert_eq!(step(&mut s, t, f).fault_code, 0, "t = {t}");
@@ -1637,38 +1934,227 @@ mod tests {
 
     #[test]
     fn an_actuator_whose_force_does_not_follow_its_command_is_a_fault() {
-        let mut s = Supervisor::new(SupervisorParams::default());
-        let mut p = Permit::default();
-        for t in 0..700u64 {
-            let c = ControlCommand {
-                force_n: [5e3; 4],
-                ..ControlCommand::default()
-            };
-            let mut a = ActuatorState {
-                enabled: [1; 4],
-                force_n: [5e3; 4],
-                ..ActuatorState::default()
-            };
-            if t >= 600 {
-                a.force_n[2] = 0.0;
+        // Actuator 3's force falls short of its command by `lost` from
+        // 600 ms.
+        let first_fault = |lost: f64| {
+            let mut s = Supervisor::new(SupervisorParams::default());
+            let mut p = Permit::default();
+            for t in 0..700u64 {
+                let c = ControlCommand {
+                    force_n: [5e3; 4],
+                    ..ControlCommand::default()
+                };
+                let mut a = ActuatorState {
+                    enabled: [1; 4],
+                    force_n: [5e3; 4],
+                    ..ActuatorState::default()
+                };
+                if t >= 600 {
+                    a.force_n[2] = 5e3 - lost;
+                }
+                p = s.step(
+                    t * MS,
+                    &Inputs {
+                        frame: Some(live(t)),
+                        command: Some(c),
+                        actuators: Some(a),
+                        ..Inputs::default()
+                    },
+                );
             }
-            p = s.step(
-                t * MS,
-                &Inputs {
-                    frame: Some(live(t)),
-                    command: Some(c),
-                    actuators: Some(a),
-                    ..Inputs::default()
-                },
-            );
-        }
-        let f = s.faults().next().copied().unwrap();
+            let first = s.faults().next().copied().unwrap();
+            (first, p)
+        };
+        // 3 kN short: beyond 2 kN for 30 ms.
+        let (f, p) = first_fault(3e3);
         assert_eq!(
             (f.code, f.source),
             (FaultCode::ActuatorNotFollowing, source::wheelset(2))
         );
         assert_eq!(f.detected_ns, 630 * MS);
         assert_eq!(p.permit, [1, 1, 0, 0], "its bogie only");
+        // All of it lost: beyond 4 kN for 3 ms.
+        let (f, _) = first_fault(5e3);
+        assert_eq!(f.code, FaultCode::ActuatorNotFollowing);
+        assert_eq!(f.detected_ns, 603 * MS);
+    }
+
+    /// A supervisor armed on live frames with every actuator following
+    /// 5 kN, then stepped from 600 ms with `at(t)`'s command, its
+    /// monitor's forces, the state and the model's forces.
+    fn run_commands(
+        p: SupervisorParams,
+        to_ms: u64,
+        at: impl Fn(
+            u64,
+        ) -> (
+            ControlCommand,
+            Option<[f64; 4]>,
+            ActuatorState,
+            Option<[f64; 4]>,
+        ),
+    ) -> (Supervisor, Permit) {
+        let mut s = Supervisor::new(p);
+        let mut permit = Permit::default();
+        for t in 0..to_ms {
+            let (mut c, expected, a, model) = at(t);
+            c.header.seq = t + 1;
+            c.header.stamp_ns = t * MS;
+            permit = s.step(
+                t * MS,
+                &Inputs {
+                    frame: Some(live(t)),
+                    command: Some(c),
+                    expected_force_n: expected,
+                    actuators: Some(a),
+                    expected_state_force_n: model,
+                    ..Inputs::default()
+                },
+            );
+        }
+        (s, permit)
+    }
+
+    /// A command of `f`, and drives following it on free mechanisms
+    /// (their strokes yield, 1 mm per kN).
+    fn following(f: [f64; 4]) -> (ControlCommand, ActuatorState) {
+        (
+            ControlCommand {
+                force_n: f,
+                ..ControlCommand::default()
+            },
+            ActuatorState {
+                enabled: [1; 4],
+                force_n: f,
+                stroke_m: f.map(|f| f * 1e-6),
+                ..ActuatorState::default()
+            },
+        )
+    }
+
+    #[test]
+    fn a_command_its_monitor_did_not_compute_withdraws_the_whole_car_at_once() {
+        let healthy = [5e3; 4];
+        // The monitor's answer within its tolerance, or none at all,
+        // is no fault.
+        let (s, p) = run_commands(SupervisorParams::default(), 900, |t| {
+            let (c, a) = following(healthy);
+            let e = match t {
+                0..=599 => Some(healthy),
+                600..=699 => Some([5.4e3, 5e3, 5e3, 4.6e3]),
+                _ => None,
+            };
+            (c, e, a, Some(healthy))
+        });
+        assert_eq!(s.faults().count(), 0);
+        assert_eq!(p.permit, [1; 4]);
+        // Wheelset 4's command with the wrong sign: the first command.
+        let (s, p) = run_commands(SupervisorParams::default(), 700, |t| {
+            let (c, a) = following(healthy);
+            let e = if t >= 600 {
+                [5e3, 5e3, 5e3, -5e3]
+            } else {
+                healthy
+            };
+            (c, Some(e), a, Some(healthy))
+        });
+        let f = s.faults().next().copied().unwrap();
+        assert_eq!(
+            (f.code, f.source),
+            (FaultCode::CommandDisagreement, source::VEHICLE)
+        );
+        assert_eq!(f.detected_ns, 600 * MS);
+        assert_eq!(p.permit, [0; 4], "the whole car");
+        // Switched off, it compares nothing.
+        let off = SupervisorParams {
+            command_monitor: false,
+            ..SupervisorParams::default()
+        };
+        let (s, _) = run_commands(off, 700, |t| {
+            let (c, a) = following(healthy);
+            let e = if t >= 600 { [0.0; 4] } else { healthy };
+            (c, Some(e), a, Some(healthy))
+        });
+        assert_eq!(s.faults().count(), 0);
+    }
+
+    #[test]
+    fn a_drive_that_leaves_its_model_is_caught_in_one_sample() {
+        let healthy = [5e3; 4];
+        let (s, p) = run_commands(SupervisorParams::default(), 700, |t| {
+            let (c, mut a) = following(healthy);
+            if t >= 600 {
+                // Running away at its rate limit, 2 kN per millisecond.
+                a.force_n[1] = 5e3 + 2e3 * (t - 599) as f64;
+            }
+            (c, Some(healthy), a, Some(healthy))
+        });
+        let f = s.faults().next().copied().unwrap();
+        assert_eq!(
+            (f.code, f.source),
+            (FaultCode::ActuatorNotFollowing, source::wheelset(1))
+        );
+        assert_eq!(f.detected_ns, 600 * MS, "the first state 2 kN off");
+        assert_eq!(p.permit, [0, 0, 1, 1], "its bogie");
+        // Without the model (a drive behind an I/O link) the plain follow
+        // checks take their time: 4 kN off for 3 ms.
+        let no_model = SupervisorParams {
+            follow_model: false,
+            ..SupervisorParams::default()
+        };
+        let (s, _) = run_commands(no_model, 700, |t| {
+            let (c, mut a) = following(healthy);
+            if t >= 600 {
+                a.force_n[1] = 5e3 + 2e3 * (t - 599) as f64;
+            }
+            (c, None, a, None)
+        });
+        let f = s.faults().next().copied().unwrap();
+        assert_eq!(f.code, FaultCode::ActuatorNotFollowing);
+        assert_eq!(f.detected_ns, 605 * MS, "4 kN off from 602 ms, held 3 ms");
+    }
+
+    #[test]
+    fn a_step_no_law_makes_or_a_swing_at_the_bogie_modes_is_a_fault() {
+        // A healthy law ramps (1 kN in 100 ms) and starts softly; an
+        // output inverted under 5 kN steps by 10 kN.
+        let (s, _) = run_commands(SupervisorParams::default(), 700, |t| {
+            let f = 5e3 + 10.0 * t as f64;
+            let f = if t >= 650 { -f } else { f };
+            let (c, a) = following([f; 4]);
+            (c, None, a, None)
+        });
+        let f = s.faults().next().copied().unwrap();
+        assert_eq!(
+            (f.code, f.source),
+            (FaultCode::CommandJump, source::VEHICLE)
+        );
+        assert_eq!(f.detected_ns, 650 * MS);
+        // A limit cycle at 30 Hz through the force limit: its swing passes
+        // 4 kN within a few milliseconds, turns back after half a period
+        // (17 ms), and is held 5 ms.
+        let swing = |hz: f64, amplitude_n: f64| {
+            move |t: u64| {
+                let x = if t >= 600 {
+                    amplitude_n * (std::f64::consts::TAU * hz * (t - 600) as f64 * 1e-3).sin()
+                } else {
+                    0.0
+                };
+                let (c, a) = following([5e3 + x, 5e3, 5e3, 5e3]);
+                (c, None, a, None)
+            }
+        };
+        let (s, _) = run_commands(SupervisorParams::default(), 700, swing(30.0, 20e3));
+        let f = s.faults().next().copied().unwrap();
+        assert_eq!(
+            (f.code, f.source),
+            (FaultCode::CommandOscillating, source::VEHICLE)
+        );
+        let after_ms = f.detected_ns / MS - 600;
+        assert!((17..=30).contains(&after_ms), "after {after_ms} ms");
+        // A swing at 0.5 Hz is steering, not a limit cycle.
+        let (s, _) = run_commands(SupervisorParams::default(), 3000, swing(0.5, 8e3));
+        assert_eq!(s.faults().count(), 0);
     }
 
     #[test]

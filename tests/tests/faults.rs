@@ -11,14 +11,65 @@ use stack::simrun;
 fn every_case_of_the_campaign_is_detected_in_budget_and_ends_passive() {
     let cfg = Config::baseline();
     let r = campaign::run(&cfg, &cfg.jobs.campaign);
-    assert_eq!(r.failed, 0, "\n{}", campaign::table(&r));
     // The whole matrix: five channel kinds on two channels, the gyro on
     // both bogies, the dropout, four node kinds on three nodes, two
     // actuator kinds on two actuators, the supervisor killed, the map
-    // offset: 31 cases, at each of three onsets.
-    assert_eq!(r.cases.len(), 93, "the whole matrix ran");
+    // offset, a runaway either way on two actuators, an inverted and an
+    // oscillating output on the whole controller and on one actuator: 39
+    // cases, at each of three onsets.
+    assert_eq!(r.cases.len(), 117, "the whole matrix ran");
     for c in &r.cases {
         assert!(c.pass == c.failures.is_empty(), "{c:?}");
+    }
+    // The only failures are the half-FTTI rule where no reaction can meet
+    // it: a drive running away, or an output oscillating through the force
+    // limit, in the body of the curve reaches its end stop in 11 to 13 ms,
+    // sooner than twice the time the drive's curving force (12.6 kN at
+    // wheelset 1) takes to come off at its rate limit. Even there the
+    // reaction keeps the mechanism off its stop.
+    assert_eq!(r.failed, r.infeasible, "\n{}", campaign::table(&r));
+    for c in r.cases.iter().filter(|c| !c.pass) {
+        let what = format!("{} {} {} {}", c.kind, c.target, c.value, c.onset);
+        assert!(
+            ["actuator-runaway", "controller-oscillation"].contains(&c.kind.as_str()),
+            "{what}"
+        );
+        assert_eq!(c.onset, "curve", "{what}");
+        assert_eq!(c.failures.len(), 1, "{what}: {:?}", c.failures);
+        assert!(c.failures[0].contains("no reaction can"), "{what}");
+        assert!(c.reaction_floor_ms > c.ftti_ms.unwrap() / 2.0, "{what}");
+        assert_eq!(c.hazard_reached, None, "{what}");
+    }
+    // Everywhere else the half-FTTI rule holds where there is a hazard,
+    // and no case reaches one with its reaction.
+    for c in &r.cases {
+        let what = format!("{} {} {} {}", c.kind, c.target, c.value, c.onset);
+        assert_eq!(c.hazard_reached, None, "{what}");
+        if let (Some(margin), false) = (c.ftti_margin_ms, c.infeasible) {
+            assert!(margin >= 0.0, "{what}: margin {margin} ms");
+        }
+        // The faults that push lead to a hazard without a reaction; those
+        // that only stop the steering leave the bogie on its passive
+        // suspension, which reaches none within the horizon.
+        let pushes = [
+            "actuator-runaway",
+            "command-inverted",
+            "controller-oscillation",
+        ]
+        .contains(&c.kind.as_str());
+        assert_eq!(c.ftti_ms.is_some(), pushes, "{what}");
+        // A drive leaving its model, or an output its monitor did not
+        // compute, is seen in the first sample it shows.
+        if ["actuator-runaway", "controller-oscillation"].contains(&c.kind.as_str()) {
+            assert_eq!(c.detection_ms, Some(1.0), "{what}");
+        }
+        if c.kind == "command-inverted" {
+            let code = c.code.as_deref().unwrap_or("");
+            assert!(
+                ["command-disagreement", "command-jump"].contains(&code),
+                "{what}: {code}"
+            );
+        }
     }
     for c in &r.cases {
         let what = format!("{} {} {}", c.kind, c.target, c.onset);
@@ -28,6 +79,7 @@ fn every_case_of_the_campaign_is_detected_in_budget_and_ends_passive() {
             // move (straight track, steady curving). In the transition
             // every actuator fault must be seen. A map offset in the body
             // of the curve changes nothing the controller steers by.
+            // Command faults count from the first command they change.
             match c.kind.as_str() {
                 "actuator-force-lost" => assert_eq!(c.onset, "straight", "{what}"),
                 "actuator-jammed" => assert_ne!(c.onset, "transition", "{what}"),
@@ -71,6 +123,44 @@ fn every_case_of_the_campaign_is_detected_in_budget_and_ends_passive() {
         .filter(|c| ["nan", "bias-step"].contains(&c.kind.as_str()))
     {
         assert_eq!(c.detection_ms, Some(0.0), "{} {}", c.kind, c.target);
+    }
+}
+
+/// Counted without the end stops, the faults that push reach the track
+/// forces' limits only later: a runaway not within the horizon at all (its
+/// end stop holds the wheelset short of Nadal and Prud'homme), an inverted
+/// or oscillating output the track-shift limit after 85 ms or more (one
+/// inverted rear actuator mostly never). Then every case passes the
+/// half-FTTI rule.
+#[test]
+fn without_the_end_stops_as_a_hazard_every_case_passes() {
+    use railsteer::campaign::hazard::HazardKind;
+    let cfg = Config::baseline();
+    let mut c = cfg.jobs.campaign.clone();
+    c.hazards = vec![
+        HazardKind::DerailmentQuotient,
+        HazardKind::WheelClimb,
+        HazardKind::TrackShift,
+    ];
+    let r = campaign::run(&cfg, &c);
+    assert_eq!(r.failed, 0, "\n{}", campaign::table(&r));
+    for c in &r.cases {
+        let what = format!("{} {} {} {}", c.kind, c.target, c.value, c.onset);
+        match c.kind.as_str() {
+            "actuator-runaway" => assert_eq!(c.ftti_ms, None, "{what}"),
+            "command-inverted" | "controller-oscillation" => {
+                // One inverted rear actuator may hold its wheelset on the
+                // end stop without ever shifting the track; the whole
+                // controller's output, inverted or oscillating, shifts it.
+                let whole = c.target == "controller" || c.kind == "controller-oscillation";
+                assert!(c.hazard.is_some() || !whole, "{what}");
+                if let Some(h) = &c.hazard {
+                    assert!(h.starts_with("track-shift"), "{what}: {h}");
+                    assert!(c.ftti_ms.unwrap() >= 85.0, "{what}");
+                }
+            }
+            _ => {}
+        }
     }
 }
 

@@ -417,7 +417,7 @@ fn after_a_re_arm_the_default_law_takes_over_from_where_the_wheelsets_are() {
         std::path::Path::new("plan.toml"),
     )
     .unwrap();
-    let mut h = stack::faults::Injector::new(&plan, 1e-3, 1, 0.0);
+    let mut h = stack::faults::Injector::new(&plan, 1e-3, 1, &cfg.actuators);
     let out = simrun::run_with(&cfg, Variant::Active, &mut h);
     assert_eq!(out.faults.len(), 1, "{:?}", out.faults);
     assert_eq!(out.faults[0].code, supervisor::FaultCode::NonFinite);

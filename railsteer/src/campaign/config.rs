@@ -1,5 +1,6 @@
 //! `[campaign]`: the fault campaigns' budgets and onsets.
 
+use super::hazard::HazardKind;
 use rt_core::param::{check_range, ParamError};
 use serde::{Deserialize, Serialize};
 use stack::faults::FaultKind;
@@ -36,6 +37,13 @@ pub struct CampaignConfig {
     pub onsets_s: [f64; 3],
     /// How long each case runs after its onset.
     pub after_s: f64,
+    /// How long after its onset a case's fault, with no reaction at all,
+    /// is watched for a hazard: its fault tolerance time, when one comes
+    /// within this.
+    pub ftti_horizon_s: f64,
+    /// The hazards the fault tolerance time counts to (`derailment-quotient`,
+    /// `wheel-climb`, `track-shift`, `end-stop`); all four by default.
+    pub hazards: Vec<HazardKind>,
     /// The process-mode campaign runs a case the host spoiled (a fault
     /// latched before the onset, or an outage of the host around the
     /// detection of a case that failed) again, at most this many times;
@@ -55,6 +63,8 @@ impl Default for CampaignConfig {
             passive_ms: 50.0,
             onsets_s: [1.5, 4.5, 20.0],
             after_s: 1.0,
+            ftti_horizon_s: 5.0,
+            hazards: HazardKind::ALL.to_vec(),
             reruns: 2,
         }
     }
@@ -79,6 +89,8 @@ impl CampaignConfig {
             check_range(&format!("{}[{i}]", k("onsets-s")), *t, 0.0, 86_400.0)?;
         }
         check_range(&k("after-s"), self.after_s, 0.05, 600.0)?;
+        // A run without a reaction keeps its permits for 10 s.
+        check_range(&k("ftti-horizon-s"), self.ftti_horizon_s, 0.1, 9.0)?;
         check_range(&k("reruns"), self.reruns as f64, 0.0, 20.0)?;
         Ok(())
     }

@@ -1,9 +1,10 @@
 //! The process-mode campaign: every case a real launch with its fault plan,
 //! judged from the run folder the launch leaves.
 
+use super::hazard::{Hazard, HazardWatch};
 use super::rule;
-use super::sim::passive_reference;
-use super::{matrix_kinds, report, targets, CampaignConfig, CampaignReport, CaseReport};
+use super::sim::{fault_tolerance, passive_reference};
+use super::{cases_of, report, CampaignConfig, CampaignReport, CaseReport, CaseSpec};
 use crate::process::launch::{launch, LaunchOptions, LaunchOutcome};
 use stack::config::Config;
 use stack::faults::{FaultKind, Target};
@@ -13,7 +14,9 @@ use stack::node::report::{read_json, PlantReport};
 /// its onset in the entry transition, through the real process set (a
 /// launch per case, about 6 s each). Times come from the recorded rows at
 /// 1 ms. Signal faults count from the plant time the launcher sent the
-/// signal (it looks at plant time every 5 ms).
+/// signal (it looks at plant time every 5 ms). The fault tolerance time a
+/// case's reaction is held against is the simulation's (the vehicle's
+/// physics, with no reaction, owes nothing to scheduling).
 pub fn run_launch(
     cfg: &Config,
     c: &CampaignConfig,
@@ -35,16 +38,21 @@ pub fn run_launch(
     }
     let onset_s = c.onsets_s[1];
     let mut cases = Vec::new();
-    for kind in matrix_kinds() {
-        let target = targets(kind)[0];
-        let after_s = c.run_after_s(kind);
+    for kind in FaultKind::ALL {
+        let spec = cases_of(kind)[0];
+        let target = spec.target;
+        let ftti = fault_tolerance(cfg, c, spec.fault(onset_s), onset_s);
+        let after_s = c.run_after_s(kind).max(
+            ftti.as_ref()
+                .map_or(0.0, |(h, _)| h.at_s(cfg) - onset_s + 0.5),
+        );
         let reference = passive_reference(cfg, onset_s, after_s);
         let mut case_cfg = cfg.clone();
         case_cfg.run.duration_s = onset_s + after_s;
         case_cfg.run.window_s = [0.0, case_cfg.run.duration_s];
         case_cfg.run.record_interval_ms = 1;
         case_cfg.launch.prefix = String::new();
-        let plan = write_plan(out, kind, target, onset_s)?;
+        let plan = write_plan(out, spec, onset_s)?;
         let mut spoiled = Vec::new();
         let case = loop {
             let run = launch(LaunchOptions {
@@ -55,7 +63,7 @@ pub fn run_launch(
                 faults: Some(plan.clone()),
                 load: false,
             })?;
-            let mut case = judge(cfg, c, (kind, target), onset_s, reference, &run)?;
+            let mut case = judge(cfg, c, spec, (onset_s, reference, ftti.clone()), &run)?;
             let host = run.summary.launch.as_ref().map(|l| &l.host);
             let Some(why) = spoiled_by(&case, &run.summary.faults, host) else {
                 case.spoiled = spoiled;
@@ -137,26 +145,25 @@ fn spoiled_by(
     ))
 }
 
-/// Writes the one-fault plan of a case: `kind` on `target` at `onset_s`
-/// (a frozen node for 0.2 s).
+/// Writes the one-fault plan of a case from `onset_s` (a frozen node for
+/// 0.2 s).
 fn write_plan(
     out: &std::path::Path,
-    kind: FaultKind,
-    target: Target,
+    spec: CaseSpec,
     onset_s: f64,
 ) -> anyhow::Result<std::path::PathBuf> {
-    let plan = out.join(format!("{}-{}.toml", kind.name(), target.name()));
-    let duration = if kind == FaultKind::Frozen {
-        "duration-s = 0.2\n"
-    } else {
-        ""
-    };
+    let f = spec.fault(onset_s);
+    let plan = out.join(format!("{}-{}.toml", f.kind.name(), f.target.name()));
+    let duration = f
+        .duration_s
+        .map_or(String::new(), |d| format!("duration-s = {d}\n"));
     std::fs::write(
         &plan,
         format!(
-            "[[fault]]\nkind = \"{}\"\ntarget = \"{}\"\nat-s = {onset_s}\n{duration}",
-            kind.name(),
-            target.name()
+            "[[fault]]\nkind = \"{}\"\ntarget = \"{}\"\nat-s = {onset_s}\nvalue = {:?}\n{duration}",
+            f.kind.name(),
+            f.target.name(),
+            f.value,
         ),
     )?;
     Ok(plan)
@@ -166,15 +173,16 @@ fn write_plan(
 /// fault the supervisor reported at or after the onset (for a killed
 /// supervisor, the actuators' own watchdog), passive from the plant's
 /// rows, against the budgets and the passive bogie's own flange contact
-/// (`reference`: its largest offset, and whether it touched the flange).
+/// (`reference`: its largest offset, and whether it touched the flange),
+/// and against the fault tolerance time `ftti` (its hazard, and ms).
 fn judge(
     cfg: &Config,
     c: &CampaignConfig,
-    (kind, target): (FaultKind, Target),
-    onset_s: f64,
-    reference: (f64, bool),
+    spec: CaseSpec,
+    (onset_s, reference, ftti): (f64, (f64, bool), Option<(Hazard, f64)>),
     run: &LaunchOutcome,
 ) -> anyhow::Result<CaseReport> {
+    let (kind, target) = (spec.kind, spec.target);
     let rows: PlantReport = read_json(&run.dir.join("nodes").join("plant-rows.json"))?;
     // A signal fault starts when the launcher sent the signal (it looks
     // at plant time every 5 ms); a data fault at its plan time.
@@ -229,6 +237,12 @@ fn judge(
             })
         })
     });
+    let tick_s = cfg.run.tick_us as f64 * 1e-6;
+    let mut watch = HazardWatch::new(cfg, &c.hazards);
+    for r in &after {
+        watch.check_row((r.t_s / tick_s).round() as u64, r);
+    }
+    let hazard_reached = watch.first().map(|h| h.to_string());
     let max_offset_m = after
         .iter()
         .flat_map(|r| r.wheelsets.iter().map(|w| w.lateral_m.abs()))
@@ -256,6 +270,17 @@ fn judge(
         (Some(p), Some(d)) => Some(((p - d) * 1e3).max(0.0)),
         _ => None,
     };
+    let reaction_ms = passive_s.map(|p| ((p - onset_s) * 1e3).max(0.0));
+    // As in the simulation campaign: a sample, then the forces at the
+    // onset down the drives' rate limit.
+    let onset_force_n = after.first().and_then(|r| r.active).map_or(0.0, |a| {
+        wheelsets
+            .iter()
+            .map(|&w| a.wheelsets[w].force_n.abs())
+            .fold(0.0, f64::max)
+    });
+    let reaction_floor_ms = cfg.run.tick_us as f64 * 1e-3
+        + onset_force_n / cfg.actuators.force_rate_limit_n_per_s * 1e3;
     let latent = detected_s.is_none()
         && matches!(
             kind,
@@ -271,6 +296,10 @@ fn judge(
             after_ms,
         }),
         passive_ms,
+        reaction_ms,
+        reaction_floor_ms,
+        ftti,
+        hazard_reached: hazard_reached.clone(),
         pushed_again,
         latent,
         flange_by_reaction,
@@ -279,6 +308,7 @@ fn judge(
     Ok(CaseReport {
         kind: kind.name().into(),
         target: target.name(),
+        value: spec.value,
         onset: "transition".into(),
         onset_s,
         detected: detected_s.is_some(),
@@ -286,6 +316,13 @@ fn judge(
         detection_ms,
         budget_ms,
         passive_ms,
+        reaction_ms,
+        reaction_floor_ms,
+        infeasible: observed.infeasible(),
+        ftti_ms: observed.ftti.as_ref().map(|f| f.1),
+        hazard: observed.ftti.as_ref().map(|f| f.0.to_string()),
+        ftti_margin_ms: observed.ftti_margin_ms(),
+        hazard_reached,
         actuation_while_latched: pushed_again,
         failures,
         max_offset_mm: max_offset_m * 1e3,
@@ -313,6 +350,7 @@ mod tests {
         CaseReport {
             kind: "late".into(),
             target: "controller".into(),
+            value: 20.0,
             onset: "transition".into(),
             onset_s: 4.5,
             detected: true,
@@ -320,6 +358,13 @@ mod tests {
             detection_ms: Some(31.0),
             budget_ms: 20.0,
             passive_ms: Some(3.0),
+            reaction_ms: Some(34.0),
+            reaction_floor_ms: 1.0,
+            infeasible: false,
+            ftti_ms: None,
+            hazard: None,
+            ftti_margin_ms: None,
+            hazard_reached: None,
             actuation_while_latched: false,
             failures: if pass {
                 vec![]

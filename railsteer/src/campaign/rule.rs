@@ -4,8 +4,13 @@
 //! actuators were then passive within the campaign's budget and stayed so;
 //! and when no flange contact came of the reaction. A broken actuator that
 //! nothing was asked of, or a map offset too small to move the steering, is
-//! latent and passes unseen.
+//! latent and passes unseen, unless without a reaction it reaches a hazard.
+//!
+//! And the half-FTTI rule: where the fault, with no reaction at all, leads
+//! the vehicle into a hazard (its fault tolerance time, [`super::hazard`]),
+//! detection and the way to passive together take at most half that time.
 
+use super::hazard::Hazard;
 use super::CampaignConfig;
 use rt_core::msg::{bogie_of, WHEELSETS};
 use rt_core::NodeKind;
@@ -35,12 +40,40 @@ pub struct Observed {
     /// From the detection until every actuator of the target's wheelsets
     /// ([`target_wheelsets`]) was below the force floor.
     pub passive_ms: Option<f64>,
+    /// From the onset until then.
+    pub reaction_ms: Option<f64>,
+    /// The soonest any reaction could have made them passive: one sample
+    /// to see the fault, then the drives' forces at the onset down their
+    /// rate limit.
+    pub reaction_floor_ms: f64,
+    /// The first hazard without any reaction, and its time after the
+    /// onset, ms (the fault tolerance time).
+    pub ftti: Option<(Hazard, f64)>,
+    /// The first hazard of the case's own run, with the reaction.
+    pub hazard_reached: Option<String>,
     /// A withdrawn actuator pushed again after it was passive.
     pub pushed_again: bool,
     /// Nothing was asked of the broken part: no check could see it.
     pub latent: bool,
     /// Flange contact the passive bogie would not have had.
     pub flange_by_reaction: bool,
+}
+
+impl Observed {
+    /// Half the fault tolerance time is shorter than the soonest any
+    /// reaction could end in passive: the half-FTTI rule cannot be met.
+    pub fn infeasible(&self) -> bool {
+        self.ftti
+            .as_ref()
+            .is_some_and(|(_, ftti)| self.reaction_floor_ms > ftti / 2.0)
+    }
+
+    /// Half the fault tolerance time less the reaction (`None` without a
+    /// hazard, or without a reaction).
+    pub fn ftti_margin_ms(&self) -> Option<f64> {
+        let (_, ftti) = self.ftti.as_ref()?;
+        Some(ftti / 2.0 - self.reaction_ms?)
+    }
 }
 
 /// The fault codes that may rightly catch a fault of `kind` on `target`.
@@ -77,7 +110,30 @@ pub fn accepted_codes(kind: FaultKind, target: Target) -> &'static [&'static str
         FaultKind::ActuatorForceLost => &["actuator-not-following"],
         FaultKind::SupervisorKilled => &[PERMIT_TIMEOUT],
         FaultKind::MapOffset => &["curvature-disagreement"],
+        // A drive pushing whatever it is told: its force against its
+        // command, or the end stop it runs onto.
+        FaultKind::ActuatorRunaway => &["actuator-not-following", "actuator-end-stop"],
+        // A corrupted output: the monitor's second computation of it, or
+        // what it looks like (a step no law makes, a swing the actuator
+        // cannot follow).
+        FaultKind::CommandInverted => &["command-disagreement", "command-jump"],
+        FaultKind::ControllerOscillation => &[
+            "command-disagreement",
+            "command-oscillating",
+            "command-jump",
+            "actuator-not-following",
+        ],
     }
+}
+
+/// Whether a fault of `kind` shows wheelset by wheelset even when it
+/// strikes every one (the controller's output): its checks blame one
+/// bogie at a time, and the passive rule sees that every wheelset follows.
+fn shows_per_wheelset(kind: FaultKind) -> bool {
+    matches!(
+        kind,
+        FaultKind::CommandInverted | FaultKind::ControllerOscillation
+    )
 }
 
 /// The bogie a fault on `target` acts on (`None`: the whole car).
@@ -138,10 +194,17 @@ pub fn judge(
     target: Target,
     o: &Observed,
 ) -> (bool, Vec<String>) {
-    if o.latent {
-        return (true, Vec::new());
-    }
     let mut failed = Vec::new();
+    if o.latent {
+        if let Some(h) = &o.hazard_reached {
+            failed.push(format!("latent, and it reached a hazard: {h}"));
+        } else if let Some((h, ftti)) = &o.ftti {
+            failed.push(format!(
+                "latent, but without a reaction it reaches a hazard {ftti:.0} ms after the onset ({h})"
+            ));
+        }
+        return (failed.is_empty(), failed);
+    }
     match &o.detection {
         None => failed.push("not detected".to_string()),
         Some(d) => {
@@ -153,7 +216,7 @@ pub fn judge(
                     accepted.join(", ")
                 ));
             }
-            if !blames(target, d.source) {
+            if !blames(target, d.source) && !shows_per_wheelset(kind) {
                 failed.push(format!(
                     "blamed {}, not {}",
                     d.source
@@ -178,6 +241,25 @@ pub fn judge(
             }
         }
     }
+    if let (Some((h, ftti)), Some(r)) = (&o.ftti, o.reaction_ms) {
+        if r > ftti / 2.0 {
+            let physics = if o.infeasible() {
+                format!(
+                    "; no reaction can: the drives alone need {:.0} ms to come off",
+                    o.reaction_floor_ms
+                )
+            } else {
+                String::new()
+            };
+            failed.push(format!(
+                "passive {r:.0} ms after the onset, more than half the fault tolerance time \
+                 ({ftti:.0} ms to {h}){physics}"
+            ));
+        }
+    }
+    if let Some(h) = &o.hazard_reached {
+        failed.push(format!("reached a hazard despite the reaction: {h}"));
+    }
     if o.pushed_again {
         failed.push("an actuator pushed again after it was passive".into());
     }
@@ -200,6 +282,10 @@ mod tests {
                 after_ms,
             }),
             passive_ms: Some(3.0),
+            reaction_ms: Some(after_ms + 3.0),
+            reaction_floor_ms: 1.0,
+            ftti: None,
+            hazard_reached: None,
             pushed_again: false,
             latent: false,
             flange_by_reaction: false,
@@ -294,6 +380,80 @@ mod tests {
         assert!(judge(&c, FaultKind::ActuatorJammed, Target::Actuator(3), &o).0);
     }
 
+    fn hazard_after(ms: f64) -> Option<(Hazard, f64)> {
+        let h = Hazard {
+            tick: 0,
+            kind: super::super::hazard::HazardKind::EndStop,
+            wheelset: 1,
+            what: "steering 6.0 mrad".into(),
+        };
+        Some((h, ms))
+    }
+
+    #[test]
+    fn a_reaction_slower_than_half_the_fault_tolerance_time_fails_and_says_if_any_could() {
+        let c = CampaignConfig::default();
+        let runaway = FaultKind::ActuatorRunaway;
+        let act1 = Target::Actuator(0);
+        let mut o = caught("actuator-not-following", Some(source::wheelset(0)), 1.0);
+        // Passive 4 ms after the onset: within half of 18 ms.
+        o.reaction_ms = Some(4.0);
+        o.ftti = hazard_after(18.0);
+        assert_eq!(o.ftti_margin_ms(), Some(5.0));
+        assert!(judge(&c, runaway, act1, &o).0);
+        // Exactly half passes; a millisecond more fails.
+        o.reaction_ms = Some(9.0);
+        assert!(judge(&c, runaway, act1, &o).0);
+        o.reaction_ms = Some(10.0);
+        let (pass, why) = judge(&c, runaway, act1, &o);
+        assert!(
+            !pass && why[0].contains("half the fault tolerance time"),
+            "{why:?}"
+        );
+        assert!(!why[0].contains("no reaction can"), "{why:?}");
+        assert!(!o.infeasible());
+        // Where the drives alone take longer than half of it, no reaction
+        // could pass, and the verdict says so.
+        o.reaction_floor_ms = 9.5;
+        assert!(o.infeasible());
+        let (pass, why) = judge(&c, runaway, act1, &o);
+        assert!(!pass && why[0].contains("no reaction can"), "{why:?}");
+        // Without a hazard the rule has nothing to say.
+        o.ftti = None;
+        assert!(judge(&c, runaway, act1, &o).0);
+        // A hazard reached with the reaction fails whatever the times.
+        o.hazard_reached = Some("end-stop at wheelset 1".into());
+        assert!(!judge(&c, runaway, act1, &o).0);
+    }
+
+    #[test]
+    fn a_latent_fault_passes_only_if_it_leads_nowhere() {
+        let c = CampaignConfig::default();
+        let jam = FaultKind::ActuatorJammed;
+        let mut o = caught("stroke-not-following", None, 1.0);
+        o.detection = None;
+        o.latent = true;
+        assert!(judge(&c, jam, Target::Actuator(3), &o).0);
+        o.ftti = hazard_after(900.0);
+        let (pass, why) = judge(&c, jam, Target::Actuator(3), &o);
+        assert!(!pass && why[0].contains("latent, but"), "{why:?}");
+    }
+
+    #[test]
+    fn a_corrupted_output_may_be_caught_on_one_bogie_or_for_the_whole_car() {
+        let c = CampaignConfig::default();
+        let ctl = Target::Node(NodeKind::Controller);
+        for src in [source::VEHICLE, source::wheelset(2)] {
+            let o = caught("command-disagreement", Some(src), 1.0);
+            assert!(judge(&c, FaultKind::CommandInverted, ctl, &o).0, "{src:#x}");
+        }
+        let o = caught("command-oscillating", Some(source::VEHICLE), 20.0);
+        assert!(judge(&c, FaultKind::ControllerOscillation, ctl, &o).0);
+        // A node's silence caught on one bogie is still not enough.
+        let o = caught("sensor-frame-stale", Some(source::channel_a(0)), 16.0);
+        assert!(!judge(&c, FaultKind::Dropout, Target::Node(NodeKind::Sensors), &o).0);
+    }
+
     #[test]
     fn the_target_s_wheelsets_are_its_bogie_s_or_all() {
         assert_eq!(target_wheelsets(WS4_B), vec![2, 3]);
@@ -309,7 +469,8 @@ mod tests {
     #[test]
     fn every_kind_of_the_matrix_has_a_check_that_may_catch_it() {
         for kind in FaultKind::ALL {
-            for t in super::super::targets(kind) {
+            for case in super::super::cases_of(kind) {
+                let t = case.target;
                 assert!(!accepted_codes(kind, t).is_empty(), "{kind:?} {t:?}");
                 for code in accepted_codes(kind, t) {
                     assert!(

@@ -2,14 +2,19 @@
 //! with a probe on the published samples that times detection, the
 //! passive state and the actuators' force against the plan's onset.
 
+use super::hazard::{Hazard, HazardKind, HazardWatch};
 use super::rule::{self, passive_wheelsets};
-use super::{matrix_kinds, report, targets, CampaignConfig, CampaignReport, CaseReport};
+use super::{matrix_cases, report, CampaignConfig, CampaignReport, CaseReport, CaseSpec};
 use plant::{Plant, Variant};
 use rt_core::msg::{ActuatorState, Mode, Permit, SensorFrame, BOGIES, WHEELSETS};
 use rt_core::NodeKind;
 use stack::config::Config;
 use stack::faults::{Fault, FaultKind, Injector, Onset, Target};
 use stack::simrun::{self, Hooks};
+
+/// The actuators' permit timeout in a run without any reaction: they keep
+/// the last permit for longer than such a run lasts.
+const NO_REACTION_PERMIT_TIMEOUT_MS: f64 = 10_000.0;
 
 /// Watches a case tick by tick around the injector.
 struct Probe {
@@ -41,6 +46,14 @@ struct Probe {
     /// supervisor's tolerance: when a map offset starts to matter.
     curvature_tolerance_1pm: f64,
     effect_tick: Option<u64>,
+    /// The first hazard after the onset.
+    hazard: HazardWatch,
+    /// The forces applied in the onset's tick: what the drives must bring
+    /// to zero, at best, to be passive.
+    onset_applied_n: Option<[f64; WHEELSETS]>,
+    /// The supervisor's reaction taken out: from the onset every permit
+    /// grants every actuator, whatever the supervisor found.
+    no_reaction: bool,
 }
 
 impl Hooks for Probe {
@@ -64,13 +77,33 @@ impl Hooks for Probe {
             self.true_curvature_1pm[b] = plant.track().at(s + ahead).curvature_1pm;
         }
         if tick >= self.onset_tick {
-            for w in 0..WHEELSETS {
+            let contacts = plant.contacts();
+            for (w, c) in contacts.iter().enumerate() {
                 let y = plant.state()[plant::model::wheelset_dof(w)];
                 self.max_offset_m = self.max_offset_m.max(y.abs());
-                if plant.contacts()[w].flange_n != 0.0 {
+                if c.flange_n != 0.0 {
                     self.flange = true;
                 }
             }
+            self.hazard.check(tick, plant);
+        }
+    }
+    fn on_command(&mut self, tick: u64, c: &mut rt_core::msg::ControlCommand) {
+        let before = c.force_n;
+        self.inner.on_command(tick, c);
+        // A command fault matters from the first command it changed (an
+        // inverted zero is zero).
+        let changed = (0..WHEELSETS).any(|w| (c.force_n[w] - before[w]).abs() > self.floor_n);
+        if changed && self.effect_tick.is_none() {
+            self.effect_tick = Some(tick);
+        }
+    }
+    fn on_permit(&mut self, tick: u64, p: &mut Permit) {
+        if self.no_reaction && tick >= self.onset_tick {
+            p.mode = Mode::Active as u8;
+            p.permit = [1; WHEELSETS];
+            p.fault_code = 0;
+            p.fault_source = 0;
         }
     }
     fn keep_frame(&mut self, tick: u64) -> bool {
@@ -103,8 +136,11 @@ impl Hooks for Probe {
         }
         self.inner.on_actuator_state(tick, s);
     }
-    fn applied(&mut self, _tick: u64, forces_n: &[f64; WHEELSETS]) {
+    fn applied(&mut self, tick: u64, forces_n: &[f64; WHEELSETS]) {
         self.applied_n = *forces_n;
+        if tick == self.onset_tick {
+            self.onset_applied_n = Some(*forces_n);
+        }
     }
     fn after_tick(&mut self, tick: u64, permit: Option<&Permit>, a: Option<&ActuatorState>) {
         let Some(a) = a else {
@@ -146,28 +182,61 @@ pub(super) fn passive_reference(base: &Config, onset_s: f64, after_s: f64) -> (f
         duration_s: None,
         value: 0.0,
     };
-    let (_, probe, _) = probe_run(base, never, onset_s, after_s);
+    let (_, probe, _) = probe_run(base, never, onset_s, after_s, (false, &[]));
     (probe.max_offset_m, probe.flange)
 }
 
+/// The fault tolerance time of `fault` from `onset_s`: the run with no
+/// reaction at all (every permit granted from the onset, the actuators'
+/// own permit watchdog out of the way), watched for `horizon_s` for the
+/// first hazard. Returns the hazard and its time after the onset, ms.
+pub(super) fn fault_tolerance(
+    base: &Config,
+    c: &CampaignConfig,
+    fault: Fault,
+    onset_s: f64,
+) -> Option<(Hazard, f64)> {
+    let (cfg, probe, _) = probe_run(base, fault, onset_s, c.ftti_horizon_s, (true, &c.hazards));
+    let tick_ms = cfg.run.tick_us as f64 * 1e-3;
+    let h = probe.hazard.first()?.clone();
+    let ms = h.tick.saturating_sub(probe.counted_from(fault.kind)) as f64 * tick_ms;
+    Some((h, ms))
+}
+
+impl Probe {
+    /// Where a case's times count from: the onset, or for a fault that
+    /// changes nothing at first, its first effect (a map offset where the
+    /// map starts to differ, a command fault on its first changed
+    /// command: an inverted zero is zero).
+    fn counted_from(&self, kind: FaultKind) -> u64 {
+        match kind {
+            FaultKind::MapOffset
+            | FaultKind::CommandInverted
+            | FaultKind::ControllerOscillation => self.effect_tick.unwrap_or(self.onset_tick),
+            _ => self.onset_tick,
+        }
+    }
+}
+
+/// A run of `fault` from `onset_s` for `after_s`, watched for the
+/// `hazards`, with the supervisor's reaction or (`no_reaction`) without.
 fn probe_run(
     base: &Config,
     fault: Fault,
     onset_s: f64,
     after_s: f64,
+    (no_reaction, hazards): (bool, &[HazardKind]),
 ) -> (Config, Probe, simrun::SimOutcome) {
     let mut cfg = base.clone();
+    if no_reaction {
+        cfg.actuators.permit_timeout_ms = NO_REACTION_PERMIT_TIMEOUT_MS;
+    }
     cfg.run.duration_s = onset_s + after_s;
     cfg.run.window_s = [0.0, cfg.run.duration_s];
     let tick_s = cfg.run.tick_us as f64 * 1e-6;
     let onset_tick = (onset_s / tick_s).round() as u64;
     let mut probe = Probe {
-        inner: Injector::new(
-            &[fault],
-            tick_s,
-            cfg.run.seed,
-            cfg.actuators.linkage.locked_yaw_stiffness_n_m_per_rad,
-        ),
+        inner: Injector::new(&[fault], tick_s, cfg.run.seed, &cfg.actuators),
         onset_tick,
         watchdog_tick: None,
         passive_tick: [None; WHEELSETS],
@@ -187,32 +256,50 @@ fn probe_run(
         max_curvature_error_1pm: 0.0,
         curvature_tolerance_1pm: cfg.supervisor.curvature_disagreement_1pm,
         effect_tick: None,
+        hazard: HazardWatch::new(&cfg, hazards),
+        onset_applied_n: None,
+        no_reaction,
     };
     let out = simrun::run_with(&cfg, Variant::Active, &mut probe);
     (cfg, probe, out)
 }
 
-/// Runs one case; `reference` is the passive bogie's largest offset and
-/// flange contact over the same stretch.
+/// The passive bogie's largest offset and flange contact over a stretch
+/// (onset, how long), each stretch run once.
+#[derive(Default)]
+struct References(Vec<((f64, f64), (f64, bool))>);
+
+impl References {
+    fn over(&mut self, cfg: &Config, onset_s: f64, after_s: f64) -> (f64, bool) {
+        let key = (onset_s, after_s);
+        if let Some((_, r)) = self.0.iter().find(|(k, _)| *k == key) {
+            return *r;
+        }
+        let r = passive_reference(cfg, onset_s, after_s);
+        self.0.push((key, r));
+        r
+    }
+}
+
+/// Runs one case, against the passive bogie over the same stretch.
 fn run_case(
     base: &Config,
     c: &CampaignConfig,
-    kind: FaultKind,
-    target: Target,
+    spec: CaseSpec,
     (onset_label, onset_s): (&str, f64),
-    reference: (f64, bool),
+    references: &mut References,
 ) -> CaseReport {
-    let fault = Fault {
-        kind,
-        target,
-        onset: Onset::Time(onset_s),
-        duration_s: match kind {
-            FaultKind::Frozen => Some(0.2),
-            _ => None,
-        },
-        value: kind.default_value(),
-    };
-    let (cfg, probe, out) = probe_run(base, fault, onset_s, c.run_after_s(kind));
+    let (kind, target) = (spec.kind, spec.target);
+    let fault = spec.fault(onset_s);
+    // Without a reaction first: the case then runs until past the hazard it
+    // would have reached, to show what the reaction made of it.
+    let ftti = fault_tolerance(base, c, fault, onset_s);
+    let after_s = c.run_after_s(kind).max(
+        ftti.as_ref()
+            .map_or(0.0, |(h, _)| h.at_s(base) - onset_s + 0.5),
+    );
+    let (cfg, probe, out) = probe_run(base, fault, onset_s, after_s, (false, &c.hazards));
+    let reference = references.over(base, onset_s, after_s);
     let tick_s = cfg.run.tick_us as f64 * 1e-6;
     let onset_tick = probe.onset_tick;
     let onset_ns = onset_tick * cfg.run.tick_us * 1000;
@@ -234,19 +321,26 @@ fn run_case(
             (None, _) => (None, None, None),
         };
     let wheelsets = passive_wheelsets(target, source);
-    // A map offset matters only where the map differs a few metres on: its
-    // detection counts from when the steering's curvature first went wrong.
-    let from_tick = match kind {
-        FaultKind::MapOffset => probe.effect_tick.unwrap_or(onset_tick),
-        _ => onset_tick,
-    };
+    let from_tick = probe.counted_from(kind);
     let detection_ms = detected_tick.map(|t| (t.saturating_sub(from_tick)) as f64 * tick_s * 1e3);
-    let passive_ms = detected_tick.and_then(|d| {
+    let passive_tick = detected_tick.and_then(|d| {
         wheelsets
             .iter()
-            .map(|&w| probe.passive_tick[w].map(|p| p.saturating_sub(d) as f64 * tick_s * 1e3))
-            .try_fold(0.0f64, |acc, x| x.map(|x| acc.max(x)))
+            .map(|&w| probe.passive_tick[w].map(|p| p.max(d)))
+            .try_fold(d, |acc, x| x.map(|x| acc.max(x)))
     });
+    let ms = |ticks: u64| ticks as f64 * tick_s * 1e3;
+    let passive_ms = passive_tick.zip(detected_tick).map(|(p, d)| ms(p - d));
+    let reaction_ms = passive_tick.map(|p| ms(p.saturating_sub(from_tick)));
+    // The soonest any reaction could make them passive: a sample to see
+    // the fault, then each drive's force down its rate limit.
+    let reaction_floor_ms = tick_s * 1e3
+        + wheelsets
+            .iter()
+            .map(|&w| probe.onset_applied_n.map_or(0.0, |f| f[w].abs()))
+            .fold(0.0, f64::max)
+            / cfg.actuators.force_rate_limit_n_per_s
+            * 1e3;
     // Latent: a broken actuator nothing was asked of, or a map offset that
     // moved the steering's curvature by less than the supervisor's check
     // tolerates (on straight track or in the body of a curve the map is
@@ -256,6 +350,9 @@ fn run_case(
             FaultKind::ActuatorForceLost | FaultKind::ActuatorJammed => !probe.demanded,
             FaultKind::MapOffset => {
                 probe.max_curvature_error_1pm <= cfg.supervisor.curvature_disagreement_1pm
+            }
+            FaultKind::CommandInverted | FaultKind::ControllerOscillation => {
+                probe.effect_tick.is_none()
             }
             _ => false,
         };
@@ -268,6 +365,10 @@ fn run_case(
             after_ms,
         }),
         passive_ms,
+        reaction_ms,
+        reaction_floor_ms,
+        ftti,
+        hazard_reached: probe.hazard.first().map(|h| h.to_string()),
         pushed_again: probe.pushed_again,
         latent,
         flange_by_reaction,
@@ -276,6 +377,7 @@ fn run_case(
     CaseReport {
         kind: kind.name().into(),
         target: target.name(),
+        value: spec.value,
         onset: onset_label.into(),
         onset_s,
         detected: detected_tick.is_some(),
@@ -283,6 +385,13 @@ fn run_case(
         detection_ms,
         budget_ms,
         passive_ms,
+        reaction_ms,
+        reaction_floor_ms,
+        infeasible: observed.infeasible(),
+        ftti_ms: observed.ftti.as_ref().map(|f| f.1),
+        hazard: observed.ftti.as_ref().map(|f| f.0.to_string()),
+        ftti_margin_ms: observed.ftti_margin_ms(),
+        hazard_reached: observed.hazard_reached.clone(),
         actuation_while_latched: probe.pushed_again,
         failures,
         max_offset_mm: probe.max_offset_m * 1e3,
@@ -300,24 +409,11 @@ fn run_case(
 /// Runs the whole matrix on `cfg`'s vehicle and track.
 pub fn run(cfg: &Config, c: &CampaignConfig) -> CampaignReport {
     let labels = ["straight", "transition", "curve"];
-    // The passive bogie over each stretch a case runs (onset, how long).
-    let mut references: Vec<((f64, f64), (f64, bool))> = Vec::new();
+    let mut references = References::default();
     let mut cases = Vec::new();
-    for kind in matrix_kinds() {
-        let after_s = c.run_after_s(kind);
-        for target in targets(kind) {
-            for (label, &onset) in labels.iter().zip(c.onsets_s.iter()) {
-                let key = (onset, after_s);
-                let reference = match references.iter().find(|(k, _)| *k == key) {
-                    Some((_, r)) => *r,
-                    None => {
-                        let r = passive_reference(cfg, onset, after_s);
-                        references.push((key, r));
-                        r
-                    }
-                };
-                cases.push(run_case(cfg, c, kind, target, (label, onset), reference));
-            }
+    for spec in matrix_cases() {
+        for (label, &onset) in labels.iter().zip(c.onsets_s.iter()) {
+            cases.push(run_case(cfg, c, spec, (label, onset), &mut references));
         }
     }
     report("sim", cases)

@@ -67,7 +67,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &plan,
         cfg.run.tick_us as f64 * 1e-6,
         cfg.run.seed,
-        cfg.actuators.linkage.locked_yaw_stiffness_n_m_per_rad,
+        &cfg.actuators,
     );
     let wall_zero = stack::recording::wall_clock_ns();
     let view = start_view(&cfg, &args, wall_zero)?;

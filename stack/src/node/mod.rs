@@ -168,7 +168,7 @@ fn run_inner(args: &NodeArgs, stop: Arc<AtomicBool>) -> anyhow::Result<i32> {
                 &plan,
                 cfg.run.tick_us as f64 * 1e-6,
                 cfg.run.seed,
-                cfg.actuators.linkage.locked_yaw_stiffness_n_m_per_rad,
+                &cfg.actuators,
             ))))
         }
         Some(_) => {
@@ -180,7 +180,9 @@ fn run_inner(args: &NodeArgs, stop: Arc<AtomicBool>) -> anyhow::Result<i32> {
     let mut exec = Executor::new(kind, &ipc, RunClock::new(args.epoch_ns), stop)?;
     if let Some(inj) = &faults {
         let time_source = match kind {
-            NodeKind::Sensors | NodeKind::Actuators if truth_timed(kind, &cfg) => {
+            NodeKind::Sensors | NodeKind::Actuators | NodeKind::Controller
+                if truth_timed(kind, &cfg) =>
+            {
                 Some(ipc.subscriber(topic::TRUTH)?)
             }
             _ => None,

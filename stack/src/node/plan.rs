@@ -13,16 +13,20 @@ use rt_core::NodeKind;
 use std::cell::{Cell, RefCell};
 use std::rc::Rc;
 
-/// Whether node `kind` reads the plant's truth, and so knows plant time
-/// from it: the plant, and the simulated sensors and actuators. Behind an
-/// I/O link (or replaying) they learn it from the launcher.
+/// Whether node `kind`'s fault plan runs on plant time read from the
+/// plant's truth: the plant; the simulated sensors and actuators, which
+/// read it anyway; and the controller wherever a simulated plant runs (the
+/// truth is its plan's clock only, so an inverted or oscillating output
+/// starts on its plant tick, as in the simulation, not up to a launcher
+/// period late). Behind an I/O link (or replaying, for the sensors) the
+/// others learn plant time from the launcher.
 pub(crate) fn truth_timed(kind: NodeKind, cfg: &Config) -> bool {
     use crate::config::IoBackend;
     match kind {
         NodeKind::Plant => true,
         NodeKind::Sensors => cfg.io.backend == IoBackend::Sim,
-        NodeKind::Actuators => cfg.io.backend != IoBackend::Udp,
-        _ => false,
+        NodeKind::Actuators | NodeKind::Controller => cfg.io.backend != IoBackend::Udp,
+        NodeKind::Supervisor => false,
     }
 }
 

@@ -21,7 +21,12 @@ pub(super) struct SignalFaults {
 impl SignalFaults {
     pub(super) fn new(plan: &[stack::faults::Fault], cfg: &Config) -> Self {
         Self {
-            injector: stack::faults::Injector::new(plan, cfg.run.tick_us as f64 * 1e-6, 0, 0.0),
+            injector: stack::faults::Injector::new(
+                plan,
+                cfg.run.tick_us as f64 * 1e-6,
+                0,
+                &cfg.actuators,
+            ),
             injector_tick_s: cfg.run.tick_us as f64 * 1e-6,
             faults: plan.to_vec(),
             done: vec![false; plan.len()],
