@@ -212,6 +212,14 @@ fn an_orderly_launch_matches_the_simulation_and_leaves_nothing_behind() {
             s["deadline_misses"]
         );
         assert_eq!(s["faults"], serde_json::json!([]), "{err}");
+        // The supervisor's command monitor recomputed every command from
+        // the inputs it named, and found each the same.
+        let sup: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(run_dir(tmp.path()).join("nodes/supervisor-faults.json"))
+                .unwrap(),
+        )
+        .unwrap();
+        assert_eq!(sup["commands_unchecked"], 0, "{sup}");
         // The same physics as the simulation runtime, instant by instant,
         // forces included: the plant is the same code, only the timing
         // differs (a late wake-up of the plant catches up with the forces

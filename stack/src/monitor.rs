@@ -54,7 +54,6 @@ struct Drives {
     model: [ForceServo; WHEELSETS],
     /// A servo at rest, to start the model again from.
     template: ForceServo,
-    tick_s: f64,
     /// The last state stepped on: its sequence number and stamp.
     last: Option<(u64, u64)>,
 }
@@ -103,19 +102,17 @@ impl CommandMonitor {
         self.servos = Some(Drives {
             model: std::array::from_fn(|_| servo.clone()),
             template: servo,
-            tick_s,
             last: None,
         });
         self
     }
-
-    /// Commands the monitor could not recompute (their inputs were gone).
-    pub fn unmatched(&self) -> u64 {
-        self.unmatched
-    }
 }
 
 impl CommandReference for CommandMonitor {
+    fn unchecked(&self) -> u64 {
+        self.unmatched
+    }
+
     fn frame(&mut self, f: &SensorFrame) {
         self.frames.put(f.header.seq, *f);
     }
@@ -128,28 +125,42 @@ impl CommandReference for CommandMonitor {
         self.states.put(a.header.seq, *a);
     }
 
-    /// The forces the drives' model applies in state `a`: each servo
-    /// stepped on the command `a` applied, over the time since the last
-    /// state (as the simulated drive steps). After a state the monitor did
-    /// not see, or a command it does not know, the model starts again from
-    /// the forces reported.
+    /// The forces the drives' model applies in state `a`: the model
+    /// stepped over every state since the last one it stepped on, in
+    /// order (each servo on the command that state applied, over the time
+    /// since the state before, as the simulated drive steps). After a
+    /// state the monitor did not see, or a command it does not know, the
+    /// model starts again from the forces reported.
     fn expected_force(&mut self, a: &ActuatorState) -> Option<[f64; WHEELSETS]> {
         let d = self.servos.as_mut()?;
-        let command = self.commands.get(a.command_seq, |c| c.header.seq);
-        let in_step = d.last.is_some_and(|(seq, _)| a.header.seq == seq + 1);
-        let dt_s = d.last.map_or(d.tick_s, |(_, t)| {
-            (a.header.stamp_ns.saturating_sub(t) as f64 * 1e-9).clamp(1e-6, 0.05)
-        });
-        d.last = Some((a.header.seq, a.header.stamp_ns));
-        let (Some(c), true) = (command, in_step) else {
+        let seq = a.header.seq;
+        let from = d.last.map_or(seq, |(last, _)| last + 1);
+        let mut out = None;
+        let mut lost = from > seq || seq - from >= KEPT as u64;
+        for k in from..=seq {
+            if lost {
+                break;
+            }
+            let state = self.states.get(k, |s| s.header.seq);
+            let command = state.and_then(|s| self.commands.get(s.command_seq, |c| c.header.seq));
+            let (Some(s), Some(c), Some((_, t))) = (state, command, d.last) else {
+                lost = true;
+                break;
+            };
+            let dt_s = (s.header.stamp_ns.saturating_sub(t) as f64 * 1e-9).clamp(1e-6, 0.05);
+            out = Some(std::array::from_fn(|w| {
+                d.model[w].step_over(c.force_n[w], s.enabled[w] != 0, s.stroke_m[w], dt_s)
+            }));
+            d.last = Some((k, s.header.stamp_ns));
+        }
+        if lost || out.is_none() {
             for (m, &f) in d.model.iter_mut().zip(a.force_n.iter()) {
                 *m = d.template.clone().starting_at(f);
             }
+            d.last = Some((seq, a.header.stamp_ns));
             return None;
-        };
-        Some(std::array::from_fn(|w| {
-            d.model[w].step_over(c.force_n[w], a.enabled[w] != 0, a.stroke_m[w], dt_s)
-        }))
+        }
+        out
     }
 
     /// The forces command `c` should carry, computed from its own inputs;
@@ -292,13 +303,13 @@ mod tests {
             }
         }
         assert!(some_force, "the law steered");
-        assert_eq!(monitor.unmatched(), 0);
+        assert_eq!(monitor.unchecked(), 0);
         // A command naming a frame long gone cannot be checked.
         let stale = ControlCommand {
             frame_seq: 1,
             ..ControlCommand::default()
         };
         assert_eq!(monitor.expected(&stale), None);
-        assert_eq!(monitor.unmatched(), 1);
+        assert_eq!(monitor.unchecked(), 1);
     }
 }

@@ -23,9 +23,11 @@ pub trait CommandReference {
     /// The forces command `c` should carry (`None`: it cannot tell).
     fn expected(&mut self, c: &ControlCommand) -> Option<[f64; WHEELSETS]>;
     /// The forces healthy drives would apply in state `a`, from the
-    /// commands they applied (`None`: it cannot tell). Asked for every
-    /// state, in order, after the commands of the same step.
+    /// commands they applied (`None`: it cannot tell). Asked for the newest
+    /// state of a step, after that step's states and commands.
     fn expected_force(&mut self, a: &ActuatorState) -> Option<[f64; WHEELSETS]>;
+    /// Commands it could not tell about (their inputs were gone).
+    fn unchecked(&self) -> u64;
 }
 
 /// Runs the supervisor every tick.
@@ -84,11 +86,37 @@ where
     /// The checks, and the healthy interval before arming, start with the
     /// first [`Node::step`].
     pub fn idle(&mut self, now_ns: u64) {
-        // Take (and drop) what arrived, so the ports are connected and
-        // the first real step sees only fresh samples.
-        let _ = self.frames.latest();
-        let _ = self.actuators.latest();
-        let _ = self.commands.latest();
+        // Take what arrived, so the ports are connected and the first real
+        // step sees only fresh samples; the checks ignore it, but the
+        // command monitor steps on it, to stay in step with the controller
+        // from its first command.
+        let reference = &mut self.reference;
+        let newest = self.frames.drain(&mut |f| {
+            if let Some(r) = reference.as_mut() {
+                r.frame(&f);
+            }
+        });
+        let newest_state = self.actuators.drain(&mut |a| {
+            if let Some(r) = reference.as_mut() {
+                r.state(&a);
+            }
+        });
+        if let Some(r) = reference.as_mut() {
+            if let Some(f) = &newest {
+                r.frame(f);
+            }
+            if let Some(a) = &newest_state {
+                r.state(a);
+            }
+        }
+        let newest_command = self.commands.drain(&mut |c| {
+            if let Some(r) = reference.as_mut() {
+                let _ = r.expected(&c);
+            }
+        });
+        if let (Some(r), Some(c)) = (reference.as_mut(), &newest_command) {
+            let _ = r.expected(c);
+        }
         let p = Permit {
             header: rt_core::msg::Header {
                 seq: 0,
@@ -98,6 +126,9 @@ where
             mode: rt_core::msg::Mode::Passive as u8,
             ..Permit::default()
         };
+        if let Some(r) = self.reference.as_mut() {
+            r.permit(&p);
+        }
         if self.permit.send(&p).is_err() {
             self.send_failures += 1;
         }
@@ -117,6 +148,12 @@ where
     pub fn send_failures(&self) -> u64 {
         self.send_failures
     }
+
+    /// Commands the command monitor could not recompute (`None`: no
+    /// monitor).
+    pub fn commands_unchecked(&self) -> Option<u64> {
+        self.reference.as_ref().map(|r| r.unchecked())
+    }
 }
 
 impl<S, A, C, P> Node for SupervisorNode<S, A, C, P>
@@ -135,9 +172,10 @@ where
         // supervisor the buffer holds several, and a bad one among them
         // must not go unseen.
         // The monitor sees every frame and state, and every command is
-        // compared, for the same reason; commands before states (a state
-        // applied the command of the same step, a command names an older
-        // state).
+        // compared, for the same reason: states first (a command names the
+        // state it used, which may have come in the same step), then the
+        // commands, then the drives' model (a state applied a command of
+        // the same step or before).
         let supervisor = &mut self.supervisor;
         let reference = &mut self.reference;
         let frame = self.frames.drain(&mut |f| {
@@ -149,6 +187,14 @@ where
         if let (Some(r), Some(f)) = (reference.as_mut(), &frame) {
             r.frame(f);
         }
+        let actuators = self.actuators.drain(&mut |a| {
+            if let Some(r) = reference.as_mut() {
+                r.state(&a);
+            }
+        });
+        if let (Some(r), Some(a)) = (reference.as_mut(), &actuators) {
+            r.state(a);
+        }
         let command = self.commands.drain(&mut |c| {
             let expected = reference.as_mut().and_then(|r| r.expected(&c));
             supervisor.observe_command(now_ns, &c, expected);
@@ -157,17 +203,10 @@ where
             (Some(r), Some(c)) => r.expected(c),
             _ => None,
         };
-        let actuators = self.actuators.drain(&mut |a| {
-            if let Some(r) = reference.as_mut() {
-                r.state(&a);
-                let _ = r.expected_force(&a);
-            }
-        });
+        // The drives' model last: each state applied a command of the same
+        // step or before.
         let expected_state_force_n = match (reference.as_mut(), &actuators) {
-            (Some(r), Some(a)) => {
-                r.state(a);
-                r.expected_force(a)
-            }
+            (Some(r), Some(a)) => r.expected_force(a),
             _ => None,
         };
         let inputs = Inputs {

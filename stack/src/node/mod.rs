@@ -481,6 +481,7 @@ fn run_supervisor(proc: &mut Proc) -> anyhow::Result<Outcome> {
         &SupervisorReport {
             mode_before_stop: mode_before_stop.name().into(),
             faults: node.supervisor().faults().copied().collect(),
+            commands_unchecked: node.commands_unchecked(),
         },
     )?;
     Ok(Outcome::Ran {

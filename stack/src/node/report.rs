@@ -76,6 +76,10 @@ pub struct SupervisorReport {
     pub mode_before_stop: String,
     /// Every fault latched.
     pub faults: Vec<Fault>,
+    /// Commands the command monitor could not recompute, their frame,
+    /// permit or state no longer known (`null`: no monitor).
+    #[serde(default)]
+    pub commands_unchecked: Option<u64>,
 }
 
 /// Reads a node's report from a run folder.
