@@ -32,7 +32,11 @@ fn main() {
         "{:<13} {:>10} {:>10} {:>10}   {:>14}",
         "vehicle", "min", "median", "max", "csv+sha (ms)"
     );
+    let only = std::env::var("VEHICLE").ok();
     for variant in [plant::Variant::Conventional, plant::Variant::Active] {
+        if only.as_deref().is_some_and(|v| v != variant.name()) {
+            continue;
+        }
         let mut factors = Vec::with_capacity(reps);
         let mut post_ms = 0.0;
         for _ in 0..reps {
