@@ -38,17 +38,15 @@ fn reduction(active: f64, conventional: f64) -> f64 {
     }
 }
 
-/// Runs both vehicles and writes `dir/conventional/`, `dir/active/` (full
-/// run folders), the figures with both vehicles and `dir/summary.json`.
-/// `wall_clock` times each run for its realtime factor.
+/// Runs both vehicles, one per core, and writes `dir/conventional/`,
+/// `dir/active/` (full run folders), the figures with both vehicles and
+/// `dir/summary.json`. `wall_clock` times each run for its realtime factor.
 pub fn compare(
     cfg: &Config,
     dir: &Path,
-    wall_clock: &dyn Fn() -> f64,
+    wall_clock: &(dyn Fn() -> f64 + Sync),
 ) -> Result<Comparison, RunFolderError> {
-    let mut summaries = Vec::new();
-    let mut outcomes = Vec::new();
-    for variant in [Variant::Conventional, Variant::Active] {
+    let one = |variant: Variant| {
         let t0 = wall_clock();
         let out = simrun::run(cfg, variant);
         let factor = cfg.run.duration_s / (wall_clock() - t0).max(1e-9);
@@ -57,9 +55,14 @@ pub fn compare(
             path: sub.clone(),
             error,
         })?;
-        summaries.push(write_sim_run(&sub, cfg, &out, factor)?);
-        outcomes.push(out);
-    }
+        let summary = write_sim_run(&sub, cfg, &out, factor)?;
+        Ok::<_, RunFolderError>((summary, out))
+    };
+    let (conventional, active) =
+        rayon::join(|| one(Variant::Conventional), || one(Variant::Active));
+    let ((conventional, conventional_out), (active, active_out)) = (conventional?, active?);
+    let mut summaries = vec![conventional, active];
+    let outcomes = [conventional_out, active_out];
     write_plots(
         dir,
         &[

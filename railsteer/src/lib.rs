@@ -21,6 +21,7 @@ pub mod replay;
 pub mod reset;
 pub mod runfolder;
 pub mod summary;
+pub mod sweep;
 
 /// Logs to stderr (coloured on a terminal); `RUST_LOG` chooses the level,
 /// `default` when it is unset. For the binaries' `main`.

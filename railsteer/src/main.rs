@@ -46,6 +46,9 @@ enum Command {
     /// Fault injection: the built-in campaign.
     #[command(subcommand)]
     Faults(cmd::faults::FaultsCommand),
+    /// Combine the slices of a sharded campaign or envelope (`--shard I/N`)
+    /// into the report of one unsharded run, bit for bit.
+    Merge(cmd::merge::Args),
     /// Benchmark the loop's latency against the 3 Hz design: the stack
     /// alternated with a bare iceoryx2 chain and a bare sleep loop, and a
     /// verdict from the linearised loop.
@@ -76,6 +79,7 @@ fn main() -> ExitCode {
         Command::Launch(args) => cmd::launch::run(args),
         Command::Node(args) => cmd::node::run(args),
         Command::Faults(c) => cmd::faults::run(c),
+        Command::Merge(args) => cmd::merge::run(args),
         Command::Reset(args) => cmd::reset::run(args),
         Command::Monitor(args) => cmd::monitor::run(args),
         Command::Bench(args) => cmd::bench::run(args),

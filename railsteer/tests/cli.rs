@@ -657,3 +657,194 @@ fn sim_plays_to_a_foxglove_client_at_the_asked_speed() {
     assert_eq!(live["decimated"], 5 * 1500, "{live}");
     assert_eq!(live["dropped"], 0, "{live}");
 }
+
+/// How a batch system numbers the slices it starts.
+#[derive(Clone, Copy)]
+enum Batch {
+    /// A Slurm job array `--array=1-N`.
+    Slurm,
+    /// A Kubernetes Indexed Job: indices from 0.
+    Kubernetes,
+}
+
+fn deploy(script: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../deploy")
+        .join(script)
+}
+
+/// Runs every slice of `job` (`deploy/run-shard.sh`'s `RAILSTEER_JOB`) as
+/// its own process, all at once, numbered as `batch` numbers them, into
+/// `cwd/sliced`; then `deploy/merge.sh`. Returns the merge's exit code.
+fn run_sharded(
+    cwd: &Path,
+    job: &str,
+    config: Option<&str>,
+    slices: usize,
+    batch: Batch,
+) -> Option<i32> {
+    let children: Vec<_> = (1..=slices)
+        .map(|i| {
+            let mut c = Command::new("bash");
+            c.arg(deploy("run-shard.sh"))
+                .env("RAILSTEER", env!("CARGO_BIN_EXE_railsteer"))
+                .env("RAILSTEER_JOB", job)
+                .env("RAILSTEER_JOBS", "1")
+                .env("RUNS", "sliced")
+                .current_dir(cwd)
+                .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped());
+            if let Some(f) = config {
+                c.env("RAILSTEER_CONFIG", f);
+            }
+            match batch {
+                Batch::Slurm => c
+                    .env("SLURM_ARRAY_TASK_ID", i.to_string())
+                    .env("SLURM_ARRAY_TASK_MIN", "1")
+                    .env("SLURM_ARRAY_TASK_MAX", slices.to_string()),
+                Batch::Kubernetes => c
+                    .env("JOB_COMPLETION_INDEX", (i - 1).to_string())
+                    .env("SHARDS", slices.to_string()),
+            };
+            c.spawn().expect("bash runs")
+        })
+        .collect();
+    for c in children {
+        let o = c.wait_with_output().unwrap();
+        assert!(o.status.success(), "a slice failed: {}", stderr(&o));
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(text.contains("partial result: "), "{text}");
+    }
+    let parts = std::fs::read_dir(cwd.join("sliced/parts")).unwrap().count();
+    assert_eq!(parts, slices);
+    Command::new("bash")
+        .arg(deploy("merge.sh"))
+        .env("RAILSTEER", env!("CARGO_BIN_EXE_railsteer"))
+        .env("RUNS", "sliced")
+        .current_dir(cwd)
+        .output()
+        .unwrap()
+        .status
+        .code()
+}
+
+/// The run folder the merge wrote under `cwd/sliced` (beside `parts`).
+fn merged_dir(cwd: &Path) -> std::path::PathBuf {
+    let dirs: Vec<_> = std::fs::read_dir(cwd.join("sliced"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| !p.ends_with("parts"))
+        .collect();
+    assert_eq!(dirs.len(), 1, "{dirs:?}");
+    dirs[0].clone()
+}
+
+fn same_files(a: &Path, b: &Path, names: &[&str]) {
+    for n in names {
+        let (x, y) = (
+            std::fs::read(a.join(n)).unwrap(),
+            std::fs::read(b.join(n)).unwrap(),
+        );
+        assert!(
+            x == y,
+            "{n} differs between {} and {}",
+            a.display(),
+            b.display()
+        );
+    }
+}
+
+/// A campaign split into three slices, each run as its own process at the
+/// same time through the deploy scripts as a Slurm array numbers them,
+/// merges into the report of the unsharded run (on both cores) bit for
+/// bit, with its exit code; so does an envelope numbered as a Kubernetes
+/// Indexed Job numbers its pods. A merge with a slice missing names it and
+/// fails; the Kubernetes Job runs as many slices as it tells them there are.
+#[test]
+fn sharded_runs_merge_into_the_unsharded_report_bit_for_bit() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cwd = tmp.path();
+    let whole = railsteer(&["faults", "campaign", "--out", "whole"], cwd);
+    let code = whole.status.code();
+    // The campaign fails three cases no reaction can pass (exit code 3):
+    // the merge must say the same.
+    assert_eq!(code, Some(3), "{}", stderr(&whole));
+    assert_eq!(run_sharded(cwd, "campaign", None, 3, Batch::Slurm), code);
+    let whole = only_run_dir(&cwd.join("whole"));
+    same_files(
+        &whole,
+        &merged_dir(cwd),
+        &["campaign.json", "campaign.txt", "config.toml"],
+    );
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(whole.join("campaign.json")).unwrap()).unwrap();
+    assert_eq!(report["cases"].as_array().unwrap().len(), 117);
+
+    // Missing a slice.
+    let one = std::fs::read_dir(cwd.join("sliced/parts"))
+        .unwrap()
+        .next()
+        .unwrap();
+    let o = railsteer(
+        &[
+            "merge",
+            "--out",
+            "m2",
+            &one.unwrap().path().display().to_string(),
+        ],
+        cwd,
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("slices missing"), "{}", stderr(&o));
+
+    // An envelope of four points in three slices.
+    let env = tempfile::tempdir().unwrap();
+    let cwd = env.path();
+    std::fs::write(
+        cwd.join("small.toml"),
+        "[envelope]\nspeeds-kmh = [40.0, 75.0]\nradii-m = [300.0]\nfriction = [0.3]\nconicities = [0.2]\n",
+    )
+    .unwrap();
+    let whole = railsteer(
+        &[
+            "analyze",
+            "envelope",
+            "--config",
+            "small.toml",
+            "--out",
+            "whole",
+        ],
+        cwd,
+    );
+    assert!(
+        whole.status.code().is_some_and(|c| c == 0 || c == 3),
+        "{}",
+        stderr(&whole)
+    );
+    let code = run_sharded(cwd, "envelope", Some("small.toml"), 3, Batch::Kubernetes);
+    assert_eq!(code, whole.status.code());
+    let whole = only_run_dir(&cwd.join("whole"));
+    same_files(
+        &whole,
+        &merged_dir(cwd),
+        &["envelope.json", "envelope.txt", "envelope.png"],
+    );
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(whole.join("envelope.json")).unwrap()).unwrap();
+    assert_eq!(report["points"].as_array().unwrap().len(), 4);
+
+    // The Indexed Job tells its pods how many slices there are.
+    let job = std::fs::read_to_string(deploy("kubernetes/slices-job.yaml")).unwrap();
+    let lines: Vec<&str> = job.lines().map(str::trim).collect();
+    let completions = lines
+        .iter()
+        .find_map(|l| l.strip_prefix("completions:"))
+        .map(str::trim);
+    let shards = lines
+        .iter()
+        .position(|l| *l == "- name: SHARDS")
+        .and_then(|k| lines[k + 1].strip_prefix("value:"))
+        .map(|v| v.trim().trim_matches('"'));
+    assert!(completions.is_some(), "completions in the manifest");
+    assert_eq!(completions, shards);
+}

@@ -22,6 +22,24 @@ pub fn run_launch(
     c: &CampaignConfig,
     out: &std::path::Path,
 ) -> anyhow::Result<CampaignReport> {
+    Ok(report("launch", run_launch_cases(cfg, c, out, None)?))
+}
+
+/// How many cases the process-mode campaign has: one per kind.
+pub fn launch_case_count() -> usize {
+    FaultKind::ALL.len()
+}
+
+/// Runs the process-mode cases that `shard` picks (all without one), one
+/// after the other (each is a launch of the whole process set: two at once
+/// would share the cores), each announced in the log (the launches write
+/// their own lines to the terminal, which a progress bar would garble).
+pub fn run_launch_cases(
+    cfg: &Config,
+    c: &CampaignConfig,
+    out: &std::path::Path,
+    shard: Option<crate::sweep::Shard>,
+) -> anyhow::Result<Vec<CaseReport>> {
     if cfg.io.backend != stack::config::IoBackend::Sim {
         return Err(stack::config::ConfigError::Range {
             path: "--mode launch".into(),
@@ -38,8 +56,21 @@ pub fn run_launch(
     }
     let onset_s = c.onsets_s[1];
     let mut cases = Vec::new();
-    for kind in FaultKind::ALL {
+    let kinds: Vec<FaultKind> = FaultKind::ALL
+        .into_iter()
+        .enumerate()
+        .filter(|(k, _)| shard.is_none_or(|s| s.picks(*k)))
+        .map(|(_, kind)| kind)
+        .collect();
+    let n = kinds.len();
+    for (i, kind) in kinds.into_iter().enumerate() {
         let spec = cases_of(kind)[0];
+        tracing::info!(
+            "campaign case {} of {n}: {} on {}",
+            i + 1,
+            kind.name(),
+            spec.target.name()
+        );
         let target = spec.target;
         let ftti = fault_tolerance(cfg, c, spec.fault(onset_s), onset_s);
         let after_s = c.run_after_s(kind).max(
@@ -85,7 +116,7 @@ pub fn run_launch(
         };
         cases.push(case);
     }
-    Ok(report("launch", cases))
+    Ok(cases)
 }
 
 /// Why the host spoiled a case's run, if it did: the supervisor latched a

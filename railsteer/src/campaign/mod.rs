@@ -9,10 +9,10 @@ pub mod rule;
 mod sim;
 
 pub use config::CampaignConfig;
-pub use launch::run_launch;
+pub use launch::{launch_case_count, run_launch, run_launch_cases};
 use rt_core::NodeKind;
-use serde::Serialize;
-pub use sim::run;
+use serde::{Deserialize, Serialize};
+pub use sim::{case_count, run, run_cases};
 use stack::faults::{Fault, FaultKind, Onset, Target};
 
 /// One case of the matrix: a kind on a target, with its size.
@@ -104,7 +104,7 @@ pub fn matrix_cases() -> impl Iterator<Item = CaseSpec> {
 }
 
 /// One case's result.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct CaseReport {
     /// The fault kind.
     pub kind: String,
@@ -176,11 +176,11 @@ pub struct CaseReport {
     pub pass: bool,
     /// Process mode: why each earlier run of the case was spoiled by the
     /// host and run again, with the evidence.
-    #[serde(skip_serializing_if = "Vec::is_empty")]
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub spoiled: Vec<String>,
     /// Process mode: every run of the case was spoiled; `pass` is false,
     /// but the case is not counted as failed.
-    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub inconclusive: bool,
 }
 
@@ -226,9 +226,9 @@ fn is_zero(n: &usize) -> bool {
     *n == 0
 }
 
-/// The report of a set of cases: the failures counted, the worst times per
-/// kind.
-fn report(mode: &str, cases: Vec<CaseReport>) -> CampaignReport {
+/// The report of a set of cases (`sim` or `launch`, in report order): the
+/// failures counted, the worst times per kind.
+pub fn report(mode: &str, cases: Vec<CaseReport>) -> CampaignReport {
     let worst = FaultKind::ALL
         .into_iter()
         .map(|k| {

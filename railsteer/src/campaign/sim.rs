@@ -5,12 +5,14 @@
 use super::hazard::{Hazard, HazardKind, HazardWatch};
 use super::rule::{self, passive_wheelsets};
 use super::{matrix_cases, report, CampaignConfig, CampaignReport, CaseReport, CaseSpec};
+use crate::sweep::{self, Shard};
 use plant::{Plant, Variant};
 use rt_core::msg::{ActuatorState, Mode, Permit, SensorFrame, BOGIES, WHEELSETS};
 use rt_core::NodeKind;
 use stack::config::Config;
 use stack::faults::{Fault, FaultKind, Injector, Onset, Target};
 use stack::simrun::{self, Hooks};
+use std::sync::{Arc, Mutex, OnceLock, PoisonError};
 
 /// The actuators' permit timeout in a run without any reaction: they keep
 /// the last permit for longer than such a run lasts.
@@ -265,19 +267,29 @@ fn probe_run(
 }
 
 /// The passive bogie's largest offset and flange contact over a stretch
-/// (onset, how long), each stretch run once.
+/// (onset, how long), each stretch run once, by whichever case needs it
+/// first (the others on it wait for that run, not run it again).
 #[derive(Default)]
-struct References(Vec<((f64, f64), (f64, bool))>);
+struct References(Mutex<Vec<((f64, f64), Reference)>>);
+
+/// One stretch's largest offset and flange contact, once its run is done.
+type Reference = Arc<OnceLock<(f64, bool)>>;
 
 impl References {
-    fn over(&mut self, cfg: &Config, onset_s: f64, after_s: f64) -> (f64, bool) {
+    fn over(&self, cfg: &Config, onset_s: f64, after_s: f64) -> (f64, bool) {
         let key = (onset_s, after_s);
-        if let Some((_, r)) = self.0.iter().find(|(k, _)| *k == key) {
-            return *r;
-        }
-        let r = passive_reference(cfg, onset_s, after_s);
-        self.0.push((key, r));
-        r
+        let cell = {
+            let mut known = self.0.lock().unwrap_or_else(PoisonError::into_inner);
+            match known.iter().find(|(k, _)| *k == key) {
+                Some((_, cell)) => Arc::clone(cell),
+                None => {
+                    let cell = Arc::new(OnceLock::new());
+                    known.push((key, Arc::clone(&cell)));
+                    cell
+                }
+            }
+        };
+        *cell.get_or_init(|| passive_reference(cfg, onset_s, after_s))
     }
 }
 
@@ -287,7 +299,7 @@ fn run_case(
     c: &CampaignConfig,
     spec: CaseSpec,
     (onset_label, onset_s): (&str, f64),
-    references: &mut References,
+    references: &References,
 ) -> CaseReport {
     let (kind, target) = (spec.kind, spec.target);
     let fault = spec.fault(onset_s);
@@ -406,15 +418,41 @@ fn run_case(
     }
 }
 
+/// The campaign's cases in report order: each matrix case at each onset.
+fn items(c: &CampaignConfig) -> Vec<(CaseSpec, (&'static str, f64))> {
+    const LABELS: [&str; 3] = ["straight", "transition", "curve"];
+    matrix_cases()
+        .flat_map(|spec| {
+            LABELS
+                .iter()
+                .zip(c.onsets_s)
+                .map(move |(&label, onset)| (spec, (label, onset)))
+        })
+        .collect()
+}
+
+/// How many cases the campaign has.
+pub fn case_count(c: &CampaignConfig) -> usize {
+    items(c).len()
+}
+
+/// Runs the cases of the matrix that `shard` picks (all of them without
+/// one) on `cfg`'s vehicle and track, on every core of the current rayon
+/// pool, in report order.
+pub fn run_cases(cfg: &Config, c: &CampaignConfig, shard: Option<Shard>) -> Vec<CaseReport> {
+    let picked: Vec<_> = items(c)
+        .into_iter()
+        .enumerate()
+        .filter(|(k, _)| shard.is_none_or(|s| s.picks(*k)))
+        .map(|(_, item)| item)
+        .collect();
+    let references = References::default();
+    sweep::par_map("campaign", &picked, |&(spec, onset)| {
+        run_case(cfg, c, spec, onset, &references)
+    })
+}
+
 /// Runs the whole matrix on `cfg`'s vehicle and track.
 pub fn run(cfg: &Config, c: &CampaignConfig) -> CampaignReport {
-    let labels = ["straight", "transition", "curve"];
-    let mut references = References::default();
-    let mut cases = Vec::new();
-    for spec in matrix_cases() {
-        for (label, &onset) in labels.iter().zip(c.onsets_s.iter()) {
-            cases.push(run_case(cfg, c, spec, (label, onset), &mut references));
-        }
-    }
-    report("sim", cases)
+    report("sim", run_cases(cfg, c, None))
 }

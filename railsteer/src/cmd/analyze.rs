@@ -61,8 +61,20 @@ pub enum Analysis {
         /// Print JSON instead of the table.
         #[arg(long)]
         json: bool,
+        /// Analyse one slice of the points, I of N (every N-th point from
+        /// the I-th), and write its partial result (`partial.json`) for
+        /// `railsteer merge` instead of the report.
+        #[arg(long, value_name = "I/N")]
+        shard: Option<railsteer::sweep::Shard>,
+        /// Points at once [default: one per core; `RAYON_NUM_THREADS` sets
+        /// it too].
+        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
+        jobs: Option<u16>,
     },
 }
+
+/// The job tag of a sharded envelope.
+pub const JOB_ENVELOPE: &str = "envelope";
 
 fn parse_kind(s: &str) -> Result<controller::ControllerKind, String> {
     match s {
@@ -121,22 +133,63 @@ fn envelope(
     kind: Option<controller::ControllerKind>,
     out: PathBuf,
     json: bool,
+    (shard, jobs): (Option<railsteer::sweep::Shard>, Option<u16>),
 ) -> anyhow::Result<u8> {
+    use railsteer::sweep;
     let mut cfg = super::load_config(config.as_deref())?;
     if let Some(k) = kind {
         cfg.controller.kind = k;
     }
-    let report = railsteer::envelope::run(&cfg, &cfg.jobs.envelope);
-    let dir = railsteer::runfolder::new_run_dir(&out, "envelope")?;
-    let table = railsteer::envelope::table(&report);
+    let e = &cfg.jobs.envelope;
+    let points = sweep::with_jobs(jobs.map(usize::from), || {
+        railsteer::envelope::run_points(&cfg, e, shard)
+    })?;
+    let Some(shard) = shard else {
+        let report = railsteer::envelope::report_of(&cfg, e, points);
+        let dir = railsteer::runfolder::new_run_dir(&out, "envelope")?;
+        return finish_envelope(&report, &dir, json);
+    };
+    let total = railsteer::envelope::point_count(&cfg, e);
+    let dir = railsteer::runfolder::new_run_dir(
+        &out,
+        &format!("envelope-shard-{}of{}", shard.index, shard.count),
+    )?;
+    let (n, failed) = (points.len(), points.iter().filter(|p| !p.pass).count());
+    let partial = sweep::Partial::new(JOB_ENVELOPE, shard, total, cfg.to_toml(), points);
+    let text = serde_json::to_string_pretty(&partial)?;
+    let file = dir.join(sweep::PARTIAL_FILE);
+    std::fs::write(&file, format!("{text}\n"))
+        .map_err(|e| anyhow::anyhow!("writing {}: {e}", file.display()))?;
+    if json {
+        println!("{text}");
+    } else {
+        println!(
+            "slice {shard}: {n} of the {total} points, {failed} failed; the report and its \
+             verdict come from `railsteer merge` with every slice"
+        );
+        println!("partial result: {}", file.display());
+    }
+    Ok(0)
+}
+
+/// Writes an envelope's report into `dir` (`envelope.txt`, `envelope.json`,
+/// `envelope.png`), prints it, and returns its exit code (3 when a point
+/// fails): what an unsharded envelope and the merge of its slices both end
+/// with.
+pub fn finish_envelope(
+    report: &railsteer::envelope::EnvelopeReport,
+    dir: &std::path::Path,
+    json: bool,
+) -> anyhow::Result<u8> {
+    let table = railsteer::envelope::table(report);
     std::fs::write(dir.join("envelope.txt"), &table)?;
     std::fs::write(
         dir.join("envelope.json"),
-        serde_json::to_string_pretty(&report)?,
+        serde_json::to_string_pretty(report)?,
     )?;
-    railsteer::envelope::plot(&report, &dir.join("envelope.png")).map_err(anyhow::Error::msg)?;
+    railsteer::envelope::plot(report, &dir.join("envelope.png")).map_err(anyhow::Error::msg)?;
     if json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        println!("{}", serde_json::to_string_pretty(report)?);
     } else {
         print!("{table}");
         println!("report: {}", dir.display());
@@ -164,7 +217,9 @@ pub fn run(a: Analysis) -> anyhow::Result<u8> {
             controller,
             out,
             json,
-        } => return envelope(config, controller, out, json),
+            shard,
+            jobs,
+        } => return envelope(config, controller, out, json, (shard, jobs)),
     };
     let cfg = super::load_config(config.as_deref())?;
     let speed_kmh = speed_kmh.unwrap_or(cfg.run.speed_kmh);

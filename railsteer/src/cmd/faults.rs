@@ -1,8 +1,10 @@
 //! `railsteer faults campaign`: the built-in fault matrix.
 
 use anyhow::Context;
-use railsteer::campaign;
+use railsteer::campaign::{self, CampaignReport};
 use railsteer::runfolder::new_run_dir;
+use railsteer::sweep::{self, Partial, Shard};
+use std::path::Path;
 
 /// `railsteer faults ...`
 #[derive(clap::Subcommand)]
@@ -39,6 +41,15 @@ pub struct CampaignArgs {
     /// Print the report as JSON instead of the table.
     #[arg(long)]
     json: bool,
+    /// Run one slice of the cases, I of N (every N-th case from the I-th),
+    /// and write its partial result (`partial.json`) for `railsteer merge`
+    /// instead of the report.
+    #[arg(long, value_name = "I/N")]
+    shard: Option<Shard>,
+    /// Simulation cases at once [default: one per core; `RAYON_NUM_THREADS`
+    /// sets it too]. The process-mode cases always run one at a time.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
+    jobs: Option<u16>,
 }
 
 /// Exit code of a campaign with a failed case.
@@ -53,25 +64,77 @@ pub const EXIT_INCONCLUSIVE: u8 = 4;
 pub fn run(c: FaultsCommand) -> anyhow::Result<u8> {
     let FaultsCommand::Campaign(args) = c;
     let cfg = super::load_config(args.config.as_deref())?;
+    let c = &cfg.jobs.campaign;
+    let (stem, job, total) = match args.mode {
+        ModeArg::Sim => ("campaign-sim", JOB_SIM, campaign::case_count(c)),
+        ModeArg::Launch => ("campaign-launch", JOB_LAUNCH, campaign::launch_case_count()),
+    };
+    if let Some(shard) = args.shard {
+        let dir = new_run_dir(
+            &args.out,
+            &format!("{stem}-shard-{}of{}", shard.index, shard.count),
+        )?;
+        let cases = match args.mode {
+            ModeArg::Sim => sweep::with_jobs(args.jobs.map(usize::from), || {
+                campaign::run_cases(&cfg, c, Some(shard))
+            })?,
+            ModeArg::Launch => campaign::run_launch_cases(&cfg, c, &dir, Some(shard))?,
+        };
+        let failed = cases.iter().filter(|r| !r.pass && !r.inconclusive).count();
+        let n = cases.len();
+        let partial = Partial::new(job, shard, total, cfg.to_toml(), cases);
+        let json = serde_json::to_string_pretty(&partial)?;
+        let file = dir.join(sweep::PARTIAL_FILE);
+        std::fs::write(&file, format!("{json}\n"))
+            .with_context(|| format!("writing {}", file.display()))?;
+        if args.json {
+            println!("{json}");
+        } else {
+            println!(
+                "slice {shard}: {n} of the {total} cases, {failed} failed; the report and its \
+                 verdict come from `railsteer merge` with every slice"
+            );
+            println!("partial result: {}", file.display());
+        }
+        return Ok(0);
+    }
     let (report, dir) = match args.mode {
         ModeArg::Sim => (
-            campaign::run(&cfg, &cfg.jobs.campaign),
-            new_run_dir(&args.out, "campaign-sim")?,
+            sweep::with_jobs(args.jobs.map(usize::from), || campaign::run(&cfg, c))?,
+            new_run_dir(&args.out, stem)?,
         ),
         ModeArg::Launch => {
-            let dir = new_run_dir(&args.out, "campaign-launch")?;
-            (campaign::run_launch(&cfg, &cfg.jobs.campaign, &dir)?, dir)
+            let dir = new_run_dir(&args.out, stem)?;
+            (campaign::run_launch(&cfg, c, &dir)?, dir)
         }
     };
-    let json = serde_json::to_string_pretty(&report)?;
-    std::fs::write(dir.join("campaign.json"), format!("{json}\n"))
-        .with_context(|| format!("writing {}", dir.display()))?;
-    let text = campaign::table(&report);
-    std::fs::write(dir.join("campaign.txt"), &text)
-        .with_context(|| format!("writing {}", dir.display()))?;
-    std::fs::write(dir.join("config.toml"), cfg.to_toml())
-        .with_context(|| format!("writing {}", dir.display()))?;
-    if args.json {
+    finish(&report, &cfg.to_toml(), &dir, args.json)
+}
+
+/// The job tag of a sharded simulation campaign.
+pub const JOB_SIM: &str = "campaign-sim";
+/// The job tag of a sharded process-mode campaign.
+pub const JOB_LAUNCH: &str = "campaign-launch";
+
+/// Writes a campaign's report into `dir` (`campaign.json`, `campaign.txt`,
+/// `config.toml`), prints it, and returns the campaign's exit code: what
+/// an unsharded campaign and the merge of its slices both end with.
+pub fn finish(
+    report: &CampaignReport,
+    config_toml: &str,
+    dir: &Path,
+    json_out: bool,
+) -> anyhow::Result<u8> {
+    let json = serde_json::to_string_pretty(report)?;
+    let write = |name: &str, text: &str| {
+        let path = dir.join(name);
+        std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
+    };
+    write("campaign.json", &format!("{json}\n"))?;
+    let text = campaign::table(report);
+    write("campaign.txt", &text)?;
+    write("config.toml", config_toml)?;
+    if json_out {
         println!("{json}");
     } else {
         print!("{text}");

@@ -7,6 +7,7 @@ pub mod config;
 pub mod faults;
 pub mod hil_peer;
 pub mod launch;
+pub mod merge;
 pub mod monitor;
 pub mod node;
 pub mod replay;
@@ -21,6 +22,7 @@ use std::path::Path;
 pub fn exit_code(e: &anyhow::Error) -> u8 {
     if e.downcast_ref::<ConfigError>().is_some()
         || e.downcast_ref::<rt_core::param::ParamError>().is_some()
+        || e.downcast_ref::<railsteer::sweep::MergeError>().is_some()
     {
         2
     } else {

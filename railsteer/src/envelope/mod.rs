@@ -24,14 +24,14 @@ use plant::track::{Direction, SegmentSpec};
 use plant::{Variant, Vehicle};
 pub use report::{plot, table};
 use rt_core::msg::WHEELSETS;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use stack::config::Config;
 use stack::control_analysis::{
     bandwidth_of, closed_loop, estimator_for, margins, peak_db, BrokenLoop, LinearLaw,
 };
 
 /// One point of the envelope and how the loop does there.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct EnvelopePoint {
     /// Running speed.
     pub speed_kmh: f64,
@@ -306,9 +306,10 @@ fn analyse_point(
     }
 }
 
-/// Every point of `cfg`'s envelope (`[envelope]`), in grid order: speed,
-/// then straight track and each radius, then friction, then conicity.
-pub fn run(cfg: &Config, e: &EnvelopeConfig) -> EnvelopeReport {
+/// The grid of `cfg`'s envelope (`[envelope]`), in grid order: speed,
+/// then straight track and each radius (those within the uncompensated
+/// acceleration allowed), then friction, then conicity.
+fn grid(cfg: &Config, e: &EnvelopeConfig) -> Vec<(f64, Option<f64>, f64, f64)> {
     let mut points = Vec::new();
     for &speed in &e.speeds_kmh {
         let v = speed / 3.6;
@@ -324,11 +325,39 @@ pub fn run(cfg: &Config, e: &EnvelopeConfig) -> EnvelopeReport {
             }
             for &mu in &e.friction {
                 for &lambda in &e.conicities {
-                    points.push(analyse_point(cfg, e, speed, radius, mu, lambda));
+                    points.push((speed, radius, mu, lambda));
                 }
             }
         }
     }
+    points
+}
+
+/// How many points `cfg`'s envelope has.
+pub fn point_count(cfg: &Config, e: &EnvelopeConfig) -> usize {
+    grid(cfg, e).len()
+}
+
+/// Analyses the points of the envelope that `shard` picks (all without
+/// one), on every core of the current rayon pool, in grid order.
+pub fn run_points(
+    cfg: &Config,
+    e: &EnvelopeConfig,
+    shard: Option<crate::sweep::Shard>,
+) -> Vec<EnvelopePoint> {
+    let picked: Vec<_> = grid(cfg, e)
+        .into_iter()
+        .enumerate()
+        .filter(|(k, _)| shard.is_none_or(|s| s.picks(*k)))
+        .map(|(_, p)| p)
+        .collect();
+    crate::sweep::par_map("envelope", &picked, |&(speed, radius, mu, lambda)| {
+        analyse_point(cfg, e, speed, radius, mu, lambda)
+    })
+}
+
+/// The report of every point (in grid order).
+pub fn report_of(cfg: &Config, e: &EnvelopeConfig, points: Vec<EnvelopePoint>) -> EnvelopeReport {
     let pass = points.iter().all(|p| p.pass);
     EnvelopeReport {
         controller: cfg.controller.kind.name().into(),
@@ -337,6 +366,12 @@ pub fn run(cfg: &Config, e: &EnvelopeConfig) -> EnvelopeReport {
         points,
         pass,
     }
+}
+
+/// Every point of `cfg`'s envelope (`[envelope]`), in grid order: speed,
+/// then straight track and each radius, then friction, then conicity.
+pub fn run(cfg: &Config, e: &EnvelopeConfig) -> EnvelopeReport {
+    report_of(cfg, e, run_points(cfg, e, None))
 }
 
 #[cfg(test)]
