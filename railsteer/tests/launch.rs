@@ -1124,6 +1124,37 @@ fn a_bench_reports_what_its_histogram_files_hold_and_judges_the_loop() {
         s["reason"].as_str().unwrap().contains("phase margin"),
         "{s}"
     );
+    // 3 s in rounds of 2 s at most: two rounds of 1.5 s, each its three
+    // parts in a shuffled order, each a ratio of its own; the interval
+    // holds the rounds' spread, and the overhead check judges its upper
+    // bound.
+    assert_eq!(s["rounds"].as_u64(), Some(2));
+    let order = s["round_order"].as_array().unwrap();
+    assert_eq!(order.len(), 2);
+    for o in order {
+        let mut parts: Vec<&str> = o.as_str().unwrap().split(", ").collect();
+        parts.sort();
+        assert_eq!(parts, ["chain", "floor", "stack"], "{o}");
+    }
+    let p99 = &s["ratio_interval_vs_raw_iceoryx2"]["p99"];
+    let (low, high) = (p99["low"].as_f64().unwrap(), p99["high"].as_f64().unwrap());
+    let rounds: Vec<f64> = p99["per_round"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r.as_f64().unwrap())
+        .collect();
+    assert_eq!(rounds.len(), 2);
+    assert!(0.0 < low && low <= high, "{p99}");
+    assert_eq!(s["overhead_ratio_p99_high"].as_f64(), Some(high));
+    assert_eq!(
+        s["overhead_check"].as_str(),
+        Some(if high <= 1.5 { "PASS" } else { "FAIL" }),
+        "{s}"
+    );
+    if s["overhead_check"] == "FAIL" {
+        assert_eq!(verdict, "FAIL");
+    }
     let dir = tmp.path().join("runs").join("bench-001");
 
     // Every histogram: the summary's numbers are the .hgrm file's, and the

@@ -14,11 +14,19 @@ pub struct BenchConfig {
     /// The frequency the design is judged at (phase lag, bandwidth).
     pub requirement_hz: f64,
     /// Length of one round of each measurement; `--duration` is split
-    /// into rounds of at most this.
+    /// into rounds of at most this. Short rounds, many of them: the
+    /// interval of the overhead ratio comes from the spread between rounds.
     pub round_s: f64,
     /// The stack's end-to-end p99 may be at most this many times the bare
-    /// chain's (the stack's own overhead must be small).
+    /// chain's (the stack's own overhead must be small): the upper bound of
+    /// the ratio's interval is judged.
     pub max_overhead_ratio: f64,
+    /// Bootstrap resamples of the rounds for the ratios' intervals.
+    pub bootstrap_resamples: usize,
+    /// The intervals' confidence.
+    pub confidence: f64,
+    /// Seed of the rounds' shuffled order and of the bootstrap.
+    pub seed: u64,
 }
 
 impl Default for BenchConfig {
@@ -27,8 +35,11 @@ impl Default for BenchConfig {
             percentile: 99.9,
             min_phase_margin_deg: 30.0,
             requirement_hz: 3.0,
-            round_s: 10.0,
+            round_s: 2.0,
             max_overhead_ratio: 1.5,
+            bootstrap_resamples: 2000,
+            confidence: 0.95,
+            seed: 1,
         }
     }
 }
@@ -52,6 +63,13 @@ impl BenchConfig {
             1.0,
             100.0,
         )?;
+        check_range(
+            &k("bootstrap-resamples"),
+            self.bootstrap_resamples as f64,
+            100.0,
+            100_000.0,
+        )?;
+        check_range(&k("confidence"), self.confidence, 0.5, 0.999)?;
         Ok(())
     }
 }

@@ -15,6 +15,7 @@
 //! crossover keeps with it.
 
 pub mod config;
+pub mod interval;
 mod output;
 mod summary;
 
@@ -28,6 +29,9 @@ use crate::process::launch::{launch, LaunchOptions};
 use anyhow::{bail, Context};
 use hdrhistogram::Histogram;
 use output::write_outputs;
+use rand::seq::SliceRandom as _;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 use rt_core::exec::clock::monotonic_ns;
 use rt_core::exec::timing;
 use rt_core::param::ParamError;
@@ -279,12 +283,13 @@ struct Measured {
     uses: BTreeMap<String, (f64, f64, NodeUse)>,
     conditions: Vec<String>,
     baseline_loops: BTreeMap<String, serde_json::Value>,
+    paired: Paired,
 }
 
 /// Runs `rounds` rounds of `each` seconds of the stack, the bare chain and
 /// the sleep loops on `floors`, into `dir`.
 fn measure(
-    cfg: &Config,
+    (cfg, bench): (&Config, &BenchConfig),
     dir: &Path,
     cfg_path: &Path,
     (rounds, each): (usize, f64),
@@ -316,69 +321,59 @@ fn measure(
         ));
     }
     let mut baseline_loops = BTreeMap::new();
+    let mut paired = Paired::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(bench.seed);
     for r in 0..rounds {
-        tracing::info!("round {} of {rounds}: the stack for {each:.1} s", r + 1);
-        let mut round_cfg = cfg.clone();
-        round_cfg.launch.prefix = String::new();
-        let t0 = monotonic_ns();
-        let ran = launch(LaunchOptions {
-            cfg: round_cfg,
-            duration_s: Some(each),
-            out: dir.join("stack"),
-            status: false,
-            faults: None,
-            load: false,
-        })?;
-        let wall_s = (monotonic_ns() - t0) as f64 * 1e-9;
-        if !ran.clean {
-            bail!(
-                "round {}: the stack did not run cleanly (see {})",
-                r + 1,
-                ran.dir.display()
-            );
-        }
-        merged.add_dir(&ran.dir.join("timing"), "stack/")?;
-        for k in NodeKind::ALL {
-            if k == NodeKind::Plant && cfg.io.backend == stack::config::IoBackend::Udp {
-                // The vehicle is behind the link (`hil-peer`): no node.
-                continue;
-            }
-            let path = ran.dir.join("nodes").join(format!("{}.json", k.name()));
-            let text = std::fs::read_to_string(&path)
-                .with_context(|| format!("reading {}", path.display()))?;
-            let rep: NodeReport = serde_json::from_str(&text)
-                .with_context(|| format!("reading {}", path.display()))?;
-            if r == 0 {
-                conditions.push(format!("{}: {}", k.name(), rep.attestation.describe()));
-            }
-            let e = uses.entry(k.name().into()).or_insert((
-                0.0,
-                0.0,
-                NodeUse {
-                    cpu_pct: 0.0,
-                    rss_mib: 0.0,
-                    deadline_misses: 0,
-                    lost_samples: 0,
-                    loop_allocations: 0,
-                    loop_loans: 0,
-                },
-            ));
-            e.0 += rep.cpu_s;
-            e.1 += wall_s;
-            e.2.rss_mib = e.2.rss_mib.max(rep.rss_mib);
-            e.2.deadline_misses += rep.deadline_misses;
-            e.2.lost_samples += rep.lost_samples;
-            // Its own code's: the loans' one allocation each is iceoryx2's.
-            e.2.loop_allocations += rep.loop_allocations.saturating_sub(rep.loop_loans);
-            e.2.loop_loans += rep.loop_loans;
-        }
-        tracing::info!("round {} of {rounds}: the bare iceoryx2 chain", r + 1);
+        // The three in a shuffled order: no one of them always follows the
+        // same one (a launch's exit, say, and what it leaves behind).
+        let mut order = [Part::Stack, Part::Chain, Part::Floor];
+        order.shuffle(&mut rng);
         let rd = dir.join("baselines").join(format!("round-{}", r + 1));
-        baseline_round(cfg_path, &rd.join("chain"), &chain, each)?;
-        merged.add_dir(&rd.join("chain").join("timing"), "raw/")?;
-        tracing::info!("round {} of {rounds}: the bare sleep loop", r + 1);
-        baseline_round(cfg_path, &rd.join("floor"), &sleepers, each)?;
-        merged.add_dir(&rd.join("floor").join("timing"), "floor/")?;
+        for part in order {
+            match part {
+                Part::Stack => {
+                    tracing::info!("round {} of {rounds}: the stack for {each:.1} s", r + 1);
+                    let mut round_cfg = cfg.clone();
+                    round_cfg.launch.prefix = String::new();
+                    let t0 = monotonic_ns();
+                    let ran = launch(LaunchOptions {
+                        cfg: round_cfg,
+                        duration_s: Some(each),
+                        out: dir.join("stack"),
+                        status: false,
+                        faults: None,
+                        load: false,
+                    })?;
+                    let wall_s = (monotonic_ns() - t0) as f64 * 1e-9;
+                    if !ran.clean {
+                        bail!(
+                            "round {}: the stack did not run cleanly (see {})",
+                            r + 1,
+                            ran.dir.display()
+                        );
+                    }
+                    let timing_dir = ran.dir.join("timing");
+                    merged.add_dir(&timing_dir, "stack/")?;
+                    paired
+                        .stack
+                        .push(round_hist(&timing_dir, "actuators.end-to-end")?);
+                    add_uses(cfg, &ran.dir, r, wall_s, &mut uses, &mut conditions)?;
+                }
+                Part::Chain => {
+                    tracing::info!("round {} of {rounds}: the bare iceoryx2 chain", r + 1);
+                    baseline_round(cfg_path, &rd.join("chain"), &chain, each)?;
+                    let timing_dir = rd.join("chain").join("timing");
+                    merged.add_dir(&timing_dir, "raw/")?;
+                    paired.raw.push(round_hist(&timing_dir, "sink.end-to-end")?);
+                }
+                Part::Floor => {
+                    tracing::info!("round {} of {rounds}: the bare sleep loop", r + 1);
+                    baseline_round(cfg_path, &rd.join("floor"), &sleepers, each)?;
+                    merged.add_dir(&rd.join("floor").join("timing"), "floor/")?;
+                }
+            }
+        }
+        paired.order.push(order.map(Part::name).join(", "));
         for (sub, procs) in [("chain", &chain), ("floor", &sleepers)] {
             for (_, _, name) in procs.iter() {
                 let p = rd.join(sub).join(format!("{name}.json"));
@@ -396,7 +391,88 @@ fn measure(
         uses,
         conditions,
         baseline_loops,
+        paired,
     })
+}
+
+/// The three measurements of a round.
+#[derive(Debug, Clone, Copy)]
+enum Part {
+    Stack,
+    Chain,
+    Floor,
+}
+
+impl Part {
+    fn name(self) -> &'static str {
+        match self {
+            Part::Stack => "stack",
+            Part::Chain => "chain",
+            Part::Floor => "floor",
+        }
+    }
+}
+
+/// Each round's end-to-end histogram of the stack and of the bare chain,
+/// and the order the round ran its parts in.
+#[derive(Default)]
+struct Paired {
+    stack: Vec<Histogram<u64>>,
+    raw: Vec<Histogram<u64>>,
+    order: Vec<String>,
+}
+
+/// A round's histogram `stem` from its timing folder.
+fn round_hist(timing_dir: &Path, stem: &str) -> anyhow::Result<Histogram<u64>> {
+    let path = timing_dir.join(format!("{stem}.hdr"));
+    timing::read_hdr(&path).with_context(|| format!("reading {}", path.display()))
+}
+
+/// Adds a stack round's node reports (CPU, memory, misses) to `uses`; the
+/// first round's also give the conditions (each node's real-time set-up).
+fn add_uses(
+    cfg: &Config,
+    run_dir: &Path,
+    r: usize,
+    wall_s: f64,
+    uses: &mut BTreeMap<String, (f64, f64, NodeUse)>,
+    conditions: &mut Vec<String>,
+) -> anyhow::Result<()> {
+    for k in NodeKind::ALL {
+        if k == NodeKind::Plant && cfg.io.backend == stack::config::IoBackend::Udp {
+            // The vehicle is behind the link (`hil-peer`): no node.
+            continue;
+        }
+        let path = run_dir.join("nodes").join(format!("{}.json", k.name()));
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("reading {}", path.display()))?;
+        let rep: NodeReport =
+            serde_json::from_str(&text).with_context(|| format!("reading {}", path.display()))?;
+        if r == 0 {
+            conditions.push(format!("{}: {}", k.name(), rep.attestation.describe()));
+        }
+        let e = uses.entry(k.name().into()).or_insert((
+            0.0,
+            0.0,
+            NodeUse {
+                cpu_pct: 0.0,
+                rss_mib: 0.0,
+                deadline_misses: 0,
+                lost_samples: 0,
+                loop_allocations: 0,
+                loop_loans: 0,
+            },
+        ));
+        e.0 += rep.cpu_s;
+        e.1 += wall_s;
+        e.2.rss_mib = e.2.rss_mib.max(rep.rss_mib);
+        e.2.deadline_misses += rep.deadline_misses;
+        e.2.lost_samples += rep.lost_samples;
+        // Its own code's: the loans' one allocation each is iceoryx2's.
+        e.2.loop_allocations += rep.loop_allocations.saturating_sub(rep.loop_loans);
+        e.2.loop_loans += rep.loop_loans;
+    }
+    Ok(())
 }
 
 /// The merged histograms of `names`, written to `dir`/hgrm and summarised.
@@ -466,7 +542,8 @@ pub fn run(opts: BenchOptions) -> anyhow::Result<(PathBuf, BenchSummary)> {
         uses,
         conditions,
         baseline_loops,
-    } = measure(&cfg, &dir, &cfg_path, (rounds, each), &floors)?;
+        paired,
+    } = measure((&cfg, &b), &dir, &cfg_path, (rounds, each), &floors)?;
     let histograms = write_histograms(&dir, &floors, &merged)?;
     let e2e = merged
         .get("stack/actuators.end-to-end")
@@ -516,6 +593,29 @@ pub fn run(opts: BenchOptions) -> anyhow::Result<(PathBuf, BenchSummary)> {
         control_analysis::reference_response(&cfg, "curve", 20.0, delay_s, &freqs);
     let (bandwidth_check, bandwidth_reason) = bandwidth_check(b.requirement_hz, bw, roll);
     let p99_ratio = at(e2e, 0.99) / at(raw, 0.99).max(1e-3);
+    let quantiles: Vec<f64> = PERCENTILES.iter().map(|(_, q)| *q).collect();
+    let intervals = interval::ratio_intervals(
+        &paired.stack,
+        &paired.raw,
+        &quantiles,
+        (b.bootstrap_resamples, b.confidence, b.seed),
+        at,
+    );
+    let ratio_interval_vs_raw_iceoryx2: BTreeMap<String, interval::RatioInterval> = PERCENTILES
+        .iter()
+        .zip(intervals)
+        .map(|((n, _), iv)| (n.to_string(), iv))
+        .collect();
+    let p99_high = ratio_interval_vs_raw_iceoryx2["p99"].high;
+    let overhead_pass = p99_high <= b.max_overhead_ratio;
+    let overhead_reason = format!(
+        "end-to-end p99 {p99_ratio:.2}x the bare iceoryx2 chain's, {:.0} % interval [{:.2}, \
+         {p99_high:.2}] over {rounds} rounds: its upper bound is {} the {:.2}x allowed",
+        100.0 * b.confidence,
+        ratio_interval_vs_raw_iceoryx2["p99"].low,
+        if overhead_pass { "within" } else { "beyond" },
+        b.max_overhead_ratio
+    );
     let nodes = uses
         .into_iter()
         .map(|(k, (cpu, wall, mut u))| {
@@ -550,9 +650,27 @@ pub fn run(opts: BenchOptions) -> anyhow::Result<(PathBuf, BenchSummary)> {
         rolloff_hz: roll,
         bandwidth_check,
         bandwidth_reason,
+        round_order: paired.order,
+        ratio_interval_vs_raw_iceoryx2,
+        confidence: b.confidence,
         overhead_ratio_p99: p99_ratio,
-        verdict: if verdict.pass { "PASS" } else { "FAIL" }.into(),
-        reason: verdict.reason,
+        overhead_ratio_p99_high: p99_high,
+        overhead_check: if overhead_pass { "PASS" } else { "FAIL" }.into(),
+        verdict: if verdict.pass && overhead_pass {
+            "PASS"
+        } else {
+            "FAIL"
+        }
+        .into(),
+        reason: if overhead_pass {
+            verdict.reason
+        } else {
+            format!(
+                "{}; and the stack's overhead: {overhead_reason}",
+                verdict.reason
+            )
+        },
+        overhead_reason,
         nodes,
         baseline_loops,
     };

@@ -115,9 +115,25 @@ pub struct BenchSummary {
     pub bandwidth_check: String,
     /// Why.
     pub bandwidth_reason: String,
-    /// The stack's end-to-end p99 over the bare chain's.
+    /// The order each round ran the stack, the bare chain and the sleep
+    /// loop in (shuffled with `[bench] seed`).
+    pub round_order: Vec<String>,
+    /// Stack end to end over the bare chain's, per percentile, with its
+    /// bootstrap interval over the rounds and each round's own ratio.
+    pub ratio_interval_vs_raw_iceoryx2: BTreeMap<String, super::interval::RatioInterval>,
+    /// The intervals' confidence.
+    pub confidence: f64,
+    /// The stack's end-to-end p99 over the bare chain's (all rounds merged).
     pub overhead_ratio_p99: f64,
-    /// `PASS` or `FAIL`.
+    /// The upper bound of that ratio's interval: what the overhead check
+    /// judges.
+    pub overhead_ratio_p99_high: f64,
+    /// `PASS` when `overhead_ratio_p99_high` is at most `[bench]
+    /// max-overhead-ratio`.
+    pub overhead_check: String,
+    /// Why.
+    pub overhead_reason: String,
+    /// `PASS` or `FAIL`: the timing (phase margin) and the overhead check.
     pub verdict: String,
     /// Why, in one line.
     pub reason: String,
@@ -270,9 +286,27 @@ pub fn report(s: &BenchSummary) -> String {
     };
     let _ = writeln!(
         o,
-        "\nend to end / raw iceoryx2 chain: {}",
-        row(&s.ratio_vs_raw_iceoryx2)
+        "\nend to end / raw iceoryx2 chain, all rounds merged, with the {:.0} % interval over \
+         the {} rounds:",
+        100.0 * s.confidence,
+        s.rounds
     );
+    for (n, _) in PERCENTILES {
+        if let Some(iv) = s.ratio_interval_vs_raw_iceoryx2.get(n) {
+            let _ = writeln!(
+                o,
+                "  {n:<6} {:>5.2}  [{:.2}, {:.2}]   rounds: {}",
+                iv.ratio,
+                iv.low,
+                iv.high,
+                iv.per_round
+                    .iter()
+                    .map(|r| format!("{r:.2}"))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            );
+        }
+    }
     for (k, m) in &s.ratio_vs_sleep_floor {
         let _ = writeln!(o, "{k} lateness / sleep floor: {}", row(m));
     }
@@ -320,8 +354,8 @@ pub fn report(s: &BenchSummary) -> String {
     }
     let _ = writeln!(
         o,
-        "\nstack overhead: end-to-end p99 {:.2}x the bare chain's",
-        s.overhead_ratio_p99
+        "\nstack overhead: end-to-end p99 {:.2}x the bare chain's (interval up to {:.2}x): {}: {}",
+        s.overhead_ratio_p99, s.overhead_ratio_p99_high, s.overhead_check, s.overhead_reason
     );
     let _ = writeln!(o, "{}: {}", s.verdict, s.reason);
     o
