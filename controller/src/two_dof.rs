@@ -156,6 +156,11 @@ pub struct TwoDofLoop {
     takeover_m: f64,
     /// What the last sample added to the integral (0: nothing).
     last_step_m_s: f64,
+    /// The takeover's, the derivative filter's and the model zero's
+    /// low-pass gains, each computed once for the argument it keeps.
+    takeover_gain: rt_core::ExpGain,
+    derivative_gain: rt_core::ExpGain,
+    zero_gain: rt_core::ExpGain,
 }
 
 /// What the loop produced in one sample.
@@ -228,7 +233,7 @@ impl TwoDofLoop {
             self.tff = 0.0;
             self.yf = y;
         }
-        self.takeover_m *= 1.0 - rt_core::first_order_gain(p.takeover_s, dt_s);
+        self.takeover_m *= 1.0 - self.takeover_gain.first_order(p.takeover_s, dt_s);
         let r_curving = r_curving + self.takeover_m;
         // Reference models (semi-implicit Euler: stable for ω dt < 2).
         let second =
@@ -238,14 +243,17 @@ impl TwoDofLoop {
         // The excitation through the model inverse.
         let k = p.model_gain / g0;
         let inverse = k * (self.rf + 2.0 * m.damping / wn * self.rfd + rfdd / (wn * wn));
-        self.tff += (1.0 - (-m.zero_rad_s * dt_s).exp()) * (inverse - self.tff);
+        self.tff += self.zero_gain.of(m.zero_rad_s * dt_s) * (inverse - self.tff);
         // The curving reference: the radial torque for it.
         let feedforward_n_m = self.tff + radial_n_m;
         // Feedback on the error to the model's response.
         let model_offset_m = self.rf + self.rc;
         let e = model_offset_m - y;
-        let yf_next =
-            self.yf + rt_core::first_order_gain(p.derivative_filter_s, dt_s) * (y - self.yf);
+        let yf_next = self.yf
+            + self
+                .derivative_gain
+                .first_order(p.derivative_filter_s, dt_s)
+                * (y - self.yf);
         let yd = (yf_next - self.yf) / dt_s;
         self.yf = yf_next;
         let (kp, ki, kd) = p.gains_at(m);

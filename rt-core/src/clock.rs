@@ -59,9 +59,71 @@ pub fn first_order_gain(tau_s: f64, dt_s: f64) -> f64 {
     }
 }
 
+/// `1 - e^(-x)` kept for the last `x` it was asked for: a loop that asks
+/// every sample with the same argument (a filter's time constant and
+/// period) computes its exponential once, and gets the same bits as
+/// computing it afresh.
+#[derive(Debug, Clone, Copy)]
+pub struct ExpGain {
+    x: f64,
+    gain: f64,
+}
+
+impl Default for ExpGain {
+    fn default() -> Self {
+        // NaN's bits match no argument worth keeping.
+        Self {
+            x: f64::NAN,
+            gain: f64::NAN,
+        }
+    }
+}
+
+impl ExpGain {
+    /// `1 - e^(-x)`.
+    pub fn of(&mut self, x: f64) -> f64 {
+        if x.to_bits() != self.x.to_bits() {
+            self.x = x;
+            self.gain = 1.0 - (-x).exp();
+        }
+        self.gain
+    }
+
+    /// [`first_order_gain`]`(tau_s, dt_s)`, to the bit.
+    pub fn first_order(&mut self, tau_s: f64, dt_s: f64) -> f64 {
+        if tau_s <= 0.0 {
+            1.0
+        } else {
+            self.of(dt_s / tau_s)
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The kept gain is the computed one to the bit, for the argument it
+    /// is asked now, not the one it kept.
+    #[test]
+    fn a_kept_gain_is_the_computed_one_for_every_argument() {
+        let mut g = ExpGain::default();
+        for (tau, dt) in [
+            (0.02, 1e-3),
+            (0.02, 1e-3),
+            (0.5, 1e-3),
+            (0.0, 1e-3),
+            (0.02, 1e-3),
+        ] {
+            assert_eq!(
+                g.first_order(tau, dt).to_bits(),
+                first_order_gain(tau, dt).to_bits()
+            );
+        }
+        for x in [0.3, 0.3, 1e-9, 0.3] {
+            assert_eq!(g.of(x).to_bits(), (1.0 - (-x).exp()).to_bits());
+        }
+    }
 
     #[test]
     fn first_order_gain_reaches_63_percent_in_one_time_constant() {

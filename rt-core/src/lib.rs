@@ -19,7 +19,7 @@ pub mod param;
 pub mod port;
 pub mod sim;
 
-pub use clock::{first_order_gain, Clock, SimClock, NS_PER_MS, NS_PER_S};
+pub use clock::{first_order_gain, Clock, ExpGain, SimClock, NS_PER_MS, NS_PER_S};
 pub use msg::*;
 pub use node::{Node, NodeKind};
 pub use port::{local_topic, LocalPublisher, LocalSubscriber, Publisher, Subscriber};

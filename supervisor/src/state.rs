@@ -551,6 +551,11 @@ pub struct Supervisor {
     gyros_apart: Leaky,
     /// The gyros' difference, low-passed.
     gyro_difference_radps: f64,
+    /// The low-pass gains of the gyro difference, the command's slow part
+    /// and its swing, each computed once for the argument it keeps.
+    gyro_gain: rt_core::ExpGain,
+    slow_gain: rt_core::ExpGain,
+    swing_gain: rt_core::ExpGain,
     curvature_apart: Leaky,
     /// Per bogie: map curvature minus gyro curvature, low-passed.
     curvature_error_1pm: [f64; BOGIES],
@@ -608,6 +613,9 @@ impl Supervisor {
             last_stroke_m: [f64::NAN; WHEELSETS],
             gyros_apart: Leaky::default(),
             gyro_difference_radps: 0.0,
+            gyro_gain: rt_core::ExpGain::default(),
+            slow_gain: rt_core::ExpGain::default(),
+            swing_gain: rt_core::ExpGain::default(),
             curvature_apart: Leaky::default(),
             curvature_error_1pm: [0.0; BOGIES],
             last_sample: None,
@@ -767,7 +775,7 @@ impl Supervisor {
     fn check_consistency(&mut self, inputs: &Inputs, now_ns: u64) -> Option<(FaultCode, u16, u64)> {
         if let Some(f) = &inputs.frame {
             let [a, b] = f.bogie_yaw_rate_radps;
-            let alpha = rt_core::first_order_gain(
+            let alpha = self.gyro_gain.first_order(
                 self.p.gyro_disagreement_filter_s,
                 self.period_ns as f64 * 1e-9,
             );
@@ -983,8 +991,10 @@ impl Supervisor {
     fn check_command(&mut self, c: &ControlCommand, now_ns: u64) -> Option<(FaultCode, u16, u64)> {
         let dt_s = self.period_ns as f64 * 1e-9;
         let corner_s = 1.0 / (std::f64::consts::TAU * self.p.oscillation_corner_hz);
-        let a_slow = rt_core::first_order_gain(corner_s, dt_s);
-        let a_swing = rt_core::first_order_gain(self.p.oscillation_filter_s, dt_s);
+        let a_slow = self.slow_gain.first_order(corner_s, dt_s);
+        let a_swing = self
+            .swing_gain
+            .first_order(self.p.oscillation_filter_s, dt_s);
         let previous = self
             .last_command
             .filter(|p| c.header.seq == p.header.seq + 1);
