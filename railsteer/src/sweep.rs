@@ -100,6 +100,42 @@ impl<T> Partial<T> {
 /// The file a sharded run writes into its run folder.
 pub const PARTIAL_FILE: &str = "partial.json";
 
+impl Shard {
+    /// The run folder's stem of this slice of job `stem`
+    /// (`campaign-sim-shard-2of8`).
+    pub fn run_stem(&self, stem: &str) -> String {
+        format!("{stem}-shard-{}of{}", self.index, self.count)
+    }
+}
+
+/// Writes a slice's `partial` into its run folder `dir` and says so: the
+/// JSON itself with `json`, otherwise how many of the job's `what` (cases,
+/// points) it ran, of which `failed` failed, and where the file is.
+pub fn write_partial<T: Serialize>(
+    dir: &Path,
+    partial: &Partial<T>,
+    (what, failed): (&str, usize),
+    json: bool,
+) -> anyhow::Result<()> {
+    let text = serde_json::to_string_pretty(partial)?;
+    let file = dir.join(PARTIAL_FILE);
+    std::fs::write(&file, format!("{text}\n"))
+        .map_err(|e| anyhow::anyhow!("writing {}: {e}", file.display()))?;
+    if json {
+        println!("{text}");
+    } else {
+        println!(
+            "slice {}: {} of the {} {what}, {failed} failed; the report and its verdict come \
+             from `railsteer merge` with every slice",
+            partial.shard,
+            partial.items.len(),
+            partial.total
+        );
+        println!("partial result: {}", file.display());
+    }
+    Ok(())
+}
+
 /// Why a set of partials does not make a whole job.
 #[derive(Debug, thiserror::Error)]
 pub enum MergeError {

@@ -150,25 +150,10 @@ fn envelope(
         return finish_envelope(&report, &dir, json);
     };
     let total = railsteer::envelope::point_count(&cfg, e);
-    let dir = railsteer::runfolder::new_run_dir(
-        &out,
-        &format!("envelope-shard-{}of{}", shard.index, shard.count),
-    )?;
-    let (n, failed) = (points.len(), points.iter().filter(|p| !p.pass).count());
+    let dir = railsteer::runfolder::new_run_dir(&out, &shard.run_stem("envelope"))?;
+    let failed = points.iter().filter(|p| !p.pass).count();
     let partial = sweep::Partial::new(JOB_ENVELOPE, shard, total, cfg.to_toml(), points);
-    let text = serde_json::to_string_pretty(&partial)?;
-    let file = dir.join(sweep::PARTIAL_FILE);
-    std::fs::write(&file, format!("{text}\n"))
-        .map_err(|e| anyhow::anyhow!("writing {}: {e}", file.display()))?;
-    if json {
-        println!("{text}");
-    } else {
-        println!(
-            "slice {shard}: {n} of the {total} points, {failed} failed; the report and its \
-             verdict come from `railsteer merge` with every slice"
-        );
-        println!("partial result: {}", file.display());
-    }
+    sweep::write_partial(&dir, &partial, ("points", failed), json)?;
     Ok(0)
 }
 

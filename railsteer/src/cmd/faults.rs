@@ -70,10 +70,7 @@ pub fn run(c: FaultsCommand) -> anyhow::Result<u8> {
         ModeArg::Launch => ("campaign-launch", JOB_LAUNCH, campaign::launch_case_count()),
     };
     if let Some(shard) = args.shard {
-        let dir = new_run_dir(
-            &args.out,
-            &format!("{stem}-shard-{}of{}", shard.index, shard.count),
-        )?;
+        let dir = new_run_dir(&args.out, &shard.run_stem(stem))?;
         let cases = match args.mode {
             ModeArg::Sim => sweep::with_jobs(args.jobs.map(usize::from), || {
                 campaign::run_cases(&cfg, c, Some(shard))
@@ -81,21 +78,8 @@ pub fn run(c: FaultsCommand) -> anyhow::Result<u8> {
             ModeArg::Launch => campaign::run_launch_cases(&cfg, c, &dir, Some(shard))?,
         };
         let failed = cases.iter().filter(|r| !r.pass && !r.inconclusive).count();
-        let n = cases.len();
         let partial = Partial::new(job, shard, total, cfg.to_toml(), cases);
-        let json = serde_json::to_string_pretty(&partial)?;
-        let file = dir.join(sweep::PARTIAL_FILE);
-        std::fs::write(&file, format!("{json}\n"))
-            .with_context(|| format!("writing {}", file.display()))?;
-        if args.json {
-            println!("{json}");
-        } else {
-            println!(
-                "slice {shard}: {n} of the {total} cases, {failed} failed; the report and its \
-                 verdict come from `railsteer merge` with every slice"
-            );
-            println!("partial result: {}", file.display());
-        }
+        sweep::write_partial(&dir, &partial, ("cases", failed), args.json)?;
         return Ok(0);
     }
     let (report, dir) = match args.mode {
