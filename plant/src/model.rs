@@ -402,6 +402,9 @@ impl Vehicle {
     ///
     /// `cant_sin_cos` is the sine and cosine of the cant angle under the
     /// wheelset (from [`Geometry::cant_sin_cos`]).
+    // Inlined into `derivatives`, which needs only the forces: the rest
+    // (wear, creepages, loads) is then never computed on the hot path.
+    #[inline(always)]
     pub fn wheelset_contact(
         &self,
         i: usize,
@@ -428,12 +431,36 @@ impl Vehicle {
         let (sin, cos) = cant_sin_cos;
         let unbalanced = v * v * p.curvature_1pm * cos - self.gravity_mps2 * sin;
         let shift = self.load_transfer_n_per_mps2 * unbalanced;
+        let wheel = |side: f64, xi_x: f64, load_n: f64| {
+            self.wheel_contact(side, xi_x, xi_y, y, y_rate, load_n)
+        };
+        let left = wheel(1.0, xi_x_left, (self.wheel_load_n + shift).max(0.0));
+        let right = wheel(-1.0, -xi_x_left, (self.wheel_load_n - shift).max(0.0));
+        WheelsetContact {
+            flange_n: left.flange.y_n + right.flange.y_n,
+            left,
+            right,
+        }
+    }
+
+    /// One wheel's contact: `side` +1 for the left, -1 for the right;
+    /// `xi_x` its longitudinal creepage at the tread, `xi_y` the wheelset's
+    /// lateral one, `y` and `y_rate` the wheelset's lateral offset and rate
+    /// in its rails, `load_n` the wheel's quasi-static vertical load.
+    #[inline(always)]
+    fn wheel_contact(
+        &self,
+        side: f64,
+        xi_x: f64,
+        xi_y: f64,
+        y: f64,
+        y_rate: f64,
+        load_n: f64,
+    ) -> WheelContact {
         let mu = self.friction_coefficient;
         let gap = self.flange_clearance_m;
         let (sin_d, cos_d) = self.flange_angle_sin_cos;
-        // One wheel: `side` +1 for the left, -1 for the right; `load_n` its
-        // quasi-static vertical load.
-        let wheel = |side: f64, xi_x: f64, load_n: f64| {
+        {
             // The flange of the left wheel touches the left rail when the
             // wheelset is `gap` to the left. Its contact normal (rail on
             // wheel) is (-side sin δ, cos δ) in (y, z), and the slope up the
@@ -497,13 +524,6 @@ impl Vehicle {
                 // Off the flange its wear number is 0, and so its index.
                 wear_index: wear_index(t_gamma_n) + wear_index(flange.t_gamma_n),
             }
-        };
-        let left = wheel(1.0, xi_x_left, (self.wheel_load_n + shift).max(0.0));
-        let right = wheel(-1.0, -xi_x_left, (self.wheel_load_n - shift).max(0.0));
-        WheelsetContact {
-            flange_n: left.flange.y_n + right.flange.y_n,
-            left,
-            right,
         }
     }
 
