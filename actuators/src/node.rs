@@ -1,7 +1,7 @@
 //! The actuators as a node: command and permit in, actuator state out.
 //! What it drives is its [`Backend`]: simulated servos or an I/O box.
 
-use crate::backend::Backend;
+use crate::backend::{Backend, Measured};
 use rt_core::msg::{ActuatorState, ControlCommand, Header, Permit};
 use rt_core::node::Node;
 use rt_core::port::{Publisher, Subscriber};
@@ -100,27 +100,26 @@ where
     pub fn send_failures(&self) -> u64 {
         self.send_failures
     }
-}
 
-impl<C, P, B, O> Node for ActuatorsNode<C, P, B, O>
-where
-    C: Subscriber<ControlCommand>,
-    P: Subscriber<Permit>,
-    B: Backend,
-    O: Publisher<ActuatorState>,
-{
-    fn name(&self) -> &'static str {
-        "actuators"
+    /// The first half of a step: takes the newest command and permit and
+    /// drives the backend with them. When it returns the force is applied
+    /// (or, over an I/O link, demanded): the end of the loop's end-to-end
+    /// latency. What the drives measure goes to [`ActuatorsNode::publish`].
+    pub fn drive(&mut self, now_ns: u64) -> Option<Measured> {
+        let fresh = self.inputs.update(now_ns);
+        let permitted = std::array::from_fn(|w| fresh.is_some_and(|p| p.permit[w] != 0));
+        self.backend
+            .drive(now_ns, self.inputs.command(), &permitted)
     }
 
-    fn step(&mut self, now_ns: u64) {
-        let fresh = self.inputs.update(now_ns);
-        let command = *self.inputs.command();
-        let permitted = std::array::from_fn(|w| fresh.is_some_and(|p| p.permit[w] != 0));
-        let Some(m) = self.backend.drive(now_ns, &command, &permitted) else {
+    /// The second half: publishes what the drives measured (nothing when
+    /// they measured nothing new).
+    pub fn publish(&mut self, now_ns: u64, measured: Option<Measured>) {
+        let Some(m) = measured else {
             return;
         };
         self.seq += 1;
+        let command = self.inputs.command();
         let out = ActuatorState {
             header: Header {
                 seq: self.seq,
@@ -136,6 +135,23 @@ where
         if self.state.send(&out).is_err() {
             self.send_failures += 1;
         }
+    }
+}
+
+impl<C, P, B, O> Node for ActuatorsNode<C, P, B, O>
+where
+    C: Subscriber<ControlCommand>,
+    P: Subscriber<Permit>,
+    B: Backend,
+    O: Publisher<ActuatorState>,
+{
+    fn name(&self) -> &'static str {
+        "actuators"
+    }
+
+    fn step(&mut self, now_ns: u64) {
+        let measured = self.drive(now_ns);
+        self.publish(now_ns, measured);
     }
 }
 

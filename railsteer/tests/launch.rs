@@ -1149,7 +1149,7 @@ fn a_bench_reports_what_its_histogram_files_hold_and_judges_the_loop() {
     assert_eq!(s["overhead_ratio_p99_high"].as_f64(), Some(high));
     assert_eq!(
         s["overhead_check"].as_str(),
-        Some(if high <= 1.5 { "PASS" } else { "FAIL" }),
+        Some(if high <= 1.25 { "PASS" } else { "FAIL" }),
         "{s}"
     );
     if s["overhead_check"] == "FAIL" {
@@ -1160,6 +1160,15 @@ fn a_bench_reports_what_its_histogram_files_hold_and_judges_the_loop() {
     // Every histogram: the summary's numbers are the .hgrm file's, and the
     // binary .hdr decodes to exactly the summary's percentiles.
     let hists = s["histograms"].as_object().unwrap();
+    // Each iceoryx2 call is one value: the controller drains its three
+    // subscribers (permit, actuator state, frame) at every step and
+    // publishes one command per frame it took (its hop); the bare relay
+    // drains once per wake-up and publishes once per frame too.
+    let n = |name: &str| hists[name]["count"].as_u64().unwrap();
+    assert_eq!(n("controller receive"), 3 * n("controller step"));
+    assert_eq!(n("controller send"), n("sensors -> controller"));
+    assert_eq!(n("raw relay send"), n("raw source -> relay"));
+    assert!(n("raw relay receive") >= n("raw relay send"));
     for name in [
         "sensors -> controller",
         "controller -> actuators",
@@ -1170,6 +1179,10 @@ fn a_bench_reports_what_its_histogram_files_hold_and_judges_the_loop() {
         "sensors lateness",
         "supervisor lateness",
         "controller step",
+        "controller receive",
+        "controller send",
+        "raw relay receive",
+        "raw relay send",
     ] {
         let h = &hists[name];
         let file = dir.join(h["file"].as_str().unwrap());

@@ -16,7 +16,7 @@ use anyhow::anyhow;
 use controller::ControllerNode;
 use plant::node::PlantNode;
 use plant::{Plant, Variant};
-use rt_core::exec::ports::{Measure, Shared, Timed};
+use rt_core::exec::ports::{CallTimed, Measure, Shared, Timed};
 use rt_core::exec::timing::Probe;
 use rt_core::ipc::IpcNode;
 use rt_core::msg::{
@@ -338,7 +338,7 @@ impl<'n> IpcTransport<'n> {
 
 impl Transport<'static> for IpcTransport<'_> {
     fn publisher<T: Tapped>(&mut self) -> anyhow::Result<Pub<'static, T>> {
-        let inner = self.ipc.publisher::<T>(T::TOPIC)?;
+        let inner = CallTimed::new(self.ipc.publisher::<T>(T::TOPIC)?, self.probe.clone());
         Ok(Box::new(TappedPublisher {
             inner,
             faults: self.faults.clone(),
@@ -346,7 +346,10 @@ impl Transport<'static> for IpcTransport<'_> {
     }
 
     fn waking_publisher<T: Tapped>(&mut self) -> anyhow::Result<Pub<'static, T>> {
-        let inner = self.ipc.notifying_publisher::<T>(T::TOPIC)?;
+        let inner = CallTimed::new(
+            self.ipc.notifying_publisher::<T>(T::TOPIC)?,
+            self.probe.clone(),
+        );
         Ok(Box::new(TappedPublisher {
             inner,
             faults: self.faults.clone(),
@@ -372,7 +375,10 @@ impl Transport<'static> for IpcTransport<'_> {
     }
 
     fn subscriber<T: Tapped>(&mut self) -> anyhow::Result<Sub<'static, T>> {
-        Ok(Box::new(self.ipc.subscriber::<T>(T::TOPIC)?))
+        Ok(Box::new(CallTimed::new(
+            self.ipc.subscriber::<T>(T::TOPIC)?,
+            self.probe.clone(),
+        )))
     }
 }
 

@@ -36,7 +36,7 @@ impl Default for BenchConfig {
             min_phase_margin_deg: 30.0,
             requirement_hz: 3.0,
             round_s: 2.0,
-            max_overhead_ratio: 1.5,
+            max_overhead_ratio: 1.25,
             bootstrap_resamples: 2000,
             confidence: 0.95,
             seed: 1,

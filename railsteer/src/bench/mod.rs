@@ -144,6 +144,18 @@ fn names(floors: &[(String, NodeKind)]) -> Vec<(String, String)> {
                 format!("stack/{}.{m}", k.name()),
             ));
         }
+        // One iceoryx2 call each (a subscriber's drain, a publish).
+        for (m, what) in [("ipc-receive", "receive"), ("ipc-send", "send")] {
+            v.push((
+                format!("{} {what}", k.name()),
+                format!("stack/{}.{m}", k.name()),
+            ));
+        }
+    }
+    for role in ["source", "relay", "sink"] {
+        for (m, what) in [("ipc-receive", "receive"), ("ipc-send", "send")] {
+            v.push((format!("raw {role} {what}"), format!("raw/{role}.{m}")));
+        }
     }
     for (name, _) in floors {
         v.push((format!("floor {name}"), format!("floor/{name}.lateness")));

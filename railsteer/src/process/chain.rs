@@ -5,7 +5,8 @@
 //!   [`SensorFrame`], then a [`ControlCommand`]), its wake-up scheme (the
 //!   source on an absolute 1 kHz timer at the sensors' phase, relay and
 //!   sink woken by an iceoryx2 event) and its real-time set-up; each hop
-//!   only copies the stamps;
+//!   only copies the stamps, and times its iceoryx2 calls as the nodes
+//!   time theirs (`ipc-receive`, `ipc-send`);
 //! - a bare 1 kHz absolute-time sleep loop, the machine's scheduling floor
 //!   (what cyclictest measures), on each CPU set the stack uses.
 //!
@@ -277,8 +278,10 @@ fn chain_role(
                     },
                     ..SensorFrame::default()
                 };
+                let t0 = monotonic_ns();
                 send(&publisher, frame, guard.is_some());
                 let _ = notifier.notify();
+                probe.record(Metric::Send, monotonic_ns().saturating_sub(t0));
                 guard.get_or_insert_with(LoopGuard::enter);
             });
             drop(guard);
@@ -336,6 +339,7 @@ fn chain_role(
                 // The newest sample's stamps (the stack's subscribers keep
                 // the newest too).
                 let mut newest: Option<Header> = None;
+                let t0 = monotonic_ns();
                 match &subscriber {
                     Either::Frame(s) => {
                         while let Ok(Some(x)) = s.receive() {
@@ -348,6 +352,7 @@ fn chain_role(
                         }
                     }
                 }
+                probe.record(Metric::Receive, monotonic_ns().saturating_sub(t0));
                 let Some(h) = newest else {
                     continue;
                 };
@@ -363,8 +368,10 @@ fn chain_role(
                         },
                         ..ControlCommand::default()
                     };
+                    let t0 = monotonic_ns();
                     send(publisher, c, guard.is_some());
                     let _ = notifier.notify();
+                    probe.record(Metric::Send, monotonic_ns().saturating_sub(t0));
                 } else {
                     probe.record(Metric::EndToEnd, monotonic_ns().saturating_sub(h.origin_ns));
                 }

@@ -1,10 +1,12 @@
 //! Port wrappers of the real-time runtime: a subscriber that measures the
-//! samples it hands over, and a subscriber shared by a loop and its node.
+//! samples it hands over, ports that time each of their iceoryx2 calls,
+//! and a subscriber shared by a loop and its node.
 
+use super::clock::monotonic_ns;
 use super::timing::{Metric, Probe};
 use crate::ipc::{IpcSubscriber, ZeroCopySend};
 use crate::msg::Stamped;
-use crate::port::Subscriber;
+use crate::port::{Publisher, SendError, Subscriber};
 use std::cell::{Cell, RefCell};
 use std::fmt::Debug;
 use std::rc::Rc;
@@ -59,7 +61,7 @@ where
     }
 
     fn drain(&mut self, older: &mut dyn FnMut(T)) -> Option<T> {
-        let v = self.inner.drain(older)?;
+        let v = timed_drain(&mut self.inner, &self.probe, older)?;
         let now = self.now.get();
         if self.measure.hop {
             self.probe
@@ -70,6 +72,56 @@ where
                 .record(Metric::EndToEnd, now.saturating_sub(v.header().origin_ns));
         }
         Some(v)
+    }
+}
+
+/// A port whose every call is timed into the node's histograms: a
+/// subscriber's drains as [`Metric::Receive`], a publisher's sends as
+/// [`Metric::Send`]. Two reads of the clock (vDSO, no system call) per
+/// call, about 50 ns on this class of machine.
+pub struct CallTimed<P> {
+    inner: P,
+    probe: Probe,
+}
+
+impl<P> CallTimed<P> {
+    /// `inner`, timed with `probe`.
+    pub fn new(inner: P, probe: Probe) -> Self {
+        Self { inner, probe }
+    }
+}
+
+/// A drain of `inner`, timed as one receive call. The time includes what
+/// `older` does with the samples before the newest (nothing, on a loop
+/// that keeps up: one sample per step).
+fn timed_drain<T: Copy, S: Subscriber<T>>(
+    inner: &mut S,
+    probe: &Probe,
+    older: &mut dyn FnMut(T),
+) -> Option<T> {
+    let t0 = monotonic_ns();
+    let v = inner.drain(older);
+    probe.record(Metric::Receive, monotonic_ns().saturating_sub(t0));
+    v
+}
+
+impl<T: Copy, S: Subscriber<T>> Subscriber<T> for CallTimed<S> {
+    fn latest(&mut self) -> Option<T> {
+        self.drain(&mut |_| {})
+    }
+
+    fn drain(&mut self, older: &mut dyn FnMut(T)) -> Option<T> {
+        timed_drain(&mut self.inner, &self.probe, older)
+    }
+}
+
+impl<T: Copy, P: Publisher<T>> Publisher<T> for CallTimed<P> {
+    fn send(&mut self, sample: &T) -> Result<(), SendError> {
+        let t0 = monotonic_ns();
+        let r = self.inner.send(sample);
+        self.probe
+            .record(Metric::Send, monotonic_ns().saturating_sub(t0));
+        r
     }
 }
 
@@ -114,6 +166,34 @@ mod tests {
     use crate::ipc::IpcNode;
     use crate::msg::SensorFrame;
     use crate::port::Publisher;
+
+    /// Each drain is one receive call, empty or not, and each send one
+    /// send call; the wrapped port works as before.
+    #[test]
+    fn every_call_of_a_call_timed_port_is_one_value_of_its_metric() {
+        use crate::port::local_topic;
+        let recorder = super::super::timing::Histograms::start().unwrap();
+        let (tx, rx) = local_topic::<u32>();
+        let mut tx = CallTimed::new(tx, recorder.probe());
+        let mut rx = CallTimed::new(rx, recorder.probe());
+        tx.send(&7).unwrap();
+        tx.send(&8).unwrap();
+        assert_eq!(rx.latest(), Some(8));
+        assert_eq!(rx.latest(), None);
+        assert_eq!(rx.drain(&mut |_| {}), None);
+        let drained = recorder.finish();
+        let count = |name: &str| {
+            drained
+                .histograms
+                .iter()
+                .find(|(n, _)| *n == name)
+                .map(|(_, h)| h.len())
+        };
+        assert_eq!(count("ipc-receive"), Some(3));
+        assert_eq!(count("ipc-send"), Some(2));
+        assert_eq!(count("hop"), None, "nothing else is recorded");
+        assert_eq!(drained.dropped, 0);
+    }
 
     /// The supervisor must see every frame, so the wrappers around its
     /// subscriber pass the whole drain on, not only the newest sample.

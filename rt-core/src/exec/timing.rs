@@ -29,10 +29,16 @@ pub enum Metric {
     /// From the sensor sample's origin to this node (the actuators: to the
     /// force derived from it).
     EndToEnd = 3,
+    /// One iceoryx2 receive call of the step: a subscriber's drain of its
+    /// buffer, the empty ones included.
+    Receive = 4,
+    /// One iceoryx2 publish of the step: loan, write, send and, on a topic
+    /// that wakes its readers, the event's notification.
+    Send = 5,
 }
 
 /// Histogrammed metrics.
-const METRICS: usize = 4;
+const METRICS: usize = 6;
 
 /// The queue's tag of a gap (not a histogram: kept with its times).
 const GAP: u8 = 255;
@@ -91,6 +97,8 @@ impl Metric {
             Metric::Step => "step",
             Metric::Hop => "hop",
             Metric::EndToEnd => "end-to-end",
+            Metric::Receive => "ipc-receive",
+            Metric::Send => "ipc-send",
         }
     }
     fn from_u8(v: u8) -> Option<Self> {
@@ -99,6 +107,8 @@ impl Metric {
             Metric::Step,
             Metric::Hop,
             Metric::EndToEnd,
+            Metric::Receive,
+            Metric::Send,
         ]
         .get(v as usize)
         .copied()

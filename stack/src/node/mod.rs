@@ -551,8 +551,9 @@ type ProcessActuators<B> = ActuatorsNode<
 /// The actuators' loop, whatever the backend: woken by each command, and
 /// stepping at least every `launch.actuators-deadline-ms` without one, so
 /// their ramp to zero and their permit watchdog run on time. End to end
-/// is measured after the step, when the force derived from the sample has
-/// been applied (or, over UDP, demanded).
+/// is measured when the force derived from the sample has been applied
+/// (or, over UDP, demanded): after the drive, before the state is
+/// published.
 fn drive_actuators<B: actuators::Backend>(
     proc: &mut Proc,
     mut node: ProcessActuators<B>,
@@ -572,13 +573,14 @@ fn drive_actuators<B: actuators::Backend>(
     let mut last_origin = 0;
     proc.exec.run(schedule, |w: &Wake| {
         node.backend_mut().set_running(w.phase != Phase::Hold);
-        node.step(w.now_ns);
+        let measured = node.drive(w.now_ns);
         // Once per command (each carries its own sensor origin).
         let origin = node.command_origin_ns();
         if origin != 0 && origin != last_origin {
             last_origin = origin;
             probe.record(Metric::EndToEnd, clock.now().saturating_sub(origin));
         }
+        node.publish(w.now_ns, measured);
         lost()
     });
     proc.link = node.backend().link_counters();

@@ -36,7 +36,8 @@ pub struct NodeReport {
     pub gaps_dropped: u64,
     /// The hop this node measures, e.g. `sensors -> controller`.
     pub hop: Option<String>,
-    /// Percentiles per metric (`lateness`, `step`, `hop`, `end-to-end`).
+    /// Percentiles per metric (`lateness`, `step`, `hop`, `end-to-end`,
+    /// `ipc-receive`, `ipc-send`).
     pub timing: BTreeMap<String, Percentiles>,
     /// Allocations the 1 kHz loop made.
     pub loop_allocations: u64,
