@@ -1,7 +1,8 @@
 //! The layers ARCHITECTURE.md states, checked against the `Cargo.toml`s
 //! and the imports: crates point one way, the node crates know nothing of
-//! the runtime that steps them, and the modules of `stack` and `railsteer`
-//! form no import cycle.
+//! the runtime that steps them, the modules of `stack` and `railsteer`
+//! form no import cycle, and the default members' build compiles its
+//! dependencies with the features the workspace's test build gives them.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -47,7 +48,8 @@ fn crates_point_one_way() {
         .collect();
     let allowed = |m: &str| -> Vec<&str> {
         match m {
-            "rt-core" => vec![],
+            "workspace-hack" => vec![],
+            "rt-core" => vec!["workspace-hack"],
             "linkage" | "iolink" | "tape" => vec!["rt-core"],
             m if NODE_CRATES.contains(&m) => vec!["rt-core", "linkage", "iolink"],
             "stack" => {
@@ -281,4 +283,66 @@ fn only_the_subcommands_read_the_apps_config() {
             "the app's config assembles [{job}]"
         );
     }
+}
+
+/// Every package `cargo tree` lists, with the features it is compiled with
+/// (the union over its lines), for `args` (the workspace root's build).
+fn features_of(args: &[&str]) -> BTreeMap<String, BTreeSet<String>> {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let out = std::process::Command::new(cargo)
+        .args(["tree", "--offline", "--prefix", "none", "-f", "{p} [{f}]"])
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("cargo runs");
+    assert!(
+        out.status.success(),
+        "cargo tree {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut m: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    for line in String::from_utf8(out.stdout).unwrap().lines() {
+        // `name vX.Y.Z (path)? [f1,f2] (*)?`
+        let line = line.trim_end_matches(" (*)");
+        let Some((head, feats)) = line.rsplit_once(" [") else {
+            continue;
+        };
+        let mut words = head.split_whitespace();
+        let (Some(name), Some(version)) = (words.next(), words.next()) else {
+            continue;
+        };
+        m.entry(format!("{name} {version}")).or_default().extend(
+            feats
+                .trim_end_matches(']')
+                .split(',')
+                .filter(|f| !f.is_empty())
+                .map(str::to_string),
+        );
+    }
+    m
+}
+
+/// `cargo run --release` (the default members) and `scripts/test` (the
+/// whole workspace with its dev-dependencies) compile each dependency they
+/// share with the same features: otherwise the test build after a first
+/// run recompiles that dependency and everything above it. The remedy for
+/// a difference is a line in `workspace-hack/Cargo.toml`.
+#[test]
+fn the_release_build_and_the_test_build_compile_shared_dependencies_alike() {
+    let build = features_of(&["-e", "normal,build"]);
+    let test = features_of(&["--workspace", "-e", "normal,build,dev"]);
+    assert!(build.len() > 100, "{} packages", build.len());
+    let differ: Vec<String> = build
+        .iter()
+        .filter_map(|(p, f)| {
+            let more: Vec<&String> = test.get(p)?.difference(f).collect();
+            (!more.is_empty()).then(|| format!("{p}: {more:?}"))
+        })
+        .collect();
+    assert!(
+        differ.is_empty(),
+        "the test build adds features to what `cargo build` compiles; add them to \
+         workspace-hack/Cargo.toml:\n{}",
+        differ.join("\n")
+    );
 }
