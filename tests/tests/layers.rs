@@ -287,10 +287,13 @@ fn only_the_subcommands_read_the_apps_config() {
 
 /// Every package `cargo tree` lists, with the features it is compiled with
 /// (the union over its lines), for `args` (the workspace root's build).
+/// The key is `name version` and `host` or `target`: what build scripts
+/// and procedural macros use is compiled for the host, with features of
+/// its own.
 fn features_of(args: &[&str]) -> BTreeMap<String, BTreeSet<String>> {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let out = std::process::Command::new(cargo)
-        .args(["tree", "--offline", "--prefix", "none", "-f", "{p} [{f}]"])
+        .args(["tree", "--offline", "-f", "{p} [{f}]"])
         .args(args)
         .current_dir(root())
         .output()
@@ -301,23 +304,46 @@ fn features_of(args: &[&str]) -> BTreeMap<String, BTreeSet<String>> {
         String::from_utf8_lossy(&out.stderr)
     );
     let mut m: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    // The open ancestors of the line: (depth, whether on the host).
+    let mut open: Vec<(usize, bool)> = Vec::new();
     for line in String::from_utf8(out.stdout).unwrap().lines() {
-        // `name vX.Y.Z (path)? [f1,f2] (*)?`
-        let line = line.trim_end_matches(" (*)");
-        let Some((head, feats)) = line.rsplit_once(" [") else {
+        // The tree's indent is four columns per level, in box-drawing
+        // characters and spaces.
+        let body = line.trim_start_matches(['│', '├', '└', '─', ' ', '\u{a0}']);
+        let depth = (line.chars().count() - body.chars().count()) / 4;
+        while open.last().is_some_and(|&(d, _)| d >= depth) {
+            open.pop();
+        }
+        let parent_host = open.last().is_some_and(|&(_, h)| h);
+        if body.starts_with("[build-dependencies]") {
+            open.push((depth, true));
+            continue;
+        }
+        if body.starts_with("[dev-dependencies]") {
+            open.push((depth, parent_host));
+            continue;
+        }
+        // `name vX.Y.Z (path)? (proc-macro)? [f1,f2] (*)?`
+        let body = body.trim_end_matches(" (*)");
+        let Some((head, feats)) = body.rsplit_once(" [") else {
             continue;
         };
         let mut words = head.split_whitespace();
         let (Some(name), Some(version)) = (words.next(), words.next()) else {
             continue;
         };
-        m.entry(format!("{name} {version}")).or_default().extend(
-            feats
-                .trim_end_matches(']')
-                .split(',')
-                .filter(|f| !f.is_empty())
-                .map(str::to_string),
-        );
+        let host = parent_host || head.contains("(proc-macro)");
+        open.push((depth, host));
+        let side = if host { "host" } else { "target" };
+        m.entry(format!("{name} {version} ({side})"))
+            .or_default()
+            .extend(
+                feats
+                    .trim_end_matches(']')
+                    .split(',')
+                    .filter(|f| !f.is_empty())
+                    .map(str::to_string),
+            );
     }
     m
 }
@@ -342,7 +368,7 @@ fn the_release_build_and_the_test_build_compile_shared_dependencies_alike() {
     assert!(
         differ.is_empty(),
         "the test build adds features to what `cargo build` compiles; add them to \
-         workspace-hack/Cargo.toml:\n{}",
+         workspace-hack/Cargo.toml ([build-dependencies] for the host's):\n{}",
         differ.join("\n")
     );
 }
