@@ -1261,7 +1261,7 @@ fn a_bench_reports_what_its_histogram_files_hold_and_judges_the_loop() {
     );
     // Each crossover's margin left is its margin less the phase of the
     // verdict's delay, and the verdict is whether the worst keeps the
-    // margin asked.
+    // margin asked and the overhead check passed.
     let margins = s["phase_margin_deg"].as_array().unwrap();
     assert!(!margins.is_empty());
     let delay_s = s["delay_us"].as_f64().unwrap() * 1e-6;
@@ -1280,7 +1280,7 @@ fn a_bench_reports_what_its_histogram_files_hold_and_judges_the_loop() {
     let asked = s["min_phase_margin_deg"].as_f64().unwrap();
     assert_eq!(
         verdict == "PASS",
-        worst >= asked,
+        worst >= asked && s["overhead_check"] == "PASS",
         "worst {worst}, asked {asked}: {s}"
     );
     assert!(s["bandwidth_hz"].as_f64().unwrap() > 0.0);
