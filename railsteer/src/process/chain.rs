@@ -278,10 +278,10 @@ fn chain_role(
                     },
                     ..SensorFrame::default()
                 };
-                let t0 = monotonic_ns();
-                send(&publisher, frame, guard.is_some());
-                let _ = notifier.notify();
-                probe.record(Metric::Send, monotonic_ns().saturating_sub(t0));
+                probe.time(Metric::Send, || {
+                    send(&publisher, frame, guard.is_some());
+                    let _ = notifier.notify();
+                });
                 guard.get_or_insert_with(LoopGuard::enter);
             });
             drop(guard);
@@ -339,8 +339,7 @@ fn chain_role(
                 // The newest sample's stamps (the stack's subscribers keep
                 // the newest too).
                 let mut newest: Option<Header> = None;
-                let t0 = monotonic_ns();
-                match &subscriber {
+                probe.time(Metric::Receive, || match &subscriber {
                     Either::Frame(s) => {
                         while let Ok(Some(x)) = s.receive() {
                             newest = Some(x.header);
@@ -351,8 +350,7 @@ fn chain_role(
                             newest = Some(x.header);
                         }
                     }
-                }
-                probe.record(Metric::Receive, monotonic_ns().saturating_sub(t0));
+                });
                 let Some(h) = newest else {
                     continue;
                 };
@@ -368,10 +366,10 @@ fn chain_role(
                         },
                         ..ControlCommand::default()
                     };
-                    let t0 = monotonic_ns();
-                    send(publisher, c, guard.is_some());
-                    let _ = notifier.notify();
-                    probe.record(Metric::Send, monotonic_ns().saturating_sub(t0));
+                    probe.time(Metric::Send, || {
+                        send(publisher, c, guard.is_some());
+                        let _ = notifier.notify();
+                    });
                 } else {
                     probe.record(Metric::EndToEnd, monotonic_ns().saturating_sub(h.origin_ns));
                 }

@@ -2,7 +2,6 @@
 //! samples it hands over, ports that time each of their iceoryx2 calls,
 //! and a subscriber shared by a loop and its node.
 
-use super::clock::monotonic_ns;
 use super::timing::{Metric, Probe};
 use crate::ipc::{IpcSubscriber, ZeroCopySend};
 use crate::msg::Stamped;
@@ -77,8 +76,7 @@ where
 
 /// A port whose every call is timed into the node's histograms: a
 /// subscriber's drains as [`Metric::Receive`], a publisher's sends as
-/// [`Metric::Send`]. Two reads of the clock (vDSO, no system call) per
-/// call, about 50 ns on this class of machine.
+/// [`Metric::Send`] (see [`Probe::time`]).
 pub struct CallTimed<P> {
     inner: P,
     probe: Probe,
@@ -99,10 +97,7 @@ fn timed_drain<T: Copy, S: Subscriber<T>>(
     probe: &Probe,
     older: &mut dyn FnMut(T),
 ) -> Option<T> {
-    let t0 = monotonic_ns();
-    let v = inner.drain(older);
-    probe.record(Metric::Receive, monotonic_ns().saturating_sub(t0));
-    v
+    probe.time(Metric::Receive, || inner.drain(older))
 }
 
 impl<T: Copy, S: Subscriber<T>> Subscriber<T> for CallTimed<S> {
@@ -117,11 +112,7 @@ impl<T: Copy, S: Subscriber<T>> Subscriber<T> for CallTimed<S> {
 
 impl<T: Copy, P: Publisher<T>> Publisher<T> for CallTimed<P> {
     fn send(&mut self, sample: &T) -> Result<(), SendError> {
-        let t0 = monotonic_ns();
-        let r = self.inner.send(sample);
-        self.probe
-            .record(Metric::Send, monotonic_ns().saturating_sub(t0));
-        r
+        self.probe.time(Metric::Send, || self.inner.send(sample))
     }
 }
 

@@ -145,6 +145,15 @@ impl Probe {
         });
     }
 
+    /// Runs `f` and records how long it took as `metric`: two reads of
+    /// the monotonic clock (vDSO, no system call) around it.
+    pub fn time<R>(&self, metric: Metric, f: impl FnOnce() -> R) -> R {
+        let t0 = super::clock::monotonic_ns();
+        let r = f();
+        self.record(metric, super::clock::monotonic_ns().saturating_sub(t0));
+        r
+    }
+
     /// Records a gap in the node's steps (see [`Gap`]).
     pub fn gap(&self, gap: Gap) {
         self.push(Sample {
