@@ -14,7 +14,7 @@ use std::time::Duration;
 
 mod common;
 use common::{
-    every_sample_recorded, leftovers, pause, processes, replay, same_physics, short_curve,
+    every_sample_recorded, exited, leftovers, pause, processes, replay, same_physics, short_curve,
     spoiled_by_host, tmux, tmux_session, unless_spoiled,
 };
 
@@ -764,6 +764,14 @@ fn a_launcher_killed_with_sigkill_leaves_no_process_and_no_shared_memory() {
     assert!(!leftovers(&p).is_empty(), "the run lives in /dev/shm");
     child.kill().unwrap();
     child.wait().unwrap();
+    // What the nodes say on their way out (they share the launcher's
+    // stderr), to show with a failure; it ends when the last one exits.
+    let mut stderr = child.stderr.take().unwrap();
+    let said = std::thread::spawn(move || {
+        let mut text = String::new();
+        let _ = std::io::Read::read_to_string(&mut stderr, &mut text);
+        text
+    });
     // The children get the parent-death signal, stop and clean up; give
     // them time (not asserted: only the end state is).
     for _ in 0..1000 {
@@ -772,8 +780,14 @@ fn a_launcher_killed_with_sigkill_leaves_no_process_and_no_shared_memory() {
         }
         pause(Duration::from_millis(10));
     }
-    assert_eq!(processes(&p), Vec::<String>::new());
-    assert_eq!(leftovers(&p), Vec::<String>::new());
+    let left = (processes(&p), leftovers(&p));
+    let said = if left.0.is_empty() {
+        said.join().unwrap()
+    } else {
+        "(a node still runs)".into()
+    };
+    assert_eq!(left.0, Vec::<String>::new(), "{said}");
+    assert_eq!(left.1, Vec::<String>::new(), "{said}");
     // The recording of the killed run reads up to its last complete chunk.
     let tape = stack::recording::read(&run_dir(tmp.path()).join("recording.mcap")).unwrap();
     assert!(tape.truncated.is_some());
@@ -885,18 +899,25 @@ fn a_launch_removes_what_a_run_killed_all_at_once_left_behind() {
     assert!(all.status().unwrap().success());
     child.kill().unwrap();
     child.wait().unwrap();
+    // Until every node has finished dying: a node whose memory is freed
+    // but not yet its files still holds its iceoryx2 liveness lock, and a
+    // launch then rightly counts it alive and leaves its run alone.
     for _ in 0..500 {
-        if processes(stale).is_empty() {
+        if pids.iter().all(|&pid| exited(pid)) {
             break;
         }
         pause(Duration::from_millis(10));
     }
+    let dying: Vec<_> = pids.iter().filter(|&&pid| !exited(pid)).collect();
+    assert!(dying.is_empty(), "still exiting after 5 s: {dying:?}");
+    assert_eq!(processes(stale), Vec::<String>::new());
     assert!(!leftovers(stale).is_empty(), "the dead run left its files");
     // The next launch, with a prefix of its own, removes them first.
     let next = tempfile::tempdir().unwrap();
     let (o, _) = finish(start(next.path(), &config(next.path(), &prefix("nx"), 1.0)));
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(leftovers(stale), Vec::<String>::new());
+    let said = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{said}");
+    assert_eq!(leftovers(stale), Vec::<String>::new(), "{said}");
 }
 
 /// Runs the short scenario for `duration_s` with the fault plan `plan`.

@@ -9,6 +9,7 @@
 
 use crate::msg::Stamped;
 use crate::port::{Publisher, SendError, Subscriber};
+use iceoryx2::node::NodeView as _;
 /// The trait every IPC payload implements (re-exported for the generic code
 /// of process mode).
 pub use iceoryx2::prelude::ZeroCopySend;
@@ -78,11 +79,20 @@ pub fn remove_domain_leftovers(prefix: &str) -> Result<bool, IpcError> {
 
 /// How many nodes of prefix `prefix` are alive (their process runs).
 pub fn alive_nodes(prefix: &str) -> Result<usize, IpcError> {
+    live_nodes(prefix).map(|v| v.len())
+}
+
+/// The nodes of prefix `prefix` that are alive: each one's name and the
+/// pid of its process, as iceoryx2 recorded them (`?` and 0 where it
+/// could not read them).
+pub fn live_nodes(prefix: &str) -> Result<Vec<(String, i32)>, IpcError> {
     let config = config_for(prefix)?;
-    let mut alive = 0usize;
+    let mut alive = Vec::new();
     Node::<ipc::Service>::list(&config, |state| {
-        if let NodeState::Alive(_) = state {
-            alive += 1;
+        if let NodeState::Alive(view) = state {
+            alive.push(view.details().as_ref().map_or(("?".into(), 0), |d| {
+                (d.name().to_string(), d.process_id().value())
+            }));
         }
         CallbackProgression::Continue
     })

@@ -101,6 +101,7 @@ pub fn run(args: &ChainArgs) -> anyhow::Result<i32> {
         Some(rt_core::exec::domain::DomainLease::join(
             &args.dir,
             &args.prefix,
+            Some(args.parent_pid),
         )?)
     };
     let result = run_inner(args);

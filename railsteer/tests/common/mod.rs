@@ -37,6 +37,20 @@ pub fn leftovers(prefix: &str) -> Vec<String> {
     found
 }
 
+/// Whether process `pid` has finished exiting: gone, or a zombie. A
+/// killed process's command line reads empty as soon as the kernel has
+/// freed its memory, but it still holds its files and their locks (an
+/// iceoryx2 node's liveness lock among them) until it is a zombie.
+pub fn exited(pid: i32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        // The state follows the parenthesised command name.
+        Ok(stat) => stat
+            .rsplit_once(") ")
+            .is_some_and(|(_, rest)| rest.starts_with('Z') || rest.starts_with('X')),
+        Err(_) => true,
+    }
+}
+
 /// Processes whose command line mentions `prefix`.
 pub fn processes(prefix: &str) -> Vec<String> {
     let mut found = Vec::new();

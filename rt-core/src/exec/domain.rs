@@ -10,21 +10,41 @@
 //! a process that dies, so this holds when the launcher is killed with
 //! SIGKILL: its children get the parent-death signal, leave in order, and
 //! the last of them cleans up.
+//!
+//! One catch: the parent-death signal comes when the thread that started
+//! the child exits, and a process killed with SIGKILL ends its threads one
+//! by one; its files (its share of the lock among them) close only with
+//! the last. Until then the children's parent is still the dying process
+//! (its main thread a zombie). Nodes at real-time priority stop within
+//! milliseconds, ahead of the launcher's threads at normal priority, so
+//! they can all find its share still held, each conclude that it is not
+//! the last, and leave the run's files behind (seen now and then in the
+//! launch tests: all five nodes refused). So a process whose parent is
+//! exiting or gone keeps trying for a while: the rest of the run is on
+//! its way out too.
 
 use nix::fcntl::{Flock, FlockArg};
 use std::fs::File;
 use std::path::{Path, PathBuf};
+
+/// How long a process whose parent is gone keeps trying to be the last
+/// one out: the others' orderly stop (the launcher gives its nodes
+/// `launch.stop-timeout-s`, 2 s by default, for the same) with room.
+const ORPHAN_RETRY_NS: u64 = 5_000_000_000;
 
 /// A process's share in a run's iceoryx2 domain.
 pub struct DomainLease {
     lock: Flock<File>,
     path: PathBuf,
     prefix: String,
+    parent_pid: Option<u32>,
 }
 
 impl DomainLease {
-    /// Takes a share of the domain `prefix` whose lock lives in `dir`.
-    pub fn join(dir: &Path, prefix: &str) -> anyhow::Result<Self> {
+    /// Takes a share of the domain `prefix` whose lock lives in `dir`;
+    /// `parent_pid` is the process of the run that started this one (the
+    /// launcher of a node), if any.
+    pub fn join(dir: &Path, prefix: &str, parent_pid: Option<u32>) -> anyhow::Result<Self> {
         let path = dir.join(".domain.lock");
         let file = std::fs::OpenOptions::new()
             .create(true)
@@ -38,6 +58,7 @@ impl DomainLease {
             lock,
             path,
             prefix: prefix.to_string(),
+            parent_pid,
         })
     }
 
@@ -45,19 +66,47 @@ impl DomainLease {
     /// leftovers and the lock file. Call it after the process's iceoryx2
     /// node is dropped. Returns whether this process was the last.
     pub fn leave(self) -> bool {
-        let Ok(file) = self.lock.unlock() else {
+        let Ok(mut file) = self.lock.unlock() else {
             return false;
         };
-        match Flock::lock(file, FlockArg::LockExclusiveNonblock) {
-            Ok(exclusive) => {
-                if let Err(e) = crate::ipc::remove_domain_leftovers(&self.prefix) {
-                    tracing::warn!("cleaning iceoryx2 prefix `{}`: {e}", self.prefix);
+        let orphaned = || {
+            self.parent_pid
+                .is_some_and(|p| nix::unistd::getppid().as_raw() as u32 != p || exiting(p))
+        };
+        let mut deadline = None;
+        loop {
+            match Flock::lock(file, FlockArg::LockExclusiveNonblock) {
+                Ok(exclusive) => {
+                    if let Err(e) = crate::ipc::remove_domain_leftovers(&self.prefix) {
+                        tracing::warn!("cleaning iceoryx2 prefix `{}`: {e}", self.prefix);
+                    }
+                    let _ = std::fs::remove_file(&self.path);
+                    drop(exclusive);
+                    return true;
                 }
-                let _ = std::fs::remove_file(&self.path);
-                drop(exclusive);
-                true
+                Err((back, _)) if orphaned() => {
+                    let now = super::clock::monotonic_ns();
+                    let end = *deadline.get_or_insert(now + ORPHAN_RETRY_NS);
+                    if now >= end {
+                        return false;
+                    }
+                    file = back;
+                    super::clock::sleep_until(now + 2_000_000);
+                }
+                Err(_) => return false,
             }
-            Err(_) => false,
         }
     }
+}
+
+/// Whether process `pid`, still our parent, is on its way out: its main
+/// thread has exited (a zombie, while its other threads may still run;
+/// our launchers start their children from the main thread, which ends
+/// only with the process). Unreadable: not known to be, so no.
+fn exiting(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|stat| {
+        // The state follows the parenthesised command name.
+        stat.rsplit_once(") ")
+            .is_some_and(|(_, rest)| rest.starts_with('Z') || rest.starts_with('X'))
+    })
 }

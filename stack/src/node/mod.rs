@@ -150,7 +150,8 @@ pub fn run(args: &NodeArgs) -> anyhow::Result<i32> {
         bail!("the launcher (pid {}) is gone", args.launcher_pid);
     }
     let stop = rt_core::exec::stop_flag()?;
-    let lease = rt_core::exec::domain::DomainLease::join(&args.dir, &args.prefix)?;
+    let lease =
+        rt_core::exec::domain::DomainLease::join(&args.dir, &args.prefix, Some(args.launcher_pid))?;
     let result = run_inner(args, stop);
     // Every port and the node are dropped by now.
     lease.leave();

@@ -254,7 +254,7 @@ pub fn launch(opts: LaunchOptions) -> anyhow::Result<LaunchOutcome> {
         None => None,
     };
     let plan = plan.map(|(faults, _)| faults).unwrap_or_default();
-    let lease = DomainLease::join(&dir, &prefix)?;
+    let lease = DomainLease::join(&dir, &prefix, None)?;
     let result = run_launch(
         &cfg,
         &opts,

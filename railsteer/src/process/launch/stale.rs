@@ -32,12 +32,24 @@ pub(super) fn generated_prefixes_in_shm() -> Vec<String> {
 /// and which has no live node.
 pub(super) fn remove_stale_runs() {
     for prefix in generated_prefixes_in_shm() {
-        if rt_core::ipc::alive_nodes(&prefix) == Ok(0) {
-            match rt_core::ipc::remove_domain_leftovers(&prefix) {
+        match rt_core::ipc::live_nodes(&prefix) {
+            Ok(live) if live.is_empty() => match rt_core::ipc::remove_domain_leftovers(&prefix) {
                 Ok(true) => tracing::info!("removed stale iceoryx2 resources of `{prefix}`"),
                 Ok(false) => {}
                 Err(e) => tracing::warn!("cannot remove stale `{prefix}`: {e}"),
+            },
+            Ok(live) => {
+                let named: Vec<String> = live
+                    .iter()
+                    .map(|(name, pid)| format!("`{name}` (pid {pid})"))
+                    .collect();
+                tracing::info!(
+                    "leaving `{prefix}` alone: its launcher is gone, but iceoryx2 counts its \
+                     node(s) {} alive",
+                    named.join(", ")
+                );
             }
+            Err(e) => tracing::warn!("cannot tell whether `{prefix}` still runs: {e}"),
         }
     }
 }
