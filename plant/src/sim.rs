@@ -94,7 +94,6 @@ impl Plant {
         let t0 = self.time_ns() as f64 * 1e-9;
         let tick_s = self.tick_ns as f64 * 1e-9;
         let h = tick_s / self.substeps as f64;
-        let mut g0 = self.geometry;
         for k in 0..self.substeps {
             let t = t0 + k as f64 * h;
             let gm = self
@@ -102,15 +101,16 @@ impl Plant {
                 .geometry(&self.track, self.position_at(t + h / 2.0));
             let g1 = self.vehicle.geometry(&self.track, self.position_at(t + h));
             let v = &self.vehicle;
-            let k1 = v.derivatives(&self.x, &g0, torque_n_m);
+            // The stage's start is the geometry now, kept from the last one's
+            // end.
+            let k1 = v.derivatives(&self.x, &self.geometry, torque_n_m);
             let k2 = v.derivatives(&(self.x + k1 * (h / 2.0)), &gm, torque_n_m);
             let k3 = v.derivatives(&(self.x + k2 * (h / 2.0)), &gm, torque_n_m);
             let k4 = v.derivatives(&(self.x + k3 * h), &g1, torque_n_m);
             self.x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
-            g0 = g1;
+            self.geometry = g1;
         }
         self.ticks += 1;
-        self.geometry = g0;
     }
 
     /// Contact state of every wheelset now.

@@ -136,9 +136,12 @@ struct Segment {
     kappa0: f64,
     kappa1: f64,
     cant0: f64,
-    cant1: f64,
     k1_0: f64,
     k2_0: f64,
+    /// d(curvature)/ds and d(cant)/ds, worked out once here rather than at
+    /// every lookup (the same division, so the same numbers).
+    slope: f64,
+    cant_slope: f64,
 }
 
 /// The track: resolved segments with their integrals.
@@ -219,15 +222,17 @@ impl Track {
                     }
                 }
             };
+            let length = spec.length_m();
             let seg = Segment {
                 s0: s,
-                length: spec.length_m(),
+                length,
                 kappa0,
                 kappa1,
                 cant0,
-                cant1,
                 k1_0: k1,
                 k2_0: k2,
+                slope: (kappa1 - kappa0) / length,
+                cant_slope: (cant1 - cant0) / length,
             };
             let end = seg.at(s + seg.length);
             k1 = end.k1;
@@ -348,8 +353,7 @@ impl Track {
 impl Segment {
     fn at(&self, s: f64) -> TrackPoint {
         let u = s - self.s0;
-        let slope = (self.kappa1 - self.kappa0) / self.length;
-        let cant_slope = (self.cant1 - self.cant0) / self.length;
+        let (slope, cant_slope) = (self.slope, self.cant_slope);
         TrackPoint {
             s_m: s,
             curvature_1pm: self.kappa0 + slope * u,
