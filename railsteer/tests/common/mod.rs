@@ -42,13 +42,7 @@ pub fn leftovers(prefix: &str) -> Vec<String> {
 /// freed its memory, but it still holds its files and their locks (an
 /// iceoryx2 node's liveness lock among them) until it is a zombie.
 pub fn exited(pid: i32) -> bool {
-    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
-        // The state follows the parenthesised command name.
-        Ok(stat) => stat
-            .rsplit_once(") ")
-            .is_some_and(|(_, rest)| rest.starts_with('Z') || rest.starts_with('X')),
-        Err(_) => true,
-    }
+    rt_core::exec::domain::process_state(pid as u32).is_none_or(|c| c == 'Z' || c == 'X')
 }
 
 /// Processes whose command line mentions `prefix`.

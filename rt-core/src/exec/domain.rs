@@ -104,9 +104,46 @@ impl DomainLease {
 /// our launchers start their children from the main thread, which ends
 /// only with the process). Unreadable: not known to be, so no.
 fn exiting(pid: u32) -> bool {
-    std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|stat| {
-        // The state follows the parenthesised command name.
-        stat.rsplit_once(") ")
-            .is_some_and(|(_, rest)| rest.starts_with('Z') || rest.starts_with('X'))
-    })
+    process_state(pid).is_some_and(|c| c == 'Z' || c == 'X')
+}
+
+/// The kernel's one-letter state of process `pid` (`R`, `S`, `Z` for a
+/// zombie, ...), from `/proc/<pid>/stat`; `None` when there is no such
+/// process (or /proc cannot be read).
+pub fn process_state(pid: u32) -> Option<char> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // The state follows the parenthesised command name, which may itself
+    // hold spaces and parentheses.
+    stat.rsplit_once(") ")?.1.chars().next()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// This process lives (its main thread, whose state /proc gives, runs
+    /// or waits for this test), a pid above the kernel's limit has no
+    /// state, and a child that has exited and is not yet reaped is a
+    /// zombie.
+    #[test]
+    fn process_state_reads_running_missing_and_zombie() {
+        let me = process_state(std::process::id());
+        assert!(matches!(me, Some('R' | 'S')), "{me:?}");
+        assert!(!exiting(std::process::id()));
+        assert_eq!(process_state(99_999_999), None);
+        let mut child = std::process::Command::new("true").spawn().unwrap();
+        let pid = child.id();
+        let mut state = process_state(pid);
+        for _ in 0..2000 {
+            if state == Some('Z') {
+                break;
+            }
+            super::super::clock::sleep_until(super::super::clock::monotonic_ns() + 1_000_000);
+            state = process_state(pid);
+        }
+        assert_eq!(state, Some('Z'));
+        assert!(exiting(pid));
+        child.wait().unwrap();
+        assert_eq!(process_state(pid), None);
+    }
 }
