@@ -14,8 +14,8 @@ use std::time::Duration;
 
 mod common;
 use common::{
-    every_sample_recorded, exited, leftovers, pause, processes, replay, same_physics, short_curve,
-    spoiled_by_host, tmux, tmux_session, unless_spoiled,
+    every_sample_recorded, exited, iceoryx2_nodes_held, leftovers, pause, processes, replay,
+    same_physics, short_curve, spoiled_by_host, tmux, tmux_session, unless_spoiled,
 };
 
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
@@ -762,6 +762,14 @@ fn a_launcher_killed_with_sigkill_leaves_no_process_and_no_shared_memory() {
     pid_once_running(tmp.path(), "plant", Duration::from_millis(500));
     assert_eq!(processes(&p).len(), 6, "launcher and five nodes run");
     assert!(!leftovers(&p).is_empty(), "the run lives in /dev/shm");
+    // Each node holds its own iceoryx2 node's files, none of the
+    // launcher's (iceoryx2 opens them without close-on-exec: before, every
+    // node held the launcher's and its recorder's too).
+    for node in ["plant", "sensors", "supervisor", "actuators", "controller"] {
+        let pid = pid_once_running(tmp.path(), node, Duration::ZERO);
+        let held = iceoryx2_nodes_held(pid);
+        assert_eq!(held.len(), 1, "{node} holds the files of nodes {held:?}");
+    }
     child.kill().unwrap();
     child.wait().unwrap();
     // What the nodes say on their way out (they share the launcher's
@@ -899,9 +907,11 @@ fn a_launch_removes_what_a_run_killed_all_at_once_left_behind() {
     assert!(all.status().unwrap().success());
     child.kill().unwrap();
     child.wait().unwrap();
-    // Until every node has finished dying: a node whose memory is freed
-    // but not yet its files still holds its iceoryx2 liveness lock, and a
-    // launch then rightly counts it alive and leaves its run alone.
+    // Until every node has finished dying: a node whose main thread is a
+    // zombie, or whose memory is freed, can still hold its files in its
+    // other threads, its iceoryx2 liveness lock among them, and a launch
+    // then rightly counts it alive and leaves its run alone (seen: three
+    // killed nodes counted alive).
     for _ in 0..500 {
         if pids.iter().all(|&pid| exited(pid)) {
             break;

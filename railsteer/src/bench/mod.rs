@@ -233,7 +233,7 @@ fn baseline_round(
     let end = start + (duration_s * 1e9) as u64;
     let mut children = Vec::new();
     for (role, rt_of, name) in procs {
-        let child = Command::new(&exe)
+        let child = rt_core::exec::domain::without_inherited_fds(&mut Command::new(&exe))
             .arg("bench-node")
             .arg(role.name())
             .arg("--config")

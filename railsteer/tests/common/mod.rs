@@ -37,12 +37,34 @@ pub fn leftovers(prefix: &str) -> Vec<String> {
     found
 }
 
-/// Whether process `pid` has finished exiting: gone, or a zombie. A
-/// killed process's command line reads empty as soon as the kernel has
-/// freed its memory, but it still holds its files and their locks (an
-/// iceoryx2 node's liveness lock among them) until it is a zombie.
+/// Whether process `pid` has finished exiting: gone, or a zombie with no
+/// thread left. A killed process's command line reads empty as soon as
+/// the kernel has freed its memory, and its main thread can be a zombie
+/// while its other threads still hold its files and their locks (an
+/// iceoryx2 node's liveness lock among them).
 pub fn exited(pid: i32) -> bool {
-    rt_core::exec::domain::process_state(pid as u32).is_none_or(|c| c == 'Z' || c == 'X')
+    rt_core::exec::domain::process_state(pid as u32).is_none_or(|p| p.finished())
+}
+
+/// The iceoryx2 nodes whose files process `pid` holds open (their
+/// folders under /tmp/iceoryx2/nodes).
+pub fn iceoryx2_nodes_held(pid: i32) -> std::collections::BTreeSet<String> {
+    let mut held = std::collections::BTreeSet::new();
+    for e in std::fs::read_dir(format!("/proc/{pid}/fd"))
+        .into_iter()
+        .flatten()
+        .flatten()
+    {
+        if let Ok(target) = std::fs::read_link(e.path()) {
+            let t = target.to_string_lossy();
+            if let Some(rest) = t.strip_prefix("/tmp/iceoryx2/nodes/") {
+                if let Some((node, _)) = rest.split_once('/') {
+                    held.insert(node.to_string());
+                }
+            }
+        }
+    }
+    held
 }
 
 /// Processes whose command line mentions `prefix`.

@@ -99,22 +99,76 @@ impl DomainLease {
     }
 }
 
+/// Makes `cmd`'s child start with only its standard streams open.
+///
+/// iceoryx2 opens its files without close-on-exec, so a child would
+/// otherwise hold whatever its parent had open for as long as it lives
+/// (every node held the files of the launcher's two iceoryx2 nodes, their
+/// ports and shared memory). Between fork and exec the
+/// child closes every descriptor from 3 up (`close_range`, Linux 5.9; on
+/// an older kernel it keeps them, as before).
+pub fn without_inherited_fds(cmd: &mut std::process::Command) -> &mut std::process::Command {
+    use std::os::unix::process::CommandExt as _;
+    // SAFETY: the hook runs in the child between fork and exec, where
+    // only async-signal-safe calls are allowed: it makes one system call
+    // and touches no memory. The standard streams (0-2) are set up before
+    // it and stay.
+    #[allow(unsafe_code)]
+    unsafe {
+        cmd.pre_exec(|| {
+            nix::libc::syscall(nix::libc::SYS_close_range, 3u32, u32::MAX, 0u32);
+            Ok(())
+        })
+    }
+}
+
 /// Whether process `pid`, still our parent, is on its way out: its main
 /// thread has exited (a zombie, while its other threads may still run;
 /// our launchers start their children from the main thread, which ends
 /// only with the process). Unreadable: not known to be, so no.
 fn exiting(pid: u32) -> bool {
-    process_state(pid).is_some_and(|c| c == 'Z' || c == 'X')
+    process_state(pid).is_some_and(|p| p.zombie())
 }
 
-/// The kernel's one-letter state of process `pid` (`R`, `S`, `Z` for a
-/// zombie, ...), from `/proc/<pid>/stat`; `None` when there is no such
-/// process (or /proc cannot be read).
-pub fn process_state(pid: u32) -> Option<char> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    // The state follows the parenthesised command name, which may itself
-    // hold spaces and parentheses.
-    stat.rsplit_once(") ")?.1.chars().next()
+/// What /proc says of a process: its main thread's one-letter state and
+/// how many of its threads are left.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ProcessState {
+    /// `R`, `S`, ..., `Z` for a zombie: the state of the main thread.
+    pub state: char,
+    /// Threads not yet gone, the main thread counted even as a zombie.
+    pub threads: u32,
+}
+
+impl ProcessState {
+    /// Whether the main thread has exited.
+    pub fn zombie(&self) -> bool {
+        matches!(self.state, 'Z' | 'X')
+    }
+
+    /// Whether the whole process has exited: its main thread a zombie
+    /// and no other thread left. Its files, and the locks on them, are
+    /// closed only then: a process whose main thread is a zombie can
+    /// still hold them in its other threads.
+    pub fn finished(&self) -> bool {
+        self.zombie() && self.threads <= 1
+    }
+}
+
+/// The state of process `pid` (from `/proc/<pid>/status`); `None` when
+/// there is no such process (or /proc cannot be read).
+pub fn process_state(pid: u32) -> Option<ProcessState> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let field = |name: &str| {
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix(name))
+            .map(str::trim)
+    };
+    Some(ProcessState {
+        state: field("State:")?.chars().next()?,
+        threads: field("Threads:")?.parse().ok()?,
+    })
 }
 
 #[cfg(test)]
@@ -122,26 +176,28 @@ mod tests {
     use super::*;
 
     /// This process lives (its main thread, whose state /proc gives, runs
-    /// or waits for this test), a pid above the kernel's limit has no
-    /// state, and a child that has exited and is not yet reaped is a
-    /// zombie.
+    /// or waits for this test) with this thread and more, a pid above the
+    /// kernel's limit has no state, and a child that has exited and is
+    /// not yet reaped is a finished zombie.
     #[test]
     fn process_state_reads_running_missing_and_zombie() {
-        let me = process_state(std::process::id());
-        assert!(matches!(me, Some('R' | 'S')), "{me:?}");
+        let me = process_state(std::process::id()).unwrap();
+        assert!(matches!(me.state, 'R' | 'S'), "{me:?}");
+        assert!(me.threads >= 2 && !me.zombie() && !me.finished(), "{me:?}");
         assert!(!exiting(std::process::id()));
         assert_eq!(process_state(99_999_999), None);
         let mut child = std::process::Command::new("true").spawn().unwrap();
         let pid = child.id();
         let mut state = process_state(pid);
         for _ in 0..2000 {
-            if state == Some('Z') {
+            if state.is_some_and(|s| s.zombie()) {
                 break;
             }
             super::super::clock::sleep_until(super::super::clock::monotonic_ns() + 1_000_000);
             state = process_state(pid);
         }
-        assert_eq!(state, Some('Z'));
+        let state = state.unwrap();
+        assert!(state.zombie() && state.finished(), "{state:?}");
         assert!(exiting(pid));
         child.wait().unwrap();
         assert_eq!(process_state(pid), None);

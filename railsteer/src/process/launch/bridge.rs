@@ -96,7 +96,7 @@ impl Bridge {
     pub fn start(cfg: &Config, dir: &Path, epoch: u64) -> anyhow::Result<Self> {
         let bin = crate::remote::binary()?;
         let _ = std::fs::remove_file(dir.join(READY));
-        let mut child = Command::new(&bin)
+        let mut child = rt_core::exec::domain::without_inherited_fds(&mut Command::new(&bin))
             .arg("bridge")
             .arg("--run")
             .arg(dir)

@@ -36,7 +36,7 @@ pub(super) fn spawn_peer(
     dir: &Path,
     epoch: u64,
 ) -> anyhow::Result<Child> {
-    Command::new(exe)
+    rt_core::exec::domain::without_inherited_fds(&mut Command::new(exe))
         .arg("hil-peer")
         .arg("--config")
         .arg(config_path)

@@ -50,7 +50,7 @@ impl Load {
         std::fs::create_dir_all(&temp).with_context(|| format!("creating {}", temp.display()))?;
         let cpus = std::thread::available_parallelism().map_or(2, |n| n.get());
         let args = arguments(cpus, &temp, duration_s.ceil() as u64 + 60);
-        let child = Command::new("setpriv")
+        let child = rt_core::exec::domain::without_inherited_fds(&mut Command::new("setpriv"))
             .args(["--pdeathsig", "KILL", "--", "stress-ng"])
             .args(&args)
             .stdin(Stdio::null())

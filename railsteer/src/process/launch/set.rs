@@ -76,7 +76,7 @@ impl ProcessSet<'_> {
         if let Some(p) = c.plan_path {
             cmd.arg("--faults").arg(p);
         }
-        let child = cmd
+        let child = rt_core::exec::domain::without_inherited_fds(&mut cmd)
             .arg("--config")
             .arg(c.config_path)
             .arg("--prefix")

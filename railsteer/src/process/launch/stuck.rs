@@ -92,7 +92,7 @@ impl Task {
 
 fn gdb_backtraces(pid: u32) -> String {
     let out = std::env::temp_dir().join(format!("railsteer-stuck-{pid}.txt"));
-    let spawned = Command::new("gdb")
+    let spawned = rt_core::exec::domain::without_inherited_fds(&mut Command::new("gdb"))
         .args(["-p", &pid.to_string(), "-batch", "-nx", "-q"])
         .args(["-ex", "set pagination off", "-ex", "thread apply all bt"])
         .stdin(Stdio::null())
