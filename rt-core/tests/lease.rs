@@ -129,9 +129,8 @@ fn child(dir: &Path) {
         std::thread::sleep(Duration::from_millis(1));
     }
     let last = lease.leave();
-    std::fs::write(
-        dir.join("child.result"),
-        if last { "last" } else { "not last" },
-    )
-    .unwrap();
+    // Whole or not at all: the driver reads it as soon as it exists.
+    let partial = dir.join("child.result.part");
+    std::fs::write(&partial, if last { "last" } else { "not last" }).unwrap();
+    std::fs::rename(&partial, dir.join("child.result")).unwrap();
 }

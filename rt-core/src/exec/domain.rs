@@ -104,9 +104,9 @@ impl DomainLease {
 /// iceoryx2 opens its files without close-on-exec, so a child would
 /// otherwise hold whatever its parent had open for as long as it lives
 /// (every node held the files of the launcher's two iceoryx2 nodes, their
-/// ports and shared memory). Between fork and exec the
-/// child closes every descriptor from 3 up (`close_range`, Linux 5.9; on
-/// an older kernel it keeps them, as before).
+/// ports and shared memory). Between fork and exec the child closes every
+/// descriptor from 3 up (`close_range`, Linux 5.9; on an older kernel it
+/// keeps them, as before).
 pub fn without_inherited_fds(cmd: &mut std::process::Command) -> &mut std::process::Command {
     use std::os::unix::process::CommandExt as _;
     // SAFETY: the hook runs in the child between fork and exec, where
