@@ -302,16 +302,20 @@ fn judge(
         _ => None,
     };
     let reaction_ms = passive_s.map(|p| ((p - onset_s) * 1e3).max(0.0));
-    // As in the simulation campaign: a sample, then the forces at the
-    // onset down the drives' rate limit.
-    let onset_force_n = after.first().and_then(|r| r.active).map_or(0.0, |a| {
-        wheelsets
-            .iter()
-            .map(|&w| a.wheelsets[w].force_n.abs())
-            .fold(0.0, f64::max)
-    });
-    let reaction_floor_ms = cfg.run.tick_us as f64 * 1e-3
-        + onset_force_n / cfg.actuators.force_rate_limit_n_per_s * 1e3;
+    // As in the simulation campaign: a sample, then the forces of that
+    // sample down the drives' rate limit.
+    let seen_force_n = after
+        .iter()
+        .find(|r| r.t_s >= onset_s + tick_s - 1e-9)
+        .and_then(|r| r.active)
+        .map_or(0.0, |a| {
+            wheelsets
+                .iter()
+                .map(|&w| a.wheelsets[w].force_n.abs())
+                .fold(0.0, f64::max)
+        });
+    let reaction_floor_ms =
+        cfg.run.tick_us as f64 * 1e-3 + seen_force_n / cfg.actuators.force_rate_limit_n_per_s * 1e3;
     let latent = detected_s.is_none()
         && matches!(
             kind,

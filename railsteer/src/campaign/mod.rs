@@ -135,8 +135,8 @@ pub struct CaseReport {
     /// first (a map offset, a command fault on a zero command).
     pub reaction_ms: Option<f64>,
     /// The soonest any reaction could have ended in passive: one sample to
-    /// see the fault, then the drives' forces at the onset down their rate
-    /// limit.
+    /// see the fault, then the drives' forces at that sample (the fault
+    /// still acting on them: a runaway pushes on) down their rate limit.
     pub reaction_floor_ms: f64,
     /// Half the fault tolerance time is shorter than `reaction_floor_ms`:
     /// no supervisor can meet the half-FTTI rule here (the case fails, and

@@ -50,9 +50,9 @@ struct Probe {
     effect_tick: Option<u64>,
     /// The first hazard after the onset.
     hazard: HazardWatch,
-    /// The forces applied in the onset's tick: what the drives must bring
-    /// to zero, at best, to be passive.
-    onset_applied_n: Option<[f64; WHEELSETS]>,
+    /// The forces applied in every tick from the onset's on: what the
+    /// drives must bring to zero, at best, to be passive.
+    applied_since_onset_n: Vec<[f64; WHEELSETS]>,
     /// The supervisor's reaction taken out: from the onset every permit
     /// grants every actuator, whatever the supervisor found.
     no_reaction: bool,
@@ -140,8 +140,8 @@ impl Hooks for Probe {
     }
     fn applied(&mut self, tick: u64, forces_n: &[f64; WHEELSETS]) {
         self.applied_n = *forces_n;
-        if tick == self.onset_tick {
-            self.onset_applied_n = Some(*forces_n);
+        if tick >= self.onset_tick {
+            self.applied_since_onset_n.push(*forces_n);
         }
     }
     fn after_tick(&mut self, tick: u64, permit: Option<&Permit>, a: Option<&ActuatorState>) {
@@ -259,7 +259,7 @@ fn probe_run(
         curvature_tolerance_1pm: cfg.supervisor.curvature_disagreement_1pm,
         effect_tick: None,
         hazard: HazardWatch::new(&cfg, hazards),
-        onset_applied_n: None,
+        applied_since_onset_n: Vec::new(),
         no_reaction,
     };
     let out = simrun::run_with(&cfg, Variant::Active, &mut probe);
@@ -345,13 +345,14 @@ fn run_case(
     let passive_ms = passive_tick.zip(detected_tick).map(|(p, d)| ms(p - d));
     let reaction_ms = passive_tick.map(|p| ms(p.saturating_sub(from_tick)));
     // The soonest any reaction could make them passive: a sample to see
-    // the fault, then each drive's force down its rate limit.
+    // the fault, then each drive's force down its rate limit from where it
+    // was at that sample (until then it does what the fault makes it do:
+    // a runaway pushes on).
+    let seen = (from_tick + 1 - probe.onset_tick) as usize;
     let reaction_floor_ms = tick_s * 1e3
-        + wheelsets
-            .iter()
-            .map(|&w| probe.onset_applied_n.map_or(0.0, |f| f[w].abs()))
-            .fold(0.0, f64::max)
-            / cfg.actuators.force_rate_limit_n_per_s
+        + probe.applied_since_onset_n.get(seen).map_or(0.0, |f| {
+            wheelsets.iter().map(|&w| f[w].abs()).fold(0.0, f64::max)
+        }) / cfg.actuators.force_rate_limit_n_per_s
             * 1e3;
     // Latent: a broken actuator nothing was asked of, or a map offset that
     // moved the steering's curvature by less than the supervisor's check
