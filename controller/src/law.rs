@@ -474,8 +474,12 @@ impl SteeringLaw {
                 let k = out.curvature_1pm[bogie_of(w)];
                 (k, k)
             };
+            let trim = match self.p.kind {
+                ControllerKind::TwoDof => 1.0 + self.p.two_dof.reference_trim[w],
+                _ => 1.0,
+            };
             let eq7 = |k: f64| {
-                pure_rolling_offset_m(d.half_gauge_m, d.wheel_radius_m, d.conicity, k)
+                (trim * pure_rolling_offset_m(d.half_gauge_m, d.wheel_radius_m, d.conicity, k))
                     .clamp(-reachable_m, reachable_m)
             };
             let excitation = self.p.excitation.at(w, t_s);
@@ -656,19 +660,25 @@ pub(crate) mod tests {
     }
 
     /// In an R 200 m curve Eq. (7) asks for 7.7 mm at conicity 0.2, past
-    /// the 7.5 mm flangeway clearance: the reference stops 1 mm inside it,
-    /// on both sides, and the radial torque is still the curve's.
+    /// the 7.5 mm flangeway clearance: the reference (Eq. 7 trimmed) stops
+    /// 1 mm inside it, on both sides, and the radial torque is still the
+    /// curve's.
     #[test]
     fn the_reference_stays_inside_the_flangeway_clearance() {
         let p = ControllerParams {
             curvature_source: CurvatureSource::Gyro,
             ..ControllerParams::default()
         };
+        let eq7 = pure_rolling_offset_m(0.7175, 0.43, 0.2, 1.0 / 200.0);
+        let want: [f64; 4] =
+            std::array::from_fn(|w| ((1.0 + p.two_dof.reference_trim[w]) * eq7).min(6.5e-3));
+        // The default trims wheelset 3 back inside the cap: both cases.
+        assert!(want[2] < 6.5e-3 && want[0] == 6.5e-3, "{want:?}");
         for sign in [1.0, -1.0] {
             let mut law = SteeringLaw::new(p.clone(), design(), 1e-3);
             let mut i = curving(false);
             i.yaw_rate_radps = [-sign * i.speed_mps / 200.0; 2];
-            i.offset_m = [sign * 6.5e-3; 4];
+            i.offset_m = want.map(|r| sign * r);
             // The curvature estimate settles, loop off; then on.
             for _ in 0..3000 {
                 law.update(&i);
@@ -678,8 +688,8 @@ pub(crate) mod tests {
             for _ in 0..1000 {
                 o = law.update(&i);
             }
-            for w in 0..4 {
-                assert!((o.reference_m[w] - sign * 6.5e-3).abs() < 1e-12, "{o:?}");
+            for (got, want) in o.reference_m.iter().zip(want) {
+                assert!((got - sign * want).abs() < 1e-9, "{o:?}");
             }
             // On its (capped) reference, the feed-forward is the radial
             // torque of the R 200 m curve.
@@ -796,6 +806,12 @@ pub(crate) mod tests {
             curvature_source: CurvatureSource::Gyro,
             ..ControllerParams::default()
         };
+        // The two-dof law's reference is Eq. (7) trimmed, the others' Eq. (7).
+        let eq7 = pure_rolling_offset_m(0.7175, 0.43, 0.2, 1.0 / 300.0);
+        let r: [f64; 4] = std::array::from_fn(|w| match kind {
+            ControllerKind::TwoDof => (1.0 + p.two_dof.reference_trim[w]) * eq7,
+            _ => eq7,
+        });
         let mut law = SteeringLaw::new(p, design(), 1e-3);
         // Let the curvature estimate settle, loop off.
         for _ in 0..3000 {
@@ -804,8 +820,7 @@ pub(crate) mod tests {
         // With the offset exactly at the reference, only the feed-forward
         // acts; it fades in over 0.2 s.
         let mut i = curving(true);
-        let r = pure_rolling_offset_m(0.7175, 0.43, 0.2, 1.0 / 300.0);
-        i.offset_m = [r; 4];
+        i.offset_m = r;
         let first = law.update(&i);
         assert_eq!(first.torque_n_m, [0.0; 4]);
         let mut o = first;
@@ -819,7 +834,52 @@ pub(crate) mod tests {
             o.torque_n_m
         );
         assert!((o.torque_n_m[1] - ff).abs() < 0.01 * ff, "{kind:?}");
-        assert!((o.reference_m[0] - r).abs() < 1e-9);
+        for (w, (got, want)) in o.reference_m.iter().zip(r).enumerate() {
+            assert!((got - want).abs() < 1e-9, "{kind:?} ws{}", w + 1);
+        }
+    }
+
+    /// The two-dof law's `reference-trim` moves each wheelset's reference
+    /// by its fraction of Eq. (7), on either hand of curve; with no trim it
+    /// is Eq. (7) itself; a trim out of range is refused by name.
+    #[test]
+    fn the_two_dof_reference_is_eq_7_trimmed_per_wheelset() {
+        // Wheelset 3 untrimmed: the others' references against its own
+        // (the same curvature estimate) are exact whatever the filter.
+        let trim = [0.1, -0.2, 0.0, 0.2];
+        let with = |trim: [f64; 4]| {
+            let mut p = ControllerParams {
+                curvature_source: CurvatureSource::Gyro,
+                ..ControllerParams::default()
+            };
+            p.two_dof.reference_trim = trim;
+            p
+        };
+        for sign in [1.0, -1.0] {
+            let eq7 = pure_rolling_offset_m(0.7175, 0.43, 0.2, sign / 300.0);
+            for t in [trim, [0.0; 4]] {
+                let mut law = SteeringLaw::new(with(t), design(), 1e-3);
+                let mut i = curving(true);
+                i.yaw_rate_radps = [-sign * i.speed_mps / 300.0; 2];
+                let mut o = law.update(&i);
+                for _ in 0..3000 {
+                    o = law.update(&i);
+                }
+                assert!((o.reference_m[2] - eq7).abs() < 1e-8, "{o:?}");
+                for w in 0..4 {
+                    let want = (1.0 + t[w]) * o.reference_m[2];
+                    assert!(
+                        (o.reference_m[w] - want).abs() < 1e-15,
+                        "{t:?} ws{} {o:?}",
+                        w + 1
+                    );
+                }
+            }
+        }
+        let mut p = with(trim);
+        p.two_dof.reference_trim[2] = 0.6;
+        let e = p.two_dof.validate("controller.two-dof").unwrap_err();
+        assert_eq!(e.key, "controller.two-dof.reference-trim (wheelset 3)");
     }
 
     #[test]

@@ -34,6 +34,7 @@
 //! its shape as the kinematic mode moves with speed and conicity.
 
 use crate::model::ModelPoint;
+use rt_core::msg::WHEELSETS;
 use rt_core::param::{check_range, ParamError};
 use serde::{Deserialize, Serialize};
 
@@ -72,6 +73,21 @@ pub struct TwoDofParams {
     /// at the measured offset and approaches its own value with this time
     /// constant: the offset error then never steps.
     pub takeover_s: f64,
+    /// Each wheelset's reference as a fraction off Eq. (7)'s offset
+    /// (wheelsets 1-4; 0: pure rolling as Eq. (7) has it). A bogie's two
+    /// wheelsets share the lateral force that the car body's yaw moment on
+    /// the bogie asks of them unequally, and the actuators, acting between
+    /// frame and wheelset, cannot change that split at Eq. (7)'s offsets;
+    /// a wheelset steered off its pure-rolling offset adds a longitudinal
+    /// creep couple that moves lateral creep force from its neighbour onto
+    /// itself (see the README, "What `compare` and `sim` show"). Every term
+    /// of that balance grows with the curvature and none with the conicity
+    /// or the speed (linear creep), so a fraction of Eq. (7) holds on every
+    /// curve. The default moves force from wheelset 4, the rear bogie's
+    /// trailing one, onto wheelset 3, and widens the front bogie's offsets
+    /// towards pure rolling at the contact points (half their spacing,
+    /// 0.75 m, where Eq. (7) has half the gauge).
+    pub reference_trim: [f64; WHEELSETS],
 }
 
 impl Default for TwoDofParams {
@@ -88,6 +104,7 @@ impl Default for TwoDofParams {
             rolloff_damping: 0.7,
             output_limit: 100e3,
             takeover_s: 0.5,
+            reference_trim: [0.08, 0.08, -0.16, 0.0],
         }
     }
 }
@@ -112,6 +129,10 @@ impl TwoDofParams {
         check_range(&k("rolloff-damping"), self.rolloff_damping, 0.1, 2.0)?;
         check_range(&k("output-limit"), self.output_limit, 0.0, 1e7)?;
         check_range(&k("takeover-s"), self.takeover_s, 0.0, 60.0)?;
+        for (w, t) in self.reference_trim.iter().enumerate() {
+            let key = format!("{} (wheelset {})", k("reference-trim"), w + 1);
+            check_range(&key, *t, -0.5, 0.5)?;
+        }
         Ok(())
     }
 

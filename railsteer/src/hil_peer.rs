@@ -349,6 +349,7 @@ fn write_folder(
     summary.actuation = "active".into();
     for w in &mut summary.wheelsets {
         w.tracking_error_mm_rms = None;
+        w.reference_offset_mm_mean = None;
     }
     write(
         "summary.json",

@@ -53,6 +53,9 @@ pub struct WheelsetSummary {
     pub actuator_force_kn_max: Option<f64>,
     /// Largest actuator stroke magnitude in the run (active vehicle).
     pub actuator_stroke_mm_max: Option<f64>,
+    /// Mean of the controller's reference offset over the window (active
+    /// vehicle): Eq. (7)'s offset, trimmed by the law's `reference-trim`.
+    pub reference_offset_mm_mean: Option<f64>,
     /// RMS of offset minus the controller's reference over the window
     /// (active vehicle).
     pub tracking_error_mm_rms: Option<f64>,
@@ -423,6 +426,17 @@ pub fn summarise(cfg: &Config, out: &SimOutcome, digest: &str, realtime_factor: 
                     .first()
                     .and_then(|r| r.active)
                     .and_then(|_| settling_s(cfg, &out.rows, i)),
+                reference_offset_mm_mean: out
+                    .rows
+                    .first()
+                    .and_then(|r| r.active)
+                    .map(|_| {
+                        mean(
+                            in_window(&out.rows, w)
+                                .filter_map(|r| Some(r.active?.wheelsets[i].reference_m * 1e3)),
+                        )
+                    })
+                    .filter(|m| m.is_finite()),
                 tracking_error_mm_rms: out
                     .rows
                     .first()

@@ -141,8 +141,8 @@ fn both_passive_variants_are_stable_well_above_80_kmh() {
 /// active through the curve; every wheelset stays within 0.2 mm of its
 /// reference through the analysis window (rms and worst), settles within
 /// 0.2 mm less than 1 s after it enters the circular curve, no wheelset
-/// touches the flange, and the wear index falls by at least 90 % on every
-/// wheel (issue 13 asks 95 %: wheelset 4 reaches 92 %, see the README).
+/// touches the flange, and the wear index falls by at least 95 % on every
+/// wheel, inner and outer (issue 13).
 #[test]
 fn default_controller_tracks_within_a_fifth_of_a_millimetre_and_cuts_wear() {
     let cfg = Config::baseline();
@@ -182,7 +182,7 @@ fn default_controller_tracks_within_a_fifth_of_a_millimetre_and_cuts_wear() {
             (x.wear_index_outer_mean, y.wear_index_outer_mean),
             (x.wear_index_inner_mean, y.wear_index_inner_mean),
         ] {
-            assert!(wa < 0.1 * wc, "wheelset {}: {wa} vs {wc}", x.wheelset);
+            assert!(wa < 0.05 * wc, "wheelset {}: {wa} vs {wc}", x.wheelset);
         }
         assert!(x.actuator_stroke_mm_max.unwrap() < 30.0);
         assert!(x.tracking_error_mm_rms.unwrap() < 0.2, "{x:?}");
@@ -285,11 +285,15 @@ fn a_nan_channel_withdraws_its_bogie_within_ticks_and_the_force_ramps_to_zero() 
         "passive after {} ticks, rate limit allows {rate_ticks}",
         passive - t0
     );
-    for k in passive..h.forces.len() {
+    // Below 1 % the ramp's last step may leave a remainder; the next tick
+    // is at zero, and it stays there.
+    for k in passive + 1..h.forces.len() {
         assert!(
             h.forces[k][2] == 0.0 && h.forces[k][3] == 0.0,
             "pushing again at tick {k}"
         );
+    }
+    for k in passive..h.forces.len() {
         assert_eq!(h.permits[k], [1, 1, 0, 0]);
     }
     assert!(
@@ -891,12 +895,24 @@ fn in_control(cfg: &Config, out: &simrun::SimOutcome) -> (f64, f64, f64, f64) {
 /// disturbance to reject (tracking error above 0.3 mm rms where smooth
 /// track gives 0.001 mm), and it does so stably: no check fires, the
 /// strokes stay short of the supervisor's end-stop band, the forces below
-/// its saturation level and every offset inside the flangeway check.
+/// its saturation level and every offset inside the flangeway check; and
+/// the wear index of every wheel is at least 90 % below the conventional
+/// car's on the same rails (issue 17).
 #[test]
 fn on_irregular_rails_the_default_controller_stays_in_control_without_a_false_alarm() {
     let cfg = tests::scenario("irregular-track.toml");
     let out = simrun::run(&cfg, Variant::Active);
     let (_, _, _, rms) = in_control(&cfg, &out);
+    let a = summarise(&cfg, &out, "", 0.0);
+    let c = summarise(&cfg, &simrun::run(&cfg, Variant::Conventional), "", 0.0);
+    for (x, y) in a.wheelsets.iter().zip(&c.wheelsets) {
+        for (wa, wc) in [
+            (x.wear_index_outer_mean, y.wear_index_outer_mean),
+            (x.wear_index_inner_mean, y.wear_index_inner_mean),
+        ] {
+            assert!(wa < 0.1 * wc, "wheelset {}: {wa} vs {wc}", x.wheelset);
+        }
+    }
     assert!(rms > 0.3e-3, "the rails are not irregular: {rms}");
     // The same track without the irregularities: the rails were the cause.
     let mut smooth = cfg.clone();

@@ -39,8 +39,8 @@ fn print_table(c: &Comparison, dir: &std::path::Path) {
         a.supervisor_mode_final.as_deref().unwrap_or("none")
     );
     println!();
-    println!("          offset mean (mm)    flange        wear outer              wear inner          active");
-    println!("wheelset  conv.   active   conv. active  conv.  active  cut      conv.  active  cut      force kN  stroke mm  error mm rms");
+    println!("          offset mean (mm)           flange        wear outer              wear inner          active");
+    println!("wheelset  conv.   active  (ref.)   conv. active  conv.  active  cut      conv.  active  cut      force kN  stroke mm  error mm rms");
     for ((wc, wa), r) in v
         .wheelsets
         .iter()
@@ -48,10 +48,12 @@ fn print_table(c: &Comparison, dir: &std::path::Path) {
         .zip(&c.wear_index_reduction_pct)
     {
         println!(
-            "{:>8}  {:>5.2}  {:>6.2}   {:>5} {:>6}  {:>5.3}  {:>6.4}  {:>5.1}%  {:>5.3}  {:>6.4}  {:>5.1}%  {:>8.2}  {:>9.2}  {:>12.3}",
+            "{:>8}  {:>5.2}  {:>6.2}  {:>6}   {:>5} {:>6}  {:>5.3}  {:>6.4}  {:>5.1}%  {:>5.3}  {:>6.4}  {:>5.1}%  {:>8.2}  {:>9.2}  {:>12.3}",
             wc.wheelset,
             wc.lateral_offset_mm_mean,
             wa.lateral_offset_mm_mean,
+            wa.reference_offset_mm_mean
+                .map_or("-".to_string(), |r| format!("({r:.2})")),
             if wc.flange_contact { "yes" } else { "no" },
             if wa.flange_contact { "yes" } else { "no" },
             wc.wear_index_outer_mean,
