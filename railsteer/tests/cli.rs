@@ -206,6 +206,7 @@ fn compare_writes_both_runs_and_the_wear_reduction() {
         for key in [
             "actuator_force_kn_max",
             "actuator_stroke_mm_max",
+            "reference_offset_mm_mean",
             "tracking_error_mm_rms",
         ] {
             assert!(c["active"]["wheelsets"][w][key].as_f64().is_some(), "{key}");

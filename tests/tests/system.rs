@@ -185,6 +185,15 @@ fn default_controller_tracks_within_a_fifth_of_a_millimetre_and_cuts_wear() {
             assert!(wa < 0.05 * wc, "wheelset {}: {wa} vs {wc}", x.wheelset);
         }
         assert!(x.actuator_stroke_mm_max.unwrap() < 30.0);
+        // Its reference is Eq. (7) of the curve, trimmed.
+        let trim = cfg.controller.two_dof.reference_trim[x.wheelset - 1];
+        let want = (1.0 + trim) * a.reference_offset_mm;
+        let got = x.reference_offset_mm_mean.unwrap();
+        assert!(
+            (got - want).abs() < 1e-6,
+            "wheelset {}: {got} mm, not {want}",
+            x.wheelset
+        );
         assert!(x.tracking_error_mm_rms.unwrap() < 0.2, "{x:?}");
         assert!(x.settling_s.is_some_and(|s| s < 1.0), "{x:?}");
     }
