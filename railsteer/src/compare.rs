@@ -30,7 +30,9 @@ pub struct Comparison {
     pub wear_index_reduction_pct: Vec<WearReduction>,
 }
 
-fn reduction(active: f64, conventional: f64) -> f64 {
+/// 100 (1 - active / conventional): a wear index's reduction in percent
+/// (0 where the conventional wheel does not wear).
+pub fn reduction(active: f64, conventional: f64) -> f64 {
     if conventional > 0.0 {
         100.0 * (1.0 - active / conventional)
     } else {

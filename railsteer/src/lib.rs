@@ -22,6 +22,7 @@ pub mod reset;
 pub mod runfolder;
 pub mod summary;
 pub mod sweep;
+pub mod trim;
 
 /// Logs to stderr (coloured on a terminal); `RUST_LOG` chooses the level,
 /// `default` when it is unset. For the binaries' `main`.

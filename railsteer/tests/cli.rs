@@ -182,6 +182,65 @@ fn analyze_stability_reports_critical_speeds_for_both_bogies() {
     assert!(stderr(&o).contains("--speed-kmh"));
 }
 
+/// `analyze trim` from Eq. (7) on a shorter run of the paper's scenario:
+/// the untrimmed law leaves wheelset 4 short of 95 %; the search ends at a
+/// trim that cuts every wheel's wear by at least 95 %, admissible, and
+/// writes its report and config lines; a law without a trim, or a step out
+/// of range, is refused with exit code 2.
+#[test]
+fn analyze_trim_finds_a_trim_that_meets_the_wear_cut_on_every_wheel() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("short.toml");
+    std::fs::write(
+        &cfg,
+        "[run]\nduration-s = 25\nwindow-s = [15, 25]\n\
+         [controller.two-dof]\nreference-trim = [0, 0, 0, 0]\n",
+    )
+    .unwrap();
+    let c = cfg.to_str().unwrap();
+    let r = json(&railsteer(
+        &["analyze", "trim", "--config", c, "--out", "t", "--json"],
+        tmp.path(),
+    ));
+    let start = &r["start"];
+    assert_eq!(start["trim"], serde_json::json!([0.0, 0.0, 0.0, 0.0]));
+    assert!(start["worst_cut_pct"].as_f64().unwrap() < 95.0, "{start}");
+    let best = &r["best"];
+    assert_eq!(best["admissible"], true);
+    assert!(best["worst_cut_pct"].as_f64().unwrap() >= 95.0, "{best}");
+    for key in ["cut_outer_pct", "cut_inner_pct"] {
+        for v in best[key].as_array().unwrap() {
+            assert!(v.as_f64().unwrap() >= 95.0, "{best}");
+        }
+    }
+    // The path starts at the start and ends at the best.
+    let path = r["path"].as_array().unwrap();
+    assert_eq!(&path[0], start);
+    assert_eq!(path.last().unwrap(), best);
+    assert!(r["runs"].as_u64().unwrap() as usize >= path.len());
+    let dir = only_run_dir(&tmp.path().join("t"));
+    let table = std::fs::read_to_string(dir.join("trim.txt")).unwrap();
+    assert!(
+        table.contains("[controller.two-dof]\nreference-trim = ["),
+        "{table}"
+    );
+    assert!(dir.join("trim.json").exists() && dir.join("config.toml").exists());
+    // The trim belongs to the two-dof law; and a step is checked.
+    std::fs::write(&cfg, "[controller]\nkind = \"paper\"\n").unwrap();
+    let o = railsteer(
+        &["analyze", "trim", "--config", c, "--out", "t"],
+        tmp.path(),
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("controller.kind"), "{}", stderr(&o));
+    let o = railsteer(
+        &["analyze", "trim", "--step", "0", "--out", "t"],
+        tmp.path(),
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--step"), "{}", stderr(&o));
+}
+
 #[test]
 fn compare_writes_both_runs_and_the_wear_reduction() {
     let tmp = tempfile::tempdir().unwrap();

@@ -71,6 +71,42 @@ pub enum Analysis {
         #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
         jobs: Option<u16>,
     },
+    /// Searches the two-dof law's `reference-trim` (each wheelset's
+    /// reference as a fraction off Eq. 7) on the configured scenario, from
+    /// the configured trim: first until every wheel's wear is `--min-cut`
+    /// % below the conventional car's on the same scenario, then for the
+    /// least total wear (or `--objective`); a compass search of
+    /// simulations. Prints the path, the best trim and its config lines.
+    Trim {
+        /// A config file; every key left out keeps its default (its
+        /// scenario is searched on, its trim is the start).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// What to optimise once every wheel meets `--min-cut`.
+        #[arg(long, value_enum, default_value_t = railsteer::trim::Objective::Total)]
+        objective: railsteer::trim::Objective,
+        /// The wear reduction against the conventional car, %, that every
+        /// wheel must reach before the objective counts.
+        #[arg(long, default_value_t = 95.0)]
+        min_cut: f64,
+        /// The first step, a fraction of Eq. (7).
+        #[arg(long, default_value_t = 0.04)]
+        step: f64,
+        /// Stop when the step, halved each time no trim a step away is
+        /// better, falls below this.
+        #[arg(long, default_value_t = 0.005)]
+        min_step: f64,
+        /// Parent folder of the new run folder.
+        #[arg(long, default_value = "runs")]
+        out: PathBuf,
+        /// Print JSON instead of the table.
+        #[arg(long)]
+        json: bool,
+        /// Runs at once [default: one per core; `RAYON_NUM_THREADS` sets
+        /// it too].
+        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
+        jobs: Option<u16>,
+    },
 }
 
 /// The job tag of a sharded envelope.
@@ -157,6 +193,34 @@ fn envelope(
     Ok(0)
 }
 
+fn trim(
+    config: Option<PathBuf>,
+    settings: railsteer::trim::Settings,
+    out: PathBuf,
+    json: bool,
+    jobs: Option<u16>,
+) -> anyhow::Result<u8> {
+    let cfg = super::load_config(config.as_deref())?;
+    let report = railsteer::sweep::with_jobs(jobs.map(usize::from), || {
+        railsteer::trim::search(&cfg, settings)
+    })??;
+    let dir = railsteer::runfolder::new_run_dir(&out, "trim")?;
+    let table = railsteer::trim::table(&report);
+    std::fs::write(dir.join("trim.txt"), &table)?;
+    std::fs::write(
+        dir.join("trim.json"),
+        serde_json::to_string_pretty(&report)?,
+    )?;
+    std::fs::write(dir.join("config.toml"), cfg.to_toml())?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{table}");
+        println!("report: {}", dir.display());
+    }
+    Ok(0)
+}
+
 /// Writes an envelope's report into `dir` (`envelope.txt`, `envelope.json`,
 /// `envelope.png`), prints it, and returns its exit code (3 when a point
 /// fails): what an unsharded envelope and the merge of its slices both end
@@ -205,6 +269,25 @@ pub fn run(a: Analysis) -> anyhow::Result<u8> {
             shard,
             jobs,
         } => return envelope(config, controller, out, json, (shard, jobs)),
+        Analysis::Trim {
+            config,
+            objective,
+            min_cut,
+            step,
+            min_step,
+            out,
+            json,
+            jobs,
+        } => {
+            let settings = railsteer::trim::Settings {
+                objective,
+                min_cut_pct: min_cut,
+                step,
+                min_step,
+                ..Default::default()
+            };
+            return trim(config, settings, out, json, jobs);
+        }
     };
     let cfg = super::load_config(config.as_deref())?;
     let speed_kmh = speed_kmh.unwrap_or(cfg.run.speed_kmh);

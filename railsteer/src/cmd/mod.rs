@@ -23,6 +23,7 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
     if e.downcast_ref::<ConfigError>().is_some()
         || e.downcast_ref::<rt_core::param::ParamError>().is_some()
         || e.downcast_ref::<railsteer::sweep::MergeError>().is_some()
+        || e.downcast_ref::<railsteer::trim::TrimError>().is_some()
     {
         2
     } else {
