@@ -38,6 +38,9 @@ use rt_core::msg::WHEELSETS;
 use rt_core::param::{check_range, ParamError};
 use serde::{Deserialize, Serialize};
 
+/// The largest `reference-trim` either way, a fraction of Eq. (7).
+pub const REFERENCE_TRIM_LIMIT: f64 = 0.5;
+
 /// `[controller.two-dof]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
@@ -131,7 +134,7 @@ impl TwoDofParams {
         check_range(&k("takeover-s"), self.takeover_s, 0.0, 60.0)?;
         for (w, t) in self.reference_trim.iter().enumerate() {
             let key = format!("{} (wheelset {})", k("reference-trim"), w + 1);
-            check_range(&key, *t, -0.5, 0.5)?;
+            check_range(&key, *t, -REFERENCE_TRIM_LIMIT, REFERENCE_TRIM_LIMIT)?;
         }
         Ok(())
     }

@@ -16,6 +16,7 @@
 use crate::compare::reduction as cut;
 use crate::summary::{summarise, Summary};
 use crate::sweep;
+use controller::two_dof::REFERENCE_TRIM_LIMIT;
 use controller::ControllerKind;
 use plant::Variant;
 use rt_core::msg::WHEELSETS;
@@ -170,7 +171,16 @@ pub enum TrimError {
     /// A setting out of range.
     #[error("{0}")]
     Setting(rt_core::param::ParamError),
+    /// The scenario gives the yardstick nothing to measure.
+    #[error(
+        "the conventional car does not wear on this scenario (no curve in `[track]`, or none in the \
+         analysis window `run.window-s`): there is nothing to measure a trim against"
+    )]
+    NoWear,
 }
+
+/// A conventional wheel's wear index below this counts as none.
+const NO_WEAR: f64 = 1e-6;
 
 fn wear(s: &Summary) -> [(f64, f64); WHEELSETS] {
     std::array::from_fn(|w| {
@@ -221,12 +231,9 @@ pub fn evaluate(
     }
 }
 
-/// The largest trim either way (`controller.two-dof.reference-trim`'s
-/// range).
-pub const TRIM_LIMIT: f64 = 0.5;
-
-/// Searches for the trim that maximises `settings.objective` on `cfg`'s
-/// scenario, from `cfg`'s own trim.
+/// Searches for the best trim on `cfg`'s scenario, from `cfg`'s own trim:
+/// the first to cut every wheel's wear by `settings.min_cut_pct`, then the
+/// best by `settings.objective` (see [`Candidate::score`]).
 pub fn search(cfg: &Config, settings: Settings) -> Result<TrimReport, TrimError> {
     if cfg.controller.kind != ControllerKind::TwoDof {
         return Err(TrimError::NotTwoDof(cfg.controller.kind.name()));
@@ -234,7 +241,7 @@ pub fn search(cfg: &Config, settings: Settings) -> Result<TrimReport, TrimError>
     let check = |key: &str, v: f64, lo: f64, hi: f64| {
         rt_core::param::check_range(key, v, lo, hi).map_err(TrimError::Setting)
     };
-    check("--step", settings.step, 1e-4, TRIM_LIMIT)?;
+    check("--step", settings.step, 1e-4, REFERENCE_TRIM_LIMIT)?;
     check("--min-step", settings.min_step, 1e-4, settings.step)?;
     check("--min-cut", settings.min_cut_pct, -1e6, 100.0)?;
     let conventional = wear(&summarise(
@@ -243,6 +250,9 @@ pub fn search(cfg: &Config, settings: Settings) -> Result<TrimReport, TrimError>
         "",
         0.0,
     ));
+    if conventional.iter().all(|&(o, i)| o.max(i) < NO_WEAR) {
+        return Err(TrimError::NoWear);
+    }
     let o = settings.objective;
     let start = evaluate(cfg, &conventional, cfg.controller.two_dof.reference_trim);
     let mut runs = 1;
@@ -254,10 +264,10 @@ pub fn search(cfg: &Config, settings: Settings) -> Result<TrimReport, TrimError>
             .flat_map(|w| [step, -step].map(|s| (w, s)))
             .filter_map(|(w, s)| {
                 let mut t = best.trim;
-                // Rounded to the step's grid, so the same trim is the same
-                // bits however it was reached.
+                // Rounded to a millionth, so the same trim is the same bits
+                // however it was reached.
                 t[w] = ((t[w] + s) * 1e6).round() / 1e6;
-                (t[w].abs() <= TRIM_LIMIT + 1e-12).then_some(t)
+                (t[w].abs() <= REFERENCE_TRIM_LIMIT + 1e-12).then_some(t)
             })
             .take(settings.max_runs - runs)
             .collect();

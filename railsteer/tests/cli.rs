@@ -239,6 +239,20 @@ fn analyze_trim_finds_a_trim_that_meets_the_wear_cut_on_every_wheel() {
     );
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("--step"), "{}", stderr(&o));
+    // On straight track the conventional car does not wear: nothing to
+    // measure a trim against.
+    std::fs::write(
+        &cfg,
+        "[run]\nduration-s = 4\nwindow-s = [2, 4]\n\
+         [[track.segment]]\nkind = \"straight\"\nlength-m = 200.0\n",
+    )
+    .unwrap();
+    let o = railsteer(
+        &["analyze", "trim", "--config", c, "--out", "t"],
+        tmp.path(),
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("does not wear"), "{}", stderr(&o));
 }
 
 #[test]
