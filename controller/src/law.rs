@@ -474,17 +474,18 @@ impl SteeringLaw {
                 let k = out.curvature_1pm[bogie_of(w)];
                 (k, k)
             };
+            // Eq. (7), trimmed for the two-dof law, inside the flangeway.
             let trim = match self.p.kind {
                 ControllerKind::TwoDof => 1.0 + self.p.two_dof.reference_trim[w],
                 _ => 1.0,
             };
-            let eq7 = |k: f64| {
+            let offset_for = |k: f64| {
                 (trim * pure_rolling_offset_m(d.half_gauge_m, d.wheel_radius_m, d.conicity, k))
                     .clamp(-reachable_m, reachable_m)
             };
             let excitation = self.p.excitation.at(w, t_s);
-            out.reference_m[w] = eq7(kappa) + excitation;
-            let curving_reference = eq7(kappa_ahead);
+            out.reference_m[w] = offset_for(kappa) + excitation;
+            let curving_reference = offset_for(kappa_ahead);
             let reference = curving_reference + excitation;
             let in_curve = kappa_ahead.abs() >= self.p.min_curvature_1pm;
             let model = d.steering.at(w, i.speed_mps);
