@@ -314,8 +314,7 @@ fn judge(
                 .map(|&w| a.wheelsets[w].force_n.abs())
                 .fold(0.0, f64::max)
         });
-    let reaction_floor_ms =
-        cfg.run.tick_us as f64 * 1e-3 + seen_force_n / cfg.actuators.force_rate_limit_n_per_s * 1e3;
+    let reaction_floor_ms = (tick_s + seen_force_n / cfg.actuators.force_rate_limit_n_per_s) * 1e3;
     let latent = detected_s.is_none()
         && matches!(
             kind,
