@@ -441,7 +441,7 @@ impl SteeringLaw {
         for b in 0..BOGIES {
             out.curvature_1pm[b] = self.curvature[b].update(i.yaw_rate_radps[b], i.speed_mps);
         }
-        let d = self.design;
+        let d = &self.design;
         let map = self.map_in_use(i);
         out.curvature_source = match (map, self.p.curvature_source) {
             (false, _) => rt_core::msg::curvature_source::GYRO,

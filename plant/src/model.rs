@@ -97,6 +97,48 @@ impl Default for Geometry {
     }
 }
 
+/// What the geometry alone sets in the derivative ([`Vehicle::track_loads`]).
+#[derive(Debug, Clone, Copy)]
+pub struct TrackLoads {
+    /// Per DOF, the force (or moment) of cant deficiency and changing
+    /// heading.
+    body_n: [f64; NQ],
+    /// Per wheelset, the track's part of its contact.
+    contact: [ContactTerms; WHEELSETS],
+    /// Per wheelset, the track between its bogie's centre and it.
+    primary: [Between; WHEELSETS],
+    /// Per wheelset, the lateral pull of its suspended load on rolled rails.
+    lean_n: [f64; WHEELSETS],
+    /// Per bogie, the track between the car body's centre and it.
+    secondary: [Between; BOGIES],
+}
+
+/// The curved centre line between two bodies on a suspension: what its
+/// deflection has from the track ([`Track::offset_between`] and the rest).
+#[derive(Debug, Clone, Copy)]
+struct Between {
+    offset_m: f64,
+    /// The offset's rate at the running speed.
+    offset_rate_mps: f64,
+    heading_rad: f64,
+    /// The relative heading's rate at the running speed.
+    heading_rate_radps: f64,
+}
+
+/// A wheelset's contact, the track's part: its actual rails and the wheel
+/// loads.
+#[derive(Debug, Clone, Copy)]
+struct ContactTerms {
+    /// The rails' lateral alignment under the wheelset.
+    rail_offset_m: f64,
+    /// The alignment's lateral rate at the running speed.
+    rail_lateral_rate_mps: f64,
+    /// The left wheel's longitudinal creepage from the curve, b0 κ.
+    spin_creepage: f64,
+    /// Left and right quasi-static wheel loads, with the load transfer.
+    load_n: [f64; 2],
+}
+
 /// The second contact point of a wheel, on its flange (all zero while the
 /// flange does not touch). Forces act from the rail on the wheel.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -402,9 +444,6 @@ impl Vehicle {
     ///
     /// `cant_sin_cos` is the sine and cosine of the cant angle under the
     /// wheelset (from [`Geometry::cant_sin_cos`]).
-    // Inlined into `derivatives`, which needs only the forces: the rest
-    // (wear, creepages, loads) is then never computed on the hot path.
-    #[inline(always)]
     pub fn wheelset_contact(
         &self,
         i: usize,
@@ -412,30 +451,53 @@ impl Vehicle {
         p: &TrackPoint,
         cant_sin_cos: (f64, f64),
     ) -> WheelsetContact {
-        let k = wheelset_dof(i);
-        // The rolling radii and the flange see the offset from the actual
-        // rails; the creepages' yaw terms do not change with alignment (the
-        // lateral one is ẏ/V - ψ in either frame, and the longitudinal one
-        // uses the wheelset's inertial yaw rate).
-        let (y, _, y_rate, _) = self.in_rails(i, x, p);
-        let (psi, yd, psid) = (x[k + 1], x[NQ + k], x[NQ + k + 1]);
+        self.contact_with(i, x, &self.contact_terms(p, cant_sin_cos))
+    }
+
+    /// What a wheelset's contact takes from the track under it.
+    #[inline(always)]
+    fn contact_terms(&self, p: &TrackPoint, cant_sin_cos: (f64, f64)) -> ContactTerms {
         let v = self.speed_mps;
-        let b0 = self.contact_half_spacing_m;
-        // The left wheel runs on the larger radius when y > 0; both wheels
-        // share the spin V/r0 and the wheelset's total yaw rate ψ̇ - Vκ.
-        let xi_x_left =
-            b0 * p.curvature_1pm - b0 * psid / v - self.conicity * y / self.wheel_radius_m;
-        let xi_y = yd / v - psi;
         // Quasi-static load transfer: a positive unbalanced acceleration
         // (outwards in a right-hand curve) loads the left wheel.
         let (sin, cos) = cant_sin_cos;
         let unbalanced = v * v * p.curvature_1pm * cos - self.gravity_mps2 * sin;
         let shift = self.load_transfer_n_per_mps2 * unbalanced;
+        ContactTerms {
+            rail_offset_m: p.rail.alignment_m,
+            rail_lateral_rate_mps: v * p.rail.alignment_slope,
+            spin_creepage: self.contact_half_spacing_m * p.curvature_1pm,
+            load_n: [
+                (self.wheel_load_n + shift).max(0.0),
+                (self.wheel_load_n - shift).max(0.0),
+            ],
+        }
+    }
+
+    /// [`Vehicle::wheelset_contact`] with the track's part worked out.
+    // Inlined into `derivatives`, which needs only the forces: the rest
+    // (wear, creepages, loads) is then never computed on the hot path.
+    #[inline(always)]
+    fn contact_with(&self, i: usize, x: &State, t: &ContactTerms) -> WheelsetContact {
+        let k = wheelset_dof(i);
+        // The rolling radii and the flange see the offset from the actual
+        // rails; the creepages' yaw terms do not change with alignment (the
+        // lateral one is ẏ/V - ψ in either frame, and the longitudinal one
+        // uses the wheelset's inertial yaw rate).
+        let y = x[k] - t.rail_offset_m;
+        let y_rate = x[NQ + k] - t.rail_lateral_rate_mps;
+        let (psi, yd, psid) = (x[k + 1], x[NQ + k], x[NQ + k + 1]);
+        let v = self.speed_mps;
+        let b0 = self.contact_half_spacing_m;
+        // The left wheel runs on the larger radius when y > 0; both wheels
+        // share the spin V/r0 and the wheelset's total yaw rate ψ̇ - Vκ.
+        let xi_x_left = t.spin_creepage - b0 * psid / v - self.conicity * y / self.wheel_radius_m;
+        let xi_y = yd / v - psi;
         let wheel = |side: f64, xi_x: f64, load_n: f64| {
             self.wheel_contact(side, xi_x, xi_y, y, y_rate, load_n)
         };
-        let left = wheel(1.0, xi_x_left, (self.wheel_load_n + shift).max(0.0));
-        let right = wheel(-1.0, -xi_x_left, (self.wheel_load_n - shift).max(0.0));
+        let left = wheel(1.0, xi_x_left, t.load_n[0]);
+        let right = wheel(-1.0, -xi_x_left, t.load_n[1]);
         WheelsetContact {
             flange_n: left.flange.y_n + right.flange.y_n,
             left,
@@ -530,11 +592,18 @@ impl Vehicle {
     /// The state derivative, with `torque_n_m[i]` the yaw torque applied to
     /// wheelset `i` (and, reversed, to its bogie frame).
     pub fn derivatives(&self, x: &State, g: &Geometry, torque_n_m: &[f64; WHEELSETS]) -> State {
-        let v = self.speed_mps;
-        let q = |k: usize| x[k];
-        let qd = |k: usize| x[NQ + k];
-        let mut f = [0.0; NQ];
+        self.derivatives_on(x, &self.track_loads(g), torque_n_m)
+    }
 
+    /// The part of the derivative that the track geometry sets alone: the
+    /// body forces of cant deficiency and changing heading, and the track's
+    /// share of every suspension deflection, creepage and wheel load. An
+    /// integrator evaluates the derivative more often than the geometry
+    /// changes (RK4: four stages on three geometries), so it works this
+    /// out once per geometry and passes it to [`Vehicle::derivatives_on`].
+    pub fn track_loads(&self, g: &Geometry) -> TrackLoads {
+        let v = self.speed_mps;
+        let mut f = [0.0; NQ];
         // Cant deficiency and the changing track heading, on every body.
         for body in 0..BODIES {
             let dof = match body {
@@ -547,6 +616,41 @@ impl Vehicle {
             f[dof] += self.inertia[dof] * (v * v * p.curvature_1pm * cos - self.gravity_mps2 * sin);
             f[dof + 1] += self.inertia[dof + 1] * v * v * p.curvature_slope_1pm2;
         }
+        let between = |a: &TrackPoint, b: &TrackPoint| Between {
+            offset_m: Track::offset_between(a, b),
+            offset_rate_mps: v * Track::offset_between_rate(a, b),
+            heading_rad: Track::heading_between(a, b),
+            heading_rate_radps: v * (b.curvature_1pm - a.curvature_1pm),
+        };
+        TrackLoads {
+            body_n: f,
+            contact: std::array::from_fn(|i| {
+                let k = wheelset_body(i);
+                self.contact_terms(&g.points[k], g.cant_sin_cos[k])
+            }),
+            primary: std::array::from_fn(|i| {
+                between(
+                    &g.points[bogie_body(bogie_of(i))],
+                    &g.points[wheelset_body(i)],
+                )
+            }),
+            // The suspended load leans with a wheelset's rolled rails.
+            lean_n: std::array::from_fn(|i| -self.suspended_axle_load_n * g.cross_level_sin[i]),
+            secondary: std::array::from_fn(|j| between(&g.points[0], &g.points[bogie_body(j)])),
+        }
+    }
+
+    /// The state derivative on the geometry whose [`Vehicle::track_loads`]
+    /// are `t`; equal, bit for bit, to [`Vehicle::derivatives`] on it.
+    pub fn derivatives_on(
+        &self,
+        x: &State,
+        t: &TrackLoads,
+        torque_n_m: &[f64; WHEELSETS],
+    ) -> State {
+        let q = |k: usize| x[k];
+        let qd = |k: usize| x[NQ + k];
+        let mut f = t.body_n;
 
         // Wheel-rail contact and the primary suspension.
         for (i, &torque) in torque_n_m.iter().enumerate() {
@@ -557,16 +661,16 @@ impl Vehicle {
                 -self.semi_wheelbase_m
             };
             let (w, b) = (wheelset_dof(i), bogie_dof(j));
-            let (pw, pb) = (&g.points[wheelset_body(i)], &g.points[bogie_body(j)]);
-            let c = self.wheelset_contact(i, x, pw, g.cant_sin_cos[wheelset_body(i)]);
+            let c = self.contact_with(i, x, &t.contact[i]);
             let creep_fy = c.left.fy_n + c.right.fy_n;
             let creep_mz =
                 self.contact_half_spacing_m * (c.right.fx_total_n() - c.left.fx_total_n());
 
-            let dy = q(w) + Track::offset_between(pb, pw) - q(b) - d * q(b + 1);
-            let dyd = qd(w) + v * Track::offset_between_rate(pb, pw) - qd(b) - d * qd(b + 1);
-            let dpsi = q(w + 1) + Track::heading_between(pb, pw) - q(b + 1);
-            let dpsid = qd(w + 1) - v * (pw.curvature_1pm - pb.curvature_1pm) - qd(b + 1);
+            let tp = &t.primary[i];
+            let dy = q(w) + tp.offset_m - q(b) - d * q(b + 1);
+            let dyd = qd(w) + tp.offset_rate_mps - qd(b) - d * qd(b + 1);
+            let dpsi = q(w + 1) + tp.heading_rad - q(b + 1);
+            let dpsid = qd(w + 1) - tp.heading_rate_radps - qd(b + 1);
             let fp = -self.primary_lateral_n_per_m * dy - self.primary_lateral_n_s_per_m * dyd;
             let mut mp =
                 -self.primary_yaw_n_m_per_rad * dpsi - self.primary_yaw_n_m_s_per_rad * dpsid;
@@ -582,16 +686,13 @@ impl Vehicle {
                 mp -= k * (dpsi - at);
             }
 
-            // The suspended load leans with a wheelset's rolled rails.
-            let lean = -self.suspended_axle_load_n * g.cross_level_sin[i];
-            f[w] += creep_fy + c.flange_n + fp + lean;
+            f[w] += creep_fy + c.flange_n + fp + t.lean_n[i];
             f[w + 1] += creep_mz + mp + torque;
             f[b] -= fp;
             f[b + 1] += -mp - d * fp - torque;
         }
 
         // The secondary suspension.
-        let pc = &g.points[0];
         for j in 0..BOGIES {
             let dd = if j == 0 {
                 self.bogie_half_distance_m
@@ -599,11 +700,11 @@ impl Vehicle {
                 -self.bogie_half_distance_m
             };
             let b = bogie_dof(j);
-            let pb = &g.points[bogie_body(j)];
-            let dy = q(b) + Track::offset_between(pc, pb) - q(CAR) - dd * q(CAR + 1);
-            let dyd = qd(b) + v * Track::offset_between_rate(pc, pb) - qd(CAR) - dd * qd(CAR + 1);
-            let dpsi = q(b + 1) + Track::heading_between(pc, pb) - q(CAR + 1);
-            let dpsid = qd(b + 1) - v * (pb.curvature_1pm - pc.curvature_1pm) - qd(CAR + 1);
+            let ts = &t.secondary[j];
+            let dy = q(b) + ts.offset_m - q(CAR) - dd * q(CAR + 1);
+            let dyd = qd(b) + ts.offset_rate_mps - qd(CAR) - dd * qd(CAR + 1);
+            let dpsi = q(b + 1) + ts.heading_rad - q(CAR + 1);
+            let dpsid = qd(b + 1) - ts.heading_rate_radps - qd(CAR + 1);
             let fs = -self.secondary_lateral_n_per_m * dy - self.secondary_lateral_n_s_per_m * dyd;
             let ms =
                 -self.secondary_yaw_n_m_per_rad * dpsi - self.secondary_yaw_n_m_s_per_rad * dpsid;

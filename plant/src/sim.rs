@@ -7,7 +7,7 @@
 //! over the tick, as a zero-order hold from the actuators would hold them.
 
 use crate::model::{bogie_body, bogie_dof, wheelset_body};
-use crate::model::{Geometry, State, Vehicle, WheelsetContact, NQ};
+use crate::model::{Geometry, State, TrackLoads, Vehicle, WheelsetContact, NQ};
 use crate::track::Track;
 use rt_core::msg::{BogieTruth, Header, PlantTruth, WheelsetTruth, BOGIES, WHEELSETS};
 
@@ -22,6 +22,8 @@ pub struct Plant {
     substeps: u32,
     ticks: u64,
     geometry: Geometry,
+    /// The geometry's share of the derivative, kept with it.
+    loads: TrackLoads,
 }
 
 impl Plant {
@@ -38,6 +40,7 @@ impl Plant {
     ) -> Self {
         assert!(tick_ns > 0 && substeps > 0);
         let geometry = vehicle.geometry(&track, start_position_m);
+        let loads = vehicle.track_loads(&geometry);
         Self {
             vehicle,
             track,
@@ -47,6 +50,7 @@ impl Plant {
             substeps,
             ticks: 0,
             geometry,
+            loads,
         }
     }
 
@@ -101,14 +105,16 @@ impl Plant {
                 .geometry(&self.track, self.position_at(t + h / 2.0));
             let g1 = self.vehicle.geometry(&self.track, self.position_at(t + h));
             let v = &self.vehicle;
+            let (lm, l1) = (v.track_loads(&gm), v.track_loads(&g1));
             // The stage's start is the geometry now, kept from the last one's
             // end.
-            let k1 = v.derivatives(&self.x, &self.geometry, torque_n_m);
-            let k2 = v.derivatives(&(self.x + k1 * (h / 2.0)), &gm, torque_n_m);
-            let k3 = v.derivatives(&(self.x + k2 * (h / 2.0)), &gm, torque_n_m);
-            let k4 = v.derivatives(&(self.x + k3 * h), &g1, torque_n_m);
+            let k1 = v.derivatives_on(&self.x, &self.loads, torque_n_m);
+            let k2 = v.derivatives_on(&(self.x + k1 * (h / 2.0)), &lm, torque_n_m);
+            let k3 = v.derivatives_on(&(self.x + k2 * (h / 2.0)), &lm, torque_n_m);
+            let k4 = v.derivatives_on(&(self.x + k3 * h), &l1, torque_n_m);
             self.x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
             self.geometry = g1;
+            self.loads = l1;
         }
         self.ticks += 1;
     }
