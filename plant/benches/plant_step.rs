@@ -31,9 +31,16 @@ fn plant() -> Plant {
     Plant::new(v, track, 0.0, State::zeros(), 1_000_000, 1)
 }
 
-fn median(mut v: Vec<f64>) -> (f64, f64, f64) {
+/// Runs `f` (which does `calls` calls) `reps` times and prints the time
+/// per call: median and range, ns. Returns the median.
+fn report(what: &str, reps: usize, calls: usize, mut f: impl FnMut()) -> f64 {
+    let mut v: Vec<f64> = (0..reps)
+        .map(|_| time(&mut f).1 / calls as f64 * 1e9)
+        .collect();
     v.sort_by(f64::total_cmp);
-    (v[0], v[v.len() / 2], v[v.len() - 1])
+    let (lo, mid, hi) = (v[0], v[v.len() / 2], v[v.len() - 1]);
+    print!("{what}: median {mid:.0} ns  [{lo:.0}, {hi:.0}]");
+    mid
 }
 
 fn main() {
@@ -41,24 +48,15 @@ fn main() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(9);
-    const TICKS: u64 = 50_000;
-    let runs = (0..reps)
-        .map(|_| {
-            let mut p = plant();
-            let ((), dt) = time(|| {
-                for _ in 0..TICKS {
-                    p.step(black_box(&[0.0; 4]));
-                }
-            });
-            black_box(p.state());
-            dt / TICKS as f64 * 1e9
-        })
-        .collect();
-    let (lo, mid, hi) = median(runs);
-    println!(
-        "plant step (RK4, 1 ms): median {mid:.0} ns  [{lo:.0}, {hi:.0}]  = {:.0}x real time",
-        1e6 / mid
-    );
+    const TICKS: usize = 50_000;
+    let tick_ns = report("plant step (RK4, 1 ms)", reps, TICKS, || {
+        let mut p = plant();
+        for _ in 0..TICKS {
+            p.step(black_box(&[0.0; 4]));
+        }
+        black_box(p.state());
+    });
+    println!("  = {:.0}x real time", 1e6 / tick_ns);
 
     // A state in the curve: run the plant to 25 s.
     let mut p = plant();
@@ -69,45 +67,26 @@ fn main() {
     let loads = v.track_loads(&g);
     let flange = p.contacts().iter().filter(|c| c.flange_n != 0.0).count();
     const N: usize = 200_000;
-    let evals = (0..reps)
-        .map(|_| {
-            let (_, dt) = time(|| {
-                let mut acc = State::zeros();
-                for _ in 0..N {
-                    acc += v.derivatives_on(black_box(&x), black_box(&loads), black_box(&[0.0; 4]));
-                }
-                black_box(acc)
-            });
-            dt / N as f64 * 1e9
-        })
-        .collect();
-    let (lo, mid, hi) = median(evals);
-    println!(
-        "derivatives ({flange} wheelsets on a flange): median {mid:.0} ns  [{lo:.0}, {hi:.0}]"
-    );
+    let what = format!("derivatives ({flange} wheelsets on a flange)");
+    report(&what, reps, N, || {
+        let mut acc = State::zeros();
+        for _ in 0..N {
+            acc += v.derivatives_on(black_box(&x), black_box(&loads), black_box(&[0.0; 4]));
+        }
+        black_box(acc);
+    });
+    println!();
     let track = p.track().clone();
-    let geos = (0..reps)
-        .map(|_| {
-            let (_, dt) = time(|| {
-                for k in 0..N {
-                    black_box(v.geometry(&track, black_box(350.0 + k as f64 * 1e-4)));
-                }
-            });
-            dt / N as f64 * 1e9
-        })
-        .collect();
-    let (lo, mid, hi) = median(geos);
-    println!("geometry (7 bodies): median {mid:.0} ns  [{lo:.0}, {hi:.0}]");
-    let loads = (0..reps)
-        .map(|_| {
-            let (_, dt) = time(|| {
-                for _ in 0..N {
-                    black_box(v.track_loads(black_box(&g)));
-                }
-            });
-            dt / N as f64 * 1e9
-        })
-        .collect();
-    let (lo, mid, hi) = median(loads);
-    println!("track loads (per geometry): median {mid:.0} ns  [{lo:.0}, {hi:.0}]");
+    report("geometry (7 bodies)", reps, N, || {
+        for k in 0..N {
+            black_box(v.geometry(&track, black_box(350.0 + k as f64 * 1e-4)));
+        }
+    });
+    println!();
+    report("track loads (per geometry)", reps, N, || {
+        for _ in 0..N {
+            black_box(v.track_loads(black_box(&g)));
+        }
+    });
+    println!();
 }
