@@ -1,6 +1,10 @@
 //! Prints the linkage over its stroke range (the paper's Fig. 4):
 //! `cargo run -p linkage --example linkage_table`.
 
+// Tests, benchmarks and examples print to a terminal or to the test
+// harness, which never goes away under them: the plain macros are fine.
+#![allow(clippy::disallowed_macros)]
+
 use linkage::{Linkage, LinkageParams};
 
 fn main() {

@@ -7,6 +7,10 @@
 //! curve with the outer leading flange in contact. Prints the median and
 //! the spread over `REPS` repetitions (default 9).
 
+// Tests, benchmarks and examples print to a terminal or to the test
+// harness, which never goes away under them: the plain macros are fine.
+#![allow(clippy::disallowed_macros)]
+
 use plant::model::{State, Vehicle};
 use plant::params::{ContactParams, Variant, VehicleParams};
 use plant::sim::Plant;

@@ -7,6 +7,10 @@
 //! realtime factor over the repetitions: on a noisy VM the median is the
 //! figure to quote, the spread says how noisy the minute was.
 
+// Tests, benchmarks and examples print to a terminal or to the test
+// harness, which never goes away under them: the plain macros are fine.
+#![allow(clippy::disallowed_macros)]
+
 use railsteer::config::Config;
 use stack::record::to_csv;
 use stack::simrun;

@@ -24,11 +24,54 @@ pub mod summary;
 pub mod sweep;
 pub mod trim;
 
+/// `println!` for the command line's reports, without its panic on a
+/// failed write. When the reader has gone (`railsteer launch | head`, a
+/// closed terminal, `2>&-`), the line is dropped and the job goes on to its
+/// end: a launch still stops in order and writes its run folder, where
+/// everything a report says is kept.
+#[macro_export]
+macro_rules! outln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
+
+/// `print!` without its panic (see [`outln!`]).
+#[macro_export]
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = write!(std::io::stdout(), $($arg)*);
+    }};
+}
+
+/// `eprintln!` without its panic (see [`outln!`]).
+#[macro_export]
+macro_rules! errln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+
+/// `eprint!` without its panic (see [`outln!`]).
+#[macro_export]
+macro_rules! err {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = write!(std::io::stderr(), $($arg)*);
+    }};
+}
+
 /// Logs to stderr (coloured on a terminal); `RUST_LOG` chooses the level,
-/// `default` when it is unset. For the binaries' `main`.
+/// `default` when it is unset. For the binaries' `main`. A log line that
+/// cannot be written is dropped: the subscriber's own report of the failed
+/// write would go to the same closed stderr with `eprintln!`, and panic.
 pub fn init_logging(default: &str) {
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
+        .log_internal_errors(false)
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()

@@ -208,7 +208,7 @@ pub fn start_view(
         wall_zero_ns,
         describe_fault,
     })?;
-    eprintln!(
+    crate::errln!(
         "live view: {} (open it in the Foxglove app: Open connection, Foxglove WebSocket; \
          docs/foxglove-layout.json has the panels){note}",
         v.url()

@@ -90,7 +90,7 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => ExitCode::from(code),
         Err(e) => {
-            eprintln!("railsteer: error: {e:#}");
+            railsteer::errln!("railsteer: error: {e:#}");
             ExitCode::from(cmd::exit_code(&e))
         }
     }

@@ -122,16 +122,16 @@ pub fn write_partial<T: Serialize>(
     std::fs::write(&file, format!("{text}\n"))
         .map_err(|e| anyhow::anyhow!("writing {}: {e}", file.display()))?;
     if json {
-        println!("{text}");
+        crate::outln!("{text}");
     } else {
-        println!(
+        crate::outln!(
             "slice {}: {} of the {} {what}, {failed} failed; the report and its verdict come \
              from `railsteer merge` with every slice",
             partial.shard,
             partial.items.len(),
             partial.total
         );
-        println!("partial result: {}", file.display());
+        crate::outln!("partial result: {}", file.display());
     }
     Ok(())
 }

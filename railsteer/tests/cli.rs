@@ -99,6 +99,50 @@ fn sim_writes_a_complete_run_folder_whose_config_reproduces_it() {
     assert_eq!(again["vehicle"], "conventional");
 }
 
+/// `railsteer ARGS` in `cwd` with stdout and stderr on a pipe whose reader
+/// has already gone (`railsteer ... 2>&1 | head` once head has quit): its
+/// exit code.
+fn unread(args: &[&str], cwd: &Path) -> Option<i32> {
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    Command::new(env!("CARGO_BIN_EXE_railsteer"))
+        .args(args)
+        .current_dir(cwd)
+        .stdout(writer.try_clone().unwrap())
+        .stderr(writer)
+        .status()
+        .expect("the binary runs")
+        .code()
+}
+
+/// Output nobody reads changes nothing: the job runs to its end, writes
+/// its run folder and exits with its own code, an error's too (a report
+/// line that could not be written used to panic with exit code 101).
+#[test]
+fn a_job_whose_output_nobody_reads_runs_to_its_end_with_its_own_exit_code() {
+    let tmp = tempfile::tempdir().unwrap();
+    assert_eq!(unread(&["sim", "--out", "a"], tmp.path()), Some(0));
+    let dir = only_run_dir(&tmp.path().join("a"));
+    for f in [
+        "summary.json",
+        "timeseries.csv",
+        "config.toml",
+        "lateral_offset.png",
+    ] {
+        assert!(dir.join(f).exists(), "{} lacks {f}", dir.display());
+    }
+    assert_eq!(unread(&["compare", "--out", "b"], tmp.path()), Some(0));
+    assert!(only_run_dir(&tmp.path().join("b"))
+        .join("summary.json")
+        .exists());
+    assert_eq!(unread(&["config", "show"], tmp.path()), Some(0));
+    // An error, whose message cannot be written either.
+    assert_eq!(
+        unread(&["sim", "--config", "no-such.toml"], tmp.path()),
+        Some(2)
+    );
+}
+
 fn refused(toml: &str, expect_in_message: &[&str]) {
     let tmp = tempfile::tempdir().unwrap();
     std::fs::write(tmp.path().join("bad.toml"), toml).unwrap();

@@ -5,6 +5,10 @@
 //! As in the launch suite, no test asserts a wall-clock bound: every
 //! assertion is on what the run reports, recorded or counted.
 
+// Tests, benchmarks and examples print to a terminal or to the test
+// harness, which never goes away under them: the plain macros are fine.
+#![allow(clippy::disallowed_macros)]
+
 use std::net::{SocketAddr, UdpSocket};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};

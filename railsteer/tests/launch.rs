@@ -7,6 +7,10 @@
 //! The tests take turns: five real-time processes each are enough for two
 //! cores.
 
+// Tests, benchmarks and examples print to a terminal or to the test
+// harness, which never goes away under them: the plain macros are fine.
+#![allow(clippy::disallowed_macros)]
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::sync::Mutex;
@@ -751,6 +755,43 @@ fn a_nan_fault_is_recorded_bit_for_bit_and_its_replay_latches_it_at_its_step() {
     // And the controller, fed the recorded NaN frames, computed the
     // recorded commands.
     assert_eq!(r["identical"], r["commands_recorded"], "{r}");
+}
+
+/// A reader that goes away (`railsteer launch 2>&1 | head`) costs the run
+/// nothing: the launch goes on to the end of its scenario, stops in order,
+/// writes its run folder and exits with the run's own code. (A report line
+/// that cannot be written used to panic the launcher at its first one, the
+/// real-time table on stderr, and the set stopped with it, 150 ms in.)
+#[test]
+fn a_launch_whose_output_nobody_reads_runs_to_its_end() {
+    let _turn = serial();
+    unless_spoiled("a launch with its output closed", |i| {
+        let tmp = tempfile::tempdir().unwrap();
+        let p = prefix(&format!("cl{i}"));
+        let cfg = config(tmp.path(), &p, 3.0);
+        let (reader, writer) = std::io::pipe().unwrap();
+        drop(reader);
+        let status = Command::new(env!("CARGO_BIN_EXE_railsteer"))
+            .args(["launch", "--config"])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(tmp.path().join("runs"))
+            .stdout(writer.try_clone().unwrap())
+            .stderr(writer)
+            .status()
+            .unwrap();
+        let summary = run_dir(tmp.path()).join("summary.json");
+        let text = std::fs::read_to_string(&summary)
+            .unwrap_or_else(|e| panic!("{}: {e} (exit {status})", summary.display()));
+        let s: serde_json::Value = serde_json::from_str(&text).unwrap();
+        spoiled_by_host(&s)?;
+        assert!(status.success(), "exit {status}, faults {}", s["faults"]);
+        let stop = s["stop"].as_str().unwrap();
+        assert!(stop.starts_with("end of the scenario; "), "{stop}");
+        assert_eq!(s["duration_s"], 3.0);
+        assert_eq!(leftovers(&p), Vec::<String>::new());
+        Ok(())
+    });
 }
 
 #[test]

@@ -184,7 +184,7 @@ pub fn reset(a: &RemoteArgs) -> anyhow::Result<()> {
     let mut failed = None;
     for answer in answers {
         match answer {
-            Ok((v, text)) => println!("vehicle {v}: {text}"),
+            Ok((v, text)) => railsteer::outln!("vehicle {v}: {text}"),
             Err(why) => failed = Some(why),
         }
     }

@@ -67,7 +67,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("railsteer-remote: error: {e:#}");
+            railsteer::errln!("railsteer-remote: error: {e:#}");
             let config = e.downcast_ref::<stack::config::ConfigError>().is_some();
             ExitCode::from(if config { 2 } else { 1 })
         }

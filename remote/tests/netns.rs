@@ -2,6 +2,10 @@
 //! (link-local addresses that exist only inside them), a launch with its
 //! bridge in one, the monitor and the resets in the other.
 
+// Tests, benchmarks and examples print to a terminal or to the test
+// harness, which never goes away under them: the plain macros are fine.
+#![allow(clippy::disallowed_macros)]
+
 #[path = "../../railsteer/tests/common/mod.rs"]
 mod common;
 

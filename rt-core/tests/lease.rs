@@ -14,6 +14,10 @@
 //! the one that starts the child and exits, as in the launcher, and
 //! libtest runs tests on threads of its own.
 
+// Tests, benchmarks and examples print to a terminal or to the test
+// harness, which never goes away under them: the plain macros are fine.
+#![allow(clippy::disallowed_macros)]
+
 use rt_core::exec::domain::DomainLease;
 use std::path::{Path, PathBuf};
 use std::process::Command;

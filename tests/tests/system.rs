@@ -1,5 +1,9 @@
 //! Whole runs in the simulation runtime.
 
+// Tests, benchmarks and examples print to a terminal or to the test
+// harness, which never goes away under them: the plain macros are fine.
+#![allow(clippy::disallowed_macros)]
+
 use plant::stability::critical_speed;
 use plant::{Variant, Vehicle};
 use railsteer::config::Config;

@@ -213,10 +213,10 @@ fn trim(
     )?;
     std::fs::write(dir.join("config.toml"), cfg.to_toml())?;
     if json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        railsteer::outln!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        print!("{table}");
-        println!("report: {}", dir.display());
+        railsteer::out!("{table}");
+        railsteer::outln!("report: {}", dir.display());
     }
     Ok(0)
 }
@@ -238,10 +238,10 @@ pub fn finish_envelope(
     )?;
     railsteer::envelope::plot(report, &dir.join("envelope.png")).map_err(anyhow::Error::msg)?;
     if json {
-        println!("{}", serde_json::to_string_pretty(report)?);
+        railsteer::outln!("{}", serde_json::to_string_pretty(report)?);
     } else {
-        print!("{table}");
-        println!("report: {}", dir.display());
+        railsteer::out!("{table}");
+        railsteer::outln!("report: {}", dir.display());
     }
     Ok(if report.pass { 0 } else { 3 })
 }
@@ -324,11 +324,11 @@ pub fn run(a: Analysis) -> anyhow::Result<u8> {
         });
     }
     if json {
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        railsteer::outln!("{}", serde_json::to_string_pretty(&out)?);
         return Ok(0);
     }
     for v in &out {
-        println!(
+        railsteer::outln!(
             "{} bogie (conicity {}): critical speed {}",
             v.vehicle,
             v.conicity,
@@ -338,10 +338,12 @@ pub fn run(a: Analysis) -> anyhow::Result<u8> {
                 _ => format!("above {max_speed_kmh} km/h"),
             }
         );
-        println!("  modes at {} km/h on straight track:", v.speed_kmh);
-        println!(
+        railsteer::outln!("  modes at {} km/h on straight track:", v.speed_kmh);
+        railsteer::outln!(
             "  {:>9}  {:>9}  {:>12}  dominant motion (share of kinetic energy)",
-            "freq (Hz)", "damping", "Re λ (1/s)"
+            "freq (Hz)",
+            "damping",
+            "Re λ (1/s)"
         );
         // Modes damped above 95 % are creep-dominated decays (real
         // eigenvalue pairs that round-off may split into a complex pair).
@@ -351,7 +353,7 @@ pub fn run(a: Analysis) -> anyhow::Result<u8> {
             .iter()
             .filter(|m| m.damping_ratio < 0.95 && m.frequency_hz < 40.0)
         {
-            println!(
+            railsteer::outln!(
                 "  {:>9.3}  {:>8.1}%  {:>12.2}  {} ({:.0}%)",
                 m.frequency_hz,
                 m.damping_ratio * 100.0,
@@ -360,16 +362,16 @@ pub fn run(a: Analysis) -> anyhow::Result<u8> {
                 m.participation * 100.0
             );
         }
-        println!("  (and {overdamped} modes damped above 95 %, not listed)");
+        railsteer::outln!("  (and {overdamped} modes damped above 95 %, not listed)");
         if let Some(m) = &v.least_damped {
-            println!(
+            railsteer::outln!(
                 "  least damped: {:.3} Hz, {:.1}% damping, {}",
                 m.frequency_hz,
                 m.damping_ratio * 100.0,
                 m.dominant_dof
             );
         }
-        println!();
+        railsteer::outln!();
     }
     Ok(0)
 }
@@ -389,7 +391,7 @@ fn control(
     });
     if json {
         match margins {
-            Some(margins) => println!(
+            Some(margins) => railsteer::outln!(
                 "{}",
                 serde_json::to_string_pretty(&ControlOut {
                     controller: margins.controller.clone(),
@@ -397,20 +399,25 @@ fn control(
                     margins,
                 })?
             ),
-            None => println!("{}", serde_json::to_string_pretty(&reports)?),
+            None => railsteer::outln!("{}", serde_json::to_string_pretty(&reports)?),
         }
         return Ok(());
     }
-    println!(
+    railsteer::outln!(
         "closed steering loop, linearised: plant, PID, curvature estimate, delay 1.5 ticks (Pade), actuator lag {} s",
         cfg.actuators.lag_s
     );
-    println!(
+    railsteer::outln!(
         "-3 dB: offset/reference first below 1/sqrt(2) of DC; roll-off: below it for the last time"
     );
-    println!(
+    railsteer::outln!(
         "{:<12} {:<9} {:<7} {:>19} {:>9} {:>9}  least damped modes above 0.5 Hz",
-        "controller", "point", "stable", "rightmost eigenvalue", "-3 dB", "roll-off"
+        "controller",
+        "point",
+        "stable",
+        "rightmost eigenvalue",
+        "-3 dB",
+        "roll-off"
     );
     for r in &reports {
         let modes: Vec<String> = r
@@ -419,7 +426,7 @@ fn control(
             .map(|m| format!("{:.2} Hz {:+.1}%", m.frequency_hz, m.damping_ratio * 100.0))
             .collect();
         let hz = |x: Option<f64>| x.map_or("-".to_string(), |b| format!("{b:.3} Hz"));
-        println!(
+        railsteer::outln!(
             "{:<12} {:<9} {:<7} {:>+9.3}/s {:>6.2} Hz {:>9} {:>9}  {}",
             r.controller,
             r.point,
@@ -437,17 +444,17 @@ fn control(
             _ if !m.stable_ideal => "none: unstable without it".into(),
             _ => "above 50 ms".into(),
         };
-        println!();
-        println!(
+        railsteer::outln!();
+        railsteer::outln!(
             "{} gains, reference from the track map (no estimator loop): {} with neither delay nor lag",
             m.controller,
             if m.stable_ideal { "stable" } else { "UNSTABLE" }
         );
-        println!(
+        railsteer::outln!(
             "  delay margin (no actuator lag): {}",
             ms(m.delay_margin_ms, &m.delay_margin_point)
         );
-        println!(
+        railsteer::outln!(
             "  lag margin (no loop delay):     {}",
             ms(m.lag_margin_ms, &m.lag_margin_point)
         );

@@ -32,10 +32,10 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
         out: args.out,
     })?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&s)?);
+        railsteer::outln!("{}", serde_json::to_string_pretty(&s)?);
     } else {
-        print!("{}", bench::report(&s));
-        println!("bench folder: {}", dir.display());
+        railsteer::out!("{}", bench::report(&s));
+        railsteer::outln!("bench folder: {}", dir.display());
     }
     Ok(if s.verdict == "PASS" { 0 } else { 3 })
 }

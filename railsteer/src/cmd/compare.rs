@@ -21,7 +21,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let cmp = compare(&cfg, &dir, &clock)
         .with_context(|| format!("writing comparison folder {}", dir.display()))?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&cmp)?);
+        railsteer::outln!("{}", serde_json::to_string_pretty(&cmp)?);
     } else {
         print_table(&cmp, &dir);
     }
@@ -30,7 +30,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 fn print_table(c: &Comparison, dir: &std::path::Path) {
     let (a, v) = (&c.active, &c.conventional);
-    println!(
+    railsteer::outln!(
         "{} km/h; means over {} s .. {} s; active controller: {}; supervisor at the end: {}",
         a.speed_kmh,
         a.window_s[0],
@@ -38,16 +38,16 @@ fn print_table(c: &Comparison, dir: &std::path::Path) {
         a.controller.as_deref().unwrap_or("none"),
         a.supervisor_mode_final.as_deref().unwrap_or("none")
     );
-    println!();
-    println!("          offset mean (mm)           flange        wear outer              wear inner          active");
-    println!("wheelset  conv.   active  (ref.)   conv. active  conv.  active  cut      conv.  active  cut      force kN  stroke mm  error mm rms");
+    railsteer::outln!();
+    railsteer::outln!("          offset mean (mm)           flange        wear outer              wear inner          active");
+    railsteer::outln!("wheelset  conv.   active  (ref.)   conv. active  conv.  active  cut      conv.  active  cut      force kN  stroke mm  error mm rms");
     for ((wc, wa), r) in v
         .wheelsets
         .iter()
         .zip(&a.wheelsets)
         .zip(&c.wear_index_reduction_pct)
     {
-        println!(
+        railsteer::outln!(
             "{:>8}  {:>5.2}  {:>6.2}  {:>6}   {:>5} {:>6}  {:>5.3}  {:>6.4}  {:>5.1}%  {:>5.3}  {:>6.4}  {:>5.1}%  {:>8.2}  {:>9.2}  {:>12.3}",
             wc.wheelset,
             wc.lateral_offset_mm_mean,
@@ -68,14 +68,14 @@ fn print_table(c: &Comparison, dir: &std::path::Path) {
         );
     }
     if let Some(wc) = v.wheelsets.first() {
-        println!();
-        println!(
+        railsteer::outln!();
+        railsteer::outln!(
             "track forces over the run     Y/Q max (Nadal {:.2})   dQ/Q max (limit {:.2})   sum Y kN max (Prud'homme {:.1})",
             wc.nadal_limit, wc.wheel_unloading_limit, wc.prudhomme_limit_kn
         );
-        println!("wheelset                      conv.   active          conv.   active           conv.   active");
+        railsteer::outln!("wheelset                      conv.   active          conv.   active           conv.   active");
         for (wc, wa) in v.wheelsets.iter().zip(&a.wheelsets) {
-            println!(
+            railsteer::outln!(
                 "{:>8}                      {:>5.3}   {:>6.3}          {:>5.3}   {:>6.3}           {:>5.1}   {:>6.1}",
                 wc.wheelset,
                 wc.derailment_quotient_max,
@@ -88,11 +88,11 @@ fn print_table(c: &Comparison, dir: &std::path::Path) {
         }
     }
     if !a.faults.is_empty() {
-        println!();
+        railsteer::outln!();
         for f in &a.faults {
-            println!("{f}");
+            railsteer::outln!("{f}");
         }
     }
-    println!();
-    println!("comparison folder: {}", dir.display());
+    railsteer::outln!();
+    railsteer::outln!("comparison folder: {}", dir.display());
 }

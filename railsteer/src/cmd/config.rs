@@ -19,7 +19,7 @@ pub fn run(c: ConfigCommand) -> anyhow::Result<()> {
     match c {
         ConfigCommand::Show { config } => {
             let cfg = super::load_config(config.as_deref())?;
-            print!("{}", cfg.to_toml());
+            railsteer::out!("{}", cfg.to_toml());
             Ok(())
         }
     }

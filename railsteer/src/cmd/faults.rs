@@ -119,10 +119,10 @@ pub fn finish(
     write("campaign.txt", &text)?;
     write("config.toml", config_toml)?;
     if json_out {
-        println!("{json}");
+        railsteer::outln!("{json}");
     } else {
-        print!("{text}");
-        println!("report: {}", dir.display());
+        railsteer::out!("{text}");
+        railsteer::outln!("report: {}", dir.display());
     }
     Ok(if report.failed > 0 {
         EXIT_CASE_FAILED

@@ -47,10 +47,13 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
         None => railsteer::runfolder::new_run_dir(&args.out, "hil-peer")?,
     };
     let io = &cfg.io;
-    eprintln!(
+    railsteer::errln!(
         "hil-peer: measurements {} -> {}, demands {} <- {} (feedback back); \
          holding the car until the first demand",
-        io.box_sensors_addr, io.sensors_addr, io.box_actuators_addr, io.actuators_addr
+        io.box_sensors_addr,
+        io.sensors_addr,
+        io.box_actuators_addr,
+        io.actuators_addr
     );
     let report = hil_peer::run(PeerOptions {
         cfg: cfg.stack,
@@ -59,10 +62,10 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
         stop,
     })?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        railsteer::outln!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         let d = &report.demands;
-        println!(
+        railsteer::outln!(
             "hil-peer ended ({}): {} ticks simulated ({:.1} s) after {} held, {} periods missed, \
              {} loop allocations",
             report.ended,
@@ -72,7 +75,7 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
             report.deadline_misses,
             report.loop_allocations
         );
-        println!(
+        railsteer::outln!(
             "demands: {} received, {} accepted, {} lost; dropped: length {}, magic {}, \
              version {}, kind {}, crc {}, sender {}, order {}, age {}",
             d.received,
@@ -87,7 +90,7 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
             d.out_of_order,
             d.too_old
         );
-        println!(
+        railsteer::outln!(
             "sent: {} measurements, {} feedback ({} + {} failed); watchdog held {} ticks",
             report.measurements.sent,
             d.sent,
@@ -95,7 +98,7 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
             d.send_failed,
             report.watchdog_ticks
         );
-        println!("run folder: {}", dir.display());
+        railsteer::outln!("run folder: {}", dir.display());
     }
     Ok(0)
 }

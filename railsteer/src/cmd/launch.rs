@@ -85,9 +85,9 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
         let ok = items.iter().all(|i| i.ok);
         if args.json {
             let v = serde_json::json!({ "ok": ok, "checks": items });
-            println!("{}", serde_json::to_string_pretty(&v)?);
+            railsteer::outln!("{}", serde_json::to_string_pretty(&v)?);
         } else {
-            println!(
+            railsteer::outln!(
                 "config {}: valid",
                 args.config
                     .as_deref()
@@ -96,14 +96,14 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
                         .to_string())
             );
             for i in &items {
-                println!(
+                railsteer::outln!(
                     "{} {:<40} {}",
                     if i.ok { "ok  " } else { "FAIL" },
                     i.what,
                     i.detail
                 );
             }
-            println!(
+            railsteer::outln!(
                 "{}",
                 if ok {
                     "this machine gives every node what the config asks"
@@ -125,13 +125,13 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
     })?;
     let s = &out.summary;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(s)?);
+        railsteer::outln!("{}", serde_json::to_string_pretty(s)?);
     } else {
         super::sim::print_table(s, &out.dir);
         if let Some(l) = &s.launch {
-            println!("node        steps-missed  lost  exit");
+            railsteer::outln!("node        steps-missed  lost  exit");
             for e in &l.node_exits {
-                println!(
+                railsteer::outln!(
                     "{:<11} {:>12}  {:>4}  {}",
                     e.node,
                     l.deadline_misses.get(&e.node).copied().unwrap_or(0),
@@ -139,7 +139,7 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
                     e.how
                 );
             }
-            println!(
+            railsteer::outln!(
                 "faults: {}",
                 if s.faults.is_empty() {
                     "none".to_string()
@@ -152,11 +152,11 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
                 }
             );
             if let Some(load) = &l.load {
-                println!("load beside the run: {load}");
+                railsteer::outln!("load beside the run: {load}");
             }
             print_host(&l.host);
             for (end, c) in &l.links {
-                println!(
+                railsteer::outln!(
                     "link {end}: {} received, {} accepted, {} lost; dropped: crc {}, length {}, \
                      magic {}, version {}, kind {}, sender {}, order {}, age {}",
                     c.received,
@@ -173,7 +173,7 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
                 );
             }
             if let Some(r) = &l.replay {
-                println!(
+                railsteer::outln!(
                     "replay of {}: {} of {} frames played; {} commands compared, {} identical; \
                      largest difference: reference {:.4} mm, force {:.0} N",
                     r.recording,
@@ -185,7 +185,7 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
                     r.max_force_diff_n.iter().fold(0.0f64, |a, &b| a.max(b))
                 );
             }
-            println!("stop: {}", l.stop);
+            railsteer::outln!("stop: {}", l.stop);
         }
     }
     Ok(exit_code(out.clean, s.faults.len()))
@@ -194,7 +194,7 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
 /// The host's stalls (the ten longest) and what each latched fault
 /// follows.
 fn print_host(h: &railsteer::host::HostReport) {
-    println!(
+    railsteer::outln!(
         "host: {} stall(s) (every node, or every node of one CPU, stopped at once for \
          {:.0} ms or more), the worst {:.1} ms; the longest gap of one node {:.1} ms; \
          steal time {}",
@@ -208,7 +208,7 @@ fn print_host(h: &railsteer::host::HostReport) {
     let mut longest: Vec<&railsteer::host::HostStall> = h.stalls.iter().collect();
     longest.sort_by(|a, b| b.longest_gap_ms.total_cmp(&a.longest_gap_ms));
     for s in longest.iter().take(10) {
-        println!(
+        railsteer::outln!(
             "  stall at {:.3} s: {} stopped {:.1} ms; {}{}{}",
             s.from_s,
             s.scope,
@@ -229,16 +229,16 @@ fn print_host(h: &railsteer::host::HostReport) {
         );
     }
     if h.stalls.len() > 10 {
-        println!("  and {} shorter ones (summary.json)", h.stalls.len() - 10);
+        railsteer::outln!("  and {} shorter ones (summary.json)", h.stalls.len() - 10);
     }
     if h.gaps_dropped > 0 {
-        println!(
+        railsteer::outln!(
             "  {} gaps were not kept: stalls may be missing",
             h.gaps_dropped
         );
     }
     for f in &h.faults {
-        println!("fault {} at {:.3} s {}", f.code, f.detected_s, f.verdict);
+        railsteer::outln!("fault {} at {:.3} s {}", f.code, f.detected_s, f.verdict);
     }
 }
 

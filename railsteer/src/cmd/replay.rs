@@ -41,9 +41,9 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
     };
     let r = railsteer::replay::replay(&cfg, &tape);
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&r)?);
+        railsteer::outln!("{}", serde_json::to_string_pretty(&r)?);
     } else {
-        print!("{}", railsteer::replay::table(&r));
+        railsteer::out!("{}", railsteer::replay::table(&r));
     }
     Ok(if r.identical_commands() { 0 } else { 3 })
 }

@@ -22,6 +22,6 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
         return Err(railsteer::remote::exec("reset", &args.remote));
     };
     let mode = railsteer::reset::request(&run)?;
-    println!("supervisor mode after the reset: {mode}");
+    railsteer::outln!("supervisor mode after the reset: {mode}");
     Ok(0)
 }

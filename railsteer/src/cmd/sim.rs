@@ -90,16 +90,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     if let Some(v) = view {
         let stats = v.finish();
-        eprintln!(
+        railsteer::errln!(
             "live view: {} messages served, {} dropped behind, at most {} client(s)",
-            stats.messages, stats.dropped, stats.clients_max
+            stats.messages,
+            stats.dropped,
+            stats.clients_max
         );
         let path = dir.join("live.json");
         std::fs::write(&path, serde_json::to_string_pretty(&stats)?)
             .with_context(|| format!("writing {}", path.display()))?;
     }
     if json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
+        railsteer::outln!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         print_table(&summary, &dir);
     }
@@ -131,7 +133,7 @@ fn start_view(
     let note = format!("; playing at {}x real time", args.speed);
     let v = railsteer::live::start_view(cfg, name, wall_zero_ns, &note)?;
     if args.wait {
-        eprintln!("waiting for the first client (Ctrl-C stops)");
+        railsteer::errln!("waiting for the first client (Ctrl-C stops)");
         while v.clients() == 0 {
             rt_core::exec::clock::sleep_until(rt_core::exec::clock::monotonic_ns() + 50_000_000);
         }
@@ -140,24 +142,34 @@ fn start_view(
 }
 
 pub fn print_table(s: &Summary, dir: &std::path::Path) {
-    println!(
+    railsteer::outln!(
         "{} vehicle, {} km/h, {} s simulated at {:.0}x real time",
-        s.vehicle, s.speed_kmh, s.duration_s, s.realtime_factor
+        s.vehicle,
+        s.speed_kmh,
+        s.duration_s,
+        s.realtime_factor
     );
-    println!(
+    railsteer::outln!(
         "Eq. (7) reference offset {:.2} mm; means over {} s .. {} s; outer wheel = {}",
-        s.reference_offset_mm, s.window_s[0], s.window_s[1], s.outer_wheel
+        s.reference_offset_mm,
+        s.window_s[0],
+        s.window_s[1],
+        s.outer_wheel
     );
-    println!();
+    railsteer::outln!();
     if s.wheelsets.is_empty() {
-        println!("no time series: the vehicle is behind the I/O link (the box keeps its own)");
-        println!();
-        println!("run folder: {}", dir.display());
+        railsteer::outln!(
+            "no time series: the vehicle is behind the I/O link (the box keeps its own)"
+        );
+        railsteer::outln!();
+        railsteer::outln!("run folder: {}", dir.display());
         return;
     }
-    println!("wheelset  offset mean/max (mm)  AoA mean (mrad)  flange  wear outer  wear inner");
+    railsteer::outln!(
+        "wheelset  offset mean/max (mm)  AoA mean (mrad)  flange  wear outer  wear inner"
+    );
     for w in &s.wheelsets {
-        println!(
+        railsteer::outln!(
             "{:>8}  {:>9.2} / {:>7.2}  {:>15.2}  {:>6}  {:>10.3}  {:>10.3}",
             w.wheelset,
             w.lateral_offset_mm_mean,
@@ -169,11 +181,11 @@ pub fn print_table(s: &Summary, dir: &std::path::Path) {
         );
     }
     if !s.faults.is_empty() {
-        println!();
+        railsteer::outln!();
         for f in &s.faults {
-            println!("{f}");
+            railsteer::outln!("{f}");
         }
     }
-    println!();
-    println!("run folder: {}", dir.display());
+    railsteer::outln!();
+    railsteer::outln!("run folder: {}", dir.display());
 }

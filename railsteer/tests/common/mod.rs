@@ -1,6 +1,8 @@
 //! What the process-mode test suites share: waiting, and looking for what
 //! a run left behind.
 
+// Printed into the test harness's capture, which never goes away.
+#![allow(clippy::disallowed_macros)]
 #![allow(dead_code)]
 
 pub mod foxglove;

@@ -547,7 +547,7 @@ fn report_attestations(cfg: &Config, dir: &Path) {
         .collect();
     let table = rt::table(&attestations);
     let _ = std::fs::write(dir.join("attestation.txt"), &table);
-    eprintln!("real-time set-up, as the kernel reports it:\n{table}");
+    crate::errln!("real-time set-up, as the kernel reports it:\n{table}");
     for a in attestations.iter().filter(|a| !a.complete()) {
         tracing::warn!(
             "node `{}` runs without part of its real-time set-up: {}",

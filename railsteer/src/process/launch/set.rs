@@ -244,7 +244,7 @@ impl ProcessSet<'_> {
                         at_s: Some(at_s),
                     };
                     if show_status {
-                        eprint!("\r\x1b[2K");
+                        crate::err!("\r\x1b[2K");
                     }
                     tracing::warn!("node `{}` ended during the run: {what}", c.kind.name());
                     ended |= c.kind.bit();
@@ -285,14 +285,14 @@ impl ProcessSet<'_> {
             if show_status && self.now() - last_status >= 100_000_000 {
                 last_status = self.now();
                 let line = self.obs.status_line((self.now() - run_start) as f64 * 1e-9);
-                eprint!("\r\x1b[2K{line}");
+                crate::err!("\r\x1b[2K{line}");
                 let _ = std::io::stderr().flush();
             }
             next += 5_000_000;
             sleep_until(next);
         };
         if show_status {
-            eprintln!();
+            crate::errln!();
         }
         if let Some(server) = live.as_mut() {
             let elapsed_s = (self.now() - run_start) as f64 * 1e-9;
