@@ -31,36 +31,35 @@ pub mod trim;
 /// everything a report says is kept.
 #[macro_export]
 macro_rules! outln {
-    ($($arg:tt)*) => {{
-        use std::io::Write as _;
-        let _ = writeln!(std::io::stdout(), $($arg)*);
-    }};
+    ($($arg:tt)*) => { $crate::__report!(stdout, writeln, $($arg)*) };
 }
 
 /// `print!` without its panic (see [`outln!`]).
 #[macro_export]
 macro_rules! out {
-    ($($arg:tt)*) => {{
-        use std::io::Write as _;
-        let _ = write!(std::io::stdout(), $($arg)*);
-    }};
+    ($($arg:tt)*) => { $crate::__report!(stdout, write, $($arg)*) };
 }
 
 /// `eprintln!` without its panic (see [`outln!`]).
 #[macro_export]
 macro_rules! errln {
-    ($($arg:tt)*) => {{
-        use std::io::Write as _;
-        let _ = writeln!(std::io::stderr(), $($arg)*);
-    }};
+    ($($arg:tt)*) => { $crate::__report!(stderr, writeln, $($arg)*) };
 }
 
 /// `eprint!` without its panic (see [`outln!`]).
 #[macro_export]
 macro_rules! err {
-    ($($arg:tt)*) => {{
+    ($($arg:tt)*) => { $crate::__report!(stderr, write, $($arg)*) };
+}
+
+/// The four above: `$how!` (`write` or `writeln`) to `std::io::$stream()`,
+/// the error dropped.
+#[doc(hidden)]
+#[macro_export]
+macro_rules! __report {
+    ($stream:ident, $how:ident, $($arg:tt)*) => {{
         use std::io::Write as _;
-        let _ = write!(std::io::stderr(), $($arg)*);
+        let _ = $how!(std::io::$stream(), $($arg)*);
     }};
 }
 
