@@ -776,6 +776,17 @@ impl Config {
                 ),
             }));
         }
+        if self.supervisor.saturated_force_n > self.actuators.force_limit_n {
+            return Err(range(ParamError {
+                key: "supervisor.saturated-force-n".into(),
+                value: self.supervisor.saturated_force_n.to_string(),
+                expected: format!(
+                    "at most `actuators.force-limit-n` ({}): no demand goes beyond it, so the \
+                     saturation check would never fire",
+                    self.actuators.force_limit_n
+                ),
+            }));
+        }
         let r = &self.run;
         check_range("run.speed-kmh", r.speed_kmh, 1.0, 500.0).map_err(range)?;
         check_range("run.duration-s", r.duration_s, 0.01, 86_400.0).map_err(range)?;
@@ -1034,6 +1045,33 @@ q = 1
         // More substeps make it fine.
         parse("[run]\nsubsteps = 4\n[actuators.linkage]\nlocked-yaw-stiffness-n-m-per-rad = 9e9\n")
             .unwrap();
+    }
+
+    /// A threshold that no comparison can pass (NaN) or that nothing can
+    /// reach would switch its supervisor check off without a word.
+    #[test]
+    fn supervisor_thresholds_that_would_switch_a_check_off_are_refused() {
+        for (toml, key) in [
+            ("end-stop-stroke-m = nan", "supervisor.end-stop-stroke-m"),
+            (
+                "end-stop-stroke-m = -0.0295",
+                "supervisor.end-stop-stroke-m",
+            ),
+            ("saturated-force-n = nan", "supervisor.saturated-force-n"),
+            (
+                "saturated-force-n = -15500.0",
+                "supervisor.saturated-force-n",
+            ),
+            (
+                "saturated-force-n = 25000.0",
+                "supervisor.saturated-force-n",
+            ),
+        ] {
+            let e = parse(&format!("[supervisor]\n{toml}\n")).unwrap_err();
+            assert!(e.to_string().contains(key), "{toml}: {e}");
+        }
+        // Up to the actuators' force limit is fine.
+        parse("[supervisor]\nsaturated-force-n = 20000.0\n").unwrap();
     }
 
     #[test]

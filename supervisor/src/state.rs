@@ -292,7 +292,11 @@ impl SupervisorParams {
             1.0,
             10_000.0,
         )?;
+        // Without a range a NaN here would switch its check off: no
+        // comparison with it is ever true.
+        check_range(&k("end-stop-stroke-m"), self.end_stop_stroke_m, 1e-4, 0.1)?;
         check_range(&k("end-stop-ms"), self.end_stop_ms, 1.0, 60_000.0)?;
+        check_range(&k("saturated-force-n"), self.saturated_force_n, 1.0, 1e6)?;
         check_range(&k("saturated-ms"), self.saturated_ms, 1.0, 60_000.0)?;
         check_range(
             &k("max-offset-rate-mps"),
