@@ -1047,6 +1047,41 @@ q = 1
             .unwrap();
     }
 
+    /// No number of the config takes NaN: every numeric key, alone or in
+    /// an array, refuses it with an error that names it (a NaN threshold
+    /// switches its check off, a NaN parameter poisons the run).
+    #[test]
+    fn every_numeric_key_refuses_nan_and_names_itself() {
+        let text = Config::baseline().to_toml();
+        let lines: Vec<&str> = text.lines().collect();
+        let mut tried = 0;
+        for (i, line) in lines.iter().enumerate() {
+            let Some((key, value)) = line.split_once(" = ") else {
+                continue;
+            };
+            let numbers = value.trim_matches(|c| c == '[' || c == ']');
+            if numbers.is_empty() || numbers.split(", ").any(|n| n.parse::<f64>().is_err()) {
+                continue;
+            }
+            let nan = if value.starts_with('[') {
+                let n = numbers.split(", ").count();
+                format!("[{}]", vec!["nan"; n].join(", "))
+            } else {
+                "nan".into()
+            };
+            let mut edited = lines.clone();
+            let new = format!("{key} = {nan}");
+            edited[i] = &new;
+            let Err(e) = parse(&edited.join("\n")) else {
+                panic!("`{new}` (line {}) was accepted", i + 1);
+            };
+            assert!(e.to_string().contains(key), "{new} (line {}): {e}", i + 1);
+            tried += 1;
+        }
+        // 194 today: the loop must have found the config's numbers.
+        assert!(tried > 100, "only {tried} numeric keys found");
+    }
+
     /// A threshold that no comparison can pass (NaN) or that nothing can
     /// reach would switch its supervisor check off without a word.
     #[test]
