@@ -131,6 +131,21 @@ impl FaultKind {
         }
     }
 
+    /// Whether the kind has a size (`value`): the others take none.
+    pub fn takes_value(self) -> bool {
+        matches!(
+            self,
+            FaultKind::BiasStep
+                | FaultKind::Drift
+                | FaultKind::NoiseBurst
+                | FaultKind::Gyro
+                | FaultKind::Late
+                | FaultKind::MapOffset
+                | FaultKind::ActuatorRunaway
+                | FaultKind::ControllerOscillation
+        )
+    }
+
     /// The size used when a plan gives none.
     pub fn default_value(self) -> f64 {
         match self {
@@ -430,6 +445,15 @@ impl FaultSpec {
                 key("duration-s"),
                 "(missing)".into(),
                 "how long the node stays frozen",
+            ));
+        }
+        if let (false, Some(v)) = (self.kind.takes_value(), self.value) {
+            // A size the fault would ignore: better said than dropped.
+            return Err(bad(
+                path,
+                key("value"),
+                format!("{v:?}"),
+                &format!("no `value` at all: `{}` has no size", self.kind.name()),
             ));
         }
         let value = self.value.unwrap_or(self.kind.default_value());
@@ -788,6 +812,35 @@ mod tests {
         assert!(e.contains("controller (every command)"), "{e}");
         let e = bad("actuator-runaway", "controller", "");
         assert!(e.contains("actuator1 .. actuator4"), "{e}");
+    }
+
+    /// A size given to a kind that has none would be ignored: it is
+    /// refused, naming the fault and the kind.
+    #[test]
+    fn a_value_for_a_kind_without_a_size_is_refused() {
+        for (kind, target) in [
+            ("stuck", "ws1-a"),
+            ("nan", "ws2-b"),
+            ("killed", "controller"),
+            ("actuator-jammed", "actuator1"),
+            ("command-inverted", "controller"),
+        ] {
+            let e = parse(&format!(
+                "[[fault]]\nkind = \"{kind}\"\ntarget = \"{target}\"\nat-s = 1.0\nvalue = 5.0\n"
+            ))
+            .unwrap_err()
+            .to_string();
+            assert!(
+                e.contains("fault[0].value") && e.contains(&format!("`{kind}` has no size")),
+                "{e}"
+            );
+            // Without it, the same fault reads.
+            parse(&format!(
+                "[[fault]]\nkind = \"{kind}\"\ntarget = \"{target}\"\nat-s = 1.0\n"
+            ))
+            .unwrap();
+        }
+        assert!(FaultKind::BiasStep.takes_value() && !FaultKind::Stuck.takes_value());
     }
 
     fn injector(plan: &str) -> Injector {

@@ -188,13 +188,17 @@ fn write_plan(
     let duration = f
         .duration_s
         .map_or(String::new(), |d| format!("duration-s = {d}\n"));
+    let value = if f.kind.takes_value() {
+        format!("value = {:?}\n", f.value)
+    } else {
+        String::new()
+    };
     std::fs::write(
         &plan,
         format!(
-            "[[fault]]\nkind = \"{}\"\ntarget = \"{}\"\nat-s = {onset_s}\nvalue = {:?}\n{duration}",
+            "[[fault]]\nkind = \"{}\"\ntarget = \"{}\"\nat-s = {onset_s}\n{value}{duration}",
             f.kind.name(),
             f.target.name(),
-            f.value,
         ),
     )?;
     Ok(plan)
