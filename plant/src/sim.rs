@@ -54,7 +54,11 @@ impl Plant {
         }
     }
 
-    /// The model, to change (fault injection: a jammed mechanism).
+    /// The model, to change (fault injection: a jammed mechanism). A
+    /// change to what the track loads are made of (the speed, the masses,
+    /// the wheel loads) shows from the next tick's second stage on: its
+    /// first uses the loads kept from this tick's end. The jam and the end
+    /// stops act at once.
     pub fn vehicle_mut(&mut self) -> &mut Vehicle {
         &mut self.vehicle
     }
