@@ -70,8 +70,8 @@ pub struct LaunchOptions {
     /// A fault plan to apply (signals by the launcher, data faults by the
     /// nodes).
     pub faults: Option<PathBuf>,
-    /// Run stress-ng's ordinary-priority load beside the set (see
-    /// [`load`]).
+    /// Run stress-ng's ordinary-priority load beside the set (the
+    /// launcher's private `load` module starts and stops it).
     pub load: bool,
 }
 
