@@ -69,6 +69,7 @@ impl Config {
     /// Reads, parses and validates a config file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
+            what: "config file",
             path: path.to_path_buf(),
             error,
         })?;

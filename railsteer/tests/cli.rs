@@ -193,7 +193,53 @@ fn malformed_toml_and_missing_files_are_refused_with_exit_code_2() {
     let tmp = tempfile::tempdir().unwrap();
     let o = railsteer(&["sim", "--config", "nowhere.toml"], tmp.path());
     assert_eq!(o.status.code(), Some(2));
-    assert!(stderr(&o).contains("nowhere.toml"));
+    assert!(
+        stderr(&o).contains("cannot read config file nowhere.toml"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+/// A negative number is a value to judge, not a flag clap does not know:
+/// the message is the option's range.
+#[test]
+fn a_negative_number_is_refused_by_its_range_not_taken_for_a_flag() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (args, range) in [
+        (
+            &["sim", "--live", "127.0.0.1:0", "--speed", "-1"][..],
+            "`--speed` = -1.0 is out of range",
+        ),
+        (
+            &["launch", "--duration", "-1"][..],
+            "`--duration` = -1.0 is out of range",
+        ),
+        (
+            &["bench", "--duration", "-3"][..],
+            "`--duration` = -3 is out of range",
+        ),
+        (
+            &["analyze", "control", "--at-s", "-5"][..],
+            "`--at-s` = -5.0 is out of range",
+        ),
+        (
+            &["analyze", "stability", "--speed-kmh", "-10"][..],
+            "`--speed-kmh` = -10.0 is out of range",
+        ),
+        (
+            &["analyze", "trim", "--step", "-0.1"][..],
+            "`--step` = -0.1 is out of range",
+        ),
+        (
+            &["faults", "campaign", "--jobs", "-2"][..],
+            "invalid value '-2' for '--jobs <N>'",
+        ),
+    ] {
+        let o = railsteer(args, tmp.path());
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(range), "{args:?}: {}", stderr(&o));
+    }
+    assert_eq!(std::fs::read_dir(tmp.path()).unwrap().count(), 0);
 }
 
 #[test]
@@ -589,6 +635,11 @@ fn sim_applies_a_fault_plan_and_refuses_a_bad_one() {
     assert!(stderr(&o).contains("fault[0].target"), "{}", stderr(&o));
     let o = railsteer(&["sim", "--faults", "missing.toml"], tmp.path());
     assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("cannot read fault plan missing.toml"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 #[test]

@@ -681,8 +681,10 @@ impl TrackConfig {
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     /// The file could not be read.
-    #[error("cannot read config file {path}: {error}")]
+    #[error("cannot read {what} {path}: {error}")]
     Read {
+        /// What the file was to be (`config file`, `fault plan`).
+        what: &'static str,
         /// The file.
         path: PathBuf,
         /// What the OS said.
@@ -728,6 +730,7 @@ impl Config {
     /// Reads, parses and validates a config file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
+            what: "config file",
             path: path.to_path_buf(),
             error,
         })?;

@@ -308,6 +308,7 @@ impl FaultPlan {
     /// Reads and checks a plan file.
     pub fn load(path: &Path) -> Result<Vec<Fault>, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
+            what: "fault plan",
             path: path.to_path_buf(),
             error,
         })?;

@@ -16,10 +16,10 @@ pub enum Analysis {
         #[arg(long)]
         config: Option<PathBuf>,
         /// Speed at which to list the modes [default: the config's run speed].
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         speed_kmh: Option<f64>,
         /// Highest speed searched for the critical speed.
-        #[arg(long, default_value_t = 600.0)]
+        #[arg(long, default_value_t = 600.0, allow_negative_numbers = true)]
         max_speed_kmh: f64,
         /// Print JSON instead of tables.
         #[arg(long)]
@@ -32,7 +32,7 @@ pub enum Analysis {
         #[arg(long)]
         config: Option<PathBuf>,
         /// Time into the run at which the curving state is taken.
-        #[arg(long, default_value_t = 20.0)]
+        #[arg(long, default_value_t = 20.0, allow_negative_numbers = true)]
         at_s: f64,
         /// Only this law (`paper`, `feedforward` or `two-dof`), with its timing
         /// margins: the loop delay and the actuator lag at which its gains
@@ -68,7 +68,7 @@ pub enum Analysis {
         shard: Option<railsteer::sweep::Shard>,
         /// Points at once [default: one per core; `RAYON_NUM_THREADS` sets
         /// it too].
-        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
+        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..), allow_negative_numbers = true)]
         jobs: Option<u16>,
     },
     /// Searches the two-dof law's `reference-trim` (each wheelset's
@@ -87,14 +87,14 @@ pub enum Analysis {
         objective: railsteer::trim::Objective,
         /// The wear reduction against the conventional car, %, that every
         /// wheel must reach before the objective counts.
-        #[arg(long, default_value_t = 95.0)]
+        #[arg(long, default_value_t = 95.0, allow_negative_numbers = true)]
         min_cut: f64,
         /// The first step, a fraction of Eq. (7).
-        #[arg(long, default_value_t = 0.04)]
+        #[arg(long, default_value_t = 0.04, allow_negative_numbers = true)]
         step: f64,
         /// Stop when the step, halved each time no trim a step away is
         /// better, falls below this.
-        #[arg(long, default_value_t = 0.005)]
+        #[arg(long, default_value_t = 0.005, allow_negative_numbers = true)]
         min_step: f64,
         /// Parent folder of the new run folder.
         #[arg(long, default_value = "runs")]
@@ -104,7 +104,7 @@ pub enum Analysis {
         json: bool,
         /// Runs at once [default: one per core; `RAYON_NUM_THREADS` sets
         /// it too].
-        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
+        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..), allow_negative_numbers = true)]
         jobs: Option<u16>,
     },
 }

@@ -12,7 +12,7 @@ pub struct Args {
     #[arg(long)]
     config: Option<PathBuf>,
     /// Measured time of the stack, s (each baseline runs as long).
-    #[arg(long, default_value_t = 30.0)]
+    #[arg(long, default_value_t = 30.0, allow_negative_numbers = true)]
     duration: f64,
     /// Parent folder of the bench folder.
     #[arg(long, default_value = "runs")]

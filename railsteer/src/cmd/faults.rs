@@ -48,7 +48,7 @@ pub struct CampaignArgs {
     shard: Option<Shard>,
     /// Simulation cases at once [default: one per core; `RAYON_NUM_THREADS`
     /// sets it too]. The process-mode cases always run one at a time.
-    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..), allow_negative_numbers = true)]
     jobs: Option<u16>,
 }
 

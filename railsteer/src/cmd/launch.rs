@@ -9,7 +9,7 @@ pub struct Args {
     #[arg(long)]
     pub config: Option<std::path::PathBuf>,
     /// Scenario length in seconds [default: the config's `run.duration-s`].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub duration: Option<f64>,
     /// Parent folder of the new run folder.
     #[arg(long, default_value = "runs")]

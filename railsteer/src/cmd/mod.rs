@@ -38,7 +38,7 @@ pub struct RunArgs {
     #[arg(long)]
     pub config: Option<std::path::PathBuf>,
     /// Seed of the pseudo-random generators [default: the config's `run.seed`].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub seed: Option<u64>,
     /// Parent folder of the new run folder.
     #[arg(long, default_value = "runs")]

@@ -18,7 +18,12 @@ pub struct Args {
     #[command(flatten)]
     pub live: super::LiveArg,
     /// With the live view: play at this many times real time.
-    #[arg(long, default_value_t = 1.0, value_name = "X")]
+    #[arg(
+        long,
+        default_value_t = 1.0,
+        value_name = "X",
+        allow_negative_numbers = true
+    )]
     pub speed: f64,
     /// With the live view: wait for the first client before playing.
     #[arg(long)]
