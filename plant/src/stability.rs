@@ -216,6 +216,76 @@ pub fn max_real_part(vehicle: &Vehicle, speed_mps: f64) -> f64 {
         .fold(f64::NEG_INFINITY, f64::max)
 }
 
+/// RK4's amplification factor |R(z)|, R(z) = 1 + z + z²/2 + z³/6 + z⁴/24:
+/// a mode e^(λt) becomes R(λh)^n after n steps of h.
+pub fn rk4_amplification(z: Complex64) -> f64 {
+    (1.0 + z * (1.0 + z * (0.5 + z * (1.0 / 6.0 + z / 24.0)))).norm()
+}
+
+/// The step's margin: a step is taken as integrable when every decaying
+/// mode still decays at [`STEP_MARGIN`] times the step. 1.39 is the margin
+/// the creep check always had (|λh| at most 2.0, against RK4's 2.785 on the
+/// real axis).
+pub const STEP_MARGIN: f64 = 1.39;
+
+/// The decaying eigenvalues of the linearised vehicle (on straight track
+/// at its speed: no flange, no end stop, whose springs are checked on their
+/// own). A mode that grows in the model itself (hunting above the critical
+/// speed) is the physics, not the step's, and is left out, as is any
+/// eigenvalue the decomposition could not give.
+pub fn decaying_eigenvalues(vehicle: &Vehicle) -> Vec<Complex64> {
+    eigenvalues(&linearise(vehicle))
+        .into_iter()
+        .filter(|l| l.re.is_finite() && l.im.is_finite() && l.re < 0.0)
+        .collect()
+}
+
+/// Whether RK4 at step `step_s` lets the mode of eigenvalue `l` decay as
+/// it does, with [`STEP_MARGIN`] on the step.
+pub fn step_integrates(l: Complex64, step_s: f64) -> bool {
+    rk4_amplification(l * (STEP_MARGIN * step_s)) <= 1.0
+}
+
+/// Whether RK4 at step `step_s` integrates a mass `mass` on a spring
+/// `stiffness` and a damper `damping` (the roots of m s² + c s + k), with
+/// [`STEP_MARGIN`]: for a contact's spring, which the linearisation on
+/// straight track does not see.
+pub fn oscillator_integrates(mass: f64, damping: f64, stiffness: f64, step_s: f64) -> bool {
+    let disc = Complex64::new(damping * damping - 4.0 * mass * stiffness, 0.0).sqrt();
+    [(-damping + disc), (-damping - disc)]
+        .iter()
+        .all(|&r| step_integrates(r / (2.0 * mass), step_s))
+}
+
+/// The largest `x` in [0, `hi`] for which `ok(x)` holds, where `ok` holds
+/// from 0 up to a boundary (by bisection, to 1e-6 of `hi`).
+pub fn largest_that_holds(hi: f64, ok: impl Fn(f64) -> bool) -> f64 {
+    let (mut a, mut b) = (0.0, hi);
+    while b - a > 1e-6 * hi {
+        let mid = 0.5 * (a + b);
+        if ok(mid) {
+            a = mid;
+        } else {
+            b = mid;
+        }
+    }
+    a
+}
+
+/// The mode of eigenvalue `l` as [`modes`] describes it (its frequency,
+/// damping and dominant motion).
+pub fn describe(vehicle: &Vehicle, l: Complex64) -> Mode {
+    let a = linearise(vehicle).map(|v| Complex64::new(v, 0.0));
+    let (dominant_dof, participation) = dominant(&a, l, vehicle);
+    Mode {
+        eigenvalue: l,
+        frequency_hz: l.im.abs() / (2.0 * std::f64::consts::PI),
+        damping_ratio: -l.re / l.norm(),
+        dominant_dof,
+        participation,
+    }
+}
+
 /// The lowest speed in (`min_mps`, `max_mps`] at which the linear vehicle is
 /// unstable, found by a scan in `step_mps` steps and bisection to 0.01 m/s;
 /// `None` when it is stable up to `max_mps`.

@@ -818,6 +818,20 @@ impl Config {
                 expected: format!("a whole number of ticks of {} us", r.tick_us),
             }));
         }
+        // The summary's means are over the rows recorded in the window: a
+        // window shorter than the record interval may hold none.
+        let interval_s = r.record_interval_ms as f64 * 1e-3;
+        if r.window_s[1] - r.window_s[0] < interval_s {
+            return Err(range(ParamError {
+                key: "run.window-s".into(),
+                value: format!("[{}, {}]", r.window_s[0], r.window_s[1]),
+                expected: format!(
+                    "a window at least `run.record-interval-ms` ({} ms) long, so that it holds \
+                     a recorded row",
+                    r.record_interval_ms
+                ),
+            }));
+        }
         // The time series lives in memory until the run ends (about 0.6 kB
         // a row, twice that as CSV text): bound it.
         let rows = r.duration_s * 1e3 / r.record_interval_ms as f64;
@@ -856,21 +870,57 @@ impl Config {
             .irregularities
             .validate("track.irregularities")
             .map_err(range)?;
-        // RK4 is stable for |λ h| below about 2.8. The stiffest motion is the
-        // lateral creep damping of a wheelset, 2 f22 / (m V); keep a margin.
-        let creep = plant::contact::creep_coefficients(&self.vehicle, &self.contact);
-        let v = r.speed_kmh / 3.6;
+        // Every decaying mode of the linearised vehicle must still decay in
+        // RK4's steps, with a margin (the stiffest is usually a wheelset's
+        // creep damping, 2 f22 / (m V), which grows as the speed falls; a
+        // stiff damper on a light body is another).
         let h = r.tick_us as f64 * 1e-6 / r.substeps as f64;
-        let lambda = 2.0 * creep.f22_n / (self.vehicle.wheelset_mass_kg * v);
-        if lambda * h > 2.0 {
-            let need = (lambda * r.tick_us as f64 * 1e-6 / 2.0).ceil();
+        for variant in [Variant::Conventional, Variant::Active] {
+            let vehicle =
+                plant::Vehicle::new(&self.vehicle, &self.contact, variant, r.speed_kmh / 3.6);
+            let eig = plant::stability::decaying_eigenvalues(&vehicle);
+            let stiffest = |h: f64| {
+                eig.iter()
+                    .copied()
+                    .filter(|&l| !plant::stability::step_integrates(l, h))
+                    .max_by(|a, b| a.norm().total_cmp(&b.norm()))
+            };
+            let Some(l) = stiffest(h) else {
+                continue;
+            };
+            let mode = plant::stability::describe(&vehicle, l);
+            let motion = if l.im.abs() > 1e-9 {
+                format!(
+                    "mode at {:.1} Hz ({:.2} % damping, mostly {})",
+                    mode.frequency_hz,
+                    100.0 * mode.damping_ratio,
+                    mode.dominant_dof
+                )
+            } else {
+                format!(
+                    "mode that decays at {:.0}/s (mostly {})",
+                    -l.re, mode.dominant_dof
+                )
+            };
+            let what = format!(
+                "the {} vehicle's {motion} would grow in the integrator's steps of {} µs",
+                variant.name(),
+                h * 1e6
+            );
+            let tick = r.tick_us as f64 * 1e-6;
+            let expected =
+                match (r.substeps + 1..=1000).find(|&n| stiffest(tick / f64::from(n)).is_none()) {
+                    Some(need) => format!("at least {need} at {} km/h: {what}", r.speed_kmh),
+                    None => format!(
+                        "more than 1000 at {} km/h, the most there are: {what}; the vehicle's \
+                     parameters make it stiffer than the step can follow",
+                        r.speed_kmh
+                    ),
+                };
             return Err(range(ParamError {
                 key: "run.substeps".into(),
                 value: r.substeps.to_string(),
-                expected: format!(
-                    "at least {need} at {} km/h: the integrator would be unstable",
-                    r.speed_kmh
-                ),
+                expected,
             }));
         }
         // The same for the stiffest spring on a wheelset's yaw: an end
@@ -886,8 +936,10 @@ impl Config {
                 l.locked_yaw_stiffness_n_m_per_rad,
             ),
         ] {
-            let max = (2.0 / h).powi(2) * self.vehicle.wheelset_yaw_inertia_kg_m2;
-            if k > max {
+            let inertia = self.vehicle.wheelset_yaw_inertia_kg_m2;
+            let fits = |k: f64| plant::stability::oscillator_integrates(inertia, 0.0, k, h);
+            if !fits(k) {
+                let max = plant::stability::largest_that_holds(k, fits);
                 return Err(range(ParamError {
                     key: key.into(),
                     value: format!("{k:e}"),
@@ -898,6 +950,32 @@ impl Config {
                     ),
                 }));
             }
+        }
+        // And the flange contact's spring and damper on a wheelset's
+        // lateral mass.
+        let (m, k, c) = (
+            self.vehicle.wheelset_mass_kg,
+            self.contact.flange_stiffness_n_per_m,
+            self.contact.flange_damping_n_s_per_m,
+        );
+        let fits = |c: f64, k: f64| plant::stability::oscillator_integrates(m, c, k, h);
+        if !fits(c, k) {
+            let (key, value, max) = if fits(c, 0.0) {
+                let max = plant::stability::largest_that_holds(k, |k| fits(c, k));
+                ("contact.flange-stiffness-n-per-m", k, max)
+            } else {
+                let max = plant::stability::largest_that_holds(c, |c| fits(c, 0.0));
+                ("contact.flange-damping-n-s-per-m", c, max)
+            };
+            return Err(range(ParamError {
+                key: key.into(),
+                value: format!("{value:e}"),
+                expected: format!(
+                    "at most {max:.3e} on a wheelset of {m} kg at a step of {} µs (more \
+                     `run.substeps` allow more): the integrator would be unstable in flange contact",
+                    h * 1e6
+                ),
+            }));
         }
         Ok(())
     }
@@ -1115,6 +1193,82 @@ q = 1
     #[test]
     fn too_few_substeps_for_the_speed_are_refused() {
         let e = parse("[run]\nspeed-kmh = 2.0\nsubsteps = 1\n").unwrap_err();
-        assert!(e.to_string().contains("run.substeps"), "{e}");
+        let m = e.to_string();
+        // The creep damping of a wheelset's lateral motion, 2 f22 / (m V).
+        assert!(
+            m.contains("run.substeps") && m.contains("at least 11"),
+            "{m}"
+        );
+        assert!(m.contains("wheelset") && m.contains("lateral"), "{m}");
+        parse("[run]\nspeed-kmh = 2.0\nsubsteps = 11\n").unwrap();
+    }
+
+    /// Whether the vehicle's parameters fit the step is the plant's own
+    /// question: with the substeps the check asks for, a stiff damper's run
+    /// stays finite; with one fewer (the config built past the check) the
+    /// state grows without bound.
+    #[test]
+    fn the_substeps_the_step_check_asks_for_are_what_the_plant_needs() {
+        for (text, need, mode) in [
+            // A primary yaw damper of 1e6 N s/m: 2 c b1² on a wheelset's yaw.
+            (
+                "[vehicle.primary]\nlongitudinal-damping-n-s-per-m = 1e6\n",
+                2,
+                "decays at 3468/s (mostly wheelset",
+            ),
+            // A bogie of 3 kg m² on its primary yaw springs: 624 Hz.
+            ("[vehicle]\nbogie-yaw-inertia-kg-m2 = 3.0\n", 2, "624.4 Hz"),
+        ] {
+            let m = parse(text).unwrap_err().to_string();
+            assert!(
+                m.contains("run.substeps") && m.contains(&format!("at least {need}")),
+                "{m}"
+            );
+            assert!(m.contains(mode), "{m}");
+            let ok = parse(&format!(
+                "[run]\nsubsteps = {need}\ninitial-lateral-offset-mm = [1.0, 0.0, 0.0, 0.0]\n{text}"
+            ))
+            .unwrap();
+            let mut short = ok.clone();
+            short.run.substeps = need - 1;
+            let finite = |cfg: &Config| {
+                let mut p = crate::parts::build_plant(cfg, Variant::Conventional);
+                for _ in 0..2000 {
+                    p.step(&[0.0; 4]);
+                }
+                p.state().iter().all(|v| v.is_finite() && v.abs() < 1.0)
+            };
+            assert!(finite(&ok), "{text} at {need} substeps");
+            assert!(!finite(&short), "{text} at {} substeps", need - 1);
+        }
+    }
+
+    /// A flange spring or damper that the step cannot follow once the
+    /// wheel touches is refused by its key (the straight-track modes do
+    /// not see it), and more substeps make it fine.
+    #[test]
+    fn a_flange_contact_stiffer_than_the_step_can_integrate_is_refused() {
+        for (text, key) in [
+            (
+                "[vehicle]\nwheelset-mass-kg = 400.0\n[contact]\nflange-stiffness-n-per-m = 1e10\n",
+                "contact.flange-stiffness-n-per-m",
+            ),
+            (
+                "[contact]\nflange-damping-n-s-per-m = 5e6\n",
+                "contact.flange-damping-n-s-per-m",
+            ),
+        ] {
+            let m = parse(text).unwrap_err().to_string();
+            assert!(m.contains(key) && m.contains("flange contact"), "{m}");
+            parse(&format!("[run]\nsubsteps = 4\n{text}")).unwrap();
+        }
+    }
+
+    /// The summary's means need a recorded row in the window.
+    #[test]
+    fn a_window_shorter_than_the_record_interval_is_refused() {
+        let e = parse("[run]\nwindow-s = [20.0, 20.005]\n").unwrap_err();
+        assert!(e.to_string().contains("run.window-s"), "{e}");
+        parse("[run]\nwindow-s = [20.0, 20.01]\n").unwrap();
     }
 }
