@@ -177,6 +177,10 @@ pub struct Summary {
     pub supervisor_mode_final: Option<String>,
     /// Every fault the supervisor latched (empty when none fired).
     pub faults: Vec<FaultSummary>,
+    /// The first recorded instant at which the vehicle model's state was
+    /// not finite: the run diverged, and its figures mean nothing (null
+    /// when it did not).
+    pub diverged_s: Option<f64>,
     /// Whether the outer wheel is the left one.
     pub outer_wheel: String,
     /// Creep coefficients used (MN).
@@ -371,6 +375,22 @@ fn mean(it: impl Iterator<Item = f64>) -> f64 {
     }
 }
 
+impl Summary {
+    /// The error of a run whose vehicle model diverged, naming when and
+    /// where its folder is (`None` when it did not).
+    pub fn diverged(&self, dir: &std::path::Path) -> Option<anyhow::Error> {
+        let t = self.diverged_s?;
+        Some(anyhow::anyhow!(
+            "the {} vehicle's simulation diverged: its state is not finite from {t:.3} s on, so \
+             the figures above mean nothing ({} holds the run). The step (`run.tick-us` / \
+             `run.substeps`) cannot follow the model there: try more `run.substeps`, and \
+             check the parameters changed from the defaults",
+            self.vehicle,
+            dir.display()
+        ))
+    }
+}
+
 /// Builds the summary of a run.
 pub fn summarise(cfg: &Config, out: &SimOutcome, digest: &str, realtime_factor: f64) -> Summary {
     let w = cfg.run.window_s;
@@ -510,6 +530,11 @@ pub fn summarise(cfg: &Config, out: &SimOutcome, digest: &str, realtime_factor: 
         controller: out.controller.map(|k| k.name().to_string()),
         supervisor_mode_final: out.final_mode.map(|m| m.name().to_string()),
         faults,
+        diverged_s: out
+            .rows
+            .iter()
+            .find(|r| !r.vehicle_is_finite())
+            .map(|r| r.t_s),
         outer_wheel: if out.outer_is_left { "left" } else { "right" }.into(),
         creep_coefficients_mn: [
             out.vehicle.creep.f11_n * 1e-6,

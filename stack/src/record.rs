@@ -128,6 +128,25 @@ pub struct Row {
     pub active: Option<ActiveRow>,
 }
 
+impl Row {
+    /// Whether the vehicle's recorded state is finite: a model that the
+    /// step could not follow fills its rows with NaN or infinities.
+    pub fn vehicle_is_finite(&self) -> bool {
+        self.wheelsets.iter().all(|w| {
+            [
+                w.lateral_m,
+                w.yaw_rel_bogie_rad,
+                w.angle_of_attack_rad,
+                w.flange_n,
+                w.outer.wear_index,
+                w.inner.wear_index,
+            ]
+            .iter()
+            .all(|v| v.is_finite())
+        })
+    }
+}
+
 /// The run's time series: rows collected into memory allocated up front.
 #[derive(Debug)]
 pub struct TimeSeries {

@@ -94,6 +94,35 @@ fn the_same_run_twice_gives_identical_digests() {
     assert_ne!(a, c, "two different vehicles cannot give the same series");
 }
 
+/// A run whose model the step cannot follow (its config built past the
+/// config's check: a primary yaw damper of 1e6 N s/m needs 2 substeps)
+/// says when it diverged, and its error says so and where the run is; a
+/// run that stays finite says nothing.
+#[test]
+fn a_diverged_run_says_when_and_a_finite_one_says_nothing() {
+    let mut cfg = Config::baseline();
+    cfg.run.duration_s = 5.0;
+    cfg.run.window_s = [1.0, 5.0];
+    cfg.run.initial_lateral_offset_mm = [1.0, 0.0, 0.0, 0.0];
+    cfg.vehicle.primary.longitudinal_damping_n_s_per_m = 1e6;
+    let s = summarise(&cfg, &simrun::run(&cfg, Variant::Conventional), "", 0.0);
+    let t = s.diverged_s.expect("one substep cannot follow the damper");
+    assert!(t > 0.0 && t < 5.0, "{t}");
+    let e = s
+        .diverged(std::path::Path::new("runs/x"))
+        .unwrap()
+        .to_string();
+    assert!(
+        e.contains("diverged") && e.contains(&format!("from {t:.3} s on")),
+        "{e}"
+    );
+    assert!(e.contains("runs/x"), "{e}");
+    cfg.run.substeps = 2;
+    let s = summarise(&cfg, &simrun::run(&cfg, Variant::Conventional), "", 0.0);
+    assert_eq!(s.diverged_s, None);
+    assert!(s.diverged(std::path::Path::new("runs/x")).is_none());
+}
+
 /// Amplitude of wheelset 1's lateral motion in a time window.
 fn amplitude_mm(out: &simrun::SimOutcome, from_s: f64, to_s: f64) -> f64 {
     out.rows

@@ -25,6 +25,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         print_table(&cmp, &dir);
     }
+    for (s, sub) in [(&cmp.conventional, "conventional"), (&cmp.active, "active")] {
+        if let Some(e) = s.diverged(&dir.join(sub)) {
+            return Err(e);
+        }
+    }
     Ok(())
 }
 

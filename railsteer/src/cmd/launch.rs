@@ -188,6 +188,9 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
             railsteer::outln!("stop: {}", l.stop);
         }
     }
+    if let Some(e) = s.diverged(&out.dir) {
+        return Err(e);
+    }
     Ok(exit_code(out.clean, s.faults.len()))
 }
 

@@ -110,7 +110,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         print_table(&summary, &dir);
     }
-    Ok(())
+    match summary.diverged(&dir) {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
 }
 
 /// The live view of `sim --live`, started (and its first client awaited
