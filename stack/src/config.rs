@@ -889,7 +889,7 @@ impl Config {
                 continue;
             };
             let mode = plant::stability::describe(&vehicle, l);
-            let motion = if l.im.abs() > 1e-9 {
+            let motion = if mode.damping_ratio < 0.99 {
                 format!(
                     "mode at {:.1} Hz ({:.2} % damping, mostly {})",
                     mode.frequency_hz,

@@ -60,7 +60,10 @@ impl RtParams {
             return Err(crate::param::ParamError {
                 key: format!("{prefix}.cpus"),
                 value: c.to_string(),
-                expected: format!("CPU numbers of this machine (0..{cpus})"),
+                expected: format!(
+                    "CPU numbers below 1024, the size of a CPU set (this machine has 0..{cpus}; \
+                     `launch --check` says whether a number this machine lacks is refused)"
+                ),
             });
         }
         if self.prefault_stack_kib > 4096 {
