@@ -152,6 +152,56 @@ mod tests {
         Config::parse(text, Path::new("test.toml"))
     }
 
+    /// "A config file needs only the keys it changes": any one key of any
+    /// table, given alone at its default value, leaves the whole config
+    /// the baseline. A table whose container default is not its parent's
+    /// default for it (a node's real-time set-up, a law's gains) would
+    /// reset the keys left out to that container default instead.
+    #[test]
+    fn any_one_key_given_at_its_default_leaves_the_config_the_baseline() {
+        let base = Config::baseline();
+        let text = base.to_toml();
+        let mut table: Option<String> = Some(String::new());
+        let mut tried = 0;
+        let mut wrong = Vec::new();
+        for line in text.lines() {
+            if line.starts_with("[[") {
+                // An array of tables is given whole (the track's segments).
+                table = None;
+                continue;
+            }
+            if let Some(t) = line.strip_prefix('[') {
+                table = Some(t.trim_end_matches(']').to_string());
+                continue;
+            }
+            let (Some(t), Some((key, _))) = (&table, line.split_once(" = ")) else {
+                continue;
+            };
+            let one = if t.is_empty() {
+                format!("{line}\n")
+            } else {
+                format!("[{t}]\n{line}\n")
+            };
+            tried += 1;
+            match parse(&one) {
+                Ok(cfg) if cfg == base => {}
+                Ok(cfg) => {
+                    let got = cfg.to_toml();
+                    let changed: Vec<_> = got
+                        .lines()
+                        .zip(text.lines())
+                        .filter(|(a, b)| a != b)
+                        .map(|(a, _)| a.to_string())
+                        .collect();
+                    wrong.push(format!("[{t}] {key}: {changed:?}"));
+                }
+                Err(e) => wrong.push(format!("[{t}] {key}: {e}")),
+            }
+        }
+        assert!(tried > 200, "only {tried} keys found");
+        assert!(wrong.is_empty(), "{}", wrong.join("\n"));
+    }
+
     #[test]
     fn empty_file_is_the_baseline_and_the_whole_file_round_trips() {
         let cfg = parse("").unwrap();

@@ -477,16 +477,39 @@ pub struct LaunchConfig {
     /// Offset of the supervisor's period against the plant's.
     pub supervisor_phase_us: u64,
     /// The plant node.
+    #[serde(deserialize_with = "plant_rt")]
     pub plant: rt_core::exec::rt::RtParams,
     /// The sensors node.
+    #[serde(deserialize_with = "sensors_rt")]
     pub sensors: rt_core::exec::rt::RtParams,
     /// The supervisor node.
+    #[serde(deserialize_with = "supervisor_rt")]
     pub supervisor: rt_core::exec::rt::RtParams,
     /// The actuators node.
+    #[serde(deserialize_with = "actuators_rt")]
     pub actuators: rt_core::exec::rt::RtParams,
     /// The controller node.
+    #[serde(deserialize_with = "controller_rt")]
     pub controller: rt_core::exec::rt::RtParams,
 }
+
+/// `[launch.<node>]`: the keys given, over that node's own defaults.
+macro_rules! node_rt {
+    ($($name:ident: $field:ident),*) => {$(
+        fn $name<'de, D: serde::Deserializer<'de>>(
+            d: D,
+        ) -> Result<rt_core::exec::rt::RtParams, D::Error> {
+            rt_core::exec::rt::RtParams::deserialize_over(d, LaunchConfig::default().$field)
+        }
+    )*};
+}
+node_rt!(
+    plant_rt: plant,
+    sensors_rt: sensors,
+    supervisor_rt: supervisor,
+    actuators_rt: actuators,
+    controller_rt: controller
+);
 
 impl Default for LaunchConfig {
     fn default() -> Self {
@@ -1044,6 +1067,26 @@ q = 1
             msg.contains("controller.feedforward") && msg.contains("q"),
             "{msg}"
         );
+    }
+
+    /// Regression: a partial `[launch.supervisor]` table used to reset the
+    /// keys it left out to a generic node's (priority 80, no pinning):
+    /// `mlockall = false` alone took the safety layer's rank over the nodes
+    /// it watches (85) and its CPU.
+    #[test]
+    fn a_partial_node_table_keeps_that_nodes_own_set_up() {
+        let cfg = parse("[launch.supervisor]\nmlockall = false\n[launch.plant]\npriority = 60\n")
+            .unwrap();
+        let (sup, plant) = (&cfg.launch.supervisor, &cfg.launch.plant);
+        assert_eq!(
+            (sup.priority, sup.cpus.as_slice(), sup.mlockall),
+            (85, &[1][..], false)
+        );
+        assert_eq!((plant.priority, plant.cpus.as_slice()), (60, &[0][..]));
+        let e = parse("[launch.plant]\nprio = 60\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("launch.plant") && e.contains("prio"), "{e}");
     }
 
     #[test]

@@ -46,6 +46,34 @@ impl Default for RtParams {
 }
 
 impl RtParams {
+    /// A table of the config read over `base`: the keys it gives replace
+    /// base's, the keys it leaves out keep them. Each node has its own
+    /// defaults (the plant at 70 on CPU 0, the supervisor at 85 on CPU
+    /// 1, ...): serde's container default would reset what a partial table
+    /// leaves out to [`RtParams::default`] instead.
+    pub fn deserialize_over<'de, D: serde::Deserializer<'de>>(
+        d: D,
+        base: RtParams,
+    ) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(rename_all = "kebab-case", deny_unknown_fields)]
+        struct Given {
+            policy: Option<Policy>,
+            priority: Option<u8>,
+            cpus: Option<Vec<usize>>,
+            mlockall: Option<bool>,
+            prefault_stack_kib: Option<u32>,
+        }
+        let g = Given::deserialize(d)?;
+        Ok(Self {
+            policy: g.policy.unwrap_or(base.policy),
+            priority: g.priority.unwrap_or(base.priority),
+            cpus: g.cpus.unwrap_or(base.cpus),
+            mlockall: g.mlockall.unwrap_or(base.mlockall),
+            prefault_stack_kib: g.prefault_stack_kib.unwrap_or(base.prefault_stack_kib),
+        })
+    }
+
     /// Checks the values; `prefix` is the TOML key of the table.
     pub fn validate(&self, prefix: &str) -> Result<(), crate::param::ParamError> {
         if self.policy != Policy::Other && !(1..=99).contains(&self.priority) {
