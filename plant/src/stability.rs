@@ -158,16 +158,7 @@ pub fn modes(vehicle: &Vehicle) -> Vec<Mode> {
     let mut out: Vec<Mode> = eig
         .iter()
         .filter(|l| l.im >= -1e-9)
-        .map(|&l| {
-            let (dominant_dof, participation) = dominant(&ac, l, vehicle);
-            Mode {
-                eigenvalue: l,
-                frequency_hz: l.im.abs() / (2.0 * std::f64::consts::PI),
-                damping_ratio: -l.re / l.norm(),
-                dominant_dof,
-                participation,
-            }
-        })
+        .map(|&l| mode_of(&ac, l, vehicle))
         .collect();
     out.sort_by(|x, y| {
         x.frequency_hz
@@ -275,8 +266,16 @@ pub fn largest_that_holds(hi: f64, ok: impl Fn(f64) -> bool) -> f64 {
 /// The mode of eigenvalue `l` as [`modes`] describes it (its frequency,
 /// damping and dominant motion).
 pub fn describe(vehicle: &Vehicle, l: Complex64) -> Mode {
-    let a = linearise(vehicle).map(|v| Complex64::new(v, 0.0));
-    let (dominant_dof, participation) = dominant(&a, l, vehicle);
+    mode_of(
+        &linearise(vehicle).map(|v| Complex64::new(v, 0.0)),
+        l,
+        vehicle,
+    )
+}
+
+/// The mode of eigenvalue `l` of `a` (the linearised `vehicle`).
+fn mode_of(a: &DMatrix<Complex64>, l: Complex64, vehicle: &Vehicle) -> Mode {
+    let (dominant_dof, participation) = dominant(a, l, vehicle);
     Mode {
         eigenvalue: l,
         frequency_hz: l.im.abs() / (2.0 * std::f64::consts::PI),
