@@ -123,6 +123,86 @@ fn a_diverged_run_says_when_and_a_finite_one_says_nothing() {
     assert!(s.diverged(std::path::Path::new("runs/x")).is_none());
 }
 
+/// The config's step check is what the plant needs: on vehicles drawn at
+/// random (speed 8-90 km/h, wheelset mass 0.35-2 times the default, a
+/// primary yaw damper of 1e3-1e6 N s/m, a flange spring 1-200 times the
+/// default), the fewest substeps the config accepts give the same curve
+/// entry as four times as many: every wheelset's mean offset and wear
+/// within 0.1 % (of 0.2 mm and 0.01 for values below those). In 11 of
+/// the 12 draws the difference is below 1e-7; the stiffest flange (3.6e9
+/// N/m on a 2.5 t wheelset at 20 km/h: ωh = 0.6 in flange contact at the
+/// 2 substeps accepted) differs by 4e-4. The check asks for a step that
+/// is stable with a margin, not for every oscillation finely resolved.
+#[test]
+fn the_fewest_substeps_the_config_accepts_give_a_converged_run() {
+    // xorshift64*: a fixed sequence, no dependency.
+    let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+    let mut uniform = |lo: f64, hi: f64| {
+        state ^= state >> 12;
+        state ^= state << 25;
+        state ^= state >> 27;
+        let u = (state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 / (1u64 << 53) as f64;
+        lo + (hi - lo) * u
+    };
+    let path = std::path::Path::new("random vehicle");
+    let mut more_than_one = 0;
+    for case in 0..12 {
+        let mut cfg = Config::baseline();
+        cfg.run.duration_s = 12.0;
+        cfg.run.window_s = [4.0, 12.0];
+        cfg.run.start_position_m = 100.0;
+        cfg.run.speed_kmh = uniform(8.0, 90.0);
+        cfg.vehicle.wheelset_mass_kg *= 2f64.powf(uniform(-1.5, 1.0));
+        cfg.vehicle.primary.longitudinal_damping_n_s_per_m = 10f64.powf(uniform(3.0, 6.0));
+        cfg.contact.flange_stiffness_n_per_m *= 10f64.powf(uniform(0.0, 2.3));
+        let n = (1..=64)
+            .find(|&n| {
+                cfg.run.substeps = n;
+                cfg.validate(path).is_ok()
+            })
+            .unwrap_or_else(|| panic!("case {case}: no substeps up to 64 accepted"));
+        more_than_one += usize::from(n > 1);
+        let fewest = summarise(&cfg, &simrun::run(&cfg, Variant::Conventional), "", 0.0);
+        cfg.run.substeps = 4 * n;
+        let finer = summarise(&cfg, &simrun::run(&cfg, Variant::Conventional), "", 0.0);
+        assert_eq!(fewest.diverged_s, None, "case {case} at {n} substeps");
+        for (a, b) in fewest.wheelsets.iter().zip(&finer.wheelsets) {
+            for (what, x, y, floor) in [
+                (
+                    "offset",
+                    a.lateral_offset_mm_mean,
+                    b.lateral_offset_mm_mean,
+                    0.2,
+                ),
+                (
+                    "outer wear",
+                    a.wear_index_outer_mean,
+                    b.wear_index_outer_mean,
+                    0.01,
+                ),
+                (
+                    "inner wear",
+                    a.wear_index_inner_mean,
+                    b.wear_index_inner_mean,
+                    0.01,
+                ),
+            ] {
+                assert!(
+                    (x - y).abs() <= 1e-3 * y.abs().max(floor),
+                    "case {case} ({} km/h, {n} substeps), wheelset {} {what}: {x} against {y}",
+                    cfg.run.speed_kmh,
+                    a.wheelset
+                );
+            }
+        }
+    }
+    // The draw reaches past one substep (low speeds, a stiff damper).
+    assert!(
+        more_than_one >= 3,
+        "only {more_than_one} cases needed more than one substep"
+    );
+}
+
 /// Amplitude of wheelset 1's lateral motion in a time window.
 fn amplitude_mm(out: &simrun::SimOutcome, from_s: f64, to_s: f64) -> f64 {
     out.rows
