@@ -164,7 +164,8 @@ pub struct ContactParams {
     /// Lateral clearance before the flange touches the rail.
     pub flange_clearance_m: f64,
     /// Lateral stiffness of the flange contact beyond the clearance (the
-    /// lateral component of its normal force per metre of penetration).
+    /// lateral component of its normal force per metre of penetration);
+    /// 5 MN/m to 10 GN/m: softer, the wheel would run off the rail.
     pub flange_stiffness_n_per_m: f64,
     /// Damping of the flange contact on the rate of penetration (its
     /// lateral part, like the stiffness). Without it the flange's friction,
@@ -398,9 +399,14 @@ impl ContactParams {
             0.001,
             0.05,
         )?;
-        check_positive(
+        // Softer than 5 MN/m, a flange force of 50 kN presses the wheel more
+        // than 10 mm past the clearance, a third of a flange's height: the
+        // wheel would be running off the rail, where the model has no
+        // contact to describe.
+        check_range(
             &k("flange-stiffness-n-per-m"),
             self.flange_stiffness_n_per_m,
+            5e6,
             1e10,
         )?;
         check_range(
@@ -468,6 +474,24 @@ mod tests {
             v.validate("vehicle").unwrap_err().key,
             "vehicle.wheelset-mass-kg"
         );
+    }
+
+    /// A flange softer than 5 MN/m would let the wheel run off the rail
+    /// (the config's probe ran a wheelset 112 mm out on 1e-6 N/m).
+    #[test]
+    fn a_flange_too_soft_to_hold_the_wheel_on_the_rail_is_refused() {
+        let soft = ContactParams {
+            flange_stiffness_n_per_m: 1e6,
+            ..ContactParams::default()
+        };
+        let e = soft.validate("contact").unwrap_err();
+        assert_eq!(e.key, "contact.flange-stiffness-n-per-m");
+        ContactParams {
+            flange_stiffness_n_per_m: 5e6,
+            ..ContactParams::default()
+        }
+        .validate("contact")
+        .unwrap();
     }
 }
 
