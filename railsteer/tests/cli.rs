@@ -242,6 +242,23 @@ fn a_negative_number_is_refused_by_its_range_not_taken_for_a_flag() {
     assert_eq!(std::fs::read_dir(tmp.path()).unwrap().count(), 0);
 }
 
+/// `monitor` and `reset` on a folder that is not a launch's say so, before
+/// they try to connect.
+#[test]
+fn monitor_and_reset_name_a_folder_that_is_not_a_launchs() {
+    let tmp = tempfile::tempdir().unwrap();
+    std::fs::create_dir(tmp.path().join("sim-active-001")).unwrap();
+    for cmd in ["monitor", "reset"] {
+        let o = railsteer(&[cmd, "--run", "sim-active-001"], tmp.path());
+        assert_eq!(o.status.code(), Some(1), "{cmd}: {}", stderr(&o));
+        assert!(
+            stderr(&o).contains("sim-active-001 is not a launch's run folder"),
+            "{cmd}: {}",
+            stderr(&o)
+        );
+    }
+}
+
 #[test]
 fn config_show_prints_a_config_that_loads_back() {
     let tmp = tempfile::tempdir().unwrap();

@@ -65,6 +65,12 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
     if !dir.is_dir() {
         bail!("{} is not a run folder", dir.display());
     }
+    if !dir.join("prefix").is_file() {
+        bail!(
+            "{} is not a launch's run folder (a simulation's has no live status to watch)",
+            dir.display()
+        );
+    }
     let stream = std::os::unix::net::UnixStream::connect(&sock).with_context(|| {
         format!(
             "connecting to {} (is the launch in {} running?)",
