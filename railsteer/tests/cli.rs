@@ -659,6 +659,28 @@ fn sim_applies_a_fault_plan_and_refuses_a_bad_one() {
     );
 }
 
+/// A campaign whose onsets miss the track their labels name (the default
+/// times at another speed) is refused before any case runs, naming the
+/// onset and the times that would fit.
+#[test]
+fn a_campaign_whose_onsets_miss_their_track_is_refused_with_exit_code_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    std::fs::write(tmp.path().join("slow.toml"), "[run]\nspeed-kmh = 40.0\n").unwrap();
+    let o = railsteer(
+        &["faults", "campaign", "--config", "slow.toml", "--out", "r"],
+        tmp.path(),
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains("slow.toml")
+            && e.contains("campaign.onsets-s[1]")
+            && e.contains("5.40 to 13.05 s"),
+        "{e}"
+    );
+    assert!(!tmp.path().join("r").exists());
+}
+
 #[test]
 fn the_campaign_fails_with_exit_code_3_when_a_budget_is_missed() {
     let tmp = tempfile::tempdir().unwrap();

@@ -95,6 +95,76 @@ impl CampaignConfig {
         Ok(())
     }
 
+    /// What each onset's label promises: the kind of track the car is on
+    /// at `onsets-s[i]`, in report order.
+    pub const ONSET_LABELS: [&'static str; 3] = ["straight", "transition", "curve"];
+
+    /// Checks that at each onset the car (its body's centre, at the run's
+    /// speed from its start position) is on the kind of track its label
+    /// names. The onsets are times, set for the paper's run at 75 km/h: at
+    /// another speed or on another track "transition" can fall on the
+    /// straight, and the report would say where a fault was that it was
+    /// not.
+    pub fn check_onsets(
+        &self,
+        run: &stack::config::RunConfig,
+        track: &plant::Track,
+    ) -> Result<(), ParamError> {
+        let v = run.speed_kmh / 3.6;
+        let kind_of = |k0: f64, k1: f64| match (k0 == 0.0 && k1 == 0.0, k0 == k1) {
+            (true, _) => "straight",
+            (false, false) => "transition",
+            (false, true) => "curve",
+        };
+        let pieces: Vec<(f64, f64, &str)> = track
+            .curvature_pieces()
+            .map(|(s0, len, k0, k1)| (s0, s0 + len, kind_of(k0, k1)))
+            .collect();
+        let at = |s: f64| {
+            pieces
+                .iter()
+                .find(|&&(s0, s1, _)| s >= s0 && s < s1)
+                .map_or(
+                    if s < 0.0 {
+                        pieces[0].2
+                    } else {
+                        pieces[pieces.len() - 1].2
+                    },
+                    |p| p.2,
+                )
+        };
+        for (i, (&t, label)) in self.onsets_s.iter().zip(Self::ONSET_LABELS).enumerate() {
+            let s = run.start_position_m + v * t;
+            let found = at(s);
+            if found == label {
+                continue;
+            }
+            let span = pieces
+                .iter()
+                .find(|&&(_, s1, kind)| kind == label && s1 > run.start_position_m)
+                .map_or(
+                    format!("the track has no {label} ahead of the start"),
+                    |&(s0, s1, _)| {
+                        format!(
+                            "at {} km/h the car is on it from {:.2} to {:.2} s",
+                            run.speed_kmh,
+                            ((s0 - run.start_position_m) / v).max(0.0),
+                            (s1 - run.start_position_m) / v
+                        )
+                    },
+                );
+            return Err(ParamError {
+                key: format!("campaign.onsets-s[{i}]"),
+                value: t.to_string(),
+                expected: format!(
+                    "a time at which the car is on the {label} its cases are reported at ({span}); \
+                     at {t} s it is on the {found}, at {s:.1} m"
+                ),
+            });
+        }
+        Ok(())
+    }
+
     /// The detection budget of a kind.
     pub fn budget_ms(&self, kind: FaultKind) -> f64 {
         match class(kind) {
@@ -134,5 +204,37 @@ fn class(kind: FaultKind) -> Class {
         FaultKind::ActuatorJammed => Class::Jam,
         FaultKind::MapOffset => Class::Map,
         _ => Class::Developing,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The onsets are times set for the paper's run at 75 km/h: there each
+    /// lands on its label's kind of track; at 40 km/h "transition" falls on
+    /// the straight and is refused, naming the times that would do; the
+    /// same track positions at 40 km/h pass.
+    #[test]
+    fn an_onset_that_misses_its_labels_track_is_refused_with_the_times_that_fit() {
+        let cfg = crate::config::Config::baseline();
+        let c = CampaignConfig::default();
+        c.check_onsets(&cfg.run, &cfg.build_track()).unwrap();
+        let mut slow = cfg.clone();
+        slow.run.speed_kmh = 40.0;
+        let e = c.check_onsets(&slow.run, &slow.build_track()).unwrap_err();
+        assert_eq!(e.key, "campaign.onsets-s[1]");
+        assert!(
+            e.expected.contains("from 5.40 to 13.05 s") && e.expected.contains("on the straight"),
+            "{}",
+            e.expected
+        );
+        let same_places = CampaignConfig {
+            onsets_s: c.onsets_s.map(|t| t * 75.0 / 40.0),
+            ..c
+        };
+        same_places
+            .check_onsets(&slow.run, &slow.build_track())
+            .unwrap();
     }
 }

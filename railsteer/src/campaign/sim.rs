@@ -421,10 +421,9 @@ fn run_case(
 
 /// The campaign's cases in report order: each matrix case at each onset.
 fn items(c: &CampaignConfig) -> Vec<(CaseSpec, (&'static str, f64))> {
-    const LABELS: [&str; 3] = ["straight", "transition", "curve"];
     matrix_cases()
         .flat_map(|spec| {
-            LABELS
+            CampaignConfig::ONSET_LABELS
                 .iter()
                 .zip(c.onsets_s)
                 .map(move |(&label, onset)| (spec, (label, onset)))

@@ -65,6 +65,11 @@ pub fn run(c: FaultsCommand) -> anyhow::Result<u8> {
     let FaultsCommand::Campaign(args) = c;
     let cfg = super::load_config(args.config.as_deref())?;
     let c = &cfg.jobs.campaign;
+    c.check_onsets(&cfg.run, &cfg.build_track())
+        .map_err(|error| railsteer::config::ConfigError::Range {
+            path: args.config.clone().unwrap_or_else(|| "<defaults>".into()),
+            error,
+        })?;
     let (stem, job, total) = match args.mode {
         ModeArg::Sim => ("campaign-sim", JOB_SIM, campaign::case_count(c)),
         ModeArg::Launch => ("campaign-launch", JOB_LAUNCH, campaign::launch_case_count()),
