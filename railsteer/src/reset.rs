@@ -128,7 +128,7 @@ fn send(stream: &mut UnixStream, a: &Answer) -> std::io::Result<()> {
 /// faults, and returns the supervisor's mode after the reset.
 pub fn request(run: &Path) -> anyhow::Result<String> {
     let path = run.join(SOCKET);
-    if !run.join("prefix").is_file() {
+    if !run.join(crate::runfolder::LAUNCH_PREFIX_FILE).is_file() {
         bail!("{} is not a launch's run folder", run.display());
     }
     let mut stream = UnixStream::connect(&path).with_context(|| {
@@ -165,7 +165,7 @@ mod tests {
     fn a_reset_is_counted_once_and_answered_when_due_and_junk_is_refused() {
         use rt_core::exec::clock::{monotonic_ns, sleep_until};
         let dir = tempfile::tempdir().unwrap();
-        std::fs::write(dir.path().join("prefix"), "x").unwrap();
+        std::fs::write(dir.path().join(crate::runfolder::LAUNCH_PREFIX_FILE), "x").unwrap();
         let mut server = ControlServer::bind(dir.path()).unwrap();
         let path = dir.path().to_path_buf();
         let client = std::thread::spawn(move || request(&path));

@@ -9,6 +9,11 @@ use stack::record::{to_csv, Row, WheelsetRow};
 use stack::simrun::SimOutcome;
 use std::path::{Path, PathBuf};
 
+/// The file a launch writes into its run folder with its iceoryx2 prefix:
+/// what marks a folder as a launch's (`reset` finds the run's services by
+/// it, `monitor` and `reset` refuse a folder without it).
+pub const LAUNCH_PREFIX_FILE: &str = "prefix";
+
 /// Why a run folder could not be written.
 #[derive(Debug, thiserror::Error)]
 pub enum RunFolderError {

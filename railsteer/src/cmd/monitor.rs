@@ -65,7 +65,7 @@ pub fn run(args: Args) -> anyhow::Result<u8> {
     if !dir.is_dir() {
         bail!("{} is not a run folder", dir.display());
     }
-    if !dir.join("prefix").is_file() {
+    if !dir.join(railsteer::runfolder::LAUNCH_PREFIX_FILE).is_file() {
         bail!(
             "{} is not a launch's run folder (a simulation's has no live status to watch)",
             dir.display()

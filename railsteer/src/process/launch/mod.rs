@@ -243,7 +243,7 @@ pub fn launch(opts: LaunchOptions) -> anyhow::Result<LaunchOutcome> {
     std::fs::write(&config_path, cfg.to_toml())
         .with_context(|| format!("writing {}", config_path.display()))?;
     // `railsteer reset --run DIR` finds the run's services by this.
-    std::fs::write(dir.join("prefix"), &prefix)
+    std::fs::write(dir.join(crate::runfolder::LAUNCH_PREFIX_FILE), &prefix)
         .with_context(|| format!("writing {}", dir.display()))?;
     let plan_path = match &plan {
         Some((_, text)) => {
