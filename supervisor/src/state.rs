@@ -171,8 +171,11 @@ pub struct SupervisorParams {
     /// force grows further), for `jam-ms`, is jammed. On the
     /// smooth baseline, healthy runs come to at most 170 N within 0.03 mm
     /// (where the rear stroke turns in the entry transition, and a falling
-    /// force and the rising curvature cancel for a moment); jams are seen
-    /// in 320-410 ms in a transition (with `jam-ms` 200). A mechanism softer than about 3e8 N m/rad
+    /// force and the rising curvature cancel for a moment); jams in an
+    /// entry transition are seen after 5 to 8 m of it at 20 to 90 km/h
+    /// (334 and 377 ms at 75 km/h, 0.57 and 1.1 s at 20 km/h: the force
+    /// builds as the curvature does, per metre; with `jam-ms` 200). A
+    /// mechanism softer than about 3e8 N m/rad
     /// when locked moves more than 0.03 mm by 400 N. A jam that nothing asks
     /// to move (steady curving, straight track) cannot be seen.
     pub jam_force_change_n: f64,

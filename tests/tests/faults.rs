@@ -195,3 +195,60 @@ fn ten_minutes_of_alternating_curves_trip_nothing() {
     let last = out.rows.last().unwrap();
     assert!(last.t_s >= 599.9, "ran ten minutes: {}", last.t_s);
 }
+
+/// The jam's and the map offset's detection take metres of track, not a
+/// time, and their budgets are metres (`detect-jam-m`, `detect-map-m`). At
+/// 20 km/h, with the onsets at the paper's track positions, the campaign's
+/// jams in the entry transition are seen after 6.2 and 3.2 m (1.1 s and
+/// 0.57 s; 7.0 and 7.9 m at 75 km/h) and its map offset there after 11.7 m
+/// (2.1 s; 12.9 m at 75 km/h), each by its own check, within 10 m and
+/// 30 m. A map offset on straight track first shows where the map's
+/// transition comes, and counts from there: the case runs until its budget
+/// from then has passed (at 75 km/h with the onset at 0.6 s, 12.5 m, it
+/// showed after the run's first 1.94 s had ended, and was reported as not
+/// detected; it is caught 529 ms after it shows, as from 1.5 s).
+#[test]
+fn jams_and_map_offsets_are_caught_within_their_metres_of_track_at_low_speed() {
+    let specs: Vec<_> = campaign::matrix_cases().collect();
+    let count = campaign::case_count(&Config::baseline().jobs.campaign);
+    for (v, kind, onset, straight_s) in [
+        (20.0, "actuator-jammed", "transition", 5.625),
+        (20.0, "map-offset", "transition", 5.625),
+        (40.0, "map-offset", "straight", 2.812),
+        (75.0, "map-offset", "straight", 0.6),
+    ] {
+        let mut cfg = Config::baseline();
+        cfg.run.speed_kmh = v;
+        cfg.run.substeps = if v < 40.0 { 2 } else { 1 };
+        let mut c = cfg.jobs.campaign.clone();
+        c.onsets_s = c.onsets_s.map(|t| t * 75.0 / v);
+        c.onsets_s[0] = straight_s;
+        let labels = campaign::CampaignConfig::ONSET_LABELS;
+        let o = labels.iter().position(|&l| l == onset).unwrap();
+        let picked: Vec<_> = specs
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.kind.name() == kind)
+            .map(|(k, _)| k * labels.len() + o)
+            .collect();
+        for k in picked {
+            let shard = railsteer::sweep::Shard {
+                index: k + 1,
+                count,
+            };
+            let r = campaign::run_cases(&cfg, &c, Some(shard));
+            let case = &r[0];
+            let what = format!("{kind} on {} at {v} km/h, {onset}", case.target);
+            assert_eq!((case.kind.as_str(), case.onset.as_str()), (kind, onset));
+            assert!(case.pass, "{what}: {:?}", case.failures);
+            assert!(!case.latent, "{what}");
+            let after_m = case.detection_ms.unwrap() * 1e-3 * v / 3.6;
+            let budget_m = match kind {
+                "actuator-jammed" => c.detect_jam_m,
+                _ => c.detect_map_m,
+            };
+            assert!(after_m <= budget_m, "{what}: after {after_m:.1} m");
+            assert_eq!(case.budget_ms, budget_m / (v / 3.6) * 1e3, "{what}");
+        }
+    }
+}

@@ -17,18 +17,25 @@ pub struct CampaignConfig {
     /// Detection budget of faults that take time to show (a stuck channel,
     /// a drift, a gyro off, an actuator that stops following).
     pub detect_developing_ms: f64,
-    /// Detection budget of a jammed mechanism: its stroke must stand under
-    /// a changing force for longer than the rails can hold a healthy one
-    /// (the supervisor's `jam-ms`, 200 ms) before it is told from one; the
-    /// baseline's jams are caught in 320-410 ms.
-    pub detect_jam_ms: f64,
-    /// Detection budget of a map (or odometer) offset: the gyros see the
+    /// Detection budget of a jammed mechanism, in metres of track at the
+    /// run's speed (10 m: 480 ms at 75 km/h, 1.8 s at 20 km/h): its
+    /// stroke must stand under a changing force for longer than the rails
+    /// can hold a healthy one (the supervisor's `jam-ms`, 200 ms) before
+    /// it is told from one, and that force changes as the curvature does,
+    /// per metre. A jam is seen when its force has changed by 400 N, after
+    /// 5 to 8 m of an entry transition on the baseline at 20 to 90 km/h
+    /// (334 and 377 ms at 75 km/h, 0.57 and 1.1 s at 20 km/h).
+    pub detect_jam_m: f64,
+    /// Detection budget of a map (or odometer) offset, in metres of track
+    /// at the run's speed (30 m: 1.44 s at 75 km/h): the gyros see the
     /// actual rails' curvature and the map the design's, so on real track
-    /// the check must average over metres of track before it can tell a
-    /// 20 m offset (7.8e-4 1/m in a transition of the baseline, 1.3 mm of
-    /// reference) from the rails' irregularity; an offset large enough to
-    /// matter (a whole curve's curvature) is caught in about 130 ms.
-    pub detect_map_ms: f64,
+    /// the check must average over metres of track (its 10 m filter)
+    /// before it can tell a 20 m offset (7.8e-4 1/m in a transition of the
+    /// baseline, 1.3 mm of reference) from the rails' irregularity; the
+    /// baseline's are caught after 11 to 13 m at 40 to 90 km/h, and an
+    /// offset large enough to matter (a whole curve's curvature) in about
+    /// 130 ms at 75 km/h.
+    pub detect_map_m: f64,
     /// After detection, the force of every withdrawn actuator is below 1 %
     /// of its limit within this.
     pub passive_ms: f64,
@@ -58,8 +65,8 @@ impl Default for CampaignConfig {
             detect_sample_ms: 10.0,
             detect_loss_ms: 20.0,
             detect_developing_ms: 250.0,
-            detect_jam_ms: 500.0,
-            detect_map_ms: 1500.0,
+            detect_jam_m: 10.0,
+            detect_map_m: 30.0,
             passive_ms: 50.0,
             onsets_s: [1.5, 4.5, 20.0],
             after_s: 1.0,
@@ -82,8 +89,8 @@ impl CampaignConfig {
             1.0,
             60_000.0,
         )?;
-        check_range(&k("detect-jam-ms"), self.detect_jam_ms, 1.0, 60_000.0)?;
-        check_range(&k("detect-map-ms"), self.detect_map_ms, 1.0, 60_000.0)?;
+        check_range(&k("detect-jam-m"), self.detect_jam_m, 0.1, 10_000.0)?;
+        check_range(&k("detect-map-m"), self.detect_map_m, 0.1, 10_000.0)?;
         check_range(&k("passive-ms"), self.passive_ms, 1.0, 10_000.0)?;
         for (i, t) in self.onsets_s.iter().enumerate() {
             check_range(&format!("{}[{i}]", k("onsets-s")), *t, 0.0, 86_400.0)?;
@@ -165,22 +172,25 @@ impl CampaignConfig {
         Ok(())
     }
 
-    /// The detection budget of a kind.
-    pub fn budget_ms(&self, kind: FaultKind) -> f64 {
+    /// The detection budget of a kind, ms, at `speed_kmh` (the jam's and
+    /// the map offset's are distances of track).
+    pub fn budget_ms(&self, kind: FaultKind, speed_kmh: f64) -> f64 {
+        let over = |m: f64| m / (speed_kmh / 3.6) * 1e3;
         match class(kind) {
             Class::Sample => self.detect_sample_ms,
             Class::Loss => self.detect_loss_ms,
             Class::Developing => self.detect_developing_ms,
-            Class::Jam => self.detect_jam_ms,
-            Class::Map => self.detect_map_ms,
+            Class::Jam => over(self.detect_jam_m),
+            Class::Map => over(self.detect_map_m),
         }
     }
 
-    /// How long a case of `kind` runs after its onset: `after-s`, or its
-    /// budget and half a second more when that is longer (a case must be
-    /// able to see its detection to judge it).
-    pub fn run_after_s(&self, kind: FaultKind) -> f64 {
-        self.after_s.max(self.budget_ms(kind) * 1e-3 + 0.5)
+    /// How long a case of `kind` runs after its onset at `speed_kmh`:
+    /// `after-s`, or its budget and half a second more when that is
+    /// longer (a case must be able to see its detection to judge it).
+    pub fn run_after_s(&self, kind: FaultKind, speed_kmh: f64) -> f64 {
+        self.after_s
+            .max(self.budget_ms(kind, speed_kmh) * 1e-3 + 0.5)
     }
 }
 

@@ -73,7 +73,7 @@ pub fn run_launch_cases(
         );
         let target = spec.target;
         let ftti = fault_tolerance(cfg, c, spec.fault(onset_s), onset_s);
-        let after_s = c.run_after_s(kind).max(
+        let after_s = c.run_after_s(kind, cfg.run.speed_kmh).max(
             ftti.as_ref()
                 .map_or(0.0, |(h, _)| h.at_s(cfg) - onset_s + 0.5),
         );
@@ -325,7 +325,7 @@ fn judge(
             FaultKind::ActuatorForceLost | FaultKind::ActuatorJammed
         )
         && !demanded;
-    let budget_ms = c.budget_ms(kind);
+    let budget_ms = c.budget_ms(kind, cfg.run.speed_kmh);
     let flange_by_reaction = rule::flange_by_reaction(flange, max_offset_m, reference);
     let observed = rule::Observed {
         detection: detection_ms.map(|after_ms| rule::Detection {
@@ -341,6 +341,7 @@ fn judge(
         pushed_again,
         latent,
         flange_by_reaction,
+        budget_ms,
     };
     let (pass, failures) = rule::judge(c, kind, target, &observed);
     Ok(CaseReport {

@@ -57,6 +57,9 @@ pub struct Observed {
     pub latent: bool,
     /// Flange contact the passive bogie would not have had.
     pub flange_by_reaction: bool,
+    /// The kind's detection budget at the run's speed
+    /// ([`CampaignConfig::budget_ms`]).
+    pub budget_ms: f64,
 }
 
 impl Observed {
@@ -224,7 +227,7 @@ pub fn judge(
                     target.name()
                 ));
             }
-            let budget = c.budget_ms(kind);
+            let budget = o.budget_ms;
             if d.after_ms > budget {
                 failed.push(format!(
                     "detected after {:.0} ms, budget {budget:.0} ms",
@@ -289,6 +292,9 @@ mod tests {
             pushed_again: false,
             latent: false,
             flange_by_reaction: false,
+            // Wide: these cases are about codes and blame; the budget's
+            // own test sets it.
+            budget_ms: 1000.0,
         }
     }
 
@@ -341,24 +347,37 @@ mod tests {
     #[test]
     fn a_late_detection_fails_and_the_budget_itself_passes() {
         let c = CampaignConfig::default();
-        let budget = c.budget_ms(FaultKind::Nan);
         let src = Some(source::channel_b(3));
-        assert!(
-            judge(
-                &c,
-                FaultKind::Nan,
-                WS4_B,
-                &caught("non-finite", src, budget)
-            )
-            .0
-        );
-        let (pass, why) = judge(
-            &c,
-            FaultKind::Nan,
-            WS4_B,
-            &caught("non-finite", src, budget + 1.0),
-        );
+        let at = |after_ms: f64, budget_ms: f64| {
+            let o = Observed {
+                budget_ms,
+                ..caught("non-finite", src, after_ms)
+            };
+            judge(&c, FaultKind::Nan, WS4_B, &o)
+        };
+        let budget = c.budget_ms(FaultKind::Nan, 75.0);
+        assert!(at(budget, budget).0);
+        let (pass, why) = at(budget + 1.0, budget);
         assert!(!pass && why[0].contains("budget"), "{why:?}");
+    }
+
+    /// The jam's and the map offset's budgets are distances of track: the
+    /// paper's 75 km/h gives 480 ms and 1.44 s, 20 km/h 1.8 s and 5.4 s;
+    /// the others are times at any speed.
+    #[test]
+    fn the_jam_and_map_budgets_are_metres_of_track() {
+        let c = CampaignConfig::default();
+        let ms = |kind, v| (c.budget_ms(kind, v) * 10.0).round() / 10.0;
+        assert_eq!(ms(FaultKind::ActuatorJammed, 75.0), 480.0);
+        assert_eq!(ms(FaultKind::ActuatorJammed, 20.0), 1800.0);
+        assert_eq!(ms(FaultKind::MapOffset, 75.0), 1440.0);
+        assert_eq!(ms(FaultKind::MapOffset, 20.0), 5400.0);
+        for v in [20.0, 75.0] {
+            assert_eq!(ms(FaultKind::Nan, v), 10.0);
+            assert_eq!(ms(FaultKind::Stuck, v), 250.0);
+        }
+        // A case runs past its budget by half a second.
+        assert!((c.run_after_s(FaultKind::MapOffset, 20.0) - 5.9).abs() < 1e-9);
     }
 
     #[test]

@@ -306,13 +306,29 @@ fn run_case(
     // Without a reaction first: the case then runs until past the hazard it
     // would have reached, to show what the reaction made of it.
     let ftti = fault_tolerance(base, c, fault, onset_s);
-    let after_s = c.run_after_s(kind).max(
+    let budget_ms = c.budget_ms(kind, base.run.speed_kmh);
+    let mut after_s = c.run_after_s(kind, base.run.speed_kmh).max(
         ftti.as_ref()
             .map_or(0.0, |(h, _)| h.at_s(base) - onset_s + 0.5),
     );
-    let (cfg, probe, out) = probe_run(base, fault, onset_s, after_s, (false, &c.hazards));
-    let reference = references.over(base, onset_s, after_s);
+    let (mut cfg, mut probe, mut out) =
+        probe_run(base, fault, onset_s, after_s, (false, &c.hazards));
+    // A fault that showed late (a map offset on straight track, where the
+    // map's transition comes) counts from its first effect: the case runs
+    // again until its budget from there has passed, if it had not.
     let tick_s = cfg.run.tick_us as f64 * 1e-6;
+    let from_s = (probe.counted_from(kind) - probe.onset_tick) as f64 * tick_s;
+    let needed_s = from_s + budget_ms * 1e-3 + 0.5;
+    if needed_s > after_s
+        && !out
+            .faults
+            .iter()
+            .any(|f| f.detected_ns >= probe.onset_tick * cfg.run.tick_us * 1000)
+    {
+        after_s = needed_s;
+        (cfg, probe, out) = probe_run(base, fault, onset_s, after_s, (false, &c.hazards));
+    }
+    let reference = references.over(base, onset_s, after_s);
     let onset_tick = probe.onset_tick;
     let onset_ns = onset_tick * cfg.run.tick_us * 1000;
     let fault_found = out.faults.iter().find(|f| f.detected_ns >= onset_ns);
@@ -369,7 +385,6 @@ fn run_case(
             }
             _ => false,
         };
-    let budget_ms = c.budget_ms(kind);
     let flange_by_reaction = rule::flange_by_reaction(probe.flange, probe.max_offset_m, reference);
     let observed = rule::Observed {
         detection: detection_ms.map(|after_ms| rule::Detection {
@@ -385,6 +400,7 @@ fn run_case(
         pushed_again: probe.pushed_again,
         latent,
         flange_by_reaction,
+        budget_ms,
     };
     let (pass, failures) = rule::judge(c, kind, target, &observed);
     CaseReport {
