@@ -95,10 +95,13 @@ pub struct SupervisorParams {
     /// Below this speed the yaw rate says too little of the curvature
     /// (gyro noise over speed), and the check rests.
     pub curvature_check_min_speed_mps: f64,
-    /// The check runs only with every bogie permitted (mode active), from
-    /// this long after arming: a bogie's torques starting or stopping yaw
-    /// its frame for a few hundred milliseconds, and its gyro then says
-    /// nothing of the map.
+    /// The check runs from this long after arming, and again this long
+    /// after a fault withdrew a bogie while the other steers on: a bogie's
+    /// torques starting or stopping yaw its frame for a few hundred
+    /// milliseconds, and its gyro then says nothing of the map. (Before,
+    /// the check rested from the first bogie's fault on, and a map offset
+    /// later went unseen by it while the other bogie steered by the wrong
+    /// map.)
     pub curvature_check_after_ms: f64,
     /// An enabled actuator's force may differ from its command by this
     /// much (lag and rate limit take a few milliseconds to close a step)...
@@ -527,6 +530,8 @@ pub struct Supervisor {
     mode: Mode,
     period_ns: u64,
     healthy_since_ns: Option<u64>,
+    /// When a fault last withdrew a bogie.
+    withdrawn_ns: Option<u64>,
     frame_silence: Silence,
     command_silence: Silence,
     actuator_silence: Silence,
@@ -597,6 +602,7 @@ impl Supervisor {
             mode: Mode::Passive,
             period_ns: period_ns.max(1),
             healthy_since_ns: None,
+            withdrawn_ns: None,
             frame_silence: Silence::default(),
             command_silence: Silence::default(),
             actuator_silence: Silence::default(),
@@ -669,6 +675,7 @@ impl Supervisor {
             self.unchanged_ms = [0.0; 10];
             self.mode = Mode::Passive;
             self.healthy_since_ns = None;
+            self.withdrawn_ns = None;
         }
     }
 
@@ -819,11 +826,18 @@ impl Supervisor {
                     self.p.curvature_disagreement_filter_m / f.speed_mps.abs(),
                     self.period_ns as f64 * 1e-9,
                 );
-                let settled = self.mode == Mode::Active
+                // A bogie steers, and its torques have settled since
+                // arming and since the last bogie was withdrawn.
+                let after_ns = self.p.curvature_check_after_ms * 1e6;
+                let settled = matches!(self.mode, Mode::Active | Mode::Latched)
+                    && self.blocked.iter().any(|&b| !b)
                     && self.healthy_since_ns.is_some_and(|since| {
                         now_ns.saturating_sub(since) as f64
-                            >= (self.p.arming_interval_ms + self.p.curvature_check_after_ms) * 1e6
-                    });
+                            >= self.p.arming_interval_ms * 1e6 + after_ns
+                    })
+                    && self
+                        .withdrawn_ns
+                        .is_none_or(|t| now_ns.saturating_sub(t) as f64 >= after_ns);
                 let mut apart = false;
                 for b in 0..BOGIES {
                     let gyro_1pm = -f.bogie_yaw_rate_radps[b] / f.speed_mps;
@@ -1117,6 +1131,7 @@ impl Supervisor {
         }
         self.faults += 1;
         self.mode = Mode::Latched;
+        self.withdrawn_ns = Some(now_ns);
     }
 
     /// Checks a frame that arrived with a newer one in the same step (the
@@ -1918,6 +1933,69 @@ mod tests {
         // start is seen then (its filter long settled), 50 ms on.
         let f = run_with_from(FUSED, 20.8, 1e-3, 0).expect("a fault");
         assert_eq!(f.detected_ns, 1050 * MS);
+    }
+
+    /// After a fault withdraws one bogie the other steers on by the map,
+    /// and the map check resumes `curvature-check-after-ms` (500 ms) after
+    /// that fault: a map error from before then is seen at 50 ms past it,
+    /// one from later as on a car with both bogies steering. With both
+    /// bogies withdrawn nothing steers by the map, and the check rests.
+    #[test]
+    fn the_map_check_goes_on_for_the_bogie_that_still_steers() {
+        // Channel A of `nan_on` goes NaN at 1200 ms (None: no such fault);
+        // the map leaves the gyros by 1e-3 1/m from `error_from_ms`.
+        let run = |nan_on: Option<usize>, error_from_ms: u64| {
+            let mut s = Supervisor::new(SupervisorParams::default());
+            for t in 0..4000u64 {
+                let mut f = frame(t * MS);
+                for w in &mut f.bogie_yaw_rate_radps {
+                    *w += 0.07 - 20.8 / 300.0;
+                }
+                if let (Some(w), 1200) = (nan_on, t) {
+                    f.offset_a_m[w] = f64::NAN;
+                }
+                let error = if t >= error_from_ms { 1e-3 } else { 0.0 };
+                let c = ControlCommand {
+                    header: Header {
+                        seq: t + 1,
+                        stamp_ns: t * MS,
+                        origin_ns: t * MS,
+                    },
+                    frame_seq: f.header.seq,
+                    curvature_1pm: [1.0 / 300.0 + error; 2],
+                    curvature_source: rt_core::msg::curvature_source::FUSED,
+                    ..ControlCommand::default()
+                };
+                s.step(
+                    t * MS,
+                    &Inputs {
+                        frame: Some(f),
+                        command: Some(c),
+                        ..Inputs::default()
+                    },
+                );
+            }
+            let found: Vec<_> = s.faults().map(|f| (f.code, f.detected_ns / MS)).collect();
+            found
+        };
+        let nan = (FaultCode::NonFinite, 1200);
+        let map = FaultCode::CurvatureDisagreement;
+        // The low-pass's 333 ms and the 50 ms, within the frames' noise
+        // (as above).
+        let late = |ms: u64, from: u64| ms.abs_diff(from + 383) <= 7;
+        // Wheelset 1's channel withdraws bogie 1; bogie 2 steers on.
+        assert_eq!(run(Some(0), 1300), [nan, (map, 1750)]);
+        let found = run(Some(0), 2500);
+        assert!(found.len() == 2 && found[0] == nan, "{found:?}");
+        assert!(found[1].0 == map && late(found[1].1, 2500), "{found:?}");
+        // Wheelset 4's, bogie 2; bogie 1 steers on.
+        assert_eq!(run(Some(3), 1300), [nan, (map, 1750)]);
+        // No fault but the map's.
+        let found = run(None, 2500);
+        assert!(
+            found.len() == 1 && found[0].0 == map && late(found[0].1, 2500),
+            "{found:?}"
+        );
     }
 
     #[test]

@@ -252,3 +252,37 @@ fn jams_and_map_offsets_are_caught_within_their_metres_of_track_at_low_speed() {
         }
     }
 }
+
+/// After a fault withdraws one bogie, the other steers on by the map, and
+/// the map check goes on for it: a channel of wheelset 1 lost on straight
+/// track, then a map 20 m off in the entry transition, is caught by
+/// `curvature-disagreement` 488 ms into the transition, withdrawing the
+/// car. Before, the check rested from the first fault on, and the wrong
+/// map was caught only when the stroke check took wheelset 3's converging
+/// on the wrong reference for a jam, 639 ms in.
+#[test]
+fn a_map_offset_after_one_bogies_fault_is_caught_by_the_map_check() {
+    let cfg = Config::baseline();
+    let plan = stack::faults::FaultPlan::parse(
+        "[[fault]]\nkind = \"nan\"\ntarget = \"ws1-a\"\nat-s = 1.5\n\n\
+         [[fault]]\nkind = \"map-offset\"\ntarget = \"odometer\"\nat-s = 4.5\n",
+        std::path::Path::new("plan.toml"),
+    )
+    .unwrap();
+    let mut h = stack::faults::Injector::new(&plan, 1e-3, 1, &cfg.actuators);
+    let out = simrun::run_with(&cfg, Variant::Active, &mut h);
+    let found: Vec<_> = out
+        .faults
+        .iter()
+        .map(|f| (f.code, f.source, f.detected_ns / 1_000_000))
+        .collect();
+    use supervisor::fault::source;
+    use supervisor::FaultCode;
+    assert_eq!(
+        found,
+        [
+            (FaultCode::NonFinite, source::channel_a(0), 1500),
+            (FaultCode::CurvatureDisagreement, source::VEHICLE, 4988),
+        ]
+    );
+}
