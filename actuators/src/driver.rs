@@ -2,8 +2,10 @@
 //! force limit, a force-rate limit and the stroke end stops, that pushes
 //! only while it holds a valid permit. Without one (withdrawn, or older than
 //! the driver's own timeout, so a dead supervisor or a dead link ends the
-//! same way) the force ramps to zero at the rate limit and the mechanism is
-//! left free: the wheelset is held by the primary suspension alone.
+//! same way) the force comes off ([`Withdrawal`]: down the rate limit, or,
+//! with the power stage cut, at its electrical time constant) and the
+//! mechanism is left free: the wheelset is held by the primary suspension
+//! alone.
 
 use linkage::LinkageParams;
 use rt_core::param::{check_range, ParamError};
@@ -21,8 +23,30 @@ pub struct ActuatorParams {
     pub lag_s: f64,
     /// A permit not heard again for this long counts as withdrawn.
     pub permit_timeout_ms: f64,
+    /// How a withdrawn permit takes the force off.
+    pub withdrawal: Withdrawal,
+    /// With `withdrawal = "torque-off"`: the time constant the force decays
+    /// with once the power stage is cut (the motor current's L/R, about a
+    /// millisecond for a servo motor whose current decays into its DC link).
+    pub torque_off_s: f64,
     /// The steering linkage each actuator drives.
     pub linkage: LinkageParams,
+}
+
+/// How a withdrawn permit takes an actuator's force off.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Withdrawal {
+    /// The drive ramps its force down its rate limit (a controlled stop:
+    /// 6.3 ms from a curving force of 12.6 kN at 2 kN/ms). The drive's own
+    /// electronics do it, so a runaway drive's too, as modelled.
+    #[default]
+    Ramp,
+    /// The permit cuts the drive's power stage (Safe Torque Off, IEC
+    /// 61800-5-2): the force decays with `torque-off-s`, whatever the
+    /// drive's electronics do (4.1 time constants from 12.6 kN to 1 % of
+    /// 20 kN).
+    TorqueOff,
 }
 
 impl Default for ActuatorParams {
@@ -36,6 +60,8 @@ impl Default for ActuatorParams {
             // the driver's own wake-up (in process mode the driver shares a
             // CPU with the supervisor, so a stall of that vCPU stops both).
             permit_timeout_ms: 15.0,
+            withdrawal: Withdrawal::Ramp,
+            torque_off_s: 0.001,
             linkage: LinkageParams::default(),
         }
     }
@@ -59,7 +85,21 @@ impl ActuatorParams {
             1.0,
             10_000.0,
         )?;
+        check_range(&k("torque-off-s"), self.torque_off_s, 1e-5, 1.0)?;
         self.linkage.validate(&k("linkage"))
+    }
+
+    /// How long a withdrawn drive takes from `from_n` to below `floor_n`
+    /// (either sign), s.
+    pub fn time_to_fall_s(&self, from_n: f64, floor_n: f64) -> f64 {
+        let (from, floor) = (from_n.abs(), floor_n.abs());
+        if from <= floor {
+            return 0.0;
+        }
+        match self.withdrawal {
+            Withdrawal::Ramp => (from - floor) / self.force_rate_limit_n_per_s,
+            Withdrawal::TorqueOff => self.torque_off_s * (from / floor).ln(),
+        }
     }
 }
 
@@ -70,6 +110,8 @@ pub struct ForceServo {
     stroke_limit_m: f64,
     dt_s: f64,
     alpha: f64,
+    /// A step's decay with the power stage cut, e^(-dt/τ).
+    torque_off_decay: f64,
     lagged_n: f64,
     force_n: f64,
 }
@@ -79,6 +121,7 @@ impl ForceServo {
     pub fn new(p: ActuatorParams, stroke_limit_m: f64, dt_s: f64) -> Self {
         Self {
             alpha: rt_core::first_order_gain(p.lag_s, dt_s),
+            torque_off_decay: (-dt_s / p.torque_off_s).exp(),
             p,
             stroke_limit_m,
             dt_s,
@@ -127,8 +170,18 @@ impl ForceServo {
         };
         self.lagged_n += alpha * (target - self.lagged_n);
         if !permitted {
-            // Withdrawing: no lag to wait for, straight down the rate limit.
+            // Withdrawing: no lag to wait for, straight down the rate
+            // limit, or the power stage off.
             self.lagged_n = 0.0;
+            if self.p.withdrawal == Withdrawal::TorqueOff {
+                let decay = if dt_s == self.dt_s {
+                    self.torque_off_decay
+                } else {
+                    (-dt_s / self.p.torque_off_s).exp()
+                };
+                self.force_n *= decay;
+                return self.force_n;
+            }
         }
         let max_step = self.p.force_rate_limit_n_per_s * dt_s;
         self.force_n += (self.lagged_n - self.force_n).clamp(-max_step, max_step);
@@ -173,6 +226,37 @@ mod tests {
             assert!((f - (20e3 - 2e3 * k as f64)).abs() < 1e-6, "tick {k}: {f}");
         }
         assert_eq!(s.step(20e3, false, 0.0), 0.0);
+    }
+
+    /// With the power stage cut (`torque-off`), the force decays with its
+    /// time constant, faster than down the rate limit, and a permit given
+    /// again ramps it up as before; `time_to_fall_s` says the same.
+    #[test]
+    fn with_torque_off_the_force_decays_at_its_time_constant() {
+        let p = ActuatorParams {
+            withdrawal: Withdrawal::TorqueOff,
+            torque_off_s: 1e-3,
+            ..ActuatorParams::default()
+        };
+        let mut s = ForceServo::new(p.clone(), 0.03, 1e-3);
+        for _ in 0..100 {
+            s.step(12.6e3, true, 0.0);
+        }
+        // A runaway's force from 12.6 kN to below 1 % of 20 kN: 5 ticks
+        // (4.1 time constants), against 7 down the rate limit.
+        let ticks = (1..=20)
+            .find(|_| s.step(12.6e3, false, 0.0) < 200.0)
+            .unwrap();
+        assert_eq!(ticks, 5);
+        assert!((s.force_n() - 12.6e3 * (-5.0f64).exp()).abs() < 1e-6);
+        assert!((p.time_to_fall_s(12.6e3, 200.0) - 4.143e-3).abs() < 1e-6);
+        let ramp = ActuatorParams::default();
+        assert!((ramp.time_to_fall_s(-12.6e3, 200.0) - 6.2e-3).abs() < 1e-9);
+        assert_eq!(ramp.time_to_fall_s(150.0, 200.0), 0.0);
+        // Permitted again: up through the lag, within the rate limit.
+        let before = s.force_n();
+        let f = s.step(12.6e3, true, 0.0);
+        assert!(f > before && f - before <= 2e3 + 1e-9, "{before} to {f}");
     }
 
     #[test]

@@ -16,6 +16,6 @@ pub mod node;
 pub mod udp;
 
 pub use backend::{Backend, Measured, SimBackend};
-pub use driver::{ActuatorParams, ForceServo};
+pub use driver::{ActuatorParams, ForceServo, Withdrawal};
 pub use linkage::{Linkage, LinkageParams};
 pub use node::{ActuatorsNode, DriverInputs};

@@ -286,3 +286,48 @@ fn a_map_offset_after_one_bogies_fault_is_caught_by_the_map_check() {
         ]
     );
 }
+
+/// A power cut instead of the ramp (`withdrawal = "torque-off"`, 1 ms):
+/// the runaways and oscillating outputs in the body of the curve, three of
+/// which no ramped reaction can take off in half their fault tolerance
+/// time, are passive 5 to 6 ms after their onset and pass; at 1.5 ms the
+/// force falls no sooner than down the ramp, and they fail again.
+#[test]
+fn with_the_power_stage_cut_the_faults_that_push_in_the_curve_pass() {
+    let specs: Vec<_> = campaign::matrix_cases().collect();
+    let labels = campaign::CampaignConfig::ONSET_LABELS;
+    let curve = labels.iter().position(|&l| l == "curve").unwrap();
+    let cut = |torque_off_s: f64| {
+        let mut cfg = Config::baseline();
+        cfg.actuators.withdrawal = actuators::Withdrawal::TorqueOff;
+        cfg.actuators.torque_off_s = torque_off_s;
+        let c = cfg.jobs.campaign.clone();
+        let count = campaign::case_count(&c);
+        specs
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| {
+                ["actuator-runaway", "controller-oscillation"].contains(&s.kind.name())
+            })
+            .flat_map(|(k, _)| {
+                let shard = railsteer::sweep::Shard {
+                    index: k * labels.len() + curve + 1,
+                    count,
+                };
+                campaign::run_cases(&cfg, &c, Some(shard))
+            })
+            .collect::<Vec<_>>()
+    };
+    let cases = cut(1e-3);
+    assert_eq!(cases.len(), 6);
+    for c in &cases {
+        let what = format!("{} {} {}", c.kind, c.target, c.value);
+        assert_eq!(c.onset, "curve", "{what}");
+        assert!(c.pass && !c.infeasible, "{what}: {:?}", c.failures);
+        let reaction = c.reaction_ms.unwrap();
+        assert!((5.0..=6.0).contains(&reaction), "{what}: {reaction} ms");
+        assert!(c.ftti_margin_ms.unwrap() >= 0.0, "{what}");
+    }
+    let slower = cut(1.5e-3);
+    assert_eq!(slower.iter().filter(|c| !c.pass).count(), 4);
+}

@@ -225,7 +225,7 @@ fn judge(
         read_json(&run.dir.join("nodes").join("signals.json")).unwrap_or_default();
     let onset_s = sent.first().copied().flatten().unwrap_or(onset_s);
     let s = &run.summary;
-    let floor_n = 0.01 * cfg.actuators.force_limit_n;
+    let floor_n = super::passive_floor_n(&cfg.actuators);
     let first = s.faults.iter().find(|f| f.detected_s >= onset_s - 1e-3);
     let after: Vec<&stack::record::Row> = rows
         .rows
@@ -307,7 +307,7 @@ fn judge(
     };
     let reaction_ms = passive_s.map(|p| ((p - onset_s) * 1e3).max(0.0));
     // As in the simulation campaign: a sample, then the forces of that
-    // sample down the drives' rate limit.
+    // sample down to the passive floor.
     let seen_force_n = after
         .iter()
         .find(|r| r.t_s >= onset_s + tick_s - 1e-9)
@@ -318,7 +318,7 @@ fn judge(
                 .map(|&w| a.wheelsets[w].force_n.abs())
                 .fold(0.0, f64::max)
         });
-    let reaction_floor_ms = (tick_s + seen_force_n / cfg.actuators.force_rate_limit_n_per_s) * 1e3;
+    let reaction_floor_ms = super::reaction_floor_ms(&cfg.actuators, tick_s, seen_force_n);
     let latent = detected_s.is_none()
         && matches!(
             kind,

@@ -98,6 +98,19 @@ pub fn cases_of(kind: FaultKind) -> Vec<CaseSpec> {
     }
 }
 
+/// Below this force an actuator counts as passive: 1 % of its limit.
+pub(super) fn passive_floor_n(a: &actuators::ActuatorParams) -> f64 {
+    0.01 * a.force_limit_n
+}
+
+/// The soonest any reaction can make actuators passive whose largest
+/// force, at the sample that shows the fault, is `seen_n`: that sample,
+/// then the drives' withdrawal down to the floor (until then a drive does
+/// what the fault makes it do: a runaway pushes on), ms.
+pub(super) fn reaction_floor_ms(a: &actuators::ActuatorParams, tick_s: f64, seen_n: f64) -> f64 {
+    (tick_s + a.time_to_fall_s(seen_n, passive_floor_n(a))) * 1e3
+}
+
 /// Every case of the matrix, kind by kind in report order.
 pub fn matrix_cases() -> impl Iterator<Item = CaseSpec> {
     FaultKind::ALL.into_iter().flat_map(cases_of)

@@ -248,7 +248,7 @@ fn probe_run(
         jam_threshold_n: (fault.kind == FaultKind::ActuatorJammed)
             .then_some(cfg.supervisor.jam_force_change_n),
         onset_force_n: None,
-        floor_n: 0.01 * cfg.actuators.force_limit_n,
+        floor_n: super::passive_floor_n(&cfg.actuators),
         max_offset_m: 0.0,
         flange: false,
         target: fault.target,
@@ -360,16 +360,13 @@ fn run_case(
     let ms = |ticks: u64| ticks as f64 * tick_s * 1e3;
     let passive_ms = passive_tick.zip(detected_tick).map(|(p, d)| ms(p - d));
     let reaction_ms = passive_tick.map(|p| ms(p.saturating_sub(from_tick)));
-    // The soonest any reaction could make them passive: a sample to see
-    // the fault, then each drive's force down its rate limit from where it
-    // was at that sample (until then it does what the fault makes it do:
-    // a runaway pushes on).
+    // The soonest any reaction could make them passive, from the forces
+    // of the sample that shows the fault.
     let seen = (from_tick + 1 - probe.onset_tick) as usize;
-    let reaction_floor_ms = tick_s * 1e3
-        + probe.applied_since_onset_n.get(seen).map_or(0.0, |f| {
-            wheelsets.iter().map(|&w| f[w].abs()).fold(0.0, f64::max)
-        }) / cfg.actuators.force_rate_limit_n_per_s
-            * 1e3;
+    let seen_n = probe.applied_since_onset_n.get(seen).map_or(0.0, |f| {
+        wheelsets.iter().map(|&w| f[w].abs()).fold(0.0, f64::max)
+    });
+    let reaction_floor_ms = super::reaction_floor_ms(&cfg.actuators, tick_s, seen_n);
     // Latent: a broken actuator nothing was asked of, or a map offset that
     // moved the steering's curvature by less than the supervisor's check
     // tolerates (on straight track or in the body of a curve the map is
