@@ -1866,6 +1866,35 @@ mod tests {
         assert_eq!(f.detected_ns, 600 * MS);
     }
 
+    /// One step at `t` ms with frame `f` and a command steering both bogies
+    /// by `curvature_1pm` from `source`.
+    fn step_steering_by(
+        s: &mut Supervisor,
+        t: u64,
+        f: SensorFrame,
+        (curvature_1pm, source): (f64, u8),
+    ) {
+        let c = ControlCommand {
+            header: Header {
+                seq: t + 1,
+                stamp_ns: t * MS,
+                origin_ns: t * MS,
+            },
+            frame_seq: f.header.seq,
+            curvature_1pm: [curvature_1pm; 2],
+            curvature_source: source,
+            ..ControlCommand::default()
+        };
+        s.step(
+            t * MS,
+            &Inputs {
+                frame: Some(f),
+                command: Some(c),
+                ..Inputs::default()
+            },
+        );
+    }
+
     /// A `fused` command whose map curvature leaves the bogies' yaw rate
     /// over speed by more than 5e-4 1/m (after the low-pass over 10 m of
     /// track, 0.48 s at 20.8 m/s) for 50 ms latches the car; the same command from the unchecked map, or the
@@ -1882,25 +1911,8 @@ mod tests {
                 for w in &mut f.bogie_yaw_rate_radps {
                     *w += 0.07 - speed_mps / 300.0;
                 }
-                let c = ControlCommand {
-                    header: Header {
-                        seq: t + 1,
-                        stamp_ns: t * MS,
-                        origin_ns: t * MS,
-                    },
-                    frame_seq: f.header.seq,
-                    curvature_1pm: [1.0 / 300.0 + if t >= from_ms { error_1pm } else { 0.0 }; 2],
-                    curvature_source: source,
-                    ..ControlCommand::default()
-                };
-                s.step(
-                    t * MS,
-                    &Inputs {
-                        frame: Some(f),
-                        command: Some(c),
-                        ..Inputs::default()
-                    },
-                );
+                let error = if t >= from_ms { error_1pm } else { 0.0 };
+                step_steering_by(&mut s, t, f, (1.0 / 300.0 + error, source));
             }
             let first = s.faults().next().copied();
             first
@@ -1955,25 +1967,8 @@ mod tests {
                     f.offset_a_m[w] = f64::NAN;
                 }
                 let error = if t >= error_from_ms { 1e-3 } else { 0.0 };
-                let c = ControlCommand {
-                    header: Header {
-                        seq: t + 1,
-                        stamp_ns: t * MS,
-                        origin_ns: t * MS,
-                    },
-                    frame_seq: f.header.seq,
-                    curvature_1pm: [1.0 / 300.0 + error; 2],
-                    curvature_source: rt_core::msg::curvature_source::FUSED,
-                    ..ControlCommand::default()
-                };
-                s.step(
-                    t * MS,
-                    &Inputs {
-                        frame: Some(f),
-                        command: Some(c),
-                        ..Inputs::default()
-                    },
-                );
+                let fused = rt_core::msg::curvature_source::FUSED;
+                step_steering_by(&mut s, t, f, (1.0 / 300.0 + error, fused));
             }
             let found: Vec<_> = s.faults().map(|f| (f.code, f.detected_ns / MS)).collect();
             found
