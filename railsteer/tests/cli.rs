@@ -681,6 +681,52 @@ fn a_campaign_whose_onsets_miss_their_track_is_refused_with_exit_code_2() {
     assert!(!tmp.path().join("r").exists());
 }
 
+/// `--speed-kmh` runs the campaign at another speed with the onsets at the
+/// same track positions, and with the substeps the integrator needs there
+/// (said on stderr); the slice's config says so. Out of range, it is
+/// refused naming the option.
+#[test]
+fn the_campaign_at_another_speed_keeps_its_onsets_on_the_same_track() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = railsteer(
+        &[
+            "faults",
+            "campaign",
+            "--speed-kmh",
+            "20",
+            "--shard",
+            "1/117",
+            "--out",
+            "r",
+        ],
+        tmp.path(),
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(
+        stderr(&o)
+            .contains("at 20 km/h the integrator needs `run.substeps` = 2 (the config has 1)"),
+        "{}",
+        stderr(&o)
+    );
+    let dir = only_run_dir(&tmp.path().join("r"));
+    let partial: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("partial.json")).unwrap()).unwrap();
+    let cfg = railsteer::config::Config::parse(
+        partial["config_toml"].as_str().unwrap(),
+        Path::new("partial.json"),
+    )
+    .unwrap();
+    assert_eq!((cfg.run.speed_kmh, cfg.run.substeps), (20.0, 2));
+    // 31.25, 93.75 and 416.7 m, as at 75 km/h.
+    let at_75 = railsteer::campaign::CampaignConfig::default().onsets_s;
+    for (t, t75) in cfg.jobs.campaign.onsets_s.iter().zip(at_75) {
+        assert!((t * 20.0 - t75 * 75.0).abs() < 1e-9, "{t} s");
+    }
+    let o = railsteer(&["faults", "campaign", "--speed-kmh", "0"], tmp.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("`--speed-kmh` = 0"), "{}", stderr(&o));
+}
+
 #[test]
 fn the_campaign_fails_with_exit_code_3_when_a_budget_is_missed() {
     let tmp = tempfile::tempdir().unwrap();

@@ -106,9 +106,11 @@ pub(super) fn passive_floor_n(a: &actuators::ActuatorParams) -> f64 {
 /// The soonest any reaction can make actuators passive whose largest
 /// force, at the sample that shows the fault, is `seen_n`: that sample,
 /// then the drives' withdrawal down to the floor (until then a drive does
-/// what the fault makes it do: a runaway pushes on), ms.
+/// what the fault makes it do: a runaway pushes on), in whole ticks (the
+/// drives step once a tick), ms.
 pub(super) fn reaction_floor_ms(a: &actuators::ActuatorParams, tick_s: f64, seen_n: f64) -> f64 {
-    (tick_s + a.time_to_fall_s(seen_n, passive_floor_n(a))) * 1e3
+    let fall_ticks = (a.time_to_fall_s(seen_n, passive_floor_n(a)) / tick_s - 1e-9).ceil();
+    (1.0 + fall_ticks.max(0.0)) * tick_s * 1e3
 }
 
 /// Every case of the matrix, kind by kind in report order.

@@ -2,6 +2,7 @@
 
 use anyhow::Context;
 use railsteer::campaign::{self, CampaignReport};
+use railsteer::config::{Config, ConfigError};
 use railsteer::runfolder::new_run_dir;
 use railsteer::sweep::{self, Partial, Shard};
 use std::path::Path;
@@ -50,6 +51,11 @@ pub struct CampaignArgs {
     /// sets it too]. The process-mode cases always run one at a time.
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..), allow_negative_numbers = true)]
     jobs: Option<u16>,
+    /// Run at this speed instead of the config's, with the onsets at the
+    /// same track positions (and, where the integrator needs more there,
+    /// more `run.substeps`, said on stderr).
+    #[arg(long, value_name = "V", allow_negative_numbers = true)]
+    speed_kmh: Option<f64>,
 }
 
 /// Exit code of a campaign with a failed case.
@@ -63,13 +69,14 @@ pub const EXIT_INCONCLUSIVE: u8 = 4;
 /// Runs `railsteer faults`.
 pub fn run(c: FaultsCommand) -> anyhow::Result<u8> {
     let FaultsCommand::Campaign(args) = c;
-    let cfg = super::load_config(args.config.as_deref())?;
+    let mut cfg = super::load_config(args.config.as_deref())?;
+    let path = args.config.clone().unwrap_or_else(|| "<defaults>".into());
+    if let Some(v) = args.speed_kmh {
+        at_speed(&mut cfg, v, &path)?;
+    }
     let c = &cfg.jobs.campaign;
     c.check_onsets(&cfg.run, &cfg.build_track())
-        .map_err(|error| railsteer::config::ConfigError::Range {
-            path: args.config.clone().unwrap_or_else(|| "<defaults>".into()),
-            error,
-        })?;
+        .map_err(|error| railsteer::config::ConfigError::Range { path, error })?;
     let (stem, job, total) = match args.mode {
         ModeArg::Sim => ("campaign-sim", JOB_SIM, campaign::case_count(c)),
         ModeArg::Launch => ("campaign-launch", JOB_LAUNCH, campaign::launch_case_count()),
@@ -99,6 +106,41 @@ pub fn run(c: FaultsCommand) -> anyhow::Result<u8> {
     };
     finish(&report, &cfg.to_toml(), &dir, args.json)
 }
+
+/// `cfg` at `speed_kmh`, its campaign's onsets at the same track
+/// positions, and its `run.substeps` raised to the fewest the integrator's
+/// step check accepts there if it has fewer.
+fn at_speed(cfg: &mut Config, speed_kmh: f64, path: &Path) -> anyhow::Result<()> {
+    rt_core::param::check_range("--speed-kmh", speed_kmh, 1.0, 500.0)?;
+    let ratio = cfg.run.speed_kmh / speed_kmh;
+    cfg.run.speed_kmh = speed_kmh;
+    let c = &mut cfg.jobs.campaign;
+    c.onsets_s = c.onsets_s.map(|t| t * ratio);
+    let given = cfg.run.substeps;
+    loop {
+        match cfg.validate(path) {
+            Ok(()) => break,
+            Err(ConfigError::Range { error, .. })
+                if error.key == "run.substeps" && cfg.run.substeps < MAX_SUBSTEPS =>
+            {
+                cfg.run.substeps += 1;
+            }
+            Err(e) => return Err(e.into()),
+        }
+    }
+    if cfg.run.substeps != given {
+        railsteer::errln!(
+            "at {speed_kmh} km/h the integrator needs `run.substeps` = {} (the config has {given}): the campaign runs with {}",
+            cfg.run.substeps,
+            cfg.run.substeps
+        );
+    }
+    Ok(())
+}
+
+/// The most substeps `--speed-kmh` raises `run.substeps` to (its range's
+/// end).
+const MAX_SUBSTEPS: u32 = 1000;
 
 /// The job tag of a sharded simulation campaign.
 pub const JOB_SIM: &str = "campaign-sim";
