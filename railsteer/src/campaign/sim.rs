@@ -317,21 +317,17 @@ fn run_case(
     // map's transition comes) counts from its first effect: the case runs
     // again until its budget from there has passed, if it had not.
     let tick_s = cfg.run.tick_us as f64 * 1e-6;
+    let onset_ns = probe.onset_tick * cfg.run.tick_us * 1000;
+    let first_after_onset =
+        |o: &simrun::SimOutcome| o.faults.iter().find(|f| f.detected_ns >= onset_ns).copied();
     let from_s = (probe.counted_from(kind) - probe.onset_tick) as f64 * tick_s;
     let needed_s = from_s + budget_ms * 1e-3 + 0.5;
-    if needed_s > after_s
-        && !out
-            .faults
-            .iter()
-            .any(|f| f.detected_ns >= probe.onset_tick * cfg.run.tick_us * 1000)
-    {
+    if needed_s > after_s && first_after_onset(&out).is_none() {
         after_s = needed_s;
         (cfg, probe, out) = probe_run(base, fault, onset_s, after_s, (false, &c.hazards));
     }
     let reference = references.over(base, onset_s, after_s);
-    let onset_tick = probe.onset_tick;
-    let onset_ns = onset_tick * cfg.run.tick_us * 1000;
-    let fault_found = out.faults.iter().find(|f| f.detected_ns >= onset_ns);
+    let fault_found = first_after_onset(&out);
     let (detected_tick, code, source): (Option<u64>, Option<String>, Option<u16>) =
         match (fault_found, kind) {
             (Some(f), _) => (
