@@ -3,7 +3,7 @@
 
 use super::hazard::{Hazard, HazardWatch};
 use super::rule;
-use super::sim::{fault_tolerance, passive_reference};
+use super::sim::{case_after_s, fault_tolerance, passive_reference};
 use super::{cases_of, report, CampaignConfig, CampaignReport, CaseReport, CaseSpec};
 use crate::process::launch::{launch, LaunchOptions, LaunchOutcome};
 use stack::config::Config;
@@ -72,11 +72,8 @@ pub fn run_launch_cases(
             spec.target.name()
         );
         let target = spec.target;
-        let ftti = fault_tolerance(cfg, c, spec.fault(onset_s), onset_s);
-        let after_s = c.run_after_s(kind, cfg.run.speed_kmh).max(
-            ftti.as_ref()
-                .map_or(0.0, |(h, _)| h.at_s(cfg) - onset_s + 0.5),
-        );
+        let (ftti, effect_s) = fault_tolerance(cfg, c, spec.fault(onset_s), onset_s);
+        let after_s = case_after_s(cfg, c, kind, onset_s, (ftti.as_ref(), effect_s));
         let reference = passive_reference(cfg, onset_s, after_s);
         let mut case_cfg = cfg.clone();
         case_cfg.run.duration_s = onset_s + after_s;

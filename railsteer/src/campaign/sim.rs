@@ -191,18 +191,26 @@ pub(super) fn passive_reference(base: &Config, onset_s: f64, after_s: f64) -> (f
 /// The fault tolerance time of `fault` from `onset_s`: the run with no
 /// reaction at all (every permit granted from the onset, the actuators'
 /// own permit watchdog out of the way), watched for `horizon_s` for the
-/// first hazard. Returns the hazard and its time after the onset, ms.
+/// first hazard. Returns the hazard and its time after the onset (or
+/// the fault's first effect), ms, and when the fault first changed
+/// anything, s after the onset (`None`: not within the horizon): until a
+/// supervisor can see the fault, the run with a reaction is this one.
 pub(super) fn fault_tolerance(
     base: &Config,
     c: &CampaignConfig,
     fault: Fault,
     onset_s: f64,
-) -> Option<(Hazard, f64)> {
+) -> (Option<(Hazard, f64)>, Option<f64>) {
     let (cfg, probe, _) = probe_run(base, fault, onset_s, c.ftti_horizon_s, (true, &c.hazards));
-    let tick_ms = cfg.run.tick_us as f64 * 1e-3;
-    let h = probe.hazard.first()?.clone();
-    let ms = h.tick.saturating_sub(probe.counted_from(fault.kind)) as f64 * tick_ms;
-    Some((h, ms))
+    let tick_s = cfg.run.tick_us as f64 * 1e-6;
+    let effect_s = probe
+        .effect_tick
+        .map(|t| t.saturating_sub(probe.onset_tick) as f64 * tick_s);
+    let hazard = probe.hazard.first().map(|h| {
+        let ticks = h.tick.saturating_sub(probe.counted_from(fault.kind));
+        (h.clone(), ticks as f64 * tick_s * 1e3)
+    });
+    (hazard, effect_s)
 }
 
 impl Probe {
@@ -293,6 +301,34 @@ impl References {
     }
 }
 
+/// How long a case of `kind` from `onset_s` runs after its onset: its
+/// kind's time to be caught, and past the hazard the same fault reaches
+/// without a reaction (`ftti`), to show what the reaction made of it. A
+/// fault that shows late (a map offset on straight track, where the map's
+/// transition comes; a command fault there, where the law rests until the
+/// curve) runs until its budget from its first effect (`effect_s` after
+/// the onset, from the run without a reaction: until a supervisor can see
+/// the fault, the two runs are one) has passed.
+pub(super) fn case_after_s(
+    base: &Config,
+    c: &CampaignConfig,
+    kind: FaultKind,
+    onset_s: f64,
+    (ftti, effect_s): (Option<&(Hazard, f64)>, Option<f64>),
+) -> f64 {
+    let speed_kmh = base.run.speed_kmh;
+    let late_s = match kind {
+        FaultKind::MapOffset | FaultKind::CommandInverted | FaultKind::ControllerOscillation => {
+            effect_s.map_or(0.0, |e| e + c.budget_ms(kind, speed_kmh) * 1e-3 + 0.5)
+        }
+        _ => 0.0,
+    };
+    let past_hazard_s = ftti.map_or(0.0, |(h, _)| h.at_s(base) - onset_s + 0.5);
+    c.run_after_s(kind, speed_kmh)
+        .max(late_s)
+        .max(past_hazard_s)
+}
+
 /// Runs one case, against the passive bogie over the same stretch.
 fn run_case(
     base: &Config,
@@ -305,27 +341,14 @@ fn run_case(
     let fault = spec.fault(onset_s);
     // Without a reaction first: the case then runs until past the hazard it
     // would have reached, to show what the reaction made of it.
-    let ftti = fault_tolerance(base, c, fault, onset_s);
+    let (ftti, effect_s) = fault_tolerance(base, c, fault, onset_s);
     let budget_ms = c.budget_ms(kind, base.run.speed_kmh);
-    let mut after_s = c.run_after_s(kind, base.run.speed_kmh).max(
-        ftti.as_ref()
-            .map_or(0.0, |(h, _)| h.at_s(base) - onset_s + 0.5),
-    );
-    let (mut cfg, mut probe, mut out) =
-        probe_run(base, fault, onset_s, after_s, (false, &c.hazards));
-    // A fault that showed late (a map offset on straight track, where the
-    // map's transition comes) counts from its first effect: the case runs
-    // again until its budget from there has passed, if it had not.
+    let after_s = case_after_s(base, c, kind, onset_s, (ftti.as_ref(), effect_s));
+    let (cfg, probe, out) = probe_run(base, fault, onset_s, after_s, (false, &c.hazards));
     let tick_s = cfg.run.tick_us as f64 * 1e-6;
     let onset_ns = probe.onset_tick * cfg.run.tick_us * 1000;
     let first_after_onset =
         |o: &simrun::SimOutcome| o.faults.iter().find(|f| f.detected_ns >= onset_ns).copied();
-    let from_s = (probe.counted_from(kind) - probe.onset_tick) as f64 * tick_s;
-    let needed_s = from_s + budget_ms * 1e-3 + 0.5;
-    if needed_s > after_s && first_after_onset(&out).is_none() {
-        after_s = needed_s;
-        (cfg, probe, out) = probe_run(base, fault, onset_s, after_s, (false, &c.hazards));
-    }
     let reference = references.over(base, onset_s, after_s);
     let fault_found = first_after_onset(&out);
     let (detected_tick, code, source): (Option<u64>, Option<String>, Option<u16>) =
