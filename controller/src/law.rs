@@ -515,6 +515,15 @@ impl SteeringLaw {
                         radial * kappa_ahead,
                     );
                     feedback_n_m[w] = o.feedback_n_m;
+                    // On its flange the wheelset's offset is the flange's
+                    // (its stiffness is orders of magnitude above any
+                    // creep's), and the integral holds: wound on towards
+                    // taking the wheelset off, which the torques cannot
+                    // do there, it would drive the bogie's other wheelset
+                    // onto its flange as well, through the decoupler.
+                    if self.p.two_dof.flange_hold && i.offset_m[w].abs() >= d.flange_clearance_m {
+                        self.loops[w].take_back_integration();
+                    }
                     o.feedforward_n_m
                 }
                 kind => {
@@ -742,6 +751,45 @@ pub(crate) mod tests {
             off.is_some(),
             "still at the limit 0.3 s after the error reversed"
         );
+    }
+
+    /// A wheelset on its flange (8 mm out, its clearance 7.5 mm) is where
+    /// the flange holds it, and no torque takes it off: its loop's
+    /// integral holds, and after the takeover the demand is the radial
+    /// torque alone. 1 mm further in, inside the clearance, the error to
+    /// the same reference winds the integral inward by tens of kN m, and
+    /// so it does on the flange with `flange-hold = false`.
+    #[test]
+    fn on_its_flange_a_wheelsets_integral_winds_no_further() {
+        let held = ControllerParams {
+            curvature_source: CurvatureSource::Gyro,
+            ..ControllerParams::default()
+        };
+        let after_3_s = |p: &ControllerParams, offset_m: f64| {
+            let mut law = SteeringLaw::new(p.clone(), design(), 1e-3);
+            let mut i = curving(true);
+            i.torque_capacity_n_m = [1e6; 4];
+            i.offset_m = [offset_m; 4];
+            (0..3000).fold([0.0; 4], |_, _| law.update(&i).torque_n_m)
+        };
+        let radial = 13.2e6 * 1.05 / 300.0;
+        let beyond_radial = |t: [f64; 4]| {
+            t.iter()
+                .enumerate()
+                .map(|(w, t)| t - if w % 2 == 0 { -radial } else { radial })
+                .collect::<Vec<_>>()
+        };
+        // Within one sample's integral of the error (up to 3.7 mm: about
+        // 110 N m), which each sample adds and takes back; wound on, the
+        // integral would grow by about 100 kN m a second.
+        let on_flange = beyond_radial(after_3_s(&held, 8e-3));
+        assert!(on_flange.iter().all(|d| d.abs() < 200.0), "{on_flange:?}");
+        let inside = beyond_radial(after_3_s(&held, 7e-3));
+        assert!(inside.iter().all(|&d| d < -20e3), "{inside:?}");
+        let mut unheld = held.clone();
+        unheld.two_dof.flange_hold = false;
+        let wound = beyond_radial(after_3_s(&unheld, 8e-3));
+        assert!(wound.iter().all(|&d| d < -20e3), "{wound:?}");
     }
 
     /// An actuator reported at its holding point (27 mm, 3 mm inside the

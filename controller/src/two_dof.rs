@@ -91,6 +91,12 @@ pub struct TwoDofParams {
     /// towards pure rolling at the contact points (half their spacing,
     /// 0.75 m, where Eq. (7) has half the gauge).
     pub reference_trim: [f64; WHEELSETS],
+    /// On its flange (the measured offset at or past the flangeway
+    /// clearance) a wheelset's integral holds: the flange, not the creep,
+    /// sets its offset there, and an integral wound on towards taking it
+    /// off would act, through the bogie's decoupler, on the other
+    /// wheelset's actuator and drive that wheelset onto its flange too.
+    pub flange_hold: bool,
 }
 
 impl Default for TwoDofParams {
@@ -108,6 +114,7 @@ impl Default for TwoDofParams {
             output_limit: 100e3,
             takeover_s: 0.5,
             reference_trim: [0.08, 0.08, -0.16, 0.0],
+            flange_hold: true,
         }
     }
 }

@@ -55,6 +55,11 @@ pub struct EnvelopePoint {
     /// stop at the operating point (the curve asks for more steering than
     /// the linkage's stroke gives; see `controller::stroke_hold`).
     pub stroke_held: Vec<usize>,
+    /// The wheelsets (1-4) running on their flange at the operating point:
+    /// the flange, not the creep, holds their offset there (stiffer than
+    /// any creep force by orders of magnitude), so the actuators cannot
+    /// move it and the loop has no authority over it.
+    pub on_flange: Vec<usize>,
     /// Every closed-loop eigenvalue in the left half-plane.
     pub stable: bool,
     /// The smallest gain margin of any wheelset's loop (`None`: no phase
@@ -190,16 +195,22 @@ fn analyse_point(
             (out.vehicle, x, g, t, fault, Some(wear), held)
         }
     };
-    // How much of each wheel's friction limit its creep force uses.
+    // How much of each wheel's friction limit its creep force uses, and
+    // which wheelsets run on their flange.
     let q_n = c.vehicle.static_wheel_load_n(c.contact.gravity_mps2);
-    let utilisation = (0..WHEELSETS)
-        .flat_map(|i| {
-            let k = plant::model::wheelset_body(i);
-            let w = vehicle.wheelset_contact(i, &x, &g.points[k], g.cant_sin_cos[k]);
-            [w.left, w.right]
-        })
+    let contacts: [_; WHEELSETS] = std::array::from_fn(|i| {
+        let k = plant::model::wheelset_body(i);
+        vehicle.wheelset_contact(i, &x, &g.points[k], g.cant_sin_cos[k])
+    });
+    let utilisation = contacts
+        .iter()
+        .flat_map(|w| [w.left, w.right])
         .map(|w| w.fx_n.hypot(w.fy_n) / (mu * q_n))
         .fold(0.0, f64::max);
+    let on_flange: Vec<usize> = (0..WHEELSETS)
+        .filter(|&w| contacts[w].flange_n != 0.0)
+        .map(|w| w + 1)
+        .collect();
     let law = LinearLaw::of(&c, c.controller.kind, v).holding(&c, held);
     let est = estimator_for(&c);
     let tick_s = c.run.tick_us as f64 * 1e-6;
@@ -238,7 +249,8 @@ fn analyse_point(
     // The stroke a held actuator has left is none: the linkage steers no
     // further, whatever the creep could take.
     let stroke_held: Vec<usize> = (0..WHEELSETS).filter(|&w| held[w]).map(|w| w + 1).collect();
-    let authority = utilisation < e.authority_utilisation && stroke_held.is_empty();
+    let authority =
+        utilisation < e.authority_utilisation && stroke_held.is_empty() && on_flange.is_empty();
     // Without authority the law must not make a wheelset worse than the
     // same run with the loop off (it never switches on below a curvature
     // of 0.05/m).
@@ -293,6 +305,7 @@ fn analyse_point(
         creep_utilisation_max: utilisation,
         authority,
         stroke_held,
+        on_flange,
         stable,
         gain_margin_db: gm,
         phase_margin_deg: pm,
@@ -414,5 +427,30 @@ mod tests {
             "{s:?}"
         );
         assert_eq!(s.wear_ratio_to_passive, None);
+    }
+
+    /// R 300 m at 75 km/h, μ 0.3, conicity 0.1: Eq. 7 lies past the
+    /// flangeway, and every wheelset runs on its flange, which the point
+    /// reports as its evidence of no authority (no stroke is held). Without
+    /// the flange rule the leading wheelsets' integrals drive the trailing
+    /// actuators to their holds and the trailing wheelsets wear more than
+    /// three times what they do with the loop off; with it, less than 1.4
+    /// times.
+    #[test]
+    fn a_wheelset_on_its_flange_leaves_no_authority_and_the_flange_rule_spares_the_trailing_ones() {
+        let cfg = Config::baseline();
+        let e = EnvelopeConfig::default();
+        let p = analyse_point(&cfg, &e, 75.0, Some(300.0), 0.3, 0.1);
+        assert!(!p.authority, "{p:?}");
+        assert_eq!(p.on_flange, vec![1, 2, 3, 4], "{p:?}");
+        assert!(p.stroke_held.is_empty(), "{p:?}");
+        let held = p.wear_ratio_to_passive.expect("compared with passive");
+        assert!(held < 1.4, "{p:?}");
+        let mut unheld = cfg.clone();
+        unheld.controller.two_dof.flange_hold = false;
+        let p = analyse_point(&unheld, &e, 75.0, Some(300.0), 0.3, 0.1);
+        assert_eq!(p.stroke_held, vec![2, 4], "{p:?}");
+        let wound = p.wear_ratio_to_passive.expect("compared with passive");
+        assert!(wound > 3.0, "{p:?}");
     }
 }

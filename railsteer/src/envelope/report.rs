@@ -2,6 +2,15 @@
 
 use super::{EnvelopePoint, EnvelopeReport};
 
+/// Wheelsets 1-4 as one word (`24`), or `-` for none.
+fn wheelsets(w: &[usize]) -> String {
+    if w.is_empty() {
+        "-".to_string()
+    } else {
+        w.iter().map(|w| w.to_string()).collect()
+    }
+}
+
 /// The report as a table: one row a point, then the worst of each figure.
 pub fn table(r: &EnvelopeReport) -> String {
     use std::fmt::Write as _;
@@ -19,7 +28,7 @@ pub fn table(r: &EnvelopeReport) -> String {
     let _ = writeln!(
         s,
         "criteria: GM >= {} dB, PM >= {}°, delay margin >= {} ms, bandwidth >= {} Hz, peak <= {} dB \
-         (no authority: creep using >= {:.0} % of friction or an actuator held short of its end stop (held: which), then stable and wear/p, each wheelset's \
+         (no authority: creep using >= {:.0} % of friction, an actuator held short of its end stop (held: which) or a wheelset on its flange (fl: which), then stable and wear/p, each wheelset's \
          wear over that with the loop off, <= 1.02); a fault the supervisor latches fails a point",
         c.min_gain_margin_db,
         c.min_phase_margin_deg,
@@ -30,7 +39,7 @@ pub fn table(r: &EnvelopeReport) -> String {
     );
     let _ = writeln!(
         s,
-        "{:>6} {:>7} {:>5} {:>5} {:>6} {:>5} {:>4} {:>4} {:>6} {:>7} {:>7} {:>7} {:>6} {:>6} {:>4}  failed",
+        "{:>6} {:>7} {:>5} {:>5} {:>6} {:>5} {:>4} {:>4} {:>4} {:>6} {:>7} {:>7} {:>7} {:>6} {:>6} {:>4}  failed",
         "km/h",
         "R m",
         "mu",
@@ -38,6 +47,7 @@ pub fn table(r: &EnvelopeReport) -> String {
         "a m/s2",
         "creep",
         "held",
+        "fl",
         "auth",
         "GM dB",
         "PM deg",
@@ -50,18 +60,15 @@ pub fn table(r: &EnvelopeReport) -> String {
     for p in &r.points {
         let _ = writeln!(
             s,
-            "{:>6.0} {:>7} {:>5.2} {:>5.2} {:>6.2} {:>5.2} {:>4} {:>4} {:>6} {:>7} {:>7} {:>7} {:>6} {:>6} {:>4}  {}",
+            "{:>6.0} {:>7} {:>5.2} {:>5.2} {:>6.2} {:>5.2} {:>4} {:>4} {:>4} {:>6} {:>7} {:>7} {:>7} {:>6} {:>6} {:>4}  {}",
             p.speed_kmh,
             p.radius_m.map_or("-".into(), |x| format!("{x:.0}")),
             p.mu,
             p.conicity,
             p.uncompensated_mps2,
             p.creep_utilisation_max,
-            if p.stroke_held.is_empty() {
-                "-".to_string()
-            } else {
-                p.stroke_held.iter().map(|w| w.to_string()).collect::<String>()
-            },
+            wheelsets(&p.stroke_held),
+            wheelsets(&p.on_flange),
             if p.authority { "yes" } else { "no" },
             opt(p.gain_margin_db, 1),
             opt(p.phase_margin_deg, 1),
