@@ -612,6 +612,10 @@ impl LaunchConfig {
     }
 }
 
+/// The most integration steps per tick `run.substeps` takes (the end of
+/// its range).
+pub const MAX_SUBSTEPS: u32 = 1000;
+
 /// The scenario and how it is recorded.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
@@ -826,7 +830,7 @@ impl Config {
         )
         .map_err(range)?;
         check_range("run.tick-us", r.tick_us as f64, 100.0, 10_000.0).map_err(range)?;
-        check_range("run.substeps", r.substeps as f64, 1.0, 1000.0).map_err(range)?;
+        check_range("run.substeps", r.substeps as f64, 1.0, MAX_SUBSTEPS as f64).map_err(range)?;
         check_range(
             "run.record-interval-ms",
             r.record_interval_ms as f64,
@@ -931,15 +935,16 @@ impl Config {
                 h * 1e6
             );
             let tick = r.tick_us as f64 * 1e-6;
-            let expected =
-                match (r.substeps + 1..=1000).find(|&n| stiffest(tick / f64::from(n)).is_none()) {
-                    Some(need) => format!("at least {need} at {} km/h: {what}", r.speed_kmh),
-                    None => format!(
-                        "more than 1000 at {} km/h, the most there are: {what}; the vehicle's \
-                     parameters make it stiffer than the step can follow",
-                        r.speed_kmh
-                    ),
-                };
+            let expected = match (r.substeps + 1..=MAX_SUBSTEPS)
+                .find(|&n| stiffest(tick / f64::from(n)).is_none())
+            {
+                Some(need) => format!("at least {need} at {} km/h: {what}", r.speed_kmh),
+                None => format!(
+                    "more than {MAX_SUBSTEPS} at {} km/h, the most there are: {what}; the \
+                         vehicle's parameters make it stiffer than the step can follow",
+                    r.speed_kmh
+                ),
+            };
             return Err(range(ParamError {
                 key: "run.substeps".into(),
                 value: r.substeps.to_string(),

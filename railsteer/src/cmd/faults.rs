@@ -121,7 +121,8 @@ fn at_speed(cfg: &mut Config, speed_kmh: f64, path: &Path) -> anyhow::Result<()>
         match cfg.validate(path) {
             Ok(()) => break,
             Err(ConfigError::Range { error, .. })
-                if error.key == "run.substeps" && cfg.run.substeps < MAX_SUBSTEPS =>
+                if error.key == "run.substeps"
+                    && cfg.run.substeps < stack::config::MAX_SUBSTEPS =>
             {
                 cfg.run.substeps += 1;
             }
@@ -137,10 +138,6 @@ fn at_speed(cfg: &mut Config, speed_kmh: f64, path: &Path) -> anyhow::Result<()>
     }
     Ok(())
 }
-
-/// The most substeps `--speed-kmh` raises `run.substeps` to (its range's
-/// end).
-const MAX_SUBSTEPS: u32 = 1000;
 
 /// The job tag of a sharded simulation campaign.
 pub const JOB_SIM: &str = "campaign-sim";
