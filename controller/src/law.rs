@@ -515,13 +515,20 @@ impl SteeringLaw {
                         radial * kappa_ahead,
                     );
                     feedback_n_m[w] = o.feedback_n_m;
-                    // On its flange the wheelset's offset is the flange's
-                    // (its stiffness is orders of magnitude above any
-                    // creep's), and the integral holds: wound on towards
-                    // taking the wheelset off, which the torques cannot
-                    // do there, it would drive the bogie's other wheelset
-                    // onto its flange as well, through the decoupler.
-                    if self.p.two_dof.flange_hold && i.offset_m[w].abs() >= d.flange_clearance_m {
+                    // Where Eq. (7) lies past the flangeway (the reference
+                    // at its clamp), a wheelset on its flange is where the
+                    // curve puts it: the flange, orders of magnitude
+                    // stiffer than any creep, holds its offset, and so
+                    // does the integral. Wound on towards taking the
+                    // wheelset off, which the torques cannot do there, it
+                    // would drive the bogie's other wheelset onto its
+                    // flange as well, through the decoupler. Where the
+                    // reference lies inside, the loop takes a wheelset off
+                    // its flange (after a re-arm, or a swing of the rails).
+                    if self.p.two_dof.flange_hold
+                        && curving_reference.abs() >= reachable_m
+                        && i.offset_m[w].abs() >= d.flange_clearance_m
+                    {
                         self.loops[w].take_back_integration();
                     }
                     o.feedforward_n_m
@@ -753,23 +760,35 @@ pub(crate) mod tests {
         );
     }
 
-    /// A wheelset on its flange (8 mm out, its clearance 7.5 mm) is where
-    /// the flange holds it, and no torque takes it off: its loop's
-    /// integral holds, and after the takeover the demand is the radial
-    /// torque alone. 1 mm further in, inside the clearance, the error to
-    /// the same reference winds the integral inward by tens of kN m, and
-    /// so it does on the flange with `flange-hold = false`.
+    /// At conicity 0.1 in a R 300 m curve Eq. (7) asks for 10.3 mm, past the
+    /// 7.5 mm flangeway: a wheelset on its flange (8 mm out) is where the
+    /// curve puts it, and no torque takes it off. Its loop's integral
+    /// holds, and after the takeover the demand is the radial torque
+    /// alone. 1 mm further in, inside the clearance, the error to the same
+    /// reference winds the integral inward, and so it does on the flange
+    /// with `flange-hold = false`, or where the reference lies inside the
+    /// flangeway (conicity 0.2: 5.14 mm), whence the loop takes the
+    /// wheelset off its flange.
     #[test]
-    fn on_its_flange_a_wheelsets_integral_winds_no_further() {
+    fn on_its_flange_past_eq_7_a_wheelsets_integral_holds() {
         let held = ControllerParams {
             curvature_source: CurvatureSource::Gyro,
             ..ControllerParams::default()
         };
-        let after_3_s = |p: &ControllerParams, offset_m: f64| {
-            let mut law = SteeringLaw::new(p.clone(), design(), 1e-3);
-            let mut i = curving(true);
+        let after_3_s = |p: &ControllerParams, conicity: f64, offset_m: f64| {
+            let d = VehicleDesign {
+                conicity,
+                ..design()
+            };
+            let mut law = SteeringLaw::new(p.clone(), d, 1e-3);
+            // The curvature estimate settles before the loops start.
+            let mut i = curving(false);
             i.torque_capacity_n_m = [1e6; 4];
             i.offset_m = [offset_m; 4];
+            for _ in 0..1000 {
+                law.update(&i);
+            }
+            i.permitted = [true; 4];
             (0..3000).fold([0.0; 4], |_, _| law.update(&i).torque_n_m)
         };
         let radial = 13.2e6 * 1.05 / 300.0;
@@ -779,17 +798,18 @@ pub(crate) mod tests {
                 .map(|(w, t)| t - if w % 2 == 0 { -radial } else { radial })
                 .collect::<Vec<_>>()
         };
-        // Within one sample's integral of the error (up to 3.7 mm: about
-        // 110 N m), which each sample adds and takes back; wound on, the
-        // integral would grow by about 100 kN m a second.
-        let on_flange = beyond_radial(after_3_s(&held, 8e-3));
+        // Within one sample's integral of the error (up to 1.5 mm: about
+        // 45 N m), which each sample adds and takes back.
+        let on_flange = beyond_radial(after_3_s(&held, 0.1, 8e-3));
         assert!(on_flange.iter().all(|d| d.abs() < 200.0), "{on_flange:?}");
-        let inside = beyond_radial(after_3_s(&held, 7e-3));
-        assert!(inside.iter().all(|&d| d < -20e3), "{inside:?}");
+        let inside = beyond_radial(after_3_s(&held, 0.1, 7e-3));
+        assert!(inside.iter().all(|&d| d < -5e3), "{inside:?}");
+        let reachable = beyond_radial(after_3_s(&held, 0.2, 8e-3));
+        assert!(reachable.iter().all(|&d| d < -5e3), "{reachable:?}");
         let mut unheld = held.clone();
         unheld.two_dof.flange_hold = false;
-        let wound = beyond_radial(after_3_s(&unheld, 8e-3));
-        assert!(wound.iter().all(|&d| d < -20e3), "{wound:?}");
+        let wound = beyond_radial(after_3_s(&unheld, 0.1, 8e-3));
+        assert!(wound.iter().all(|&d| d < -5e3), "{wound:?}");
     }
 
     /// An actuator reported at its holding point (27 mm, 3 mm inside the

@@ -91,11 +91,13 @@ pub struct TwoDofParams {
     /// towards pure rolling at the contact points (half their spacing,
     /// 0.75 m, where Eq. (7) has half the gauge).
     pub reference_trim: [f64; WHEELSETS],
-    /// On its flange (the measured offset at or past the flangeway
-    /// clearance) a wheelset's integral holds: the flange, not the creep,
-    /// sets its offset there, and an integral wound on towards taking it
-    /// off would act, through the bogie's decoupler, on the other
-    /// wheelset's actuator and drive that wheelset onto its flange too.
+    /// Where Eq. (7) lies past the flangeway (the reference at its clamp),
+    /// a wheelset on its flange (the measured offset at or past the
+    /// clearance) keeps its integral where it is: the curve puts it there
+    /// and the flange, not the creep, sets its offset, and an integral
+    /// wound on towards taking it off would act, through the bogie's
+    /// decoupler, on the other wheelset's actuator and drive that wheelset
+    /// onto its flange too.
     pub flange_hold: bool,
 }
 

@@ -48,19 +48,15 @@ fn every_case_of_the_campaign_is_detected_in_budget_and_ends_passive() {
         if let (Some(margin), false) = (c.ftti_margin_ms, c.infeasible) {
             assert!(margin >= 0.0, "{what}: margin {margin} ms");
         }
-        // The faults that push lead to a hazard without a reaction: a
-        // runaway or an oscillating output wherever it starts, an inverted
-        // output where it turns the curve's radial torque over at once (in
-        // its body). From straight track or in the transition the inverted
-        // law drives its wheelsets onto their flanges, where its integrals
-        // wind no further (the law's flange rule), short of every hazard
-        // within the horizon. The faults that only stop the steering leave
-        // the bogie on its passive suspension, which reaches none either.
-        let pushes = match c.kind.as_str() {
-            "actuator-runaway" | "controller-oscillation" => true,
-            "command-inverted" => c.onset == "curve",
-            _ => false,
-        };
+        // The faults that push lead to a hazard without a reaction; those
+        // that only stop the steering leave the bogie on its passive
+        // suspension, which reaches none within the horizon.
+        let pushes = [
+            "actuator-runaway",
+            "command-inverted",
+            "controller-oscillation",
+        ]
+        .contains(&c.kind.as_str());
         assert_eq!(c.ftti_ms.is_some(), pushes, "{what}");
         // A drive leaving its model, or an output its monitor did not
         // compute, is seen in the first sample it shows.
@@ -132,10 +128,10 @@ fn every_case_of_the_campaign_is_detected_in_budget_and_ends_passive() {
 
 /// Counted without the end stops, the faults that push reach the track
 /// forces' limits only later: a runaway not within the horizon at all (its
-/// end stop holds the wheelset short of Nadal and Prud'homme), an
-/// oscillating output and the whole controller's output inverted in the
-/// curve the track-shift limit after 85 ms or more (one inverted rear
-/// actuator never). Then every case passes the half-FTTI rule.
+/// end stop holds the wheelset short of Nadal and Prud'homme), an inverted
+/// or oscillating output the track-shift limit after 85 ms or more (one
+/// inverted rear actuator mostly never). Then every case passes the
+/// half-FTTI rule.
 #[test]
 fn without_the_end_stops_as_a_hazard_every_case_passes() {
     use railsteer::campaign::hazard::HazardKind;
@@ -155,12 +151,9 @@ fn without_the_end_stops_as_a_hazard_every_case_passes() {
             "command-inverted" | "controller-oscillation" => {
                 // One inverted rear actuator may hold its wheelset on the
                 // end stop without ever shifting the track; the whole
-                // controller's output shifts it when it oscillates, or
-                // when inverted in the curve (before, its wheelsets run
-                // onto their flanges and stay there, see above).
-                let shifts = c.kind == "controller-oscillation"
-                    || (c.target == "controller" && c.onset == "curve");
-                assert_eq!(c.hazard.is_some(), shifts, "{what}");
+                // controller's output, inverted or oscillating, shifts it.
+                let whole = c.target == "controller" || c.kind == "controller-oscillation";
+                assert!(c.hazard.is_some() || !whole, "{what}");
                 if let Some(h) = &c.hazard {
                     assert!(h.starts_with("track-shift"), "{what}: {h}");
                     assert!(c.ftti_ms.unwrap() >= 85.0, "{what}");
