@@ -516,8 +516,8 @@ impl SteeringLaw {
                     );
                     feedback_n_m[w] = o.feedback_n_m;
                     // Where Eq. (7) lies past the flangeway (the reference
-                    // at its clamp), a wheelset on its flange is where the
-                    // curve puts it: the flange, orders of magnitude
+                    // at its clamp), a wheelset on that side's flange is
+                    // where the curve puts it: the flange, orders of magnitude
                     // stiffer than any creep, holds its offset, and so
                     // does the integral. Wound on towards taking the
                     // wheelset off, which the torques cannot do there, it
@@ -525,9 +525,11 @@ impl SteeringLaw {
                     // flange as well, through the decoupler. Where the
                     // reference lies inside, the loop takes a wheelset off
                     // its flange (after a re-arm, or a swing of the rails).
+                    let y = i.offset_m[w];
                     if self.p.two_dof.flange_hold
                         && curving_reference.abs() >= reachable_m
-                        && i.offset_m[w].abs() >= d.flange_clearance_m
+                        && y.abs() >= d.flange_clearance_m
+                        && y * curving_reference > 0.0
                     {
                         self.loops[w].take_back_integration();
                     }
@@ -766,9 +768,9 @@ pub(crate) mod tests {
     /// holds, and after the takeover the demand is the radial torque
     /// alone. 1 mm further in, inside the clearance, the error to the same
     /// reference winds the integral inward, and so it does on the flange
-    /// with `flange-hold = false`, or where the reference lies inside the
+    /// with `flange-hold = false`, where the reference lies inside the
     /// flangeway (conicity 0.2: 5.14 mm), whence the loop takes the
-    /// wheelset off its flange.
+    /// wheelset off its flange, and on the other side's flange.
     #[test]
     fn on_its_flange_past_eq_7_a_wheelsets_integral_holds() {
         let held = ControllerParams {
@@ -806,6 +808,9 @@ pub(crate) mod tests {
         assert!(inside.iter().all(|&d| d < -5e3), "{inside:?}");
         let reachable = beyond_radial(after_3_s(&held, 0.2, 8e-3));
         assert!(reachable.iter().all(|&d| d < -5e3), "{reachable:?}");
+        // On the other side's flange the loop brings it over.
+        let far_side = beyond_radial(after_3_s(&held, 0.1, -8e-3));
+        assert!(far_side.iter().all(|&d| d > 5e3), "{far_side:?}");
         let mut unheld = held.clone();
         unheld.two_dof.flange_hold = false;
         let wound = beyond_radial(after_3_s(&unheld, 0.1, 8e-3));
