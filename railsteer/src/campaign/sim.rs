@@ -219,13 +219,22 @@ impl Probe {
     /// map starts to differ, a command fault on its first changed
     /// command: an inverted zero is zero).
     fn counted_from(&self, kind: FaultKind) -> u64 {
-        match kind {
-            FaultKind::MapOffset
-            | FaultKind::CommandInverted
-            | FaultKind::ControllerOscillation => self.effect_tick.unwrap_or(self.onset_tick),
-            _ => self.onset_tick,
+        if counts_from_first_effect(kind) {
+            self.effect_tick.unwrap_or(self.onset_tick)
+        } else {
+            self.onset_tick
         }
     }
+}
+
+/// Whether a fault of `kind` may change nothing at first, so that its
+/// times count from its first effect: a map offset where the map starts to
+/// differ, a command fault on its first changed command.
+fn counts_from_first_effect(kind: FaultKind) -> bool {
+    matches!(
+        kind,
+        FaultKind::MapOffset | FaultKind::CommandInverted | FaultKind::ControllerOscillation
+    )
 }
 
 /// A run of `fault` from `onset_s` for `after_s`, watched for the
@@ -317,10 +326,8 @@ pub(super) fn case_after_s(
     (ftti, effect_s): (Option<&(Hazard, f64)>, Option<f64>),
 ) -> f64 {
     let speed_kmh = base.run.speed_kmh;
-    let late_s = match kind {
-        FaultKind::MapOffset | FaultKind::CommandInverted | FaultKind::ControllerOscillation => {
-            effect_s.map_or(0.0, |e| e + c.budget_ms(kind, speed_kmh) * 1e-3 + 0.5)
-        }
+    let late_s = match effect_s {
+        Some(e) if counts_from_first_effect(kind) => e + c.budget_ms(kind, speed_kmh) * 1e-3 + 0.5,
         _ => 0.0,
     };
     let past_hazard_s = ftti.map_or(0.0, |(h, _)| h.at_s(base) - onset_s + 0.5);
