@@ -110,8 +110,9 @@ pub struct ForceServo {
     stroke_limit_m: f64,
     dt_s: f64,
     alpha: f64,
-    /// A step's decay with the power stage cut, e^(-dt/τ).
-    torque_off_decay: f64,
+    /// With the power stage cut, the share of the force a step takes off,
+    /// 1 - e^(-dt/τ), kept for its argument.
+    torque_off_gain: rt_core::ExpGain,
     lagged_n: f64,
     force_n: f64,
 }
@@ -121,7 +122,7 @@ impl ForceServo {
     pub fn new(p: ActuatorParams, stroke_limit_m: f64, dt_s: f64) -> Self {
         Self {
             alpha: rt_core::first_order_gain(p.lag_s, dt_s),
-            torque_off_decay: (-dt_s / p.torque_off_s).exp(),
+            torque_off_gain: rt_core::ExpGain::default(),
             p,
             stroke_limit_m,
             dt_s,
@@ -174,12 +175,8 @@ impl ForceServo {
             // limit, or the power stage off.
             self.lagged_n = 0.0;
             if self.p.withdrawal == Withdrawal::TorqueOff {
-                let decay = if dt_s == self.dt_s {
-                    self.torque_off_decay
-                } else {
-                    (-dt_s / self.p.torque_off_s).exp()
-                };
-                self.force_n *= decay;
+                let off = self.torque_off_gain.first_order(self.p.torque_off_s, dt_s);
+                self.force_n -= off * self.force_n;
                 return self.force_n;
             }
         }
