@@ -2,9 +2,9 @@
 //! `cargo bench -p plant --bench plant_step`.
 //!
 //! Steps the conventional vehicle with no torque (the active one runs the
-//! same equations) along the baseline track for 50 simulated seconds, and
-//! times one derivative, one geometry and its track loads at a point in the
-//! curve with the outer leading flange in contact. Prints the median and
+//! same equations) along the baseline track for 50 simulated seconds with
+//! each integrator, and times one derivative, one geometry and its track
+//! loads at a point in the curve with the outer leading flange in contact. Prints the median and
 //! the spread over `REPS` repetitions (default 9).
 
 // Tests, benchmarks and examples print to a terminal or to the test
@@ -13,7 +13,7 @@
 
 use plant::model::{State, Vehicle};
 use plant::params::{ContactParams, Variant, VehicleParams};
-use plant::sim::Plant;
+use plant::sim::{Integrator, Plant};
 use plant::track::{baseline_segments, Track};
 use std::hint::black_box;
 
@@ -24,7 +24,7 @@ fn time<R>(f: impl FnOnce() -> R) -> (R, f64) {
     (r, t0.elapsed().as_secs_f64())
 }
 
-fn plant() -> Plant {
+fn plant(integrator: Integrator) -> Plant {
     let v = Vehicle::new(
         &VehicleParams::default(),
         &ContactParams::default(),
@@ -32,7 +32,7 @@ fn plant() -> Plant {
         50.0 / 3.6,
     );
     let track = Track::new(&baseline_segments()).expect("the baseline track is valid");
-    Plant::new(v, track, 0.0, State::zeros(), 1_000_000, 1)
+    Plant::new(v, track, 0.0, State::zeros(), 1_000_000, 1, integrator)
 }
 
 /// Runs `f` (which does `calls` calls) `reps` times and prints the time
@@ -53,17 +53,20 @@ fn main() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(9);
     const TICKS: usize = 50_000;
-    let tick_ns = report("plant step (RK4, 1 ms)", reps, TICKS, || {
-        let mut p = plant();
-        for _ in 0..TICKS {
-            p.step(black_box(&[0.0; 4]));
-        }
-        black_box(p.state());
-    });
-    println!("  = {:.0}x real time", 1e6 / tick_ns);
+    for integrator in Integrator::ALL {
+        let what = format!("plant step ({}, 1 ms)", integrator.name());
+        let tick_ns = report(&what, reps, TICKS, || {
+            let mut p = plant(integrator);
+            for _ in 0..TICKS {
+                p.step(black_box(&[0.0; 4]));
+            }
+            black_box(p.state());
+        });
+        println!("  = {:.0}x real time", 1e6 / tick_ns);
+    }
 
     // A state in the curve: run the plant to 25 s.
-    let mut p = plant();
+    let mut p = plant(Integrator::default());
     for _ in 0..25_000 {
         p.step(&[0.0; 4]);
     }
@@ -76,6 +79,20 @@ fn main() {
         let mut acc = State::zeros();
         for _ in 0..N {
             acc += v.derivatives_on(black_box(&x), black_box(&loads), black_box(&[0.0; 4]));
+        }
+        black_box(acc);
+    });
+    println!();
+    let mut q = plant(Integrator::default());
+    for _ in 0..2_000 {
+        q.step(&[0.0; 4]);
+    }
+    let (x0, g0) = (*q.state(), *q.geometry());
+    let loads0 = v.track_loads(&g0);
+    report("derivatives (straight track)", reps, N, || {
+        let mut acc = State::zeros();
+        for _ in 0..N {
+            acc += v.derivatives_on(black_box(&x0), black_box(&loads0), black_box(&[0.0; 4]));
         }
         black_box(acc);
     });

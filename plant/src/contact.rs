@@ -195,12 +195,14 @@ pub fn she_factor(linear_n: f64, limit_n: f64) -> f64 {
     if linear_n <= 0.0 {
         return 1.0;
     }
-    let beta = linear_n / limit_n;
-    if beta <= 3.0 {
-        1.0 - beta / 3.0 + beta * beta / 27.0
-    } else {
-        1.0 / beta
+    if linear_n >= 3.0 * limit_n {
+        return limit_n / linear_n;
     }
+    // Multiplications by the constants' reciprocals: this is on the
+    // derivative's path, eight times per evaluation and more, where a
+    // division's latency counts.
+    let beta = linear_n / limit_n;
+    1.0 - beta * (1.0 / 3.0 - beta * (1.0 / 27.0))
 }
 
 /// The wear index of Eq. (20) from the wear number Tγ = |Fx ξx + Fy ξy| (N).

@@ -722,6 +722,22 @@ impl Vehicle {
         dx
     }
 
+    /// Whether a stiff spring acts on some wheelset's yaw, or is near: a
+    /// locked mechanism (a jam), or a yaw relative to the bogie past 80 %
+    /// of the way from the middle of the steering's range to an end stop.
+    /// (At the end stops' 6 mrad, the 20 % left is 1.2 mrad: a tick's yaw
+    /// at 1.2 rad/s, ten times what a runaway drive reaches.)
+    pub fn stiff_yaw_spring_near(&self, x: &State, g: &Geometry) -> bool {
+        if self.jammed.iter().any(Option::is_some) {
+            return true;
+        }
+        let Some((lo, hi, _)) = self.steering_stops else {
+            return false;
+        };
+        let (mid, half) = (0.5 * (lo + hi), 0.5 * (hi - lo));
+        (0..WHEELSETS).any(|i| (self.yaw_rel_bogie(i, x, g) - mid).abs() > 0.8 * half)
+    }
+
     /// Yaw angle of wheelset `i` relative to its bogie frame.
     pub fn yaw_rel_bogie(&self, i: usize, x: &State, g: &Geometry) -> f64 {
         let j = bogie_of(i);

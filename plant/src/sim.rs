@@ -1,15 +1,63 @@
 //! Time integration of the vehicle model along a track.
 //!
-//! Classical fourth-order Runge-Kutta with a fixed step: a tick (1 ms) split
+//! A fixed-step explicit Runge-Kutta method ([`Integrator`]: Heun's by
+//! default, the classical fourth-order one on request): a tick (1 ms) split
 //! into `substeps`. The vehicle runs at constant speed, so the track position
 //! of every body is known in advance and the geometry is evaluated once per
-//! RK4 stage time, not once per derivative. Inputs (yaw torques) are held
-//! over the tick, as a zero-order hold from the actuators would hold them.
+//! stage time, not once per derivative. Inputs (yaw torques) are held over
+//! the tick, as a zero-order hold from the actuators would hold them.
 
 use crate::model::{bogie_body, bogie_dof, wheelset_body};
 use crate::model::{Geometry, State, TrackLoads, Vehicle, WheelsetContact, NQ};
 use crate::track::Track;
+use num_complex::Complex64;
 use rt_core::msg::{BogieTruth, Header, PlantTruth, WheelsetTruth, BOGIES, WHEELSETS};
+use serde::{Deserialize, Serialize};
+
+/// The fixed-step method of a tick's substeps. Where a stiff spring acts
+/// on a wheelset's yaw (an end stop, a locked mechanism) or is near, the
+/// plant steps with RK4 whichever is chosen (see [`Plant::step`]).
+///
+/// At the default step (1 ms) both follow a 40 times finer RK4 step on the
+/// baseline run to a fraction of a micrometre: the track's kinks (the
+/// curvature's slope jumping at segment ends) and the flange spring's
+/// corner limit the error there, not the method's order, so Heun's method,
+/// at half the derivatives and geometries per step, is the default.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Integrator {
+    /// Heun's method (the explicit trapezoidal rule), second order: two
+    /// derivatives per step, on the geometry at its start (kept from the
+    /// step before) and at its end.
+    #[default]
+    Heun,
+    /// The classical fourth-order Runge-Kutta method: four derivatives per
+    /// step, on the geometries at its start, middle and end.
+    Rk4,
+}
+
+impl Integrator {
+    /// Both methods.
+    pub const ALL: [Integrator; 2] = [Integrator::Heun, Integrator::Rk4];
+
+    /// The name in the configuration (`run.integrator`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Integrator::Heun => "heun",
+            Integrator::Rk4 => "rk4",
+        }
+    }
+
+    /// The method's amplification factor |R(z)|: a mode e^(λt) becomes
+    /// R(λh)^n after n steps of h. Heun's R(z) = 1 + z + z²/2, RK4's
+    /// 1 + z + z²/2 + z³/6 + z⁴/24.
+    pub fn amplification(self, z: Complex64) -> f64 {
+        match self {
+            Integrator::Heun => (1.0 + z * (1.0 + z * 0.5)).norm(),
+            Integrator::Rk4 => (1.0 + z * (1.0 + z * (0.5 + z * (1.0 / 6.0 + z / 24.0)))).norm(),
+        }
+    }
+}
 
 /// The vehicle running along a track, integrated in fixed steps.
 #[derive(Debug, Clone)]
@@ -20,6 +68,7 @@ pub struct Plant {
     start_position_m: f64,
     tick_ns: u64,
     substeps: u32,
+    integrator: Integrator,
     ticks: u64,
     geometry: Geometry,
     /// The geometry's share of the derivative, kept with it.
@@ -29,7 +78,7 @@ pub struct Plant {
 impl Plant {
     /// A plant with the car body centre at `start_position_m` at time zero,
     /// in state `x0`, advancing `tick_ns` per [`Plant::step`] in `substeps`
-    /// RK4 steps.
+    /// steps of `integrator`.
     pub fn new(
         vehicle: Vehicle,
         track: Track,
@@ -37,6 +86,7 @@ impl Plant {
         x0: State,
         tick_ns: u64,
         substeps: u32,
+        integrator: Integrator,
     ) -> Self {
         assert!(tick_ns > 0 && substeps > 0);
         let geometry = vehicle.geometry(&track, start_position_m);
@@ -48,6 +98,7 @@ impl Plant {
             start_position_m,
             tick_ns,
             substeps,
+            integrator,
             ticks: 0,
             geometry,
             loads,
@@ -102,21 +153,37 @@ impl Plant {
         let t0 = self.time_ns() as f64 * 1e-9;
         let tick_s = self.tick_ns as f64 * 1e-9;
         let h = tick_s / self.substeps as f64;
+        // A stiff spring on a wheelset's yaw (an end stop, a jam's lock)
+        // may act with nothing to damp it where the creep saturates, and
+        // Heun's method lets an undamped mode grow however short its step:
+        // such ticks take RK4, which the config check sizes the step for.
+        let method = if self.vehicle.stiff_yaw_spring_near(&self.x, &self.geometry) {
+            Integrator::Rk4
+        } else {
+            self.integrator
+        };
         for k in 0..self.substeps {
             let t = t0 + k as f64 * h;
-            let gm = self
-                .vehicle
-                .geometry(&self.track, self.position_at(t + h / 2.0));
-            let g1 = self.vehicle.geometry(&self.track, self.position_at(t + h));
             let v = &self.vehicle;
-            let (lm, l1) = (v.track_loads(&gm), v.track_loads(&g1));
-            // The stage's start is the geometry now, kept from the last one's
+            let g1 = v.geometry(&self.track, self.position_at(t + h));
+            let l1 = v.track_loads(&g1);
+            // The step's start is the geometry now, kept from the last one's
             // end.
             let k1 = v.derivatives_on(&self.x, &self.loads, torque_n_m);
-            let k2 = v.derivatives_on(&(self.x + k1 * (h / 2.0)), &lm, torque_n_m);
-            let k3 = v.derivatives_on(&(self.x + k2 * (h / 2.0)), &lm, torque_n_m);
-            let k4 = v.derivatives_on(&(self.x + k3 * h), &l1, torque_n_m);
-            self.x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
+            match method {
+                Integrator::Heun => {
+                    let k2 = v.derivatives_on(&(self.x + k1 * h), &l1, torque_n_m);
+                    self.x += (k1 + k2) * (h / 2.0);
+                }
+                Integrator::Rk4 => {
+                    let gm = v.geometry(&self.track, self.position_at(t + h / 2.0));
+                    let lm = v.track_loads(&gm);
+                    let k2 = v.derivatives_on(&(self.x + k1 * (h / 2.0)), &lm, torque_n_m);
+                    let k3 = v.derivatives_on(&(self.x + k2 * (h / 2.0)), &lm, torque_n_m);
+                    let k4 = v.derivatives_on(&(self.x + k3 * h), &l1, torque_n_m);
+                    self.x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
+                }
+            }
             self.geometry = g1;
             self.loads = l1;
         }
@@ -188,7 +255,13 @@ mod tests {
     use crate::params::{ContactParams, Variant, VehicleParams};
     use crate::track::{baseline_segments, SegmentSpec};
 
-    fn plant_on(variant: Variant, segments: &[SegmentSpec], x0: State, substeps: u32) -> Plant {
+    fn plant_on(
+        variant: Variant,
+        segments: &[SegmentSpec],
+        x0: State,
+        substeps: u32,
+        integrator: Integrator,
+    ) -> Plant {
         let v = Vehicle::new(
             &VehicleParams::default(),
             &ContactParams::default(),
@@ -196,11 +269,17 @@ mod tests {
             75.0 / 3.6,
         );
         let track = Track::new(segments).unwrap();
-        Plant::new(v, track, 0.0, x0, 1_000_000, substeps)
+        Plant::new(v, track, 0.0, x0, 1_000_000, substeps, integrator)
     }
 
-    fn plant(variant: Variant, substeps: u32) -> Plant {
-        plant_on(variant, &baseline_segments(), State::zeros(), substeps)
+    fn plant(variant: Variant, substeps: u32, integrator: Integrator) -> Plant {
+        plant_on(
+            variant,
+            &baseline_segments(),
+            State::zeros(),
+            substeps,
+            integrator,
+        )
     }
 
     /// Largest difference in the 14 positions between two runs over `ticks`.
@@ -217,40 +296,106 @@ mod tests {
     }
 
     #[test]
-    fn integrator_error_against_a_forty_times_finer_step_is_tiny() {
-        // The default step (1 ms, one RK4 step per tick) against 0.025 ms
-        // (40 steps per tick), through the entry
-        // transition into the curve: 12 s for the active variant, and 20 s
-        // with flange contact for the conventional one. The kinks of the
-        // track (curvature slope jumping at segment ends) and the flange
-        // spring's corner limit the order there, not the size: the error
-        // stays below a tenth of a micrometre.
-        for (variant, ticks) in [(Variant::Active, 12_000), (Variant::Conventional, 20_000)] {
-            let err = max_error(plant(variant, 1), plant(variant, 40), ticks);
-            assert!(err < 1e-7, "{variant:?}: max position error {err} m");
+    fn both_integrators_stay_within_a_micrometre_of_a_forty_times_finer_rk4_step() {
+        // The default step (1 ms, one step per tick) against RK4 at 0.025 ms
+        // (40 steps per tick), through the entry transition into the
+        // curve: 12 s for the active variant, and 20 s with flange contact
+        // for the conventional one. The kinks of the track (curvature
+        // slope jumping at segment ends) and the flange spring's corner
+        // limit the order there, not the method: RK4 stays below a tenth of
+        // a micrometre, Heun's method below a third of one.
+        for (integrator, bound) in [(Integrator::Rk4, 1e-7), (Integrator::Heun, 3e-7)] {
+            for (variant, ticks) in [(Variant::Active, 12_000), (Variant::Conventional, 20_000)] {
+                let fine = plant(variant, 40, Integrator::Rk4);
+                let err = max_error(plant(variant, 1, integrator), fine, ticks);
+                assert!(
+                    err < bound,
+                    "{integrator:?}, {variant:?}: max position error {err} m"
+                );
+            }
         }
     }
 
     #[test]
-    fn integrator_converges_at_fourth_order_on_smooth_motion() {
+    fn each_integrator_converges_at_its_order_on_smooth_motion() {
         // A disturbed wheelset settling on straight track: smooth forcing,
-        // so halving the step cuts the error by about 2^4 = 16.
+        // so halving the step cuts the error by about 2^p, p the order.
         let straight = [SegmentSpec::Straight { length_m: 1000.0 }];
         let mut x0 = State::zeros();
         x0[wheelset_dof(0)] = 3e-3;
-        let run = |n| plant_on(Variant::Active, &straight, x0, n);
-        let e1 = max_error(run(1), run(32), 2_000);
-        let e2 = max_error(run(2), run(32), 2_000);
-        let order = (e1 / e2).log2();
+        for (integrator, expected) in [(Integrator::Heun, 2.0), (Integrator::Rk4, 4.0)] {
+            let run = |n| plant_on(Variant::Active, &straight, x0, n, integrator);
+            let e1 = max_error(run(1), run(32), 2_000);
+            let e2 = max_error(run(2), run(32), 2_000);
+            let order = (e1 / e2).log2();
+            assert!(
+                (order - expected).abs() < 0.5,
+                "{integrator:?}: observed order {order} ({e1} vs {e2})"
+            );
+        }
+    }
+
+    #[test]
+    fn the_amplification_factors_are_the_methods_stability_polynomials() {
+        // On the real axis Heun's method is stable to |z| = 2, RK4 to 2.785;
+        // on the imaginary axis RK4 to 2√2, while Heun's grows everywhere
+        // (|R(iy)|² = 1 + y⁴/4).
+        let re = |x: f64| Complex64::new(x, 0.0);
+        assert!((Integrator::Heun.amplification(re(-2.0)) - 1.0).abs() < 1e-12);
+        assert!(Integrator::Rk4.amplification(re(-2.78)) < 1.0);
+        assert!(Integrator::Rk4.amplification(re(-2.79)) > 1.0);
+        let y = 0.5;
+        let heun = Integrator::Heun.amplification(Complex64::new(0.0, y));
+        assert!((heun * heun - (1.0 + y.powi(4) / 4.0)).abs() < 1e-12);
+        assert!(Integrator::Rk4.amplification(Complex64::new(0.0, 2.8)) < 1.0);
+        assert!(Integrator::Rk4.amplification(Complex64::new(0.0, 2.9)) > 1.0);
+    }
+
+    #[test]
+    fn a_locked_mechanism_is_stepped_with_rk4_whatever_the_integrator() {
+        // Jammed at the wheelsets' yaw now, with a torque on the mechanism:
+        // the lock's 1e9 N m/rad (ωh = 1.0 at 1 ms) grows in Heun's steps
+        // once the creep saturates, so the plant takes RK4's there, and the
+        // two runs are one.
+        let run = |integrator| {
+            let mut p = plant(Variant::Active, 1, integrator);
+            for _ in 0..25_000 {
+                p.step(&[0.0; 4]);
+            }
+            let g = *p.geometry();
+            let x = *p.state();
+            for i in 0..WHEELSETS {
+                let at = p.vehicle().yaw_rel_bogie(i, &x, &g);
+                p.vehicle_mut().jammed[i] = Some((at, 1e9));
+            }
+            let mut states = Vec::new();
+            for _ in 0..2_000 {
+                p.step(&[5e3; 4]);
+                states.push(*p.state());
+            }
+            states
+        };
+        let (heun, rk4) = (run(Integrator::Heun), run(Integrator::Rk4));
+        assert!(heun
+            .last()
+            .unwrap()
+            .iter()
+            .all(|v| v.is_finite() && v.abs() < 1.0));
+        // Before the jam the two differ (by far less than a micrometre).
+        assert_ne!(heun[0], rk4[0]);
+        // After it the steps are the same, so the difference does not grow.
+        let gap = |k: usize| (heun[k] - rk4[k]).amax();
         assert!(
-            order > 3.5 && order < 4.5,
-            "observed order {order} ({e1} vs {e2})"
+            gap(1_999) <= 2.0 * gap(0) + 1e-12,
+            "{} vs {}",
+            gap(1_999),
+            gap(0)
         );
     }
 
     #[test]
     fn truth_reports_the_state_and_the_track() {
-        let mut p = plant(Variant::Conventional, 2);
+        let mut p = plant(Variant::Conventional, 2, Integrator::default());
         for _ in 0..20_000 {
             p.step(&[0.0; 4]);
         }

@@ -7,6 +7,7 @@
 //! eigenvalue crosses into the right half-plane.
 
 use crate::model::{Geometry, State, Vehicle, DOF_NAMES, NQ, NX};
+use crate::sim::Integrator;
 use nalgebra::{DMatrix, DVector};
 use num_complex::Complex64;
 use rt_core::msg::WHEELSETS;
@@ -207,16 +208,11 @@ pub fn max_real_part(vehicle: &Vehicle, speed_mps: f64) -> f64 {
         .fold(f64::NEG_INFINITY, f64::max)
 }
 
-/// RK4's amplification factor |R(z)|, R(z) = 1 + z + z²/2 + z³/6 + z⁴/24:
-/// a mode e^(λt) becomes R(λh)^n after n steps of h.
-pub fn rk4_amplification(z: Complex64) -> f64 {
-    (1.0 + z * (1.0 + z * (0.5 + z * (1.0 / 6.0 + z / 24.0)))).norm()
-}
-
 /// The step's margin: a step is taken as integrable when every decaying
 /// mode still decays at [`STEP_MARGIN`] times the step. 1.39 is the margin
-/// the creep check always had (|λh| at most 2.0, against RK4's 2.785 on the
-/// real axis).
+/// the creep check always had (|λh| at most 2.0 with RK4, against its
+/// 2.785 on the real axis); with Heun's method it leaves |λh| at most 1.44
+/// there (against 2).
 pub const STEP_MARGIN: f64 = 1.39;
 
 /// The decaying eigenvalues of the linearised vehicle (on straight track
@@ -231,22 +227,39 @@ pub fn decaying_eigenvalues(vehicle: &Vehicle) -> Vec<Complex64> {
         .collect()
 }
 
-/// Whether RK4 at step `step_s` lets the mode of eigenvalue `l` decay as
-/// it does, with [`STEP_MARGIN`] on the step.
-pub fn step_integrates(l: Complex64, step_s: f64) -> bool {
-    rk4_amplification(l * (STEP_MARGIN * step_s)) <= 1.0
+/// Whether `integrator` at step `step_s` lets the mode of eigenvalue `l`
+/// decay as it does, with [`STEP_MARGIN`] on the step.
+pub fn step_integrates(integrator: Integrator, l: Complex64, step_s: f64) -> bool {
+    integrator.amplification(l * (STEP_MARGIN * step_s)) <= 1.0
 }
 
-/// Whether RK4 at step `step_s` integrates a mass `mass` on a spring
-/// `stiffness` and a damper `damping` (the roots of m s² + c s + k), with
-/// [`STEP_MARGIN`]: for a contact's spring, which the linearisation on
-/// straight track does not see.
-pub fn oscillator_integrates(mass: f64, damping: f64, stiffness: f64, step_s: f64) -> bool {
+/// Whether `integrator` at step `step_s` integrates a mass `mass` on a
+/// spring `stiffness` and a damper `damping` (the roots of m s² + c s + k):
+/// for a contact's spring, which the linearisation on straight track does
+/// not see. Each root must decay with [`STEP_MARGIN`] on the step, and at
+/// the step itself at least at [`KEPT_DAMPING`] of its own rate: Heun's
+/// method feeds a lightly damped oscillation (|R(iy)|² = 1 + y⁴/4), and a
+/// stiff contact spring's mode kept stable by its damper alone would ring
+/// far longer in the steps than in the vehicle. (RK4 takes damping away
+/// there, never adds it.)
+pub fn oscillator_integrates(
+    integrator: Integrator,
+    mass: f64,
+    damping: f64,
+    stiffness: f64,
+    step_s: f64,
+) -> bool {
     let disc = Complex64::new(damping * damping - 4.0 * mass * stiffness, 0.0).sqrt();
-    [(-damping + disc), (-damping - disc)]
-        .iter()
-        .all(|&r| step_integrates(r / (2.0 * mass), step_s))
+    [(-damping + disc), (-damping - disc)].iter().all(|&r| {
+        let l = r / (2.0 * mass);
+        step_integrates(integrator, l, step_s)
+            && integrator.amplification(l * step_s).ln() <= KEPT_DAMPING * l.re * step_s
+    })
 }
+
+/// The share of a contact mode's own decay rate that its steps must keep
+/// ([`oscillator_integrates`]).
+pub const KEPT_DAMPING: f64 = 0.9;
 
 /// The largest `x` in [0, `hi`] for which `ok(x)` holds, where `ok` holds
 /// from 0 up to a boundary (by bisection, to 1e-6 of `hi`).
@@ -419,6 +432,38 @@ mod tests {
             .filter(|m| m.dominant_dof.starts_with("wheelset"))
             .any(|m| (m.frequency_hz - klingel).abs() / klingel < 0.05);
         assert!(found, "no wheelset mode near {klingel} Hz");
+    }
+
+    #[test]
+    fn rk4_holds_an_undamped_stiff_spring_and_heuns_method_none() {
+        // A yaw spring of 1e9 N m/rad on a 965 kg m² wheelset: ωh = 1.0 at
+        // 1 ms. RK4 integrates it undamped (its stable interval on the
+        // imaginary axis is 2√2, 2.03 on 1.39 times the step); Heun's
+        // method grows any undamped mode, and holds a damped one.
+        let (inertia, h) = (965.0, 1e-3);
+        assert!(oscillator_integrates(Integrator::Rk4, inertia, 0.0, 1e9, h));
+        assert!(!oscillator_integrates(
+            Integrator::Rk4,
+            inertia,
+            0.0,
+            5e9,
+            h
+        ));
+        assert!(!oscillator_integrates(
+            Integrator::Heun,
+            inertia,
+            0.0,
+            1e3,
+            h
+        ));
+        // The flange's spring and damper on a 1400 kg wheelset.
+        assert!(oscillator_integrates(
+            Integrator::Heun,
+            1400.0,
+            1e4,
+            30e6,
+            h
+        ));
     }
 
     #[test]

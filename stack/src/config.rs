@@ -4,6 +4,7 @@
 //! crates they configure; this assembles them with the run's own.
 
 use plant::irregularity::IrregularitySpec;
+use plant::sim::Integrator;
 use plant::track::{baseline_segments, SegmentSpec, Track};
 use plant::{ContactParams, Variant, VehicleParams};
 use rt_core::param::{check_range, ParamError};
@@ -616,6 +617,20 @@ impl LaunchConfig {
 /// its range).
 pub const MAX_SUBSTEPS: u32 = 1000;
 
+/// `run.integrator`: a method, or `auto` ([`Config::integrator`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum IntegratorChoice {
+    /// Heun's method where it integrates the vehicle at the step, RK4
+    /// where only RK4 does.
+    #[default]
+    Auto,
+    /// Heun's method (second order).
+    Heun,
+    /// The classical fourth-order Runge-Kutta method.
+    Rk4,
+}
+
 /// The scenario and how it is recorded.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case", deny_unknown_fields, default)]
@@ -633,10 +648,14 @@ pub struct RunConfig {
     pub window_s: [f64; 2],
     /// The control period (one tick).
     pub tick_us: u64,
-    /// RK4 steps per tick (one step of 1 ms stays within 0.1 µm of a 40
-    /// times finer step on the baseline run; lower speeds need more, and the
-    /// config check says how many).
+    /// Integration steps per tick (one step of 1 ms stays within 0.3 µm of
+    /// a 40 times finer RK4 step on the baseline run; lower speeds need
+    /// more, and the config check says how many).
     pub substeps: u32,
+    /// The method of those steps: `heun` (second order, two derivatives
+    /// per step), `rk4` (fourth order, four), or `auto`: Heun's where its
+    /// steps pass the config's step check, RK4 where only RK4's do.
+    pub integrator: IntegratorChoice,
     /// Interval between recorded rows of the time series.
     pub record_interval_ms: u64,
     /// Seed of the pseudo-random generators (sensor noise and faults).
@@ -660,6 +679,7 @@ impl Default for RunConfig {
             window_s: [15.0, 40.0],
             tick_us: 1000,
             substeps: 1,
+            integrator: IntegratorChoice::Auto,
             record_interval_ms: 10,
             seed: 1,
             initial_lateral_offset_mm: [0.0; 4],
@@ -897,11 +917,65 @@ impl Config {
             .irregularities
             .validate("track.irregularities")
             .map_err(range)?;
+        self.integrator().map_err(range)?;
+        Ok(())
+    }
+
+    /// The method the plant steps with: `run.integrator`, or for `auto`
+    /// Heun's method where its steps pass the checks below at
+    /// `run.substeps` and RK4 where only RK4's do (at the same substeps
+    /// Heun's costs half). An error names the key to change and what it
+    /// needs (for `auto`, RK4's need: the fewest substeps).
+    pub fn integrator(&self) -> Result<Integrator, ParamError> {
+        match self.run.integrator {
+            IntegratorChoice::Heun => self.step_check(Integrator::Heun).map(|()| Integrator::Heun),
+            IntegratorChoice::Rk4 => self.step_check(Integrator::Rk4).map(|()| Integrator::Rk4),
+            IntegratorChoice::Auto => self
+                .step_check(Integrator::Heun)
+                .map(|()| Integrator::Heun)
+                .or_else(|_| self.step_check(Integrator::Rk4).map(|()| Integrator::Rk4)),
+        }
+    }
+
+    /// The method the plant steps with, without the check: the one named,
+    /// or for `auto` [`Config::integrator`]'s choice (RK4, which holds the
+    /// most, for a config built past the check that neither integrates).
+    pub fn plant_integrator(&self) -> Integrator {
+        match self.run.integrator {
+            IntegratorChoice::Heun => Integrator::Heun,
+            IntegratorChoice::Rk4 => Integrator::Rk4,
+            IntegratorChoice::Auto => self.integrator().unwrap_or(Integrator::Rk4),
+        }
+    }
+
+    /// Whether `method` at `run.tick-us` / `run.substeps` integrates the
+    /// vehicle: every decaying mode of the linearised vehicle, the flange's
+    /// spring and the steering's yaw springs.
+    fn step_check(&self, method: Integrator) -> Result<(), ParamError> {
+        let r = &self.run;
         // Every decaying mode of the linearised vehicle must still decay in
-        // RK4's steps, with a margin (the stiffest is usually a wheelset's
-        // creep damping, 2 f22 / (m V), which grows as the speed falls; a
-        // stiff damper on a light body is another).
+        // the integrator's steps, with a margin (the stiffest is usually a
+        // wheelset's creep damping, 2 f22 / (m V), which grows as the speed
+        // falls; a stiff damper on a light body is another).
         let h = r.tick_us as f64 * 1e-6 / r.substeps as f64;
+        let tick = r.tick_us as f64 * 1e-6;
+        // The fewest substeps at which `fits` holds, for the message.
+        let needed = |fits: &dyn Fn(f64) -> bool| {
+            (r.substeps + 1..=MAX_SUBSTEPS).find(|&n| fits(tick / f64::from(n)))
+        };
+        let more_substeps = |need: Option<u32>, what: &str| match need {
+            Some(need) => format!(
+                "at least {need} with `{}` at {} km/h: {what}",
+                method.name(),
+                r.speed_kmh
+            ),
+            None => format!(
+                "more than {MAX_SUBSTEPS} with `{}` at {} km/h, the most there are: {what}; \
+                 the vehicle's parameters make it stiffer than the step can follow",
+                method.name(),
+                r.speed_kmh
+            ),
+        };
         for variant in [Variant::Conventional, Variant::Active] {
             let vehicle =
                 plant::Vehicle::new(&self.vehicle, &self.contact, variant, r.speed_kmh / 3.6);
@@ -909,7 +983,7 @@ impl Config {
             let stiffest = |h: f64| {
                 eig.iter()
                     .copied()
-                    .filter(|&l| !plant::stability::step_integrates(l, h))
+                    .filter(|&l| !plant::stability::step_integrates(method, l, h))
                     .max_by(|a, b| a.norm().total_cmp(&b.norm()))
             };
             let Some(l) = stiffest(h) else {
@@ -934,25 +1008,17 @@ impl Config {
                 variant.name(),
                 h * 1e6
             );
-            let tick = r.tick_us as f64 * 1e-6;
-            let expected = match (r.substeps + 1..=MAX_SUBSTEPS)
-                .find(|&n| stiffest(tick / f64::from(n)).is_none())
-            {
-                Some(need) => format!("at least {need} at {} km/h: {what}", r.speed_kmh),
-                None => format!(
-                    "more than {MAX_SUBSTEPS} at {} km/h, the most there are: {what}; the \
-                         vehicle's parameters make it stiffer than the step can follow",
-                    r.speed_kmh
-                ),
-            };
-            return Err(range(ParamError {
+            return Err(ParamError {
                 key: "run.substeps".into(),
                 value: r.substeps.to_string(),
-                expected,
-            }));
+                expected: more_substeps(needed(&|h| stiffest(h).is_none()), &what),
+            });
         }
         // The same for the stiffest spring on a wheelset's yaw: an end
-        // stop, or the locked mechanism of a jam.
+        // stop, or the locked mechanism of a jam. While one acts the plant
+        // steps with RK4 whatever `run.integrator` is (see
+        // `plant::sim::Plant::step`): with saturated creep nothing may damp
+        // its mode, and Heun's method lets an undamped mode grow.
         let l = &self.actuators.linkage;
         for (key, k) in [
             (
@@ -965,10 +1031,12 @@ impl Config {
             ),
         ] {
             let inertia = self.vehicle.wheelset_yaw_inertia_kg_m2;
-            let fits = |k: f64| plant::stability::oscillator_integrates(inertia, 0.0, k, h);
+            let fits = |k: f64| {
+                plant::stability::oscillator_integrates(Integrator::Rk4, inertia, 0.0, k, h)
+            };
             if !fits(k) {
                 let max = plant::stability::largest_that_holds(k, fits);
-                return Err(range(ParamError {
+                return Err(ParamError {
                     key: key.into(),
                     value: format!("{k:e}"),
                     expected: format!(
@@ -976,7 +1044,7 @@ impl Config {
                          the integrator would be unstable",
                         h * 1e6
                     ),
-                }));
+                });
             }
         }
         // And the flange contact's spring and damper on a wheelset's
@@ -986,7 +1054,7 @@ impl Config {
             self.contact.flange_stiffness_n_per_m,
             self.contact.flange_damping_n_s_per_m,
         );
-        let fits = |c: f64, k: f64| plant::stability::oscillator_integrates(m, c, k, h);
+        let fits = |c: f64, k: f64| plant::stability::oscillator_integrates(method, m, c, k, h);
         if !fits(c, k) {
             let (key, value, max) = if fits(c, 0.0) {
                 let max = plant::stability::largest_that_holds(k, |k| fits(c, k));
@@ -995,15 +1063,17 @@ impl Config {
                 let max = plant::stability::largest_that_holds(c, |c| fits(c, 0.0));
                 ("contact.flange-damping-n-s-per-m", c, max)
             };
-            return Err(range(ParamError {
+            return Err(ParamError {
                 key: key.into(),
                 value: format!("{value:e}"),
                 expected: format!(
-                    "at most {max:.3e} on a wheelset of {m} kg at a step of {} µs (more \
-                     `run.substeps` allow more): the integrator would be unstable in flange contact",
-                    h * 1e6
+                    "at most {max:.3e} on a wheelset of {m} kg at a step of {} µs with `{}` \
+                     (more `run.substeps` allow more): the integrator would be unstable in \
+                     flange contact",
+                    h * 1e6,
+                    method.name()
                 ),
-            }));
+            });
         }
         Ok(())
     }
@@ -1162,6 +1232,16 @@ q = 1
         );
     }
 
+    /// The substeps an error asks for ("at least N").
+    fn asked_substeps(msg: &str) -> u32 {
+        let at = msg
+            .find("at least ")
+            .expect("the error asks for more substeps")
+            + 9;
+        let digits: String = msg[at..].chars().take_while(char::is_ascii_digit).collect();
+        digits.parse().expect("a count of substeps")
+    }
+
     #[test]
     fn a_jam_stiffer_than_the_step_can_integrate_is_refused() {
         let e = parse("[actuators.linkage]\nlocked-yaw-stiffness-n-m-per-rad = 9e9\n").unwrap_err();
@@ -1174,6 +1254,34 @@ q = 1
         // More substeps make it fine.
         parse("[run]\nsubsteps = 4\n[actuators.linkage]\nlocked-yaw-stiffness-n-m-per-rad = 9e9\n")
             .unwrap();
+    }
+
+    #[test]
+    fn auto_takes_heuns_method_where_it_integrates_and_rk4_where_only_rk4_does() {
+        assert_eq!(parse("").unwrap().integrator().unwrap(), Integrator::Heun);
+        // A flange 120 times the default's stiffness on a heavy wheelset at
+        // 20 km/h: Heun's method keeps the flange's slight damping only
+        // from 11 substeps on, RK4 from 2.
+        let stiff =
+            "[vehicle]\nwheelset-mass-kg = 2495.0\n[contact]\nflange-stiffness-n-per-m = 3.6e9\n";
+        let at = |n: u32, method: &str| {
+            parse(&format!(
+                "[run]\nspeed-kmh = 19.7\nsubsteps = {n}\nintegrator = \"{method}\"\n{stiff}"
+            ))
+        };
+        assert_eq!(
+            at(2, "auto").unwrap().integrator().unwrap(),
+            Integrator::Rk4
+        );
+        assert_eq!(
+            at(11, "auto").unwrap().integrator().unwrap(),
+            Integrator::Heun
+        );
+        at(10, "heun").unwrap_err();
+        at(11, "heun").unwrap();
+        // Where neither integrates, the error asks for RK4's fewest.
+        let m = at(1, "auto").unwrap_err().to_string();
+        assert!(m.contains("with `rk4`") && asked_substeps(&m) == 2, "{m}");
     }
 
     /// No number of the config takes NaN: every numeric key, alone or in
@@ -1240,15 +1348,20 @@ q = 1
 
     #[test]
     fn too_few_substeps_for_the_speed_are_refused() {
-        let e = parse("[run]\nspeed-kmh = 2.0\nsubsteps = 1\n").unwrap_err();
-        let m = e.to_string();
-        // The creep damping of a wheelset's lateral motion, 2 f22 / (m V).
-        assert!(
-            m.contains("run.substeps") && m.contains("at least 11"),
-            "{m}"
-        );
-        assert!(m.contains("wheelset") && m.contains("lateral"), "{m}");
-        parse("[run]\nspeed-kmh = 2.0\nsubsteps = 11\n").unwrap();
+        // The creep damping of a wheelset's lateral motion, 2 f22 / (m V):
+        // 20723/s at 2 km/h, against a real-axis limit of 2 (Heun) and 2.785
+        // (RK4) on 1.39 times the step.
+        for (integrator, need) in [("heun", 15), ("rk4", 11)] {
+            let run = |n: u32| {
+                format!("[run]\nintegrator = \"{integrator}\"\nspeed-kmh = 2.0\nsubsteps = {n}\n")
+            };
+            let m = parse(&run(1)).unwrap_err().to_string();
+            assert!(m.contains("run.substeps"), "{m}");
+            assert_eq!(asked_substeps(&m), need, "{m}");
+            assert!(m.contains("wheelset") && m.contains("lateral"), "{m}");
+            parse(&run(need)).unwrap();
+            parse(&run(need - 1)).unwrap_err();
+        }
     }
 
     /// Whether the vehicle's parameters fit the step is the plant's own
@@ -1257,24 +1370,39 @@ q = 1
     /// state grows without bound.
     #[test]
     fn the_substeps_the_step_check_asks_for_are_what_the_plant_needs() {
-        for (text, need, mode) in [
+        for (integrator, text, need, mode) in [
             // A primary yaw damper of 1e6 N s/m: 2 c b1² on a wheelset's yaw.
+            // At 7e5 N s/m for Heun's method, whose margin alone would
+            // refuse one fewer step at 1e6.
             (
+                "heun",
+                "[vehicle.primary]\nlongitudinal-damping-n-s-per-m = 7e5\n",
+                2,
+                "decays at 2534/s (mostly wheelset",
+            ),
+            (
+                "rk4",
                 "[vehicle.primary]\nlongitudinal-damping-n-s-per-m = 1e6\n",
                 2,
                 "decays at 3468/s (mostly wheelset",
             ),
-            // A bogie of 3 kg m² on its primary yaw springs: 624 Hz.
-            ("[vehicle]\nbogie-yaw-inertia-kg-m2 = 3.0\n", 2, "624.4 Hz"),
+            // A bogie of 3 kg m² on its primary yaw springs: 624 Hz, with
+            // almost no damping. (Heun's method asks 78 steps for it, where
+            // the margin on so slight a damping decides, not the plant.)
+            (
+                "rk4",
+                "[vehicle]\nbogie-yaw-inertia-kg-m2 = 3.0\n",
+                2,
+                "624.4 Hz",
+            ),
         ] {
-            let m = parse(text).unwrap_err().to_string();
-            assert!(
-                m.contains("run.substeps") && m.contains(&format!("at least {need}")),
-                "{m}"
-            );
+            let head = format!("[run]\nintegrator = \"{integrator}\"\n");
+            let m = parse(&format!("{head}{text}")).unwrap_err().to_string();
+            assert!(m.contains("run.substeps"), "{m}");
+            assert_eq!(asked_substeps(&m), need, "{integrator}: {m}");
             assert!(m.contains(mode), "{m}");
             let ok = parse(&format!(
-                "[run]\nsubsteps = {need}\ninitial-lateral-offset-mm = [1.0, 0.0, 0.0, 0.0]\n{text}"
+                "{head}substeps = {need}\ninitial-lateral-offset-mm = [1.0, 0.0, 0.0, 0.0]\n{text}"
             ))
             .unwrap();
             let mut short = ok.clone();
@@ -1286,8 +1414,12 @@ q = 1
                 }
                 p.state().iter().all(|v| v.is_finite() && v.abs() < 1.0)
             };
-            assert!(finite(&ok), "{text} at {need} substeps");
-            assert!(!finite(&short), "{text} at {} substeps", need - 1);
+            assert!(finite(&ok), "{integrator}, {text} at {need} substeps");
+            assert!(
+                !finite(&short),
+                "{integrator}, {text} at {} substeps",
+                need - 1
+            );
         }
     }
 
@@ -1296,19 +1428,24 @@ q = 1
     /// not see it), and more substeps make it fine.
     #[test]
     fn a_flange_contact_stiffer_than_the_step_can_integrate_is_refused() {
-        for (text, key) in [
-            (
-                "[vehicle]\nwheelset-mass-kg = 400.0\n[contact]\nflange-stiffness-n-per-m = 1e10\n",
-                "contact.flange-stiffness-n-per-m",
-            ),
-            (
-                "[contact]\nflange-damping-n-s-per-m = 5e6\n",
-                "contact.flange-damping-n-s-per-m",
-            ),
-        ] {
-            let m = parse(text).unwrap_err().to_string();
-            assert!(m.contains(key) && m.contains("flange contact"), "{m}");
-            parse(&format!("[run]\nsubsteps = 4\n{text}")).unwrap();
+        // Heun's method asks more substeps: the flange's mode must keep
+        // nine tenths of its damping in its steps, not only decay.
+        for (integrator, fix) in [("heun", 16), ("rk4", 8), ("auto", 8)] {
+            for (text, key) in [
+                (
+                    "[contact]\nflange-stiffness-n-per-m = 1e10\nflange-damping-n-s-per-m = 1e5\n",
+                    "contact.flange-stiffness-n-per-m",
+                ),
+                (
+                    "[contact]\nflange-damping-n-s-per-m = 5e6\n",
+                    "contact.flange-damping-n-s-per-m",
+                ),
+            ] {
+                let head = format!("[run]\nintegrator = \"{integrator}\"\n");
+                let m = parse(&format!("{head}{text}")).unwrap_err().to_string();
+                assert!(m.contains(key) && m.contains("flange contact"), "{m}");
+                parse(&format!("{head}substeps = {fix}\n{text}")).unwrap();
+            }
         }
     }
 

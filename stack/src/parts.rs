@@ -34,6 +34,7 @@ pub fn build_plant(cfg: &Config, variant: Variant) -> Plant {
         x0,
         cfg.run.tick_us * 1000,
         cfg.run.substeps,
+        cfg.plant_integrator(),
     )
 }
 

@@ -130,8 +130,8 @@ fn every_case_of_the_campaign_is_detected_in_budget_and_ends_passive() {
 /// forces' limits only later: a runaway not within the horizon at all (its
 /// end stop holds the wheelset short of Nadal and Prud'homme), an inverted
 /// or oscillating output the track-shift limit after 85 ms or more (one
-/// inverted rear actuator mostly never). Then every case passes the
-/// half-FTTI rule.
+/// inverted rear actuator mostly never, one oscillating actuator on
+/// straight track not always). Then every case passes the half-FTTI rule.
 #[test]
 fn without_the_end_stops_as_a_hazard_every_case_passes() {
     use railsteer::campaign::hazard::HazardKind;
@@ -152,7 +152,13 @@ fn without_the_end_stops_as_a_hazard_every_case_passes() {
                 // One inverted rear actuator may hold its wheelset on the
                 // end stop without ever shifting the track; the whole
                 // controller's output, inverted or oscillating, shifts it.
-                let whole = c.target == "controller" || c.kind == "controller-oscillation";
+                // So may one oscillating actuator, but on straight track
+                // only just, seconds into a run of the wheelset beating on
+                // its stops, where the time depends on the last digits of
+                // the numerics: 3.3 s at 43.9 kN against Prud'homme's 43.7
+                // with one RK4 step per tick, 4.3 s with four, beyond the
+                // run's end with Heun's method.
+                let whole = c.target == "controller";
                 assert!(c.hazard.is_some() || !whole, "{what}");
                 if let Some(h) = &c.hazard {
                     assert!(h.starts_with("track-shift"), "{what}: {h}");
