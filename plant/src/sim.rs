@@ -12,7 +12,6 @@ use crate::model::{Geometry, State, TrackLoads, Vehicle, WheelsetContact, NQ};
 use crate::track::Track;
 use num_complex::Complex64;
 use rt_core::msg::{BogieTruth, Header, PlantTruth, WheelsetTruth, BOGIES, WHEELSETS};
-use serde::{Deserialize, Serialize};
 
 /// The fixed-step method of a tick's substeps. Where a stiff spring acts
 /// on a wheelset's yaw (an end stop, a locked mechanism) or is near, the
@@ -23,8 +22,7 @@ use serde::{Deserialize, Serialize};
 /// curvature's slope jumping at segment ends) and the flange spring's
 /// corner limit the error there, not the method's order, so Heun's method,
 /// at half the derivatives and geometries per step, is the default.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub enum Integrator {
     /// Heun's method (the explicit trapezoidal rule), second order: two
     /// derivatives per step, on the geometry at its start (kept from the

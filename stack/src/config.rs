@@ -958,24 +958,6 @@ impl Config {
         // wheelset's creep damping, 2 f22 / (m V), which grows as the speed
         // falls; a stiff damper on a light body is another).
         let h = r.tick_us as f64 * 1e-6 / r.substeps as f64;
-        let tick = r.tick_us as f64 * 1e-6;
-        // The fewest substeps at which `fits` holds, for the message.
-        let needed = |fits: &dyn Fn(f64) -> bool| {
-            (r.substeps + 1..=MAX_SUBSTEPS).find(|&n| fits(tick / f64::from(n)))
-        };
-        let more_substeps = |need: Option<u32>, what: &str| match need {
-            Some(need) => format!(
-                "at least {need} with `{}` at {} km/h: {what}",
-                method.name(),
-                r.speed_kmh
-            ),
-            None => format!(
-                "more than {MAX_SUBSTEPS} with `{}` at {} km/h, the most there are: {what}; \
-                 the vehicle's parameters make it stiffer than the step can follow",
-                method.name(),
-                r.speed_kmh
-            ),
-        };
         for variant in [Variant::Conventional, Variant::Active] {
             let vehicle =
                 plant::Vehicle::new(&self.vehicle, &self.contact, variant, r.speed_kmh / 3.6);
@@ -1008,10 +990,21 @@ impl Config {
                 variant.name(),
                 h * 1e6
             );
+            let tick = r.tick_us as f64 * 1e-6;
+            let (m, kmh) = (method.name(), r.speed_kmh);
+            let expected = match (r.substeps + 1..=MAX_SUBSTEPS)
+                .find(|&n| stiffest(tick / f64::from(n)).is_none())
+            {
+                Some(need) => format!("at least {need} with `{m}` at {kmh} km/h: {what}"),
+                None => format!(
+                    "more than {MAX_SUBSTEPS} with `{m}` at {kmh} km/h, the most there are: \
+                     {what}; the vehicle's parameters make it stiffer than the step can follow"
+                ),
+            };
             return Err(ParamError {
                 key: "run.substeps".into(),
                 value: r.substeps.to_string(),
-                expected: more_substeps(needed(&|h| stiffest(h).is_none()), &what),
+                expected,
             });
         }
         // The same for the stiffest spring on a wheelset's yaw: an end
