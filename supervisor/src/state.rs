@@ -176,7 +176,7 @@ pub struct SupervisorParams {
     /// (where the rear stroke turns in the entry transition, and a falling
     /// force and the rising curvature cancel for a moment); jams in an
     /// entry transition are seen after 5 to 8 m of it at 20 to 90 km/h
-    /// (334 and 377 ms at 75 km/h, 0.57 and 1.1 s at 20 km/h: the force
+    /// (334 and 377 ms at 75 km/h, 0.66 and 1.1 s at 20 km/h: the force
     /// builds as the curvature does, per metre; with `jam-ms` 200). A
     /// mechanism softer than about 3e8 N m/rad
     /// when locked moves more than 0.03 mm by 400 N. A jam that nothing asks
@@ -192,8 +192,41 @@ pub struct SupervisorParams {
     /// the low level, for 60 ms in 10 minutes and for 188 ms once in an
     /// hour on the high level (a lateral kink of the rails moving wheelset
     /// 1 by 1.7 mm in 0.2 s while its force fell 1.4 kN at a standing
-    /// stroke). 200 ms never came in that hour.
+    /// stroke); with the offset's share discounted
+    /// (`jam-offset-force-n-per-m`) for 135 to 145 ms at most. 200 ms never
+    /// came in that hour.
     pub jam_ms: f64,
+    /// A free stroke can also stand while its force changes, when the
+    /// wheelset moves slowly: the creep's yaw moment changes with the
+    /// lateral offset, and the force that holds the stroke changes with it,
+    /// by this much per metre of offset. Measured on the baseline where a
+    /// stroke stood: -0.86 kN per mm at 40 km/h as wheelset 1 came to a
+    /// reference a map offset had moved (which the check without this took
+    /// for a jam), -0.82 kN per mm in the ERRI-high kink of `jam-ms`; the
+    /// linear creep's 2 f11 b0 λ / r0 through the 5 m lever would be -1.2.
+    /// The part of a force change that the offset's change explains does
+    /// not start the jam count; once started, the count runs on the whole
+    /// change. A change of the other sign explains nothing: under a jam
+    /// the law pushes harder as the wheelset leaves its reference, which
+    /// is an offset change of the other sign. So the check never fires
+    /// where it did not before, and a jam is seen later only where the
+    /// wheelset drifts the way a free one would (a jam of actuator 4 in the
+    /// entry transition at 75 km/h: 377 ms instead of 336). 0 counts the
+    /// whole change.
+    pub jam_offset_force_n_per_m: f64,
+    /// That balance holds for slow motion only, so the offset is
+    /// low-passed with this time constant for it (0: unfiltered)...
+    pub jam_offset_filter_s: f64,
+    /// ...and explains nothing while the measured offset is further than
+    /// this from its low-pass. The convergence at 40 km/h lags its low-pass
+    /// by up to 0.65 mm. Irregular rails swing a wheelset, jammed or not,
+    /// by millimetres at 1 to 7 Hz, and without this bound a swing that
+    /// happened to explain the law's force change could hide a jam: a
+    /// stroke standing while its force fell 1.5 kN in 500 ms, with the
+    /// offset swinging 2.5 mm at 3 Hz, went unseen at one of eight phases.
+    /// With it, every phase of a 1 or 2.5 mm swing is seen, at most 258 ms
+    /// after the whole change would be.
+    pub jam_offset_swing_m: f64,
     /// A command that says it holds an actuator short of its end stop
     /// (`stroke_held`) pauses that actuator's jam and saturation checks, but only while the
     /// reported stroke is at least this far out: a hold is believed only
@@ -255,6 +288,9 @@ impl Default for SupervisorParams {
             jam_force_change_n: 400.0,
             jam_stroke_change_m: 0.03e-3,
             jam_ms: 200.0,
+            jam_offset_force_n_per_m: -0.85e6,
+            jam_offset_filter_s: 0.1,
+            jam_offset_swing_m: 1.0e-3,
             held_stroke_min_m: 0.024,
             max_sequence_gap: 10,
             auto_rearm_s: 0.0,
@@ -413,6 +449,19 @@ impl SupervisorParams {
         )?;
         check_range(&k("jam-force-change-n"), self.jam_force_change_n, 10.0, 1e6)?;
         check_range(&k("jam-ms"), self.jam_ms, 1.0, 60_000.0)?;
+        check_range(
+            &k("jam-offset-force-n-per-m"),
+            self.jam_offset_force_n_per_m,
+            -1e8,
+            1e8,
+        )?;
+        check_range(
+            &k("jam-offset-filter-s"),
+            self.jam_offset_filter_s,
+            0.0,
+            10.0,
+        )?;
+        check_range(&k("jam-offset-swing-m"), self.jam_offset_swing_m, 0.0, 0.1)?;
         check_range(&k("held-stroke-min-m"), self.held_stroke_min_m, 0.0, 1.0)?;
         check_range(
             &k("jam-stroke-change-m"),
@@ -515,8 +564,11 @@ struct StrokeAnchor {
     stroke_m: f64,
     force_n: f64,
     since_ns: u64,
-    /// Since when the force has been `jam-force-change-n` off `force_n`.
+    /// Since when the force has been `jam-force-change-n` off `force_n`
+    /// (and off what the wheelset's offset since asks).
     off_since_ns: Option<u64>,
+    /// The wheelset's measured offset then, if known.
+    offset_m: Option<f64>,
 }
 
 /// The most sample time, in supervisor periods, one comparison of two
@@ -558,6 +610,10 @@ pub struct Supervisor {
     disagreeing_with_monitor: [Leaky; WHEELSETS],
     /// Per enabled actuator, where its stroke has stood (the jam check).
     stroke_anchor: [Option<StrokeAnchor>; WHEELSETS],
+    /// Per wheelset, its measured offset low-passed (`jam-offset-filter-s`),
+    /// for the jam check.
+    slow_offset_m: [Option<f64>; WHEELSETS],
+    offset_gain: rt_core::ExpGain,
     /// The stroke each actuator last reported (NaN: none yet).
     last_stroke_m: [f64; WHEELSETS],
     gyros_apart: Leaky,
@@ -623,6 +679,8 @@ impl Supervisor {
             oscillating: [Leaky::default(); WHEELSETS],
             disagreeing_with_monitor: [Leaky::default(); WHEELSETS],
             stroke_anchor: [None; WHEELSETS],
+            slow_offset_m: [None; WHEELSETS],
+            offset_gain: rt_core::ExpGain::default(),
             last_stroke_m: [f64::NAN; WHEELSETS],
             gyros_apart: Leaky::default(),
             gyro_difference_radps: 0.0,
@@ -668,6 +726,7 @@ impl Supervisor {
             self.oscillating = [Leaky::default(); WHEELSETS];
             self.disagreeing_with_monitor = [Leaky::default(); WHEELSETS];
             self.stroke_anchor = [None; WHEELSETS];
+            self.slow_offset_m = [None; WHEELSETS];
             self.gyros_apart = Leaky::default();
             self.gyro_difference_radps = 0.0;
             self.curvature_apart = Leaky::default();
@@ -898,6 +957,16 @@ impl Supervisor {
             }
         }
         if let Some(a) = &inputs.actuators {
+            let alpha = self
+                .offset_gain
+                .first_order(self.p.jam_offset_filter_s, self.period_ns as f64 * 1e-9);
+            for w in 0..WHEELSETS {
+                let y = self.measured_offset_m(w);
+                self.slow_offset_m[w] = match (y, self.slow_offset_m[w]) {
+                    (Some(y), Some(slow)) => Some(slow + alpha * (y - slow)),
+                    (y, _) => y,
+                };
+            }
             for w in 0..WHEELSETS {
                 let follows = self
                     .last_command
@@ -906,7 +975,12 @@ impl Supervisor {
                     self.stroke_anchor[w] = None;
                     continue;
                 }
-                if let Some(since_ns) = self.stroke_jammed(w, a, follows, now_ns) {
+                // The low-passed offset, where the wheelset moves slowly.
+                let offset_m = self.slow_offset_m[w].filter(|&slow| {
+                    self.measured_offset_m(w)
+                        .is_some_and(|y| (y - slow).abs() <= self.p.jam_offset_swing_m)
+                });
+                if let Some(since_ns) = self.stroke_jammed(w, a, follows, offset_m, now_ns) {
                     return Some((FaultCode::StrokeNotFollowing, source::wheelset(w), since_ns));
                 }
             }
@@ -1070,18 +1144,30 @@ impl Supervisor {
         c.stroke_held & (1 << w) != 0 && self.last_stroke_m[w].abs() >= self.p.held_stroke_min_m
     }
 
+    /// Wheelset `w`'s lateral offset in the newest sample, the mean of its
+    /// two channels (None before a sample, or with a channel not finite).
+    fn measured_offset_m(&self, w: usize) -> Option<f64> {
+        let f = self.last_sample.as_ref()?;
+        let y = 0.5 * (f.offset_a_m[w] + f.offset_b_m[w]);
+        y.is_finite().then_some(y)
+    }
+
     /// The jam check of actuator `w` on a new state: the force moved by
     /// `jam-force-change-n` since the stroke last moved by
     /// `jam-stroke-change-m`, and stayed that far off for `jam-ms`.
     /// Returns the stamp of the state since which the stroke has stood
     /// (the fault's evidence).
     /// Only a force that follows its command counts: one that does not is
-    /// the follow check's business.
+    /// the follow check's business. `offset_m` is the wheelset's offset
+    /// where it moves slowly (None where it swings), whose change since the
+    /// anchor explains part of the force change
+    /// (`jam-offset-force-n-per-m`).
     fn stroke_jammed(
         &mut self,
         w: usize,
         a: &ActuatorState,
         follows: bool,
+        offset_m: Option<f64>,
         now: u64,
     ) -> Option<u64> {
         let (stroke, force) = (a.stroke_m[w], a.force_n[w]);
@@ -1094,6 +1180,7 @@ impl Supervisor {
             force_n: force,
             since_ns: now,
             off_since_ns: None,
+            offset_m,
         };
         let anchor = self.stroke_anchor[w].get_or_insert(fresh);
         // The band grows with the force change at the same compliance, so
@@ -1105,7 +1192,24 @@ impl Supervisor {
             *anchor = fresh;
             return None;
         }
-        if !follows || df <= self.p.jam_force_change_n {
+        // What the creep asks of a free stroke that stands while the
+        // wheelset moves is no sign of a jam: the part of the force change
+        // that the offset's change explains (never more than the change,
+        // and none of one that it does not explain) does not start the
+        // count. Once started, the count runs on the whole change, so
+        // rails that swing a jammed wheelset do not restart it at every
+        // swing that happens to explain the force.
+        let change = force - anchor.force_n;
+        let asked = match (offset_m, anchor.offset_m) {
+            (Some(y), Some(y0)) => self.p.jam_offset_force_n_per_m * (y - y0),
+            _ => 0.0,
+        };
+        let explained = if asked * change > 0.0 && anchor.off_since_ns.is_none() {
+            asked.abs().min(change.abs())
+        } else {
+            0.0
+        };
+        if !follows || change.abs() - explained <= self.p.jam_force_change_n {
             anchor.off_since_ns = None;
             return None;
         }
@@ -1443,6 +1547,34 @@ mod tests {
         stroke: f64,
         held: bool,
     ) -> Permit {
+        step_actuator_with(s, t, w, force, stroke, held, frame(t * MS))
+    }
+
+    /// The same, with wheelset `w` measured at `offset_m` (and the
+    /// channels' few micrometres of wiggle).
+    fn step_actuator_at(
+        s: &mut Supervisor,
+        t: u64,
+        w: usize,
+        force: f64,
+        stroke: f64,
+        offset_m: f64,
+    ) -> Permit {
+        let mut f = frame(t * MS);
+        f.offset_a_m[w] += offset_m - 0.005;
+        f.offset_b_m[w] += offset_m - 0.005;
+        step_actuator_with(s, t, w, force, stroke, false, f)
+    }
+
+    fn step_actuator_with(
+        s: &mut Supervisor,
+        t: u64,
+        w: usize,
+        force: f64,
+        stroke: f64,
+        held: bool,
+        frame: SensorFrame,
+    ) -> Permit {
         let mut a = ActuatorState {
             enabled: [1; 4],
             ..ActuatorState::default()
@@ -1455,7 +1587,7 @@ mod tests {
         s.step(
             t * MS,
             &Inputs {
-                frame: Some(frame(t * MS)),
+                frame: Some(frame),
                 actuators: Some(a),
                 command: Some(c),
                 ..Inputs::default()
@@ -1506,6 +1638,69 @@ mod tests {
             let p = step_actuator(&mut s, t, 0, f, stroke);
             assert_eq!(p.fault_code, 0, "t = {t}");
         }
+    }
+
+    /// A free stroke stands while the wheelset moves slowly towards a
+    /// reference that has moved (a map offset at 40 km/h): the creep's yaw
+    /// moment changes with the offset, and the force that holds the stroke
+    /// falls with it. That is no jam. The same force change with the
+    /// wheelset moving the other way (a jammed wheelset leaving its
+    /// reference while the law pushes harder) is one, seen exactly when the
+    /// whole change would be; so is the same fall with the offset swinging
+    /// by millimetres at 3 Hz, as irregular rails swing a jammed wheelset,
+    /// at any phase of the swing, within one swing period of that.
+    #[test]
+    fn a_stroke_that_stands_as_the_creep_asks_is_no_jam() {
+        use std::f64::consts::PI;
+        let k = SupervisorParams::default().jam_offset_force_n_per_m;
+        // Actuator 1's force falls by 3 N per ms for 500 ms from 600 ms,
+        // at a standing stroke; the offset moves `per_n` m per N of fall,
+        // plus a swing of `amplitude` at 3 Hz from `phase`.
+        let run = |p: &SupervisorParams, per_n: f64, amplitude: f64, phase: f64| {
+            let mut s = Supervisor::new(p.clone());
+            for t in 0..1600 {
+                let fall = (t.clamp(600, 1100) - 600) as f64 * 3.0;
+                let swing = amplitude * (2.0 * PI * 3.0 * t as f64 * 1e-3 + phase).sin();
+                let y = 0.002 + fall * per_n + swing;
+                if step_actuator_at(&mut s, t, 0, 3000.0 - fall, 0.005, y).fault_code != 0 {
+                    return Some(t);
+                }
+            }
+            None
+        };
+        let default = SupervisorParams::default();
+        let whole = SupervisorParams {
+            jam_offset_force_n_per_m: 0.0,
+            ..default.clone()
+        };
+        // The wheelset moves by what the creep asks: no jam, where counting
+        // the whole change finds one.
+        assert_eq!(run(&default, -1.0 / k, 0.0, 0.0), None);
+        let jam = run(&whole, -1.0 / k, 0.0, 0.0).expect("the whole change is a jam");
+        // 400 N fallen after 134 ms, then `jam-ms`.
+        assert_eq!(jam, 734 + default.jam_ms as u64);
+        // Moving the other way explains none of it.
+        assert_eq!(run(&default, 1.0 / k, 0.0, 0.0), Some(jam));
+        // Swinging rails: every phase is seen within a period (333 ms) of
+        // the whole change. Without the bound on the swing some are not.
+        let unbounded = SupervisorParams {
+            jam_offset_swing_m: 1.0,
+            ..default.clone()
+        };
+        let phases = || (0..8).map(|i| i as f64 * PI / 4.0);
+        for amplitude in [2.5e-3, 1e-3] {
+            for phase in phases() {
+                let seen = run(&default, 0.0, amplitude, phase);
+                assert!(
+                    seen.is_some_and(|t| t <= jam + 333),
+                    "{amplitude} m at {phase} rad: {seen:?} against {jam}"
+                );
+            }
+        }
+        let missed = phases()
+            .filter(|&phase| run(&unbounded, 0.0, 2.5e-3, phase).is_none())
+            .count();
+        assert!(missed > 0);
     }
 
     /// A stroke the law holds short of its end stop stands while its force

@@ -205,10 +205,13 @@ fn ten_minutes_of_alternating_curves_trip_nothing() {
 /// The jam's and the map offset's detection take metres of track, not a
 /// time, and their budgets are metres (`detect-jam-m`, `detect-map-m`). At
 /// 20 km/h, with the onsets at the paper's track positions, the campaign's
-/// jams in the entry transition are seen after 6.2 and 3.2 m (1.1 s and
-/// 0.57 s; 7.0 and 7.9 m at 75 km/h) and its map offset there after 11.7 m
+/// jams in the entry transition are seen after 6.2 and 3.6 m (1.1 s and
+/// 0.66 s; 7.0 and 7.9 m at 75 km/h) and its map offset there after 11.7 m
 /// (2.1 s; 12.9 m at 75 km/h), each by its own check, within 10 m and
-/// 30 m. A map offset on straight track first shows where the map's
+/// 30 m. At 40 km/h the map offset in the transition is seen by the map
+/// check after 12.1 m: wheelset 1 converges on the wrong reference at a
+/// standing stroke, and the jam check took that for a jam (after 11.2 m)
+/// until it discounted the force change the wheelset's offset explains. A map offset on straight track first shows where the map's
 /// transition comes, and counts from there: the case runs until its budget
 /// from then has passed (at 75 km/h with the onset at 0.6 s, 12.5 m, it
 /// showed after the run's first 1.94 s had ended, and was reported as not
@@ -221,6 +224,7 @@ fn jams_and_map_offsets_are_caught_within_their_metres_of_track_at_low_speed() {
         (20.0, "actuator-jammed", "transition", 5.625),
         (20.0, "map-offset", "transition", 5.625),
         (40.0, "map-offset", "straight", 2.812),
+        (40.0, "map-offset", "transition", 2.812),
         (75.0, "map-offset", "straight", 0.6),
     ] {
         let mut cfg = Config::baseline();
