@@ -72,7 +72,7 @@ fn main() -> ExitCode {
     // Logs to stderr; `RUST_LOG` chooses the level (default: info).
     railsteer::init_logging("info");
     let result = match cli.command {
-        Command::Sim(args) => cmd::sim::run(args).map(|()| 0),
+        Command::Sim(args) => cmd::sim::run(args),
         Command::Compare(args) => cmd::compare::run(args).map(|()| 0),
         Command::Analyze(a) => cmd::analyze::run(a),
         Command::Config(c) => cmd::config::run(c).map(|()| 0),

@@ -633,10 +633,14 @@ fn sim_applies_a_fault_plan_and_refuses_a_bad_one() {
         "[[fault]]\nkind = \"nan\"\ntarget = \"ws3-b\"\nat-s = 20.0\n",
     )
     .unwrap();
-    let s = json(&railsteer(
+    // A latched fault is exit code 5, as in a launch; the run folder and
+    // the summary are written all the same.
+    let o = railsteer(
         &["sim", "--faults", "plan.toml", "--out", "r", "--json"],
         tmp.path(),
-    ));
+    );
+    assert_eq!(o.status.code(), Some(5), "{}", stderr(&o));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).expect("stdout is JSON");
     let f = &s["faults"][0];
     assert_eq!(f["code"], "non-finite");
     assert_eq!(f["target"], "wheelset 3 channel B");

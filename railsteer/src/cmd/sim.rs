@@ -50,8 +50,11 @@ impl From<VehicleArg> for Variant {
     }
 }
 
-/// Runs `railsteer sim`.
-pub fn run(args: Args) -> anyhow::Result<()> {
+/// Runs `railsteer sim`; returns the exit code: 0, or the launch's
+/// [`EXIT_FAULT_LATCHED`](super::launch::EXIT_FAULT_LATCHED) when the
+/// supervisor latched a fault (the car ran passive from then on), so a
+/// script tells the two apart in either mode.
+pub fn run(args: Args) -> anyhow::Result<u8> {
     let mut cfg = args.run.load()?;
     args.live.apply(&mut cfg)?;
     if let Some(v) = args.vehicle {
@@ -112,7 +115,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     match summary.diverged(&dir) {
         Some(e) => Err(e),
-        None => Ok(()),
+        None if summary.faults.is_empty() => Ok(0),
+        None => Ok(super::launch::EXIT_FAULT_LATCHED),
     }
 }
 
