@@ -73,7 +73,7 @@ fn main() -> ExitCode {
     railsteer::init_logging("info");
     let result = match cli.command {
         Command::Sim(args) => cmd::sim::run(args),
-        Command::Compare(args) => cmd::compare::run(args).map(|()| 0),
+        Command::Compare(args) => cmd::compare::run(args),
         Command::Analyze(a) => cmd::analyze::run(a),
         Command::Config(c) => cmd::config::run(c).map(|()| 0),
         Command::Launch(args) => cmd::launch::run(args),

@@ -362,6 +362,37 @@ fn analyze_trim_finds_a_trim_that_meets_the_wear_cut_on_every_wheel() {
     assert!(stderr(&o).contains("does not wear"), "{}", stderr(&o));
 }
 
+/// A comparison whose active car latched a fault compares a car that ran
+/// passive from then on: exit code 5, as for `sim` and `launch`, with the
+/// fault in the table and the summary.
+#[test]
+fn compare_says_when_the_active_car_latched_a_fault() {
+    let tmp = tempfile::tempdir().unwrap();
+    // An offset limit of 1 mm, which the wheelsets pass on the straight
+    // already (and Eq. 7 asks 5 mm in the curve): the offset check fires.
+    std::fs::write(
+        tmp.path().join("tight.toml"),
+        "[supervisor]\noffset-limit-m = 0.001\n",
+    )
+    .unwrap();
+    let o = railsteer(
+        &["compare", "--config", "tight.toml", "--out", "c", "--json"],
+        tmp.path(),
+    );
+    assert_eq!(o.status.code(), Some(5), "{}", stderr(&o));
+    let c: serde_json::Value = serde_json::from_slice(&o.stdout).expect("stdout is JSON");
+    assert_eq!(c["active"]["supervisor_mode_final"], "latched");
+    assert!(!c["active"]["faults"].as_array().unwrap().is_empty());
+    let o = railsteer(
+        &["compare", "--config", "tight.toml", "--out", "c"],
+        tmp.path(),
+    );
+    assert_eq!(o.status.code(), Some(5), "{}", stderr(&o));
+    let table = String::from_utf8_lossy(&o.stdout);
+    let code = c["active"]["faults"][0]["code"].as_str().unwrap();
+    assert!(table.contains(&format!("fault: {code} on ")), "{table}");
+}
+
 #[test]
 fn compare_writes_both_runs_and_the_wear_reduction() {
     let tmp = tempfile::tempdir().unwrap();

@@ -11,8 +11,11 @@ pub struct Args {
     run: super::RunArgs,
 }
 
-/// Runs `railsteer compare`.
-pub fn run(args: Args) -> anyhow::Result<()> {
+/// Runs `railsteer compare`; returns the exit code: 0, or the launch's
+/// [`EXIT_FAULT_LATCHED`](super::launch::EXIT_FAULT_LATCHED) when the
+/// supervisor latched a fault on the active vehicle (its figures are then
+/// those of a car that ran passive from the fault on).
+pub fn run(args: Args) -> anyhow::Result<u8> {
     let args = args.run;
     let cfg = args.load()?;
     let dir = new_run_dir(&args.out, "compare")?;
@@ -30,7 +33,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             return Err(e);
         }
     }
-    Ok(())
+    Ok(if cmp.active.faults.is_empty() {
+        0
+    } else {
+        super::launch::EXIT_FAULT_LATCHED
+    })
 }
 
 fn print_table(c: &Comparison, dir: &std::path::Path) {
