@@ -22,6 +22,13 @@ fn json(o: &Output) -> serde_json::Value {
     serde_json::from_slice(&o.stdout).expect("stdout is JSON")
 }
 
+/// The JSON a run printed that ended with a latched fault (exit code 5):
+/// its summary is written all the same.
+fn json_of_latched(o: &Output) -> serde_json::Value {
+    assert_eq!(o.status.code(), Some(5), "{}", stderr(o));
+    serde_json::from_slice(&o.stdout).expect("stdout is JSON")
+}
+
 fn only_run_dir(parent: &Path) -> std::path::PathBuf {
     let dirs: Vec<_> = std::fs::read_dir(parent)
         .unwrap()
@@ -375,12 +382,10 @@ fn compare_says_when_the_active_car_latched_a_fault() {
         "[supervisor]\noffset-limit-m = 0.001\n",
     )
     .unwrap();
-    let o = railsteer(
+    let c = json_of_latched(&railsteer(
         &["compare", "--config", "tight.toml", "--out", "c", "--json"],
         tmp.path(),
-    );
-    assert_eq!(o.status.code(), Some(5), "{}", stderr(&o));
-    let c: serde_json::Value = serde_json::from_slice(&o.stdout).expect("stdout is JSON");
+    ));
     assert_eq!(c["active"]["supervisor_mode_final"], "latched");
     assert!(!c["active"]["faults"].as_array().unwrap().is_empty());
     let o = railsteer(
@@ -664,14 +669,11 @@ fn sim_applies_a_fault_plan_and_refuses_a_bad_one() {
         "[[fault]]\nkind = \"nan\"\ntarget = \"ws3-b\"\nat-s = 20.0\n",
     )
     .unwrap();
-    // A latched fault is exit code 5, as in a launch; the run folder and
-    // the summary are written all the same.
-    let o = railsteer(
+    // A latched fault is exit code 5, as in a launch.
+    let s = json_of_latched(&railsteer(
         &["sim", "--faults", "plan.toml", "--out", "r", "--json"],
         tmp.path(),
-    );
-    assert_eq!(o.status.code(), Some(5), "{}", stderr(&o));
-    let s: serde_json::Value = serde_json::from_slice(&o.stdout).expect("stdout is JSON");
+    ));
     let f = &s["faults"][0];
     assert_eq!(f["code"], "non-finite");
     assert_eq!(f["target"], "wheelset 3 channel B");
