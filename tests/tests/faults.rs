@@ -211,8 +211,9 @@ fn ten_minutes_of_alternating_curves_trip_nothing() {
 /// 30 m. At 40 km/h the map offset in the transition is seen by the map
 /// check after 12.1 m: wheelset 1 converges on the wrong reference at a
 /// standing stroke, and the jam check took that for a jam (after 11.2 m)
-/// until it discounted the force change the wheelset's offset explains. A map offset on straight track first shows where the map's
-/// transition comes, and counts from there: the case runs until its budget
+/// until it discounted the force change the wheelset's offset explains. A
+/// map offset on straight track first shows where the map's transition
+/// comes, and counts from there: the case runs until its budget
 /// from then has passed (at 75 km/h with the onset at 0.6 s, 12.5 m, it
 /// showed after the run's first 1.94 s had ended, and was reported as not
 /// detected; it is caught 529 ms after it shows, as from 1.5 s).
