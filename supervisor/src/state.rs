@@ -960,14 +960,15 @@ impl Supervisor {
             let alpha = self
                 .offset_gain
                 .first_order(self.p.jam_offset_filter_s, self.period_ns as f64 * 1e-9);
-            for w in 0..WHEELSETS {
-                let y = self.measured_offset_m(w);
-                self.slow_offset_m[w] = match (y, self.slow_offset_m[w]) {
-                    (Some(y), Some(slow)) => Some(slow + alpha * (y - slow)),
+            let measured: [Option<f64>; WHEELSETS] =
+                std::array::from_fn(|w| self.measured_offset_m(w));
+            for (slow, &y) in self.slow_offset_m.iter_mut().zip(&measured) {
+                *slow = match (y, *slow) {
+                    (Some(y), Some(s)) => Some(s + alpha * (y - s)),
                     (y, _) => y,
                 };
             }
-            for w in 0..WHEELSETS {
+            for (w, y) in measured.into_iter().enumerate() {
                 let follows = self
                     .last_command
                     .is_some_and(|c| (a.force_n[w] - c.force_n[w]).abs() <= self.p.follow_error_n);
@@ -977,8 +978,7 @@ impl Supervisor {
                 }
                 // The low-passed offset, where the wheelset moves slowly.
                 let offset_m = self.slow_offset_m[w].filter(|&slow| {
-                    self.measured_offset_m(w)
-                        .is_some_and(|y| (y - slow).abs() <= self.p.jam_offset_swing_m)
+                    y.is_some_and(|y| (y - slow).abs() <= self.p.jam_offset_swing_m)
                 });
                 if let Some(since_ns) = self.stroke_jammed(w, a, follows, offset_m, now_ns) {
                     return Some((FaultCode::StrokeNotFollowing, source::wheelset(w), since_ns));
